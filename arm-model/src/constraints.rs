@@ -1,0 +1,280 @@
+//! Obstacle-avoidance constraints: which critical points count, which are active, and
+//! their E_c, dE_c and Jacobian rows, (15) and (20)-(24) of the paper.
+//!
+//! The controller uses the active rows to push links away; the supervisor calls the
+//! same function on the state it sees to enforce the c <= r policy on its own.
+
+use crate::critical_point::{closest_on_segment, Clip, Closest};
+use crate::kinematics::Pose;
+use crate::obstacle::Obstacle;
+use crate::{Joints, MAX_LINKS, MAX_OBSTACLES};
+use arrayvec::ArrayVec;
+use nalgebra::SMatrix;
+
+/// Grows an SOI with the speed at which a link approaches it, as the paper suggests
+/// (Section IV, "wrap"): soi + min(gain * max(0, -dg/dt), max_growth).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SoiGrowth {
+    /// Seconds of approach to look ahead; 0 keeps the SOI fixed, as in the paper.
+    pub gain_s: f64,
+    /// Upper bound on the growth, metres.
+    pub max_m: f64,
+}
+
+impl SoiGrowth {
+    pub const NONE: SoiGrowth = SoiGrowth { gain_s: 0.0, max_m: 0.0 };
+
+    #[inline]
+    fn grow(&self, soi: f64, approach_rate: f64) -> f64 {
+        soi + (self.gain_s * (-approach_rate).max(0.0)).min(self.max_m)
+    }
+}
+
+/// One (link, obstacle) pair: its critical point and constraint terms.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinkObstacle<const N: usize> {
+    /// 0-based link index i.
+    pub link: usize,
+    /// 0-based obstacle index j.
+    pub obstacle: usize,
+    pub closest: Closest,
+    /// Whether this critical point counts as a constraint. A point clipped to a joint
+    /// counts once, and only where it is a local minimum of distance along the arm.
+    pub counted: bool,
+    /// The SOI used this cycle (grown with approach speed where configured).
+    pub soi: f64,
+    /// g_ij = d_c - soi, (15); negative when the point is inside the SOI.
+    pub g: f64,
+    /// dg/dt, (22): the approach velocity projected on the normal.
+    pub g_dot: f64,
+    /// (J_c)_ij = normal' J_Xc, (24): the gradient of g with respect to theta.
+    pub jacobian: SMatrix<f64, 1, N>,
+    /// Distance from the critical point to the obstacle's true surface.
+    pub clearance: f64,
+}
+
+impl<const N: usize> LinkObstacle<N> {
+    /// Active in the sense of (20): counted and inside the SOI.
+    #[inline]
+    pub fn is_active(&self) -> bool {
+        self.counted && self.g < 0.0
+    }
+
+    /// E_c, (21): the depth inside the SOI. Zero when inactive, (13).
+    #[inline]
+    pub fn error(&self) -> f64 {
+        if self.is_active() { -self.g } else { 0.0 }
+    }
+
+    /// dE_c = -dg/dt, (22). Zero when inactive, (13).
+    #[inline]
+    pub fn error_rate(&self) -> f64 {
+        if self.is_active() { -self.g_dot } else { 0.0 }
+    }
+}
+
+/// Every (link, obstacle) pair of one cycle; fixed capacity, no heap.
+pub type Pairs<const N: usize> = ArrayVec<LinkObstacle<N>, { MAX_LINKS * MAX_OBSTACLES }>;
+
+/// The critical point of every link relative to every obstacle, with its constraint
+/// terms, (17)-(24). `pairs` is cleared and refilled, link-major.
+pub fn link_obstacle_pairs<const N: usize>(
+    pose: &Pose<N>,
+    theta_dot: &Joints<N>,
+    obstacles: &[Obstacle],
+    growth: SoiGrowth,
+    pairs: &mut Pairs<N>,
+) {
+    pairs.clear();
+    let k = obstacles.len().min(MAX_OBSTACLES);
+    for link in 0..N {
+        for (j, obstacle) in obstacles.iter().take(k).enumerate() {
+            let length = if link == N - 1 {
+                (pose.lengths[link] - obstacle.tip_exempt).max(0.0)
+            } else {
+                pose.lengths[link]
+            };
+            let closest = closest_on_segment(pose.joint[link], pose.axis[link], length, obstacle);
+            let jx = pose.point_jacobian(link, closest.alpha);
+            let jacobian = closest.normal.transpose() * jx;
+            // (22): the critical point's velocity less the obstacle's, on the normal.
+            let g_dot = closest.normal.dot(&(jx * theta_dot - obstacle.velocity));
+            let soi = growth.grow(obstacle.soi, g_dot);
+            pairs.push(LinkObstacle {
+                link,
+                obstacle: j,
+                closest,
+                counted: true,
+                soi,
+                g: closest.distance - soi,
+                g_dot,
+                jacobian,
+                clearance: closest.distance - obstacle.radius,
+            });
+        }
+    }
+    apply_joint_rule(pairs, k);
+}
+
+/// A point clipped to the start of link i > 1 is either the tip of link i - 1 (counted
+/// there) or not a local minimum (link i - 1 comes closer). A point clipped to the tip
+/// of link i < n is a local minimum only if link i + 1 is clipped to that joint too.
+fn apply_joint_rule<const N: usize>(pairs: &mut Pairs<N>, obstacles: usize) {
+    for idx in 0..pairs.len() {
+        let p = &pairs[idx];
+        let counted = match p.closest.clip {
+            Clip::Start => p.link == 0,
+            Clip::End if p.link + 1 < N => pairs[idx + obstacles].closest.clip == Clip::Start,
+            _ => true,
+        };
+        pairs[idx].counted = counted;
+    }
+}
+
+/// c, the number of active constraints, (20).
+pub fn active_count<const N: usize>(pairs: &Pairs<N>) -> usize {
+    pairs.iter().filter(|p| p.is_active()).count()
+}
+
+/// The smallest distance from any link to any obstacle's true surface, with its 0-based
+/// link index; `None` when there are no obstacles.
+pub fn min_clearance<const N: usize>(pairs: &Pairs<N>) -> Option<(f64, usize)> {
+    pairs
+        .iter()
+        .map(|p| (p.clearance, p.link))
+        .fold(None, |best, c| match best {
+            Some(b) if b.0 <= c.0 => Some(b),
+            _ => Some(c),
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Vec2;
+
+    const L: [f64; 4] = [1.0, 1.0, 1.0, 1.0];
+
+    fn pairs_at(theta: &Joints<4>, qd: &Joints<4>, obstacles: &[Obstacle]) -> Pairs<4> {
+        let mut pairs = Pairs::new();
+        link_obstacle_pairs(&Pose::new(&L, theta), qd, obstacles, SoiGrowth::NONE, &mut pairs);
+        pairs
+    }
+
+    fn obstacles() -> [Obstacle; 3] {
+        let mut moving = Obstacle::disk(Vec2::new(1.6, 1.1), 0.2, 0.4);
+        moving.velocity = Vec2::new(-0.3, 0.2);
+        [
+            Obstacle::disk(Vec2::new(0.5, 0.75), 0.65, 0.75),
+            moving,
+            Obstacle::rectangle(Vec2::new(2.0, -0.4), Vec2::new(f64::INFINITY, 0.3), 0.05),
+        ]
+    }
+
+    /// (24): each J_c row is the gradient of the distance, by central differences.
+    #[test]
+    fn constraint_rows_match_finite_differences() {
+        let theta = Joints::<4>::new(0.3, -0.7, 1.1, -0.4);
+        let zero = Joints::<4>::zeros();
+        let h = 1e-6;
+        let base = pairs_at(&theta, &zero, &obstacles());
+        for (idx, p) in base.iter().enumerate() {
+            if p.closest.distance <= 0.0 {
+                continue;
+            }
+            for k in 0..4 {
+                let (mut plus, mut minus) = (theta, theta);
+                plus[k] += h;
+                minus[k] -= h;
+                let fd = (pairs_at(&plus, &zero, &obstacles())[idx].g
+                    - pairs_at(&minus, &zero, &obstacles())[idx].g)
+                    / (2.0 * h);
+                assert!((fd - p.jacobian[k]).abs() < 1e-6, "link {} obst {} k {k}: {fd} vs {}", p.link, p.obstacle, p.jacobian[k]);
+            }
+        }
+    }
+
+    /// (22): dg/dt along a motion of the arm and of the obstacles, by central differences.
+    #[test]
+    fn constraint_rates_match_finite_differences() {
+        let theta = Joints::<4>::new(0.3, -0.7, 1.1, -0.4);
+        let qd = Joints::<4>::new(0.4, -0.2, 0.9, 0.5);
+        let h = 1e-6;
+        let at = |t: f64| {
+            let moved: Vec<Obstacle> = obstacles()
+                .iter()
+                .map(|o| Obstacle { position: o.position + o.velocity * t, ..*o })
+                .collect();
+            pairs_at(&(theta + qd * t), &qd, &moved)
+        };
+        let now = at(0.0);
+        let (next, prev) = (at(h), at(-h));
+        for idx in 0..now.len() {
+            let fd = (next[idx].g - prev[idx].g) / (2.0 * h);
+            assert!((fd - now[idx].g_dot).abs() < 1e-6, "pair {idx}: {fd} vs {}", now[idx].g_dot);
+            assert!((now[idx].error_rate() - if now[idx].is_active() { -fd } else { 0.0 }).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn error_is_depth_inside_the_soi_equation_21() {
+        // Straight arm along x; disk just above link 2's middle.
+        let theta = Joints::<4>::zeros();
+        let o = [Obstacle::disk(Vec2::new(1.5, 0.6), 0.4, 0.7)];
+        let pairs = pairs_at(&theta, &Joints::zeros(), &o);
+        let p = pairs.iter().find(|p| p.link == 1).unwrap();
+        assert!(p.is_active());
+        assert!((p.error() - (0.7 - 0.6)).abs() < 1e-12);
+        assert!((p.clearance - (0.6 - 0.4)).abs() < 1e-12);
+        assert_eq!(active_count(&pairs), 1);
+        assert_eq!(min_clearance(&pairs).map(|c| c.1), Some(1));
+    }
+
+    /// The tip of link i and the base of link i+1 are one point: it must count once.
+    #[test]
+    fn a_joint_nearest_the_obstacle_counts_once() {
+        // Arm bent at joint 2 away from an obstacle placed on the outside of the bend,
+        // so both adjacent links are clipped to that joint.
+        let theta = Joints::<4>::new(0.0, 1.2, 0.0, 0.0);
+        let joint = Vec2::new(1.0, 0.0);
+        let outward = Vec2::new(1.0, -0.6).normalize();
+        let o = [Obstacle::disk(joint + outward * 0.3, 0.1, 0.35)];
+        let pairs = pairs_at(&theta, &Joints::zeros(), &o);
+        let near: Vec<_> = pairs.iter().filter(|p| p.closest.distance < 0.35).collect();
+        assert_eq!(near.len(), 2, "both links are near the joint");
+        assert_eq!(active_count(&pairs), 1, "{pairs:#?}");
+        assert!(pairs[0].is_active() && !pairs[1].is_active());
+    }
+
+    /// A joint point that is not a local minimum along the arm does not count.
+    #[test]
+    fn a_clipped_point_beside_a_nearer_interior_point_does_not_count() {
+        // Straight arm; disk above the middle of link 2 but within reach of joint 2.
+        let o = [Obstacle::disk(Vec2::new(1.3, 0.2), 0.05, 0.5)];
+        let pairs = pairs_at(&Joints::zeros(), &Joints::zeros(), &o);
+        // Link 1 is clipped at its tip, link 2 is interior: only link 2 counts.
+        assert_eq!(pairs[0].closest.clip, Clip::End);
+        assert!(pairs[0].g < 0.0 && !pairs[0].counted);
+        assert!(pairs[1].is_active());
+        assert_eq!(active_count(&pairs), 1);
+    }
+
+    #[test]
+    fn soi_grows_with_approach_speed_only() {
+        let growth = SoiGrowth { gain_s: 0.1, max_m: 0.05 };
+        assert_eq!(growth.grow(0.2, 0.3), 0.2);
+        assert!((growth.grow(0.2, -0.3) - 0.23).abs() < 1e-12);
+        assert!((growth.grow(0.2, -3.0) - 0.25).abs() < 1e-12);
+    }
+
+    #[test]
+    fn tip_exemption_shortens_only_the_last_link() {
+        let mut o = Obstacle::rectangle(Vec2::new(3.96, -1.0), Vec2::new(1.0, 2.0), 0.05);
+        o.tip_exempt = 0.1;
+        let pairs = pairs_at(&Joints::zeros(), &Joints::zeros(), &[o]);
+        let last = pairs.iter().find(|p| p.link == 3).unwrap();
+        assert!((last.closest.alpha - 0.9).abs() < 1e-12);
+        assert!((last.clearance - 0.06).abs() < 1e-12);
+        assert!(!last.is_active(), "0.06 from the face is outside the 0.05 layer");
+    }
+}

@@ -1,0 +1,37 @@
+//! The geometry every process of the stack shares: the arm, its kinematics, the
+//! obstacles, their critical points and constraint rows, and the scenario files.
+//!
+//! Plain functions and small types, no IPC. Where the paper gives an equation, the
+//! function that implements it cites the number:
+//!
+//! | paper | here |
+//! |---|---|
+//! | (27) forward kinematics, (28) end-effector Jacobian | [`kinematics`] |
+//! | (29)-(32) Jacobian of a point on a link | [`kinematics::Pose::point_jacobian`] |
+//! | (15), (17)-(20) critical points and the active test | [`critical_point`] |
+//! | (21), (22), (24) E_c, dE_c, J_c | [`constraints`] |
+//! | Section IV desired paths and obstacle motion | [`path`] |
+
+pub mod constraints;
+pub mod critical_point;
+pub mod dispatch;
+pub mod kinematics;
+pub mod obstacle;
+pub mod path;
+pub mod scenario;
+
+pub use nalgebra;
+
+/// A point or direction in the plane of the arm.
+pub type Vec2 = nalgebra::Vector2<f64>;
+/// A joint-space vector of an `N`-link arm.
+pub type Joints<const N: usize> = nalgebra::SVector<f64, N>;
+
+/// Most links an arm may have. Fixed so that wire types and buffers have static sizes.
+pub const MAX_LINKS: usize = 8;
+/// Fewest links: the end-effector task has m = 2, and the arm must be redundant.
+pub const MIN_LINKS: usize = 3;
+/// Most obstacles in one scenario (and in one obstacle-set sample).
+pub const MAX_OBSTACLES: usize = 8;
+/// Task-space dimension m of the end-effector position task.
+pub const TASK_DIM: usize = 2;
