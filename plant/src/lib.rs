@@ -1,1 +1,10 @@
+//! The simulated arm: one implementation of the driver contract (SPEC section 8).
+//!
+//! [`dynamics`] derives the equations of motion (25) for any planar chain of thin rods;
+//! [`simulator`] integrates them one control period at a time.
 
+pub mod dynamics;
+pub mod simulator;
+
+pub use dynamics::ArmDynamics;
+pub use simulator::Simulator;
