@@ -1,0 +1,179 @@
+//! Configuration control with obstacle avoidance, Sections II-III of the paper.
+//!
+//! The end-effector task X is tracked by one adaptive law of dimension m = 2, (9)-(10).
+//! Every (link, obstacle) pair whose critical point enters the SOI becomes an
+//! inequality constraint with its own scalar adaptive law, (13)-(14), started from zero
+//! when the pair enters and dropped when it leaves; so the constraint vector has
+//! whatever dimension the active set has. Forces map to torques by (11):
+//! T = J_e' F_e + J_c' F_c.
+
+use crate::adaptive::{AdaptiveLaw, Sample};
+use arm_model::constraints::{link_obstacle_pairs, Pairs, SoiGrowth};
+use arm_model::kinematics::Pose;
+use arm_model::obstacle::Obstacle;
+use arm_model::path::SinePath;
+use arm_model::scenario::{AdaptiveGains, Scenario};
+use arm_model::{Joints, MAX_OBSTACLES};
+use nalgebra::{Vector1, Vector2};
+
+/// What one control step produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlOutput<const N: usize> {
+    pub tau: Joints<N>,
+    /// c, the number of active constraints this step.
+    pub active: usize,
+    /// The end-effector position X and its desired value X_d.
+    pub x: Vector2<f64>,
+    pub x_d: Vector2<f64>,
+}
+
+/// Adaptive configuration controller for an `N`-link arm. Holds only fixed-size
+/// state: a step allocates nothing.
+#[derive(Debug, Clone)]
+pub struct ConfigurationController<const N: usize> {
+    lengths: [f64; N],
+    period: f64,
+    desired: SinePath,
+    end_effector_gains: AdaptiveGains,
+    constraint_gains: AdaptiveGains,
+    growth: SoiGrowth,
+    end_effector: AdaptiveLaw<2>,
+    /// One adaptive state per (link, obstacle) pair while it is active.
+    constraint: [[Option<AdaptiveLaw<1>>; MAX_OBSTACLES]; N],
+    pairs: Pairs<N>,
+}
+
+impl<const N: usize> ConfigurationController<N> {
+    /// The controller a scenario describes; `N` must equal its link count.
+    pub fn from_scenario(s: &Scenario) -> Self {
+        ConfigurationController {
+            lengths: s.lengths(),
+            period: s.period_s,
+            desired: s.desired,
+            end_effector_gains: s.controller.end_effector,
+            constraint_gains: s.controller.constraint,
+            growth: s.avoidance_growth(),
+            end_effector: AdaptiveLaw::new(),
+            constraint: [[None; MAX_OBSTACLES]; N],
+            pairs: Pairs::new(),
+        }
+    }
+
+    /// The (link, obstacle) pairs of the last step, with their constraint terms.
+    pub fn pairs(&self) -> &Pairs<N> {
+        &self.pairs
+    }
+
+    /// One control step at sim time `t` from the measured joint state and the
+    /// obstacles as they are at `t`.
+    pub fn step(&mut self, t: f64, q: &Joints<N>, qd: &Joints<N>, obstacles: &[Obstacle]) -> ControlOutput<N> {
+        let pose = Pose::new(&self.lengths, q);
+        let je = pose.end_effector_jacobian();
+        let desired = self.desired.sample(t);
+
+        // End-effector task, (9)-(10): E = X_d - X.
+        let sample = Sample {
+            e: desired.p - pose.tip,
+            e_dot: desired.v - je * qd,
+            y_d: desired.p,
+            y_d_dot: desired.v,
+            y_d_ddot: desired.a,
+        };
+        let f_e = self.end_effector.force(&self.end_effector_gains, &sample, self.period);
+        // (11), first term.
+        let mut tau = je.transpose() * f_e;
+
+        // Constraints, (13)-(14), and (11)'s second term row by row.
+        link_obstacle_pairs(&pose, qd, obstacles, self.growth, &mut self.pairs);
+        // Obstacles gone from the set leave their pairs' SOIs too.
+        for row in &mut self.constraint {
+            row.iter_mut().skip(obstacles.len()).for_each(|slot| *slot = None);
+        }
+        let mut active = 0;
+        for p in &self.pairs {
+            let slot = &mut self.constraint[p.link][p.obstacle];
+            if !p.is_active() {
+                *slot = None;
+                continue;
+            }
+            active += 1;
+            let law = slot.get_or_insert_with(AdaptiveLaw::new);
+            let s = Sample::feedback(Vector1::new(p.error()), Vector1::new(p.error_rate()));
+            let f_c = law.force(&self.constraint_gains, &s, self.period)[0];
+            tau += p.jacobian.transpose() * f_c;
+        }
+        ControlOutput { tau, active, x: pose.tip, x_d: desired.p }
+    }
+}
+
+/// The torque that brings the arm to rest: pure joint damping.
+pub fn braking_torque<const N: usize>(qd: &Joints<N>, damping: f64) -> Joints<N> {
+    -qd * damping
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use arm_model::Vec2;
+
+    fn wrap() -> Scenario {
+        Scenario::resolve("paper-exact/wrap").unwrap()
+    }
+
+    #[test]
+    fn no_torque_at_the_first_sample_since_all_gains_start_at_zero() {
+        let s = wrap();
+        let mut c = ConfigurationController::<4>::from_scenario(&s);
+        let q = Joints::<4>::from_column_slice(&s.arm.theta0);
+        let out = c.step(0.0, &q, &Joints::zeros(), &[]);
+        assert_eq!(out.tau, Joints::<4>::zeros());
+        assert_eq!(out.active, 0);
+    }
+
+    /// With a constraint active, its row pushes the link away from the obstacle: the
+    /// torque's effect on g (J_c tau) is positive.
+    #[test]
+    fn an_active_constraint_pushes_the_link_out_of_the_soi() {
+        let s = wrap();
+        let mut c = ConfigurationController::<4>::from_scenario(&s);
+        let q = Joints::<4>::zeros();
+        let o = [Obstacle::disk(Vec2::new(1.5, 0.6), 0.4, 0.7)];
+        let mut tau = Joints::<4>::zeros();
+        for k in 0..3 {
+            tau = c.step(k as f64 * 1e-3, &q, &Joints::zeros(), &o).tau;
+        }
+        let row = c.pairs().iter().find(|p| p.is_active()).unwrap().jacobian;
+        let x_free = {
+            let mut c2 = ConfigurationController::<4>::from_scenario(&s);
+            let mut t2 = Joints::<4>::zeros();
+            for k in 0..3 {
+                t2 = c2.step(k as f64 * 1e-3, &q, &Joints::zeros(), &[]).tau;
+            }
+            t2
+        };
+        assert!((row * (tau - x_free))[0] > 0.0);
+    }
+
+    /// A pair that leaves the SOI loses its adaptive state; when it comes back, its
+    /// gains start again from zero.
+    #[test]
+    fn constraint_state_restarts_from_zero_on_reentry() {
+        let s = wrap();
+        let q = Joints::<4>::zeros();
+        let inside = [Obstacle::disk(Vec2::new(1.5, 0.6), 0.4, 0.7)];
+        let mut c = ConfigurationController::<4>::from_scenario(&s);
+        let first = c.step(0.0, &q, &Joints::zeros(), &inside).tau;
+        for k in 1..50 {
+            c.step(k as f64 * 1e-3, &q, &Joints::zeros(), &inside);
+        }
+        c.step(0.05, &q, &Joints::zeros(), &[]);
+        assert!(c.constraint.iter().flatten().all(|s| s.is_none()));
+        let mut fresh = ConfigurationController::<4>::from_scenario(&s);
+        // Same end-effector history for both, so only the constraint part can differ.
+        fresh.end_effector = c.end_effector;
+        let again = c.step(0.051, &q, &Joints::zeros(), &inside).tau;
+        let reference = fresh.step(0.051, &q, &Joints::zeros(), &inside).tau;
+        assert_eq!(again, reference);
+        assert_eq!(first, Joints::<4>::zeros());
+    }
+}
