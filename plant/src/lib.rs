@@ -4,6 +4,7 @@
 //! [`simulator`] integrates them one control period at a time.
 
 pub mod dynamics;
+pub mod guard;
 pub mod simulator;
 
 pub use dynamics::ArmDynamics;

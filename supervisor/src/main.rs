@@ -1,0 +1,116 @@
+//! `supervisor`: starts a scenario, records it and writes its results.
+
+use anyhow::{bail, Context, Result};
+use arm_model::scenario::{builtin_names, Scenario};
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+use supervisor::results::{self, Summary};
+
+#[derive(Parser)]
+#[command(version, about = "Configuration-control stack: run scenarios and write their results")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scenario (a built-in name or a TOML file) and write its results.
+    Start {
+        scenario: String,
+        #[arg(long, value_enum, default_value_t = Mode::Realtime)]
+        mode: Mode,
+        /// Results directory (default runs/<scenario>-<UTC time>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// List the built-in scenarios.
+    List,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Mode {
+    Realtime,
+    Lockstep,
+    InProcess,
+}
+
+fn main() -> std::process::ExitCode {
+    match run(Cli::parse()) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("supervisor: {e:#}");
+            std::process::ExitCode::from(2)
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<std::process::ExitCode> {
+    match cli.command {
+        Command::List => {
+            for name in builtin_names() {
+                let s = Scenario::resolve(name)?;
+                println!("{name:<28} {:>6.2} s  {}", s.duration_s, s.description);
+            }
+            Ok(std::process::ExitCode::SUCCESS)
+        }
+        Command::Start { scenario, mode, out } => {
+            let s = Scenario::resolve(&scenario)?;
+            let dir = out.unwrap_or_else(|| default_out_dir(&s.name));
+            if mode != Mode::InProcess {
+                bail!("only --mode in-process is available in this build");
+            }
+            let (outcome, records) = supervisor::in_process::run(&s)?;
+            let summary = Summary::new(&outcome, &records, s.period_s);
+            results::write(&dir, &summary, &records).context("writing results")?;
+            report(&summary, &dir)
+        }
+    }
+}
+
+/// One line on stdout for a completed run; the reason on stderr and a non-zero exit
+/// code otherwise.
+fn report(s: &Summary, dir: &std::path::Path) -> Result<std::process::ExitCode> {
+    let clearance = s.min_clearance_m.map_or("n/a".to_string(), |c| format!("{c:.4} m (link {})", s.min_clearance_link.unwrap_or(0)));
+    println!(
+        "{}: {} cycles, tracking error max {:.4} m rms {:.4} m, min clearance {clearance}, max active {}/{}, peak torque {:.0} N m -> {}",
+        s.scenario, s.cycles, s.tracking_error_max_m, s.tracking_error_rms_m, s.max_active_constraints, s.redundancy, s.peak_torque_nm, dir.display()
+    );
+    if s.completed {
+        return Ok(std::process::ExitCode::SUCCESS);
+    }
+    match (&s.abort_reason, s.abort_time_s) {
+        (Some(reason), Some(t)) => eprintln!("supervisor: {} aborted at t = {t:.3} s: {reason}", s.scenario),
+        _ => eprintln!("supervisor: {} did not complete", s.scenario),
+    }
+    Ok(std::process::ExitCode::FAILURE)
+}
+
+fn default_out_dir(name: &str) -> PathBuf {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    PathBuf::from("runs").join(format!("{}-{}", name.replace('/', "-"), utc_stamp(secs)))
+}
+
+/// `YYYYmmddTHHMMSSZ` from Unix seconds (civil-from-days, proleptic Gregorian).
+fn utc_stamp(secs: u64) -> String {
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!("{year:04}{month:02}{day:02}T{:02}{:02}{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn utc_stamp_formats_known_instants() {
+        assert_eq!(super::utc_stamp(0), "19700101T000000Z");
+        assert_eq!(super::utc_stamp(1_797_033_600), "20261212T000000Z");
+    }
+}

@@ -1,0 +1,58 @@
+//! The supervisor's own check of the abort policy: more than r active constraints at
+//! once means there is in general no safe solution, so the task is aborted (Section III).
+//!
+//! It computes the active set from the state it sees with the same function the
+//! controller uses, so the two can never disagree about what "active" means.
+
+use arm_model::constraints::{active_count, link_obstacle_pairs, min_clearance, Pairs, SoiGrowth};
+use arm_model::kinematics::Pose;
+use arm_model::obstacle::Obstacle;
+use arm_model::Joints;
+
+/// What the monitor saw in one cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation {
+    /// c, active constraints.
+    pub active: usize,
+    /// Smallest link-to-surface distance and its 0-based link, if there are obstacles.
+    pub min_clearance: Option<(f64, usize)>,
+    /// c > r: the run must abort.
+    pub over_redundancy: bool,
+}
+
+#[derive(Debug, Clone)]
+pub struct SafetyMonitor<const N: usize> {
+    lengths: [f64; N],
+    growth: SoiGrowth,
+    redundancy: usize,
+    pairs: Pairs<N>,
+}
+
+impl<const N: usize> SafetyMonitor<N> {
+    pub fn new(lengths: [f64; N], growth: SoiGrowth, redundancy: usize) -> Self {
+        SafetyMonitor { lengths, growth, redundancy, pairs: Pairs::new() }
+    }
+
+    pub fn observe(&mut self, q: &Joints<N>, qd: &Joints<N>, obstacles: &[Obstacle]) -> Observation {
+        link_obstacle_pairs(&Pose::new(&self.lengths, q), qd, obstacles, self.growth, &mut self.pairs);
+        let active = active_count(&self.pairs);
+        Observation { active, min_clearance: min_clearance(&self.pairs), over_redundancy: active > self.redundancy }
+    }
+}
+
+/// Why a run did not complete.
+#[derive(Debug, Clone, PartialEq)]
+pub enum AbortReason {
+    /// c > r at the given time.
+    TooManyConstraints { active: usize, redundancy: usize },
+}
+
+impl std::fmt::Display for AbortReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            AbortReason::TooManyConstraints { active, redundancy } => {
+                write!(f, "c > r: {active} active constraints exceed the redundancy r = {redundancy}")
+            }
+        }
+    }
+}
