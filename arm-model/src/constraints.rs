@@ -63,13 +63,21 @@ impl<const N: usize> LinkObstacle<N> {
     /// E_c, (21): the depth inside the SOI. Zero when inactive, (13).
     #[inline]
     pub fn error(&self) -> f64 {
-        if self.is_active() { -self.g } else { 0.0 }
+        if self.is_active() {
+            -self.g
+        } else {
+            0.0
+        }
     }
 
     /// dE_c = -dg/dt, (22). Zero when inactive, (13).
     #[inline]
     pub fn error_rate(&self) -> f64 {
-        if self.is_active() { -self.g_dot } else { 0.0 }
+        if self.is_active() {
+            -self.g_dot
+        } else {
+            0.0
+        }
     }
 }
 
@@ -139,13 +147,10 @@ pub fn active_count<const N: usize>(pairs: &Pairs<N>) -> usize {
 /// The smallest distance from any link to any obstacle's true surface, with its 0-based
 /// link index; `None` when there are no obstacles.
 pub fn min_clearance<const N: usize>(pairs: &Pairs<N>) -> Option<(f64, usize)> {
-    pairs
-        .iter()
-        .map(|p| (p.clearance, p.link))
-        .fold(None, |best, c| match best {
-            Some(b) if b.0 <= c.0 => Some(b),
-            _ => Some(c),
-        })
+    pairs.iter().map(|p| (p.clearance, p.link)).fold(None, |best, c| match best {
+        Some(b) if b.0 <= c.0 => Some(b),
+        _ => Some(c),
+    })
 }
 
 #[cfg(test)]
@@ -189,7 +194,13 @@ mod tests {
                 let fd = (pairs_at(&plus, &zero, &obstacles())[idx].g
                     - pairs_at(&minus, &zero, &obstacles())[idx].g)
                     / (2.0 * h);
-                assert!((fd - p.jacobian[k]).abs() < 1e-6, "link {} obst {} k {k}: {fd} vs {}", p.link, p.obstacle, p.jacobian[k]);
+                assert!(
+                    (fd - p.jacobian[k]).abs() < 1e-6,
+                    "link {} obst {} k {k}: {fd} vs {}",
+                    p.link,
+                    p.obstacle,
+                    p.jacobian[k]
+                );
             }
         }
     }

@@ -18,12 +18,30 @@
 macro_rules! with_links {
     ($links:expr, $n:ident => $body:expr) => {{
         match $links {
-            3 => { const $n: usize = 3; Some($body) }
-            4 => { const $n: usize = 4; Some($body) }
-            5 => { const $n: usize = 5; Some($body) }
-            6 => { const $n: usize = 6; Some($body) }
-            7 => { const $n: usize = 7; Some($body) }
-            8 => { const $n: usize = 8; Some($body) }
+            3 => {
+                const $n: usize = 3;
+                Some($body)
+            }
+            4 => {
+                const $n: usize = 4;
+                Some($body)
+            }
+            5 => {
+                const $n: usize = 5;
+                Some($body)
+            }
+            6 => {
+                const $n: usize = 6;
+                Some($body)
+            }
+            7 => {
+                const $n: usize = 7;
+                Some($body)
+            }
+            8 => {
+                const $n: usize = 8;
+                Some($body)
+            }
             _ => None,
         }
     }};

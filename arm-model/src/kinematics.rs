@@ -93,8 +93,7 @@ mod tests {
     #[test]
     fn tip_matches_equation_27() {
         for th in thetas() {
-            let (t1, t12, t123, t1234) =
-                (th[0], th[0] + th[1], th[0] + th[1] + th[2], th.sum());
+            let (t1, t12, t123, t1234) = (th[0], th[0] + th[1], th[0] + th[1] + th[2], th.sum());
             let x = t1.cos() + t12.cos() + t123.cos() + t1234.cos();
             let y = t1.sin() + t12.sin() + t123.sin() + t1234.sin();
             let pose = Pose::new(&L, &th);
@@ -107,8 +106,7 @@ mod tests {
         for th in thetas() {
             let s = |a: f64| a.sin();
             let c = |a: f64| a.cos();
-            let (a1, a12, a123, a1234) =
-                (th[0], th[0] + th[1], th[0] + th[1] + th[2], th.sum());
+            let (a1, a12, a123, a1234) = (th[0], th[0] + th[1], th[0] + th[1] + th[2], th.sum());
             let expect = PointJacobian::<4>::new(
                 -(s(a1) + s(a12) + s(a123) + s(a1234)),
                 -(s(a12) + s(a123) + s(a1234)),

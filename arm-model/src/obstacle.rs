@@ -38,7 +38,14 @@ pub struct Obstacle {
 
 impl Obstacle {
     pub fn disk(centre: Vec2, radius: f64, soi: f64) -> Self {
-        Obstacle { core: Core::Point, position: centre, velocity: Vec2::zeros(), radius, soi, tip_exempt: 0.0 }
+        Obstacle {
+            core: Core::Point,
+            position: centre,
+            velocity: Vec2::zeros(),
+            radius,
+            soi,
+            tip_exempt: 0.0,
+        }
     }
 
     pub fn rectangle(min_corner: Vec2, size: Vec2, boundary_layer: f64) -> Self {
@@ -83,9 +90,13 @@ impl Obstacle {
                     (p.y - self.position.y, Vec2::new(0.0, -1.0)),
                     (hi.y - p.y, Vec2::new(0.0, 1.0)),
                 ];
-                let (depth, n) = faces
-                    .into_iter()
-                    .fold((f64::INFINITY, Vec2::zeros()), |best, f| if f.0 < best.0 { f } else { best });
+                let (depth, n) = faces.into_iter().fold((f64::INFINITY, Vec2::zeros()), |best, f| {
+                    if f.0 < best.0 {
+                        f
+                    } else {
+                        best
+                    }
+                });
                 (-depth, n)
             }
         }

@@ -159,15 +159,22 @@ impl Scenario {
 
     pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io { file: file.clone(), source })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ScenarioError::Io { file: file.clone(), source })?;
         Scenario::from_toml(&text, &file)
     }
 
     /// Parses and validates; `file` names the source in errors.
     pub fn from_toml(text: &str, file: &str) -> Result<Scenario, ScenarioError> {
-        let scenario: Scenario = toml::from_str(text)
-            .map_err(|e| ScenarioError::Parse { file: file.to_string(), message: e.to_string().trim_end().to_string() })?;
-        scenario.validate().map_err(|(field, problem)| ScenarioError::Invalid { file: file.to_string(), field, problem })?;
+        let scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            file: file.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        scenario.validate().map_err(|(field, problem)| ScenarioError::Invalid {
+            file: file.to_string(),
+            field,
+            problem,
+        })?;
         Ok(scenario)
     }
 
@@ -190,7 +197,10 @@ impl Scenario {
     }
 
     pub fn avoidance_growth(&self) -> crate::constraints::SoiGrowth {
-        crate::constraints::SoiGrowth { gain_s: self.avoidance.soi_growth_gain_s, max_m: self.avoidance.soi_growth_max_m }
+        crate::constraints::SoiGrowth {
+            gain_s: self.avoidance.soi_growth_gain_s,
+            max_m: self.avoidance.soi_growth_max_m,
+        }
     }
 
     pub fn obstacle_count(&self) -> usize {
@@ -217,8 +227,20 @@ impl Scenario {
 
     fn validate(&self) -> Result<(), (String, String)> {
         let bad = |field: String, problem: &str| Err((field, problem.to_string()));
-        let positive = |field: String, v: f64| if v.is_finite() && v > 0.0 { Ok(()) } else { bad(field, &format!("must be a positive number, is {v}")) };
-        let nonneg = |field: String, v: f64| if v.is_finite() && v >= 0.0 { Ok(()) } else { bad(field, &format!("must be zero or more, is {v}")) };
+        let positive = |field: String, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                bad(field, &format!("must be a positive number, is {v}"))
+            }
+        };
+        let nonneg = |field: String, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                bad(field, &format!("must be zero or more, is {v}"))
+            }
+        };
         let finite = |field: String, v: &[f64]| match v.iter().find(|x| !x.is_finite()) {
             Some(x) => bad(field, &format!("must be finite, holds {x}")),
             None => Ok(()),
@@ -234,7 +256,12 @@ impl Scenario {
         positive("period_s".into(), self.period_s)?;
         let n = self.arm.links.len();
         if !(MIN_LINKS..=MAX_LINKS).contains(&n) {
-            return bad("arm.links".into(), &format!("needs {MIN_LINKS} to {MAX_LINKS} links (the task is 2-D and the arm redundant), has {n}"));
+            return bad(
+                "arm.links".into(),
+                &format!(
+                    "needs {MIN_LINKS} to {MAX_LINKS} links (the task is 2-D and the arm redundant), has {n}"
+                ),
+            );
         }
         for (i, l) in self.arm.links.iter().enumerate() {
             positive(format!("arm.links[{i}].length_m"), l.length_m)?;
@@ -248,7 +275,10 @@ impl Scenario {
         positive("arm.torque_limit_nm".into(), self.arm.torque_limit_nm)?;
         nonneg("arm.brake_damping_nms".into(), self.arm.brake_damping_nms)?;
         path("desired", &self.desired)?;
-        for (name, g) in [("controller.end_effector", &self.controller.end_effector), ("controller.constraint", &self.controller.constraint)] {
+        for (name, g) in [
+            ("controller.end_effector", &self.controller.end_effector),
+            ("controller.constraint", &self.controller.constraint),
+        ] {
             for i in 0..6 {
                 nonneg(format!("{name}.k[{i}]"), g.k[i])?;
                 nonneg(format!("{name}.h[{i}]"), g.h[i])?;
@@ -259,14 +289,23 @@ impl Scenario {
         nonneg("avoidance.soi_growth_gain_s".into(), self.avoidance.soi_growth_gain_s)?;
         nonneg("avoidance.soi_growth_max_m".into(), self.avoidance.soi_growth_max_m)?;
         if self.obstacle_count() > MAX_OBSTACLES {
-            return bad("disk".into(), &format!("{} obstacles in all; at most {MAX_OBSTACLES}", self.obstacle_count()));
+            return bad(
+                "disk".into(),
+                &format!("{} obstacles in all; at most {MAX_OBSTACLES}", self.obstacle_count()),
+            );
         }
         for (i, d) in self.disk.iter().enumerate() {
             path(&format!("disk[{i}].centre"), &d.centre)?;
             positive(format!("disk[{i}].radius_m"), d.radius_m)?;
             positive(format!("disk[{i}].soi_radius_m"), d.soi_radius_m)?;
             if d.soi_radius_m <= d.radius_m {
-                return bad(format!("disk[{i}].soi_radius_m"), &format!("the SOI ({}) must be larger than the obstacle (radius_m = {})", d.soi_radius_m, d.radius_m));
+                return bad(
+                    format!("disk[{i}].soi_radius_m"),
+                    &format!(
+                        "the SOI ({}) must be larger than the obstacle (radius_m = {})",
+                        d.soi_radius_m, d.radius_m
+                    ),
+                );
             }
         }
         let last = self.arm.links[n - 1].length_m;
@@ -274,13 +313,19 @@ impl Scenario {
             path(&format!("rectangle[{i}].corner"), &r.corner)?;
             for (k, s) in r.size_m.iter().enumerate() {
                 if s.is_nan() || *s <= 0.0 {
-                    return bad(format!("rectangle[{i}].size_m[{k}]"), &format!("must be positive (inf allowed), is {s}"));
+                    return bad(
+                        format!("rectangle[{i}].size_m[{k}]"),
+                        &format!("must be positive (inf allowed), is {s}"),
+                    );
                 }
             }
             positive(format!("rectangle[{i}].boundary_layer_m"), r.boundary_layer_m)?;
             nonneg(format!("rectangle[{i}].tip_exempt_m"), r.tip_exempt_m)?;
             if r.tip_exempt_m >= last {
-                return bad(format!("rectangle[{i}].tip_exempt_m"), &format!("must be shorter than the last link ({last} m)"));
+                return bad(
+                    format!("rectangle[{i}].tip_exempt_m"),
+                    &format!("must be shorter than the last link ({last} m)"),
+                );
             }
         }
         Ok(())

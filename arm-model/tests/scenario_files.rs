@@ -74,7 +74,8 @@ fn a_wrong_number_of_initial_angles_is_named() {
 
 #[test]
 fn a_tip_exemption_longer_than_the_last_link_is_named() {
-    let text = include_str!("../../scenarios/rectangle.toml").replace("tip_exempt_m = 0.1", "tip_exempt_m = 1.5");
+    let text =
+        include_str!("../../scenarios/rectangle.toml").replace("tip_exempt_m = 0.1", "tip_exempt_m = 1.5");
     let msg = load_error(&text);
     assert!(msg.contains("rectangle[0].tip_exempt_m"), "{msg}");
 }

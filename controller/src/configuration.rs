@@ -66,7 +66,13 @@ impl<const N: usize> ConfigurationController<N> {
 
     /// One control step at sim time `t` from the measured joint state and the
     /// obstacles as they are at `t`.
-    pub fn step(&mut self, t: f64, q: &Joints<N>, qd: &Joints<N>, obstacles: &[Obstacle]) -> ControlOutput<N> {
+    pub fn step(
+        &mut self,
+        t: f64,
+        q: &Joints<N>,
+        qd: &Joints<N>,
+        obstacles: &[Obstacle],
+    ) -> ControlOutput<N> {
         let pose = Pose::new(&self.lengths, q);
         let je = pose.end_effector_jacobian();
         let desired = self.desired.sample(t);

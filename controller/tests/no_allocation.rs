@@ -34,7 +34,8 @@ fn a_control_step_with_two_active_constraints_allocates_nothing() {
     // Straight arm with disks over links 2 and 3: two constraints active.
     let q = Joints::<4>::new(0.0, 0.0, 0.0, 0.0);
     let qd = Joints::<4>::new(0.1, -0.2, 0.3, 0.1);
-    let obstacles = [Obstacle::disk(Vec2::new(1.5, 0.5), 0.2, 0.6), Obstacle::disk(Vec2::new(2.5, -0.5), 0.2, 0.6)];
+    let obstacles =
+        [Obstacle::disk(Vec2::new(1.5, 0.5), 0.2, 0.6), Obstacle::disk(Vec2::new(2.5, -0.5), 0.2, 0.6)];
     let before = ALLOCATIONS.load(Ordering::SeqCst);
     let mut active = 0;
     for k in 0..1000 {

@@ -29,9 +29,15 @@ mod tests {
     #[test]
     fn rejects_nan_infinite_and_over_limit() {
         assert!(check_torque(&[1.0, -2.0, 3.0], 10.0).is_ok());
-        assert_eq!(check_torque(&[1.0, f64::NAN], 10.0).unwrap_err().to_string().contains("joint 2"), true);
-        assert!(matches!(check_torque(&[f64::NEG_INFINITY], 10.0), Err(TorqueFault::NotFinite { joint: 1, .. })));
-        assert!(matches!(check_torque(&[0.0, 0.0, -10.5], 10.0), Err(TorqueFault::OverLimit { joint: 3, .. })));
+        assert!(check_torque(&[1.0, f64::NAN], 10.0).unwrap_err().to_string().contains("joint 2"));
+        assert!(matches!(
+            check_torque(&[f64::NEG_INFINITY], 10.0),
+            Err(TorqueFault::NotFinite { joint: 1, .. })
+        ));
+        assert!(matches!(
+            check_torque(&[0.0, 0.0, -10.5], 10.0),
+            Err(TorqueFault::OverLimit { joint: 3, .. })
+        ));
         assert!(check_torque(&[10.0, -10.0], 10.0).is_ok(), "the limit itself is allowed");
     }
 }

@@ -34,9 +34,13 @@ fn run_n<const N: usize>(scenario: &Scenario) -> (Outcome, Vec<CycleRecord>) {
     let brake_cycles = (MAX_BRAKING_S / period) as u64;
     let mut records = Vec::with_capacity((planned + brake_cycles) as usize);
 
-    let mut sim = Simulator::at_rest(ArmDynamics::<N>::from_scenario(scenario), Joints::<N>::from_column_slice(&scenario.arm.theta0));
+    let mut sim = Simulator::at_rest(
+        ArmDynamics::<N>::from_scenario(scenario),
+        Joints::<N>::from_column_slice(&scenario.arm.theta0),
+    );
     let mut ctl = ConfigurationController::<N>::from_scenario(scenario);
-    let mut monitor = SafetyMonitor::<N>::new(scenario.lengths(), scenario.avoidance_growth(), scenario.redundancy());
+    let mut monitor =
+        SafetyMonitor::<N>::new(scenario.lengths(), scenario.avoidance_growth(), scenario.redundancy());
     let mut obstacles = ArrayVec::<Obstacle, MAX_OBSTACLES>::new();
     let mut abort: Option<(AbortReason, f64)> = None;
 
@@ -51,11 +55,15 @@ fn run_n<const N: usize>(scenario: &Scenario) -> (Outcome, Vec<CycleRecord>) {
         scenario.obstacles_at(t, &mut obstacles);
         let seen = monitor.observe(&sim.q, &sim.qd, &obstacles);
         if seen.over_redundancy && abort.is_none() {
-            abort = Some((AbortReason::TooManyConstraints { active: seen.active, redundancy: scenario.redundancy() }, t));
+            abort = Some((
+                AbortReason::TooManyConstraints { active: seen.active, redundancy: scenario.redundancy() },
+                t,
+            ));
         }
         let out = ctl.step(t, &sim.q, &sim.qd, &obstacles);
         let tracking = abort.is_none();
-        let mut tau = if tracking { out.tau } else { braking_torque(&sim.qd, scenario.arm.brake_damping_nms) };
+        let mut tau =
+            if tracking { out.tau } else { braking_torque(&sim.qd, scenario.arm.brake_damping_nms) };
         if check_torque(tau.as_slice(), scenario.arm.torque_limit_nm).is_err() {
             tau = Joints::zeros();
         }

@@ -71,7 +71,9 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
 /// One line on stdout for a completed run; the reason on stderr and a non-zero exit
 /// code otherwise.
 fn report(s: &Summary, dir: &std::path::Path) -> Result<std::process::ExitCode> {
-    let clearance = s.min_clearance_m.map_or("n/a".to_string(), |c| format!("{c:.4} m (link {})", s.min_clearance_link.unwrap_or(0)));
+    let clearance = s
+        .min_clearance_m
+        .map_or("n/a".to_string(), |c| format!("{c:.4} m (link {})", s.min_clearance_link.unwrap_or(0)));
     println!(
         "{}: {} cycles, tracking error max {:.4} m rms {:.4} m, min clearance {clearance}, max active {}/{}, peak torque {:.0} N m -> {}",
         s.scenario, s.cycles, s.tracking_error_max_m, s.tracking_error_rms_m, s.max_active_constraints, s.redundancy, s.peak_torque_nm, dir.display()

@@ -65,9 +65,14 @@ pub struct Summary {
 
 impl Summary {
     pub fn new(outcome: &Outcome, records: &[CycleRecord], period_s: f64) -> Summary {
-        let tracked: Vec<f64> = records.iter().filter(|r| r.tracking).map(CycleRecord::tracking_error).collect();
+        let tracked: Vec<f64> =
+            records.iter().filter(|r| r.tracking).map(CycleRecord::tracking_error).collect();
         let max_err = tracked.iter().copied().fold(0.0, f64::max);
-        let rms = if tracked.is_empty() { 0.0 } else { (tracked.iter().map(|e| e * e).sum::<f64>() / tracked.len() as f64).sqrt() };
+        let rms = if tracked.is_empty() {
+            0.0
+        } else {
+            (tracked.iter().map(|e| e * e).sum::<f64>() / tracked.len() as f64).sqrt()
+        };
         let closest = records
             .iter()
             .filter(|r| r.min_clearance.is_finite())
@@ -140,7 +145,8 @@ pub fn write(dir: &Path, summary: &Summary, records: &[CycleRecord]) -> Result<(
         move |source| WriteError { path, source }
     };
     std::fs::create_dir_all(dir).map_err(io(dir))?;
-    let json = serde_json::to_string_pretty(summary).map_err(|e| WriteError { path: "summary.json".into(), source: e.into() })?;
+    let json = serde_json::to_string_pretty(summary)
+        .map_err(|e| WriteError { path: "summary.json".into(), source: e.into() })?;
     let p = dir.join("summary.json");
     std::fs::write(&p, json + "\n").map_err(io(&p))?;
     let p = dir.join("trajectory.csv");

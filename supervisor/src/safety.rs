@@ -36,7 +36,11 @@ impl<const N: usize> SafetyMonitor<N> {
     pub fn observe(&mut self, q: &Joints<N>, qd: &Joints<N>, obstacles: &[Obstacle]) -> Observation {
         link_obstacle_pairs(&Pose::new(&self.lengths, q), qd, obstacles, self.growth, &mut self.pairs);
         let active = active_count(&self.pairs);
-        Observation { active, min_clearance: min_clearance(&self.pairs), over_redundancy: active > self.redundancy }
+        Observation {
+            active,
+            min_clearance: min_clearance(&self.pairs),
+            over_redundancy: active > self.redundancy,
+        }
     }
 }
 

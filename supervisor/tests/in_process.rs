@@ -15,14 +15,33 @@ fn start(scenario: &str, dir: &Path) -> (std::process::ExitStatus, String, Value
         .output()
         .expect("supervisor runs");
     let summary = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json written");
-    (out.status, String::from_utf8_lossy(&out.stderr).into_owned(), serde_json::from_str(&summary).expect("valid JSON"))
+    (
+        out.status,
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+        serde_json::from_str(&summary).expect("valid JSON"),
+    )
 }
 
 const KEYS: &[&str] = &[
-    "scenario", "mode", "driver", "cycles", "sim_time_s", "completed", "aborted", "abort_reason",
-    "abort_time_s", "tracking_error_max_m", "tracking_error_rms_m", "min_clearance_m",
-    "min_clearance_time_s", "min_clearance_link", "max_active_constraints", "redundancy",
-    "peak_torque_nm", "deadline_misses", "latency_us",
+    "scenario",
+    "mode",
+    "driver",
+    "cycles",
+    "sim_time_s",
+    "completed",
+    "aborted",
+    "abort_reason",
+    "abort_time_s",
+    "tracking_error_max_m",
+    "tracking_error_rms_m",
+    "min_clearance_m",
+    "min_clearance_time_s",
+    "min_clearance_link",
+    "max_active_constraints",
+    "redundancy",
+    "peak_torque_nm",
+    "deadline_misses",
+    "latency_us",
 ];
 
 #[test]
@@ -79,7 +98,13 @@ fn a_bad_scenario_file_fails_with_file_and_field_and_writes_nothing() {
     let wrap = include_str!("../../scenarios/wrap.toml");
     std::fs::write(&bad, wrap.replace("radius_m = 0.65", "radius_m = -1.0")).unwrap();
     let out_dir = dir.path().join("out");
-    let out = Command::new(SUPERVISOR).args(["start"]).arg(&bad).args(["--mode", "in-process", "--out"]).arg(&out_dir).output().unwrap();
+    let out = Command::new(SUPERVISOR)
+        .args(["start"])
+        .arg(&bad)
+        .args(["--mode", "in-process", "--out"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("bad.toml") && stderr.contains("disk[0].radius_m"), "{stderr}");
