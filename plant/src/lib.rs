@@ -5,6 +5,7 @@
 
 pub mod dynamics;
 pub mod guard;
+pub mod watchdog;
 pub mod simulator;
 
 pub use dynamics::ArmDynamics;

@@ -1,0 +1,180 @@
+//! The driver's watchdog, SPEC section 3 step 4: a missing or rejected torque is
+//! replaced by the last good one for a few cycles, then the arm makes a safe stop
+//! (no drive torque, joints braked by damping) that holds until the next start.
+
+use crate::guard::{check_torque, TorqueFault};
+use arm_model::Joints;
+use ipc_types::{driver_fault, driver_status};
+
+/// Cycles a missing torque is bridged with the last good one.
+pub const HOLD_CYCLES: u32 = 3;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Watchdog<const N: usize> {
+    torque_limit: f64,
+    brake_damping: f64,
+    last_good: Joints<N>,
+    misses_in_row: u32,
+    safe_stop: bool,
+    /// Sticky [`driver_fault`] bits.
+    pub faults: u32,
+    /// Cycles whose torque did not arrive in time.
+    pub deadline_misses: u64,
+}
+
+/// What to apply this cycle, and the driver status that goes with it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision<const N: usize> {
+    pub tau: Joints<N>,
+    pub status: u32,
+}
+
+/// This cycle's torque as it reached the driver.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Incoming<'a> {
+    /// A torque for this cycle's state.
+    Torque(&'a [f64]),
+    /// None by the deadline.
+    Missing,
+}
+
+impl<const N: usize> Watchdog<N> {
+    pub fn new(torque_limit: f64, brake_damping: f64) -> Self {
+        Watchdog {
+            torque_limit,
+            brake_damping,
+            last_good: Joints::zeros(),
+            misses_in_row: 0,
+            safe_stop: false,
+            faults: 0,
+            deadline_misses: 0,
+        }
+    }
+
+    /// The status the driver reports before this cycle's torque is known.
+    pub fn status(&self) -> u32 {
+        if self.safe_stop {
+            driver_status::SAFE_STOP
+        } else if self.misses_in_row > 0 {
+            driver_status::HOLDING
+        } else {
+            driver_status::RUNNING
+        }
+    }
+
+    pub fn is_safe_stopped(&self) -> bool {
+        self.safe_stop
+    }
+
+    /// A start command: leave a safe stop, with no torque to hold.
+    pub fn restart(&mut self) {
+        self.safe_stop = false;
+        self.misses_in_row = 0;
+        self.last_good = Joints::zeros();
+    }
+
+    /// Decides the torque for this cycle from what arrived and the joint rates.
+    pub fn decide(&mut self, incoming: Incoming<'_>, qd: &Joints<N>) -> Decision<N> {
+        let good = match incoming {
+            Incoming::Torque(tau) if tau.len() != N => {
+                self.faults |= driver_fault::TORQUE_MALFORMED;
+                None
+            }
+            Incoming::Torque(tau) => match check_torque(tau, self.torque_limit) {
+                Ok(()) => Some(Joints::<N>::from_column_slice(tau)),
+                Err(TorqueFault::NotFinite { .. }) => {
+                    self.faults |= driver_fault::TORQUE_NOT_FINITE;
+                    None
+                }
+                Err(TorqueFault::OverLimit { .. }) => {
+                    self.faults |= driver_fault::TORQUE_OVER_LIMIT;
+                    None
+                }
+            },
+            Incoming::Missing => {
+                self.deadline_misses += 1;
+                self.faults |= driver_fault::DEADLINE_MISS;
+                None
+            }
+        };
+        if self.safe_stop {
+            return self.brake(qd);
+        }
+        match good {
+            Some(tau) => {
+                self.last_good = tau;
+                self.misses_in_row = 0;
+                Decision { tau, status: driver_status::RUNNING }
+            }
+            None => {
+                self.misses_in_row += 1;
+                if self.misses_in_row <= HOLD_CYCLES {
+                    Decision { tau: self.last_good, status: driver_status::HOLDING }
+                } else {
+                    self.safe_stop = true;
+                    self.faults |= driver_fault::CONTROLLER_TIMEOUT;
+                    self.brake(qd)
+                }
+            }
+        }
+    }
+
+    fn brake(&self, qd: &Joints<N>) -> Decision<N> {
+        Decision { tau: -qd * self.brake_damping, status: driver_status::SAFE_STOP }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const QD: [f64; 2] = [0.5, -1.0];
+
+    fn qd() -> Joints<2> {
+        Joints::<2>::from_column_slice(&QD)
+    }
+
+    #[test]
+    fn holds_the_last_good_torque_then_brakes() {
+        let mut w = Watchdog::<2>::new(100.0, 10.0);
+        let d = w.decide(Incoming::Torque(&[1.0, 2.0]), &qd());
+        assert_eq!((d.tau.as_slice(), d.status), (&[1.0, 2.0][..], driver_status::RUNNING));
+        for _ in 0..HOLD_CYCLES {
+            let d = w.decide(Incoming::Missing, &qd());
+            assert_eq!((d.tau.as_slice(), d.status), (&[1.0, 2.0][..], driver_status::HOLDING));
+        }
+        let d = w.decide(Incoming::Missing, &qd());
+        assert_eq!(d.status, driver_status::SAFE_STOP);
+        assert_eq!(d.tau.as_slice(), &[-5.0, 10.0]);
+        assert_eq!(w.deadline_misses, u64::from(HOLD_CYCLES) + 1);
+        assert_ne!(w.faults & driver_fault::CONTROLLER_TIMEOUT, 0);
+        // Latched: a good torque does not end the safe stop...
+        assert_eq!(w.decide(Incoming::Torque(&[1.0, 2.0]), &qd()).status, driver_status::SAFE_STOP);
+        // ...a restart does.
+        w.restart();
+        assert_eq!(w.decide(Incoming::Torque(&[3.0, 4.0]), &qd()).tau.as_slice(), &[3.0, 4.0]);
+    }
+
+    #[test]
+    fn nan_infinite_and_over_limit_torques_are_never_applied() {
+        let mut w = Watchdog::<2>::new(100.0, 10.0);
+        w.decide(Incoming::Torque(&[1.0, 2.0]), &qd());
+        for bad in [[f64::NAN, 0.0], [0.0, f64::INFINITY], [100.5, 0.0]] {
+            let d = w.decide(Incoming::Torque(&bad), &qd());
+            assert!(d.tau.iter().all(|t| t.is_finite() && t.abs() <= 100.0));
+            assert_ne!(d.tau.as_slice(), &bad[..]);
+        }
+        let f = w.faults;
+        assert_ne!(f & driver_fault::TORQUE_NOT_FINITE, 0);
+        assert_ne!(f & driver_fault::TORQUE_OVER_LIMIT, 0);
+        assert_eq!(w.deadline_misses, 0, "a rejected torque arrived: it is not a deadline miss");
+    }
+
+    #[test]
+    fn a_torque_for_another_arm_is_rejected() {
+        let mut w = Watchdog::<2>::new(100.0, 10.0);
+        let d = w.decide(Incoming::Torque(&[1.0, 2.0, 3.0]), &qd());
+        assert_eq!(d.status, driver_status::HOLDING);
+        assert_ne!(w.faults & driver_fault::TORQUE_MALFORMED, 0);
+    }
+}

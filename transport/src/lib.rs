@@ -1,0 +1,12 @@
+//! How the stack's processes meet over iceoryx2: one domain per run ([`domain`]), the
+//! services with their QoS in one place ([`ports`]), the monotonic clock ([`clock`])
+//! and the real-time settings a process asks for ([`rt`]).
+
+pub mod clock;
+pub mod domain;
+pub mod ports;
+pub mod rt;
+pub mod args;
+pub mod convert;
+
+pub use domain::RunDomain;

@@ -1,0 +1,103 @@
+//! The stack's services, each with its QoS, in one place: every process opens them
+//! through these functions, so creator and openers always agree.
+
+use crate::RunDomain;
+use iceoryx2::node::Node;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
+use ipc_types::service;
+
+/// Deepest subscriber buffer of any service: the supervisor records every state and
+/// drains its buffers a few times per millisecond, even in lockstep.
+pub const RECORD_BUFFER: usize = 4096;
+/// Obstacle sets the controller may hold ahead of the state it works on.
+pub const OBSTACLE_BUFFER: usize = 64;
+pub const COMMAND_BUFFER: usize = 8;
+
+#[derive(Debug, thiserror::Error)]
+#[error("{what} `{service}`: {message}")]
+pub struct PortError {
+    what: &'static str,
+    service: String,
+    message: String,
+}
+
+fn err<'a>(what: &'static str, service: &'a str) -> impl Fn(String) -> PortError + 'a {
+    move |message| PortError { what, service: service.to_string(), message }
+}
+
+type Ipc = ipc::Service;
+
+/// Latest-value topics with a deep maximum buffer: each subscriber picks its depth.
+fn topic<T: core::fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<Ipc>,
+    domain: &RunDomain,
+    name: &str,
+    max_buffer: usize,
+) -> Result<PortFactory<Ipc, T, ()>, PortError> {
+    let full = domain.service_name(name);
+    let service_name: ServiceName = full.as_str().try_into().map_err(|e| err("service name", &full)(format!("{e:?}")))?;
+    node.service_builder(&service_name)
+        .publish_subscribe::<T>()
+        .history_size(0)
+        .subscriber_max_buffer_size(max_buffer)
+        .subscriber_max_borrowed_samples(2)
+        .enable_safe_overflow(true)
+        .max_publishers(4)
+        .max_subscribers(8)
+        .max_nodes(16)
+        .open_or_create()
+        .map_err(|e| err("opening topic", &full)(format!("{e:?}")))
+}
+
+pub fn publisher<T: core::fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<Ipc>,
+    domain: &RunDomain,
+    name: &str,
+) -> Result<Publisher<Ipc, T, ()>, PortError> {
+    let factory = topic::<T>(node, domain, name, max_buffer_of(name))?;
+    factory.publisher_builder().max_loaned_samples(2).create().map_err(|e| err("publisher", name)(format!("{e:?}")))
+}
+
+/// A subscriber that keeps the newest `depth` samples.
+pub fn subscriber<T: core::fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<Ipc>,
+    domain: &RunDomain,
+    name: &str,
+    depth: usize,
+) -> Result<Subscriber<Ipc, T, ()>, PortError> {
+    let factory = topic::<T>(node, domain, name, max_buffer_of(name))?;
+    factory.subscriber_builder().buffer_size(depth).create().map_err(|e| err("subscriber", name)(format!("{e:?}")))
+}
+
+fn max_buffer_of(name: &str) -> usize {
+    match name {
+        service::OBSTACLES => OBSTACLE_BUFFER,
+        service::COMMAND => COMMAND_BUFFER,
+        _ => RECORD_BUFFER,
+    }
+}
+
+fn event(node: &Node<Ipc>, domain: &RunDomain, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, PortError> {
+    let full = domain.service_name(name);
+    let service_name: ServiceName = full.as_str().try_into().map_err(|e| err("service name", &full)(format!("{e:?}")))?;
+    node.service_builder(&service_name)
+        .event()
+        .max_notifiers(8)
+        .max_listeners(4)
+        .max_nodes(16)
+        .open_or_create()
+        .map_err(|e| err("opening event", &full)(format!("{e:?}")))
+}
+
+pub fn notifier(node: &Node<Ipc>, domain: &RunDomain, name: &str) -> Result<Notifier<Ipc>, PortError> {
+    event(node, domain, name)?.notifier_builder().create().map_err(|e| err("notifier", name)(format!("{e:?}")))
+}
+
+pub fn listener(node: &Node<Ipc>, domain: &RunDomain, name: &str) -> Result<Listener<Ipc>, PortError> {
+    event(node, domain, name)?.listener_builder().create().map_err(|e| err("listener", name)(format!("{e:?}")))
+}
