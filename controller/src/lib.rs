@@ -4,5 +4,6 @@
 
 pub mod adaptive;
 pub mod configuration;
+pub mod obstacle_feed;
 
 pub use configuration::{braking_torque, ConfigurationController, ControlOutput};

@@ -255,7 +255,13 @@ mod tests {
         assert_eq!(size_of::<ObstacleSet>(), 8 * 2 + 4 * 2 + MAX_OBSTACLES * size_of::<ObstacleSample>());
         assert_eq!(size_of::<RunCommand>(), 8 * 2 + 4 * 2);
         assert_eq!(size_of::<ControllerStatus>(), 8 * 2 + 4 * 6);
-        for a in [align_of::<JointState>(), align_of::<JointTorque>(), align_of::<ObstacleSet>(), align_of::<RunCommand>(), align_of::<ControllerStatus>()] {
+        for a in [
+            align_of::<JointState>(),
+            align_of::<JointTorque>(),
+            align_of::<ObstacleSet>(),
+            align_of::<RunCommand>(),
+            align_of::<ControllerStatus>(),
+        ] {
             assert_eq!(a, 8);
         }
     }

@@ -5,8 +5,8 @@
 
 pub mod dynamics;
 pub mod guard;
-pub mod watchdog;
 pub mod simulator;
+pub mod watchdog;
 
 pub use dynamics::ArmDynamics;
 pub use simulator::Simulator;

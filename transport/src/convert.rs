@@ -48,14 +48,22 @@ pub fn obstacle_from_wire(s: &ObstacleSample) -> Option<Obstacle> {
 }
 
 pub fn set_to_wire(seq: u64, sim_time_s: f64, obstacles: &[Obstacle]) -> ObstacleSet {
-    let mut set = ObstacleSet { seq, sim_time_s, count: obstacles.len().min(MAX_OBSTACLES) as u32, ..Default::default() };
+    let mut set = ObstacleSet {
+        seq,
+        sim_time_s,
+        count: obstacles.len().min(MAX_OBSTACLES) as u32,
+        ..Default::default()
+    };
     for (slot, o) in set.obstacles.iter_mut().zip(obstacles) {
         *slot = obstacle_to_wire(o);
     }
     set
 }
 
-pub fn set_from_wire(set: &ObstacleSet, out: &mut ArrayVec<Obstacle, MAX_OBSTACLES>) -> Result<(), ObstacleSetError> {
+pub fn set_from_wire(
+    set: &ObstacleSet,
+    out: &mut ArrayVec<Obstacle, MAX_OBSTACLES>,
+) -> Result<(), ObstacleSetError> {
     out.clear();
     if set.count as usize > MAX_OBSTACLES {
         return Err(ObstacleSetError::Count(set.count));
@@ -86,7 +94,8 @@ mod tests {
     fn obstacles_cross_the_wire_bit_for_bit() {
         let mut disk = Obstacle::disk(Vec2::new(0.1, 1.0 / 3.0), 0.2, 0.225);
         disk.velocity = Vec2::new(-0.35355339059327373, 0.0);
-        let mut quad = Obstacle::rectangle(Vec2::new(2f64.sqrt(), 0.9), Vec2::new(f64::INFINITY, f64::INFINITY), 0.05);
+        let mut quad =
+            Obstacle::rectangle(Vec2::new(2f64.sqrt(), 0.9), Vec2::new(f64::INFINITY, f64::INFINITY), 0.05);
         quad.tip_exempt = 0.1;
         let set = set_to_wire(7, 0.007, &[disk, quad]);
         let mut back = ArrayVec::new();

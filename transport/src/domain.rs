@@ -86,7 +86,8 @@ fn prefix_of(run: &str) -> String {
 fn config_for(prefix: &str) -> Result<Config, DomainError> {
     // Defaults, not a config file: the stack must not depend on the working directory.
     let mut config = Config::default();
-    config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| DomainError::Config(format!("{e:?}")))?;
+    config.global.prefix =
+        FileName::new(prefix.as_bytes()).map_err(|e| DomainError::Config(format!("{e:?}")))?;
     Ok(config)
 }
 
@@ -171,7 +172,8 @@ fn stale_prefix_candidates() -> Vec<String> {
 fn parse_prefix(file: &str) -> Option<String> {
     let rest = file.strip_prefix(PREFIX_HEAD)?;
     let id = rest.get(..RUN_ID_LEN)?;
-    let ok = id.bytes().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b)) && rest[RUN_ID_LEN..].starts_with('_');
+    let ok = id.bytes().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
+        && rest[RUN_ID_LEN..].starts_with('_');
     ok.then(|| prefix_of(id))
 }
 

@@ -2,11 +2,11 @@
 //! services with their QoS in one place ([`ports`]), the monotonic clock ([`clock`])
 //! and the real-time settings a process asks for ([`rt`]).
 
+pub mod args;
 pub mod clock;
+pub mod convert;
 pub mod domain;
 pub mod ports;
 pub mod rt;
-pub mod args;
-pub mod convert;
 
 pub use domain::RunDomain;

@@ -40,7 +40,8 @@ fn topic<T: core::fmt::Debug + ZeroCopySend + 'static>(
     max_buffer: usize,
 ) -> Result<PortFactory<Ipc, T, ()>, PortError> {
     let full = domain.service_name(name);
-    let service_name: ServiceName = full.as_str().try_into().map_err(|e| err("service name", &full)(format!("{e:?}")))?;
+    let service_name: ServiceName =
+        full.as_str().try_into().map_err(|e| err("service name", &full)(format!("{e:?}")))?;
     node.service_builder(&service_name)
         .publish_subscribe::<T>()
         .history_size(0)
@@ -60,7 +61,11 @@ pub fn publisher<T: core::fmt::Debug + ZeroCopySend + 'static>(
     name: &str,
 ) -> Result<Publisher<Ipc, T, ()>, PortError> {
     let factory = topic::<T>(node, domain, name, max_buffer_of(name))?;
-    factory.publisher_builder().max_loaned_samples(2).create().map_err(|e| err("publisher", name)(format!("{e:?}")))
+    factory
+        .publisher_builder()
+        .max_loaned_samples(2)
+        .create()
+        .map_err(|e| err("publisher", name)(format!("{e:?}")))
 }
 
 /// A subscriber that keeps the newest `depth` samples.
@@ -71,7 +76,11 @@ pub fn subscriber<T: core::fmt::Debug + ZeroCopySend + 'static>(
     depth: usize,
 ) -> Result<Subscriber<Ipc, T, ()>, PortError> {
     let factory = topic::<T>(node, domain, name, max_buffer_of(name))?;
-    factory.subscriber_builder().buffer_size(depth).create().map_err(|e| err("subscriber", name)(format!("{e:?}")))
+    factory
+        .subscriber_builder()
+        .buffer_size(depth)
+        .create()
+        .map_err(|e| err("subscriber", name)(format!("{e:?}")))
 }
 
 fn max_buffer_of(name: &str) -> usize {
@@ -82,9 +91,14 @@ fn max_buffer_of(name: &str) -> usize {
     }
 }
 
-fn event(node: &Node<Ipc>, domain: &RunDomain, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, PortError> {
+fn event(
+    node: &Node<Ipc>,
+    domain: &RunDomain,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, PortError> {
     let full = domain.service_name(name);
-    let service_name: ServiceName = full.as_str().try_into().map_err(|e| err("service name", &full)(format!("{e:?}")))?;
+    let service_name: ServiceName =
+        full.as_str().try_into().map_err(|e| err("service name", &full)(format!("{e:?}")))?;
     node.service_builder(&service_name)
         .event()
         .max_notifiers(8)
@@ -95,9 +109,15 @@ fn event(node: &Node<Ipc>, domain: &RunDomain, name: &str) -> Result<iceoryx2::s
 }
 
 pub fn notifier(node: &Node<Ipc>, domain: &RunDomain, name: &str) -> Result<Notifier<Ipc>, PortError> {
-    event(node, domain, name)?.notifier_builder().create().map_err(|e| err("notifier", name)(format!("{e:?}")))
+    event(node, domain, name)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| err("notifier", name)(format!("{e:?}")))
 }
 
 pub fn listener(node: &Node<Ipc>, domain: &RunDomain, name: &str) -> Result<Listener<Ipc>, PortError> {
-    event(node, domain, name)?.listener_builder().create().map_err(|e| err("listener", name)(format!("{e:?}")))
+    event(node, domain, name)?
+        .listener_builder()
+        .create()
+        .map_err(|e| err("listener", name)(format!("{e:?}")))
 }

@@ -43,13 +43,25 @@ pub fn apply(req: &RtRequest) -> u32 {
 pub fn describe(req: &RtRequest, granted: u32) -> String {
     let mut parts = Vec::new();
     if let Some(core) = req.core {
-        parts.push(if granted & rt_granted::PINNED != 0 { format!("pinned to core {core}") } else { format!("core {core} refused") });
+        parts.push(if granted & rt_granted::PINNED != 0 {
+            format!("pinned to core {core}")
+        } else {
+            format!("core {core} refused")
+        });
     }
     if let Some(p) = req.fifo_priority {
-        parts.push(if granted & rt_granted::SCHED_FIFO != 0 { format!("SCHED_FIFO {p}") } else { "SCHED_FIFO refused".into() });
+        parts.push(if granted & rt_granted::SCHED_FIFO != 0 {
+            format!("SCHED_FIFO {p}")
+        } else {
+            "SCHED_FIFO refused".into()
+        });
     }
     if req.lock_memory {
-        parts.push(if granted & rt_granted::MLOCKALL != 0 { "mlockall".into() } else { "mlockall refused".into() });
+        parts.push(if granted & rt_granted::MLOCKALL != 0 {
+            "mlockall".into()
+        } else {
+            "mlockall refused".into()
+        });
     }
     if parts.is_empty() {
         "no real-time settings asked".into()
