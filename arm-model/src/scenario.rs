@@ -147,14 +147,23 @@ pub fn builtin_names() -> Vec<&'static str> {
 impl Scenario {
     /// A built-in name (`wrap`, `paper-exact/wrap`, ...) or the path of a TOML file.
     pub fn resolve(name_or_path: &str) -> Result<Scenario, ScenarioError> {
+        let (text, file) = Self::resolve_source(name_or_path)?;
+        Scenario::from_toml(&text, &file)
+    }
+
+    /// The TOML text of a built-in name or file, and the file name errors cite.
+    pub fn resolve_source(name_or_path: &str) -> Result<(String, String), ScenarioError> {
         if let Some((name, text)) = BUILTIN.iter().find(|(n, _)| *n == name_or_path) {
-            return Scenario::from_toml(text, &format!("scenarios/{name}.toml"));
+            return Ok((text.to_string(), format!("scenarios/{name}.toml")));
         }
         let path = Path::new(name_or_path);
-        if path.exists() {
-            return Scenario::load(path);
+        if !path.exists() {
+            return Err(ScenarioError::Unknown(name_or_path.to_string()));
         }
-        Err(ScenarioError::Unknown(name_or_path.to_string()))
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ScenarioError::Io { file: file.clone(), source })?;
+        Ok((text, file))
     }
 
     pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {

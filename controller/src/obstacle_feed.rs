@@ -9,7 +9,7 @@ use arrayvec::ArrayVec;
 pub type ObstacleList = ArrayVec<Obstacle, MAX_OBSTACLES>;
 
 /// Sets kept: the supervisor publishes at most this far ahead.
-pub const FEED_DEPTH: usize = 64;
+pub const FEED_DEPTH: usize = 256;
 
 #[derive(Debug, Clone)]
 struct Entry {
@@ -79,7 +79,7 @@ mod tests {
         f.insert(3, 0.003, &[moving(1.0)]);
         assert_eq!(f.exact(3).map(|o| o[0].position.x), Some(1.0));
         assert!(f.exact(4).is_none());
-        // A set 64 cycles later reuses the slot: the old one is gone.
+        // A set FEED_DEPTH cycles later reuses the slot: the old one is gone.
         f.insert(3 + FEED_DEPTH as u64, 0.067, &[moving(2.0)]);
         assert!(f.exact(3).is_none());
     }

@@ -31,6 +31,8 @@ struct Cli {
 const STEP_BUDGET_NS: u64 = 100_000;
 /// In lockstep a torque may take this long before it counts as missing.
 const LOCKSTEP_TIMEOUT: Duration = Duration::from_millis(250);
+/// In lockstep, how long the plant polls for its torque before it sleeps.
+const LOCKSTEP_SPIN_NS: u64 = 50_000;
 /// How often the plant, idle, looks for commands and for its parent.
 const IDLE_POLL: Duration = Duration::from_millis(20);
 
@@ -140,7 +142,8 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
         } else {
             now_ns() + LOCKSTEP_TIMEOUT.as_nanos() as u64
         };
-        let torque = wait_for_torque(&torque_in, &wake, k, until_ns)?;
+        let spin_ns = if realtime { 0 } else { LOCKSTEP_SPIN_NS };
+        let torque = wait_for_torque(&torque_in, &wake, k, until_ns, spin_ns)?;
         let held_ns = now_ns();
         let incoming = match &torque {
             Some(t) if t.links as usize == N => Incoming::Torque(&t.tau[..N]),
@@ -168,13 +171,16 @@ fn next_command(
 }
 
 /// Waits until `until_ns` for the torque computed from state `seq`; older torques
-/// are dropped.
+/// are dropped. For the first `spin_ns` it polls instead of sleeping: in lockstep the
+/// answer is usually microseconds away, and a wake-up across cores costs more.
 fn wait_for_torque(
     torque_in: &iceoryx2::port::subscriber::Subscriber<ipc::Service, JointTorque, ()>,
     wake: &iceoryx2::port::listener::Listener<ipc::Service>,
     seq: u64,
     until_ns: u64,
+    spin_ns: u64,
 ) -> Result<Option<JointTorque>> {
+    let spin_until = now_ns() + spin_ns;
     loop {
         let mut found = None;
         while let Some(t) = torque_in.receive().context("reading torques")? {
@@ -188,6 +194,10 @@ fn wait_for_torque(
         let now = now_ns();
         if now >= until_ns {
             return Ok(None);
+        }
+        if now < spin_until {
+            std::hint::spin_loop();
+            continue;
         }
         wake.timed_wait(|_| {}, Duration::from_nanos(until_ns - now)).context("waiting for the torque")?;
     }

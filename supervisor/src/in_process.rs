@@ -70,6 +70,7 @@ fn run_n<const N: usize>(scenario: &Scenario) -> (Outcome, Vec<CycleRecord>) {
         abort,
         deadline_misses: 0,
         latency: None,
+        run_id: None,
     };
     (outcome, recorder.records)
 }

@@ -4,6 +4,8 @@
 //! in one loop ([`in_process`]).
 
 pub mod in_process;
+pub mod latency;
 pub mod record;
 pub mod results;
 pub mod safety;
+pub mod stack;

@@ -1,10 +1,15 @@
 //! `supervisor`: starts a scenario, records it and writes its results.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use arm_model::scenario::{builtin_names, Scenario};
 use clap::{Parser, Subcommand, ValueEnum};
+use std::io::IsTerminal;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use supervisor::results::{self, Summary};
+use supervisor::stack::StackOptions;
+use transport::args::CycleMode;
 
 #[derive(Parser)]
 #[command(version, about = "Configuration-control stack: run scenarios and write their results")]
@@ -23,6 +28,9 @@ enum Command {
         /// Results directory (default runs/<scenario>-<UTC time>/).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Cores for the plant and the controller, e.g. `0,1` (realtime default: 0,1).
+        #[arg(long, value_parser = parse_cores)]
+        cores: Option<[usize; 2]>,
     },
     /// List the built-in scenarios.
     List,
@@ -54,17 +62,57 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             }
             Ok(std::process::ExitCode::SUCCESS)
         }
-        Command::Start { scenario, mode, out } => {
-            let s = Scenario::resolve(&scenario)?;
+        Command::Start { scenario, mode, out, cores } => {
+            let (text, file) = Scenario::resolve_source(&scenario)?;
+            let s = Scenario::from_toml(&text, &file)?;
             let dir = out.unwrap_or_else(|| default_out_dir(&s.name));
-            if mode != Mode::InProcess {
-                bail!("only --mode in-process is available in this build");
-            }
-            let (outcome, records) = supervisor::in_process::run(&s)?;
-            let summary = Summary::new(&outcome, &records, s.period_s);
+            let (summary, records) = match mode {
+                Mode::InProcess => {
+                    let (outcome, records) = supervisor::in_process::run(&s)?;
+                    (Summary::new(&outcome, &records, s.period_s), records)
+                }
+                Mode::Realtime | Mode::Lockstep => {
+                    // The children load the very file this run used, kept with its results.
+                    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+                    let scenario_file = dir.join("scenario.toml");
+                    std::fs::write(&scenario_file, &text)
+                        .with_context(|| format!("writing {}", scenario_file.display()))?;
+                    let interrupt = Arc::new(AtomicBool::new(false));
+                    let flag = interrupt.clone();
+                    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+                        .context("installing the Ctrl-C handler")?;
+                    let opts = StackOptions {
+                        mode: if mode == Mode::Realtime { CycleMode::Realtime } else { CycleMode::Lockstep },
+                        cores,
+                        scenario_file: std::path::absolute(&scenario_file)?,
+                        interrupt,
+                        progress: std::io::stderr().is_terminal(),
+                        bin_dir: None,
+                    };
+                    let run = supervisor::stack::run(&s, &opts)?;
+                    for note in &run.notes {
+                        eprintln!("supervisor: {note}");
+                    }
+                    run.latency
+                        .write(&dir)
+                        .with_context(|| format!("writing latency histograms to {}", dir.display()))?;
+                    (Summary::new(&run.outcome, &run.records, s.period_s), run.records)
+                }
+            };
             results::write(&dir, &summary, &records).context("writing results")?;
             report(&summary, &dir)
         }
+    }
+}
+
+fn parse_cores(s: &str) -> Result<[usize; 2], String> {
+    let parts: Vec<&str> = s.split(',').collect();
+    match parts.as_slice() {
+        [a, b] => Ok([
+            a.trim().parse().map_err(|e| format!("{a}: {e}"))?,
+            b.trim().parse().map_err(|e| format!("{b}: {e}"))?,
+        ]),
+        _ => Err(format!("expected two cores, A,B (plant, controller); got `{s}`")),
     }
 }
 

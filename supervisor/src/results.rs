@@ -36,6 +36,8 @@ pub struct Outcome {
     pub abort: Option<(AbortReason, f64)>,
     pub deadline_misses: u64,
     pub latency: Option<Latency>,
+    /// The iceoryx2 domain of a three-process run.
+    pub run_id: Option<String>,
 }
 
 /// `summary.json`: the keys of SPEC section 6, with these names.
@@ -61,6 +63,8 @@ pub struct Summary {
     pub peak_torque_nm: f64,
     pub deadline_misses: u64,
     pub latency_us: Option<Latency>,
+    /// The run's iceoryx2 domain (`ccs<run_id>_`), three-process modes only.
+    pub run_id: Option<String>,
 }
 
 impl Summary {
@@ -99,6 +103,7 @@ impl Summary {
             peak_torque_nm: records.iter().flat_map(|r| r.tau().iter().map(|t| t.abs())).fold(0.0, f64::max),
             deadline_misses: outcome.deadline_misses,
             latency_us: outcome.latency,
+            run_id: outcome.run_id.clone(),
         }
     }
 }

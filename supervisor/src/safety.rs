@@ -49,6 +49,12 @@ impl<const N: usize> SafetyMonitor<N> {
 pub enum AbortReason {
     /// c > r at the given time.
     TooManyConstraints { active: usize, redundancy: usize },
+    /// A process of the stack exited.
+    PeerDied { peer: &'static str, detail: String },
+    /// A process of the stack is alive but stopped answering.
+    PeerHung { peer: &'static str, detail: String },
+    /// Ctrl-C.
+    Interrupted,
 }
 
 impl std::fmt::Display for AbortReason {
@@ -57,6 +63,9 @@ impl std::fmt::Display for AbortReason {
             AbortReason::TooManyConstraints { active, redundancy } => {
                 write!(f, "c > r: {active} active constraints exceed the redundancy r = {redundancy}")
             }
+            AbortReason::PeerDied { peer, detail } => write!(f, "{peer} died: {detail}"),
+            AbortReason::PeerHung { peer, detail } => write!(f, "{peer} stopped answering: {detail}"),
+            AbortReason::Interrupted => write!(f, "interrupted"),
         }
     }
 }

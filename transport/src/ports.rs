@@ -15,7 +15,7 @@ use ipc_types::service;
 /// drains its buffers a few times per millisecond, even in lockstep.
 pub const RECORD_BUFFER: usize = 4096;
 /// Obstacle sets the controller may hold ahead of the state it works on.
-pub const OBSTACLE_BUFFER: usize = 64;
+pub const OBSTACLE_BUFFER: usize = 256;
 pub const COMMAND_BUFFER: usize = 8;
 
 #[derive(Debug, thiserror::Error)]

@@ -1,0 +1,472 @@
+//! `--mode realtime` and `--mode lockstep`: the three-process stack over iceoryx2.
+//!
+//! The supervisor spawns the plant and the controller (found beside its own
+//! executable), waits until both are up, publishes the obstacle sets ahead of the
+//! plant, starts the run, and then, off the critical path, drains the joint states:
+//! it records every cycle, enforces c <= r on its own, watches its peers, and ends the
+//! run safely when the scenario is done, aborted, interrupted, or a peer fails.
+
+use crate::latency::LatencyRecorder;
+use crate::record::{run_is_over, CycleRecord, Recorder};
+use crate::results::Outcome;
+use crate::safety::AbortReason;
+use arm_model::obstacle::Obstacle;
+use arm_model::scenario::Scenario;
+use arm_model::{with_links, MAX_OBSTACLES};
+use arrayvec::ArrayVec;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::prelude::*;
+use ipc_types::{
+    command, driver_fault, driver_status, reason, service, ControllerStatus, JointState, ObstacleSet,
+    RunCommand,
+};
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+use transport::args::{CycleMode, ProcessArgs};
+use transport::clock::now_ns;
+use transport::convert::{joints, set_to_wire};
+use transport::rt::{self, RtRequest};
+use transport::{ports, RunDomain};
+
+/// How long the plant and the controller get to come up.
+const READY_TIMEOUT: Duration = Duration::from_secs(10);
+/// SCHED_FIFO priorities asked for in realtime mode.
+const PLANT_PRIORITY: i32 = 80;
+const CONTROLLER_PRIORITY: i32 = 79;
+
+#[derive(Debug, Clone)]
+pub struct StackOptions {
+    pub mode: CycleMode,
+    /// Cores for the plant and the controller (realtime: default 0 and 1).
+    pub cores: Option<[usize; 2]>,
+    /// The scenario file the children load.
+    pub scenario_file: PathBuf,
+    /// Set by the binary's Ctrl-C handler.
+    pub interrupt: Arc<AtomicBool>,
+    /// Show progress on stderr.
+    pub progress: bool,
+    /// Where to find `plant` and `controller` (default: beside this executable).
+    pub bin_dir: Option<PathBuf>,
+}
+
+/// What a three-process run produced.
+#[derive(Debug)]
+pub struct StackRun {
+    pub outcome: Outcome,
+    pub records: Vec<CycleRecord>,
+    pub latency: LatencyRecorder,
+    /// What each process asked for and was granted, and other things worth saying.
+    pub notes: Vec<String>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum StackError {
+    #[error("{0} links are not supported (3 to 8)")]
+    Links(usize),
+    #[error(transparent)]
+    Domain(#[from] transport::domain::DomainError),
+    #[error(transparent)]
+    Port(#[from] transport::ports::PortError),
+    #[error("cannot start {name} ({path}): {source}")]
+    Spawn { name: &'static str, path: String, source: std::io::Error },
+    #[error("{name} did not come up: {detail}")]
+    NotReady { name: &'static str, detail: String },
+    #[error("iceoryx2: {0}")]
+    Ipc(String),
+}
+
+fn ipc<E: core::fmt::Debug>(what: &str) -> impl Fn(E) -> StackError + '_ {
+    move |e| StackError::Ipc(format!("{what}: {e:?}"))
+}
+
+pub fn run(scenario: &Scenario, opts: &StackOptions) -> Result<StackRun, StackError> {
+    // Whatever earlier runs left behind (killed processes, a killed supervisor) goes first.
+    transport::domain::clean_stale_runs();
+    let domain = RunDomain::new_unique();
+    let result = with_links!(scenario.links(), N => run_n::<N>(scenario, opts, &domain))
+        .unwrap_or(Err(StackError::Links(scenario.links())));
+    domain.remove_leftovers();
+    result
+}
+
+/// A spawned peer, killed if the supervisor leaves before it does.
+struct Peer {
+    name: &'static str,
+    child: Child,
+    exit: Option<String>,
+}
+
+impl Peer {
+    fn spawn(name: &'static str, dir: &Path, args: &ProcessArgs) -> Result<Peer, StackError> {
+        let path = dir.join(name);
+        let child = Command::new(&path)
+            .args(args.to_args())
+            .stdin(Stdio::null())
+            // Its own process group: a terminal's Ctrl-C reaches the supervisor only,
+            // which then stops the run in order.
+            .process_group(0)
+            .spawn()
+            .map_err(|source| StackError::Spawn { name, path: path.display().to_string(), source })?;
+        Ok(Peer { name, child, exit: None })
+    }
+
+    /// How the peer ended, once it has.
+    fn exited(&mut self) -> Option<&str> {
+        if self.exit.is_none() {
+            if let Ok(Some(status)) = self.child.try_wait() {
+                self.exit = Some(match (status.code(), status.signal()) {
+                    (Some(code), _) => format!("exited with status {code}"),
+                    (_, Some(sig)) => format!("killed by signal {sig}"),
+                    _ => "ended".to_string(),
+                });
+            }
+        }
+        self.exit.as_deref()
+    }
+
+    fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Waits up to `timeout` for the peer to leave, then kills it.
+    fn finish(&mut self, timeout: Duration) {
+        let until = now_ns() + timeout.as_nanos() as u64;
+        while self.exited().is_none() && now_ns() < until {
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        if self.exited().is_none() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+impl Drop for Peer {
+    fn drop(&mut self) {
+        if self.exited().is_none() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+struct Commands {
+    out: Publisher<ipc::Service, RunCommand, ()>,
+    wake_driver: Notifier<ipc::Service>,
+    wake_controller: Notifier<ipc::Service>,
+    seq: u64,
+}
+
+impl Commands {
+    fn send(&mut self, command: u32, reason: u32) -> Result<(), StackError> {
+        self.seq += 1;
+        let c = RunCommand { seq: self.seq, issued_ns: now_ns(), command, reason };
+        self.out.send_copy(c).map_err(ipc("sending a command"))?;
+        // A peer that is gone cannot be woken; that is not an error here.
+        let _ = self.wake_driver.notify();
+        let _ = self.wake_controller.notify();
+        Ok(())
+    }
+}
+
+/// Publishes the obstacle set of every cycle, in order, up to a cycle.
+struct ObstacleSets {
+    out: Publisher<ipc::Service, ObstacleSet, ()>,
+    wake: Notifier<ipc::Service>,
+    next: u64,
+}
+
+impl ObstacleSets {
+    fn publish_until(
+        &mut self,
+        upto: u64,
+        scenario: &Scenario,
+        scratch: &mut ArrayVec<Obstacle, MAX_OBSTACLES>,
+    ) -> Result<(), StackError> {
+        let before = self.next;
+        while self.next <= upto {
+            let t = self.next as f64 * scenario.period_s;
+            scenario.obstacles_at(t, scratch);
+            self.out.send_copy(set_to_wire(self.next, t, scratch)).map_err(ipc("publishing obstacles"))?;
+            self.next += 1;
+        }
+        if self.next != before {
+            let _ = self.wake.notify();
+        }
+        Ok(())
+    }
+}
+
+fn run_n<const N: usize>(
+    scenario: &Scenario,
+    opts: &StackOptions,
+    domain: &RunDomain,
+) -> Result<StackRun, StackError> {
+    let node = domain.node("supervisor")?;
+    let state_in =
+        ports::subscriber::<JointState>(&node, domain, service::JOINT_STATE, ports::RECORD_BUFFER)?;
+    let status_in = ports::subscriber::<ControllerStatus>(
+        &node,
+        domain,
+        service::CONTROLLER_STATUS,
+        ports::RECORD_BUFFER,
+    )?;
+    let obstacles_out = ports::publisher::<ObstacleSet>(&node, domain, service::OBSTACLES)?;
+    let mut commands = Commands {
+        out: ports::publisher::<RunCommand>(&node, domain, service::COMMAND)?,
+        wake_driver: ports::notifier(&node, domain, service::DRIVER_WAKE)?,
+        wake_controller: ports::notifier(&node, domain, service::CONTROLLER_WAKE)?,
+        seq: 0,
+    };
+
+    let realtime = opts.mode == CycleMode::Realtime;
+    let cores = opts.cores.or(realtime.then_some([0, 1]));
+    let child = |core: Option<usize>, priority: i32| ProcessArgs {
+        run: domain.run_id().to_string(),
+        scenario: opts.scenario_file.clone(),
+        mode: opts.mode,
+        core,
+        fifo: realtime.then_some(priority),
+        mlock: realtime,
+    };
+    let plant_args = child(cores.map(|c| c[0]), PLANT_PRIORITY);
+    let controller_args = child(cores.map(|c| c[1]), CONTROLLER_PRIORITY);
+    let bin_dir = match &opts.bin_dir {
+        Some(d) => d.clone(),
+        None => std::env::current_exe()
+            .ok()
+            .and_then(|p| p.parent().map(Path::to_path_buf))
+            .unwrap_or_else(|| PathBuf::from(".")),
+    };
+    let mut plant = Peer::spawn("plant", &bin_dir, &plant_args)?;
+    let mut controller = Peer::spawn("controller", &bin_dir, &controller_args)?;
+
+    // Both up: the plant announces its initial state, the controller its readiness.
+    let mut notes = Vec::new();
+    let (mut plant_rt, mut controller_rt) = (None, None);
+    let until = now_ns() + READY_TIMEOUT.as_nanos() as u64;
+    while plant_rt.is_none() || controller_rt.is_none() {
+        while let Some(s) = state_in.receive().map_err(ipc("reading the joint state"))? {
+            if s.status == driver_status::READY {
+                plant_rt = Some(s.rt_granted);
+            }
+        }
+        while let Some(s) = status_in.receive().map_err(ipc("reading controller status"))? {
+            if s.ready == 1 {
+                controller_rt = Some(s.rt_granted);
+            }
+        }
+        for (peer, up) in [(&mut plant, plant_rt.is_some()), (&mut controller, controller_rt.is_some())] {
+            let name = peer.name;
+            if let Some(how) = peer.exited() {
+                return Err(StackError::NotReady { name, detail: how.to_string() });
+            }
+            if !up && now_ns() > until {
+                return Err(StackError::NotReady {
+                    name: peer.name,
+                    detail: format!("no word within {READY_TIMEOUT:?}"),
+                });
+            }
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let rt_note = |name: &str, pid: u32, req: &RtRequest, granted: u32| {
+        format!("{name} (pid {pid}): {}", rt::describe(req, granted))
+    };
+    notes.push(rt_note("plant", plant.pid(), &plant_args.rt_request(), plant_rt.unwrap_or(0)));
+    notes.push(rt_note(
+        "controller",
+        controller.pid(),
+        &controller_args.rt_request(),
+        controller_rt.unwrap_or(0),
+    ));
+
+    // The obstacle sets run ahead of the plant: far in lockstep (the controller waits
+    // for the exact set of each cycle), a cycle or two in realtime (it extrapolates).
+    let window: u64 = if realtime { 2 } else { 192 };
+    let mut obstacles = ArrayVec::<Obstacle, MAX_OBSTACLES>::new();
+    let mut sets = ObstacleSets {
+        out: obstacles_out,
+        wake: ports::notifier(&node, domain, service::CONTROLLER_WAKE)?,
+        next: 0,
+    };
+    sets.publish_until(window, scenario, &mut obstacles)?;
+    commands.send(command::START, reason::NONE)?;
+    let started_ns = now_ns();
+
+    let planned = scenario.cycles();
+    let mut recorder = Recorder::<N>::new(scenario);
+    let mut latency = LatencyRecorder::default();
+    let mut abort: Option<(AbortReason, f64)> = None;
+    let mut prev: Option<JointState> = None;
+    let mut latest_active = 0u32;
+    let mut lost_rows = 0u64;
+    let mut deadline_misses = 0u64;
+    let mut last_state_ns = now_ns();
+    let hang_ns: u64 = if realtime { 200_000_000 } else { 1_500_000_000 };
+    let poll = if realtime { Duration::from_micros(1000) } else { Duration::from_micros(100) };
+    let mut next_progress_ns = now_ns();
+    let mut plant_gone = false;
+
+    loop {
+        std::thread::sleep(poll);
+        let now = now_ns();
+        let t_latest = prev.map_or(0.0, |p| p.sim_time_s);
+        let fault =
+            |abort: &mut Option<(AbortReason, f64)>, reason: AbortReason| match (abort.as_mut(), reason) {
+                (None, reason) => *abort = Some((reason, t_latest)),
+                // A peer seen to stop answering and then found dead: say it died, keep the time.
+                (
+                    Some((AbortReason::PeerHung { peer, .. }, _)),
+                    AbortReason::PeerDied { peer: dead, detail },
+                ) if *peer == dead => {
+                    abort.as_mut().expect("matched Some").0 = AbortReason::PeerDied { peer: dead, detail };
+                }
+                _ => {}
+            };
+
+        if let Some(how) = controller.exited() {
+            let detail = how.to_string();
+            fault(&mut abort, AbortReason::PeerDied { peer: "controller", detail });
+        }
+        if let Some(how) = plant.exited() {
+            let detail = how.to_string();
+            fault(&mut abort, AbortReason::PeerDied { peer: "plant", detail });
+            plant_gone = true;
+        }
+        if opts.interrupt.load(Ordering::Relaxed) {
+            fault(&mut abort, AbortReason::Interrupted);
+        }
+
+        while let Some(s) = status_in.receive().map_err(ipc("reading controller status"))? {
+            latest_active = s.active;
+        }
+        while let Some(s) = state_in.receive().map_err(ipc("reading the joint state"))? {
+            let s = *s;
+            if !matches!(s.status, driver_status::RUNNING | driver_status::HOLDING | driver_status::SAFE_STOP)
+            {
+                continue;
+            }
+            last_state_ns = now;
+            deadline_misses = s.deadline_misses;
+            if s.seq > 0 && s.prev_rtt_ns > 0 {
+                latency.rtt.record(s.prev_rtt_ns);
+                latency.compute.record(s.prev_compute_ns);
+            }
+            if realtime {
+                latency.wake_lateness.record(s.wake_lateness_ns);
+            }
+            if s.status == driver_status::SAFE_STOP && s.faults & driver_fault::CONTROLLER_TIMEOUT != 0 {
+                let detail = format!(
+                    "no valid torque for {} cycles; the plant made a safe stop",
+                    plant::watchdog::HOLD_CYCLES + 1
+                );
+                if abort.is_none() {
+                    abort = Some((AbortReason::PeerHung { peer: "controller", detail }, s.sim_time_s));
+                }
+            }
+            let qd_max = prev.map_or(0.0, |p| joints::<N>(&p.qd).amax());
+            let rows = recorder.records.len() as u64;
+            if run_is_over(rows, planned, t_latest, abort.as_ref().map(|a| a.1), qd_max) {
+                break;
+            }
+            // Row k is complete when state k+1 brings the torque applied after k.
+            match prev {
+                Some(p) if s.seq == p.seq + 1 => {
+                    let q = joints::<N>(&p.q);
+                    let qd = joints::<N>(&p.qd);
+                    scenario.obstacles_at(p.sim_time_s, &mut obstacles);
+                    let seen = recorder.observe(&q, &qd, &obstacles);
+                    if seen.over_redundancy && abort.is_none() {
+                        abort = Some((
+                            AbortReason::TooManyConstraints {
+                                active: seen.active,
+                                redundancy: scenario.redundancy(),
+                            },
+                            p.sim_time_s,
+                        ));
+                        commands.send(command::ABORT, reason::TOO_MANY_CONSTRAINTS)?;
+                    }
+                    let tracking = abort.is_none();
+                    recorder.push(p.sim_time_s, &q, &qd, &joints::<N>(&s.tau_applied), &seen, tracking);
+                }
+                Some(p) if s.seq > p.seq + 1 => lost_rows += s.seq - p.seq - 1,
+                _ => {}
+            }
+            prev = Some(s);
+        }
+        if let Some(p) = prev {
+            sets.publish_until(p.seq + window, scenario, &mut obstacles)?;
+        }
+
+        if !plant_gone && plant.exited().is_none() && now.saturating_sub(last_state_ns) > hang_ns {
+            let detail = format!("no joint state for {} ms", (now - last_state_ns) / 1_000_000);
+            fault(&mut abort, AbortReason::PeerHung { peer: "plant", detail });
+            plant_gone = true;
+        }
+        if matches!(
+            abort,
+            Some((AbortReason::PeerDied { .. } | AbortReason::PeerHung { .. } | AbortReason::Interrupted, _))
+        ) {
+            // Make sure the controller brakes, if it still can.
+            if controller.exited().is_none() {
+                let _ = commands.send(command::ABORT, reason::PEER_FAULT);
+            }
+        }
+
+        if opts.progress && now >= next_progress_ns {
+            next_progress_ns = now + 250_000_000;
+            let rtt = latency.rtt.percentiles();
+            eprint!(
+                "\r{}: t = {:6.2} s / {:.2} s  active = {}  rtt p99 = {:.0} us  misses = {}   ",
+                scenario.name,
+                prev.map_or(0.0, |p| p.sim_time_s),
+                scenario.duration_s,
+                latest_active,
+                rtt.p99,
+                deadline_misses
+            );
+        }
+
+        let qd_max = prev.map_or(0.0, |p| joints::<N>(&p.qd).amax());
+        let rows = recorder.records.len() as u64;
+        if plant_gone || run_is_over(rows, planned, t_latest, abort.as_ref().map(|a| a.1), qd_max) {
+            break;
+        }
+    }
+    if opts.progress {
+        eprintln!();
+    }
+    let wall_s = (now_ns() - started_ns) as f64 / 1e9;
+    let rows = recorder.records.len();
+    notes.push(format!(
+        "{rows} cycles in {:.1} ms of wall time: {:.0}x real time",
+        wall_s * 1e3,
+        rows as f64 * scenario.period_s / wall_s
+    ));
+
+    let _ =
+        commands.send(command::STOP, if abort.is_some() { reason::PEER_FAULT } else { reason::COMPLETED });
+    plant.finish(Duration::from_secs(2));
+    controller.finish(Duration::from_secs(2));
+    if lost_rows > 0 {
+        notes.push(format!("{lost_rows} cycles were not recorded (the supervisor fell behind)"));
+    }
+    let outcome = Outcome {
+        scenario: scenario.name.clone(),
+        mode: opts.mode.as_str().into(),
+        driver: "sim".into(),
+        redundancy: scenario.redundancy(),
+        planned_cycles: planned,
+        abort,
+        deadline_misses,
+        latency: Some(latency.summary()),
+        run_id: Some(domain.run_id().to_string()),
+    };
+    Ok(StackRun { outcome, records: recorder.records, latency, notes })
+}
