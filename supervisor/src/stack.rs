@@ -72,7 +72,7 @@ pub enum StackError {
     Domain(#[from] transport::domain::DomainError),
     #[error(transparent)]
     Port(#[from] transport::ports::PortError),
-    #[error("cannot start {name} ({path}): {source}")]
+    #[error("cannot start {name} ({path}): {source} (build the whole workspace: cargo build --release)")]
     Spawn { name: &'static str, path: String, source: std::io::Error },
     #[error("{name} did not come up: {detail}")]
     NotReady { name: &'static str, detail: String },

@@ -114,10 +114,11 @@ fn child_pid(parent: u32, name: &str, within: Duration) -> Option<i32> {
     None
 }
 
-/// Starts realtime `wrap`, kills `victim` with SIGKILL half a second into the run, and
-/// returns the supervisor's exit status, stderr and summary.
-fn kill_mid_run(
+/// Starts realtime `wrap`, sends `victim` `signal` 0.7 s into the run, and returns the
+/// supervisor's exit status, stderr and summary.
+fn signal_mid_run(
     victim: &str,
+    signal: i32,
     out: &std::path::Path,
 ) -> (std::process::ExitStatus, String, serde_json::Value) {
     require_peers();
@@ -132,7 +133,7 @@ fn kill_mid_run(
     let pid = child_pid(sup.id(), victim, Duration::from_secs(10)).expect("the supervisor spawned it");
     std::thread::sleep(Duration::from_millis(700));
     // SAFETY: plain kill(2) of a process this test's supervisor spawned.
-    assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
+    assert_eq!(unsafe { libc::kill(pid, signal) }, 0);
     let o = sup.wait_with_output().unwrap();
     (o.status, stderr(&o), summary(out))
 }
@@ -140,7 +141,7 @@ fn kill_mid_run(
 #[test]
 fn a_killed_controller_is_named_the_arm_stops_safely_and_the_next_run_succeeds() {
     let tmp = tempfile::tempdir().unwrap();
-    let (status, err, s) = kill_mid_run("controller", &tmp.path().join("killed"));
+    let (status, err, s) = signal_mid_run("controller", libc::SIGKILL, &tmp.path().join("killed"));
     assert!(!status.success());
     assert!(err.contains("controller died: killed by signal 9"), "{err}");
     assert_eq!(s["aborted"], true);
@@ -159,7 +160,7 @@ fn a_killed_controller_is_named_the_arm_stops_safely_and_the_next_run_succeeds()
 #[test]
 fn a_killed_plant_is_named_and_the_next_run_succeeds() {
     let tmp = tempfile::tempdir().unwrap();
-    let (status, err, s) = kill_mid_run("plant", &tmp.path().join("killed"));
+    let (status, err, s) = signal_mid_run("plant", libc::SIGKILL, &tmp.path().join("killed"));
     assert!(!status.success());
     assert!(err.contains("plant died: killed by signal 9"), "{err}");
     assert!(s["abort_reason"].as_str().unwrap().contains("plant"));
@@ -168,4 +169,22 @@ fn a_killed_plant_is_named_and_the_next_run_succeeds() {
     let next = tmp.path().join("next");
     let o = start(&[shortened("wrap", 0.3, tmp.path()).to_str().unwrap(), "--mode", "lockstep"], &next);
     assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// A stopped (SIGSTOP) process is alive but silent: the supervisor names it as hung,
+/// ends the run, and does not wait for it forever.
+#[test]
+fn a_hung_controller_or_plant_is_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (status, err, s) = signal_mid_run("controller", libc::SIGSTOP, &tmp.path().join("controller"));
+    assert!(!status.success());
+    assert!(err.contains("controller stopped answering"), "{err}");
+    let row = last_row(&tmp.path().join("controller"));
+    assert!(row[5..9].iter().all(|w| w.abs() < 2e-3), "the plant braked the arm: {:?}", &row[5..9]);
+    assert!(shm_files_of(s["run_id"].as_str().unwrap()).is_empty());
+
+    let (status, err, s) = signal_mid_run("plant", libc::SIGSTOP, &tmp.path().join("plant"));
+    assert!(!status.success());
+    assert!(err.contains("plant stopped answering: no joint state for"), "{err}");
+    assert!(shm_files_of(s["run_id"].as_str().unwrap()).is_empty());
 }
