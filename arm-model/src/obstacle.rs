@@ -7,7 +7,10 @@
 //! `soi`. For a disk `soi` is the paper's SOI radius r_0; for a rectangle it is the
 //! thickness of its boundary layer.
 
-use crate::Vec2;
+use crate::{Vec2, MAX_OBSTACLES};
+
+/// The obstacles of one instant, in a fixed-capacity list (no heap).
+pub type ObstacleList = arrayvec::ArrayVec<Obstacle, MAX_OBSTACLES>;
 
 /// The convex set an obstacle is grown from.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,10 +1,9 @@
 //! Scenario files: the arm, the task, the controller's gains and the obstacles, in
 //! TOML. A bad file is an error that names the file, the field and what is wrong.
 
-use crate::obstacle::Obstacle;
+use crate::obstacle::{Obstacle, ObstacleList};
 use crate::path::SinePath;
 use crate::{Vec2, MAX_LINKS, MAX_OBSTACLES, MIN_LINKS};
-use arrayvec::ArrayVec;
 use serde::Deserialize;
 use std::path::Path;
 
@@ -217,7 +216,7 @@ impl Scenario {
     }
 
     /// Every obstacle at time `t`, disks first, then rectangles, in file order.
-    pub fn obstacles_at(&self, t: f64, out: &mut ArrayVec<Obstacle, MAX_OBSTACLES>) {
+    pub fn obstacles_at(&self, t: f64, out: &mut ObstacleList) {
         out.clear();
         for d in &self.disk {
             let c = d.centre.sample(t);

@@ -3,10 +3,7 @@
 //! deterministic; in realtime the newest set, extrapolated by its velocity.
 
 use arm_model::obstacle::Obstacle;
-use arm_model::MAX_OBSTACLES;
-use arrayvec::ArrayVec;
-
-pub type ObstacleList = ArrayVec<Obstacle, MAX_OBSTACLES>;
+pub use arm_model::obstacle::ObstacleList;
 
 /// Sets kept: the supervisor publishes at most this far ahead.
 pub const FEED_DEPTH: usize = 256;

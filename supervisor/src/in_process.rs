@@ -4,10 +4,9 @@
 use crate::record::{run_is_over, CycleRecord, Recorder};
 use crate::results::Outcome;
 use crate::safety::AbortReason;
-use arm_model::obstacle::Obstacle;
+use arm_model::obstacle::ObstacleList;
 use arm_model::scenario::Scenario;
-use arm_model::{with_links, Joints, MAX_OBSTACLES};
-use arrayvec::ArrayVec;
+use arm_model::{with_links, Joints};
 use controller::{braking_torque, ConfigurationController};
 use plant::watchdog::{Incoming, Watchdog};
 use plant::{ArmDynamics, Simulator};
@@ -33,7 +32,7 @@ fn run_n<const N: usize>(scenario: &Scenario) -> (Outcome, Vec<CycleRecord>) {
     let mut ctl = ConfigurationController::<N>::from_scenario(scenario);
     let mut watchdog = Watchdog::<N>::new(scenario.arm.torque_limit_nm, scenario.arm.brake_damping_nms);
     let mut recorder = Recorder::<N>::new(scenario);
-    let mut obstacles = ArrayVec::<Obstacle, MAX_OBSTACLES>::new();
+    let mut obstacles = ObstacleList::new();
     let mut abort: Option<(AbortReason, f64)> = None;
 
     let mut k: u64 = 0;

@@ -34,6 +34,8 @@ enum Command {
     },
     /// List the built-in scenarios.
     List,
+    /// Redraw the pictures and index.html of a results directory.
+    Report { dir: PathBuf },
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -62,10 +64,21 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             }
             Ok(std::process::ExitCode::SUCCESS)
         }
+        Command::Report { dir } => {
+            for file in report::redraw(&dir)? {
+                println!("{}", file.display());
+            }
+            Ok(std::process::ExitCode::SUCCESS)
+        }
         Command::Start { scenario, mode, out, cores } => {
             let (text, file) = Scenario::resolve_source(&scenario)?;
             let s = Scenario::from_toml(&text, &file)?;
             let dir = out.unwrap_or_else(|| default_out_dir(&s.name));
+            // The run's own copy of its scenario: the processes load it, pictures use it.
+            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+            let scenario_file = dir.join("scenario.toml");
+            std::fs::write(&scenario_file, &text)
+                .with_context(|| format!("writing {}", scenario_file.display()))?;
             let (summary, records) = match mode {
                 Mode::InProcess => {
                     let (outcome, records) = supervisor::in_process::run(&s)?;
@@ -100,6 +113,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                 }
             };
             results::write(&dir, &summary, &records).context("writing results")?;
+            report::redraw(&dir).context("drawing the pictures")?;
             report(&summary, &dir)
         }
     }
@@ -123,7 +137,7 @@ fn report(s: &Summary, dir: &std::path::Path) -> Result<std::process::ExitCode> 
         .min_clearance_m
         .map_or("n/a".to_string(), |c| format!("{c:.4} m (link {})", s.min_clearance_link.unwrap_or(0)));
     println!(
-        "{}: {} cycles, tracking error max {:.4} m rms {:.4} m, min clearance {clearance}, max active {}/{}, peak torque {:.0} N m -> {}",
+        "{}: {} cycles, tracking error max {:.4} m rms {:.4} m, min clearance {clearance}, max active {}/{}, peak torque {:.0} N m -> {}/index.html",
         s.scenario, s.cycles, s.tracking_error_max_m, s.tracking_error_rms_m, s.max_active_constraints, s.redundancy, s.peak_torque_nm, dir.display()
     );
     if s.completed {

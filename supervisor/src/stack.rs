@@ -10,10 +10,9 @@ use crate::latency::LatencyRecorder;
 use crate::record::{run_is_over, CycleRecord, Recorder};
 use crate::results::Outcome;
 use crate::safety::AbortReason;
-use arm_model::obstacle::Obstacle;
+use arm_model::obstacle::ObstacleList;
 use arm_model::scenario::Scenario;
-use arm_model::{with_links, MAX_OBSTACLES};
-use arrayvec::ArrayVec;
+use arm_model::with_links;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
@@ -186,7 +185,7 @@ impl ObstacleSets {
         &mut self,
         upto: u64,
         scenario: &Scenario,
-        scratch: &mut ArrayVec<Obstacle, MAX_OBSTACLES>,
+        scratch: &mut ObstacleList,
     ) -> Result<(), StackError> {
         let before = self.next;
         while self.next <= upto {
@@ -289,7 +288,7 @@ fn run_n<const N: usize>(
     // The obstacle sets run ahead of the plant: far in lockstep (the controller waits
     // for the exact set of each cycle), a cycle or two in realtime (it extrapolates).
     let window: u64 = if realtime { 2 } else { 192 };
-    let mut obstacles = ArrayVec::<Obstacle, MAX_OBSTACLES>::new();
+    let mut obstacles = ObstacleList::new();
     let mut sets = ObstacleSets {
         out: obstacles_out,
         wake: ports::notifier(&node, domain, service::CONTROLLER_WAKE)?,

@@ -1,0 +1,48 @@
+//! Pictures of a run, SPEC section 9, drawn from its results directory alone
+//! (`scenario.toml`, `trajectory.csv`, `summary.json`, `latency/*.hgrm`), so a finished
+//! run can be redrawn at any time: `supervisor report DIR`.
+//!
+//! - `configurations.svg`: the arm every N cycles, light to dark, obstacles filled, SOIs
+//!   dashed, the desired path (the paper's Figures 4a-7a);
+//! - `tracking.svg`: the end-effector coordinate, or the path radius for a circular
+//!   path, against its desired value (Figures 4b-7b);
+//! - `safety.svg`: clearance per link and the active-constraint count over time;
+//! - `latency.svg`: percentile distributions of the recorded histograms;
+//! - `index.html`: all of them and the summary on one page.
+
+pub mod figures;
+pub mod hgrm;
+pub mod html;
+pub mod run_data;
+
+pub use run_data::RunData;
+
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    #[error("{file}: {message}")]
+    Input { file: String, message: String },
+    #[error(transparent)]
+    Scenario(#[from] arm_model::scenario::ScenarioError),
+    #[error("drawing {file}: {message}")]
+    Draw { file: String, message: String },
+    #[error("writing {file}: {source}")]
+    Write { file: String, source: std::io::Error },
+}
+
+/// Draws every picture of the run in `dir` and its `index.html`; returns the files written.
+pub fn redraw(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
+    let run = RunData::load(dir)?;
+    let mut written = vec![
+        figures::configurations(&run, &dir.join("configurations.svg"))?,
+        figures::tracking(&run, &dir.join("tracking.svg"))?,
+        figures::safety(&run, &dir.join("safety.svg"))?,
+    ];
+    let latency = hgrm::load_dir(&dir.join("latency"))?;
+    if !latency.is_empty() {
+        written.push(figures::latency(&latency, "Latency of the run", &dir.join("latency.svg"))?);
+    }
+    written.push(html::index(&run, &written, dir)?);
+    Ok(written)
+}

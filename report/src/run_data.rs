@@ -1,0 +1,84 @@
+//! A finished run as its results directory holds it.
+
+use crate::ReportError;
+use arm_model::scenario::Scenario;
+use serde_json::Value;
+use std::path::Path;
+
+/// One row of `trajectory.csv`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    pub t: f64,
+    pub theta: Vec<f64>,
+    pub x: [f64; 2],
+    pub x_d: [f64; 2],
+    pub active: u32,
+}
+
+#[derive(Debug, Clone)]
+pub struct RunData {
+    pub scenario: Scenario,
+    pub summary: Value,
+    pub rows: Vec<Row>,
+}
+
+impl RunData {
+    pub fn load(dir: &Path) -> Result<RunData, ReportError> {
+        let scenario = Scenario::load(&dir.join("scenario.toml"))?;
+        let summary_file = dir.join("summary.json");
+        let input =
+            |file: &Path, message: String| ReportError::Input { file: file.display().to_string(), message };
+        let text = std::fs::read_to_string(&summary_file).map_err(|e| input(&summary_file, e.to_string()))?;
+        let summary: Value = serde_json::from_str(&text).map_err(|e| input(&summary_file, e.to_string()))?;
+        let csv_file = dir.join("trajectory.csv");
+        let csv = std::fs::read_to_string(&csv_file).map_err(|e| input(&csv_file, e.to_string()))?;
+        let rows = parse_trajectory(&csv, scenario.links()).map_err(|m| input(&csv_file, m))?;
+        Ok(RunData { scenario, summary, rows })
+    }
+
+    /// Seconds at which the run aborted, if it did.
+    pub fn abort_time(&self) -> Option<f64> {
+        self.summary["abort_time_s"].as_f64()
+    }
+}
+
+fn parse_trajectory(csv: &str, links: usize) -> Result<Vec<Row>, String> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().ok_or("empty file")?.split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).ok_or(format!("no column `{name}`"));
+    let (t, x, y, xd, yd, active) =
+        (col("t")?, col("x")?, col("y")?, col("x_d")?, col("y_d")?, col("active_constraints")?);
+    let theta: Vec<usize> = (1..=links).map(|i| col(&format!("theta_{i}"))).collect::<Result<_, _>>()?;
+    lines
+        .enumerate()
+        .map(|(i, line)| {
+            let cells: Vec<&str> = line.split(',').collect();
+            let num = |c: usize| -> Result<f64, String> {
+                cells.get(c).and_then(|v| v.parse().ok()).ok_or(format!(
+                    "row {}: column {} is not a number",
+                    i + 2,
+                    header[c]
+                ))
+            };
+            Ok(Row {
+                t: num(t)?,
+                theta: theta.iter().map(|&c| num(c)).collect::<Result<_, _>>()?,
+                x: [num(x)?, num(y)?],
+                x_d: [num(xd)?, num(yd)?],
+                active: num(active)? as u32,
+            })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_row_with_a_bad_number_names_its_line() {
+        let csv = "t,theta_1,theta_2,theta_3,x,y,x_d,y_d,active_constraints\n0,0,0,0,1,1,1,1,0\n0.001,0,oops,0,1,1,1,1,0\n";
+        let err = super::parse_trajectory(csv, 3).unwrap_err();
+        assert!(err.contains("row 3") && err.contains("theta_2"), "{err}");
+        let good = "t,theta_1,theta_2,theta_3,x,y,x_d,y_d,active_constraints\n0,0,0,0,1,1,1,1,0\n";
+        assert_eq!(super::parse_trajectory(good, 3).unwrap().len(), 1);
+    }
+}
