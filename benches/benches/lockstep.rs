@@ -41,6 +41,8 @@ fn lockstep_wrap(c: &mut Criterion) {
         interrupt: Arc::new(AtomicBool::new(false)),
         progress: false,
         bin_dir: Some(release_dir()),
+        driver: stack::Driver::Sim,
+        run_id: None,
     };
     let mut group = c.benchmark_group("lockstep_three_processes");
     group.sample_size(10);

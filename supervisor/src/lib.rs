@@ -3,6 +3,7 @@
 //! ([`results`]), and the in-process mode that runs plant, controller and supervisor
 //! in one loop ([`in_process`]).
 
+pub mod conformance;
 pub mod in_process;
 pub mod latency;
 pub mod record;

@@ -8,7 +8,10 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use supervisor::results::{self, Summary};
-use supervisor::stack::StackOptions;
+use supervisor::stack::{Driver, StackOptions};
+
+/// The run id an external driver uses when none is given (see docs/driver-guide.md).
+const DEFAULT_EXTERNAL_RUN: &str = "000000000001";
 use transport::args::CycleMode;
 
 #[derive(Parser)]
@@ -31,11 +34,36 @@ enum Command {
         /// Cores for the plant and the controller, e.g. `0,1` (realtime default: 0,1).
         #[arg(long, value_parser = parse_cores)]
         cores: Option<[usize; 2]>,
+        /// `sim` spawns the simulated plant; `external` waits for a driver process.
+        #[arg(long, value_enum, default_value_t = DriverKind::Sim)]
+        driver: DriverKind,
+        /// How long to wait for an external driver, seconds.
+        #[arg(long, default_value_t = 30.0)]
+        driver_timeout: f64,
+        /// The run's id, 12 hex digits (default: fresh; with --driver external:
+        /// 000000000001, the id drivers use by default).
+        #[arg(long)]
+        run: Option<String>,
     },
     /// List the built-in scenarios.
     List,
     /// Redraw the pictures and index.html of a results directory.
     Report { dir: PathBuf },
+    /// Check a running driver against every duty of the driver contract.
+    CheckDriver {
+        /// The run id the driver was started with.
+        #[arg(long, default_value = DEFAULT_EXTERNAL_RUN)]
+        run: String,
+        /// How long to wait for the driver to be ready, seconds.
+        #[arg(long, default_value_t = 30.0)]
+        timeout: f64,
+    },
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum DriverKind {
+    Sim,
+    External,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -64,13 +92,33 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             }
             Ok(std::process::ExitCode::SUCCESS)
         }
+        Command::CheckDriver { run, timeout } => {
+            let domain = transport::RunDomain::join(&run)?;
+            // The checker answers the driver's states: it needs to be as prompt as a controller.
+            let req = transport::rt::RtRequest { core: None, fifo_priority: Some(70), lock_memory: true };
+            let granted = transport::rt::apply(&req);
+            eprintln!("check-driver: {}", transport::rt::describe(&req, granted));
+            let result =
+                supervisor::conformance::check(&domain, std::time::Duration::from_secs_f64(timeout.max(0.0)));
+            domain.remove_leftovers();
+            let duties = result?;
+            let failed = duties.iter().filter(|d| d.outcome.is_err()).count();
+            for d in &duties {
+                match &d.outcome {
+                    Ok(detail) => println!("PASS  {}: {detail}", d.name),
+                    Err(why) => println!("FAIL  {}: {why}", d.name),
+                }
+            }
+            println!("check-driver: {} of {} duties met", duties.len() - failed, duties.len());
+            Ok(if failed == 0 { std::process::ExitCode::SUCCESS } else { std::process::ExitCode::FAILURE })
+        }
         Command::Report { dir } => {
             for file in report::redraw(&dir)? {
                 println!("{}", file.display());
             }
             Ok(std::process::ExitCode::SUCCESS)
         }
-        Command::Start { scenario, mode, out, cores } => {
+        Command::Start { scenario, mode, out, cores, driver, driver_timeout, run } => {
             let (text, file) = Scenario::resolve_source(&scenario)?;
             let s = Scenario::from_toml(&text, &file)?;
             let dir = out.unwrap_or_else(|| default_out_dir(&s.name));
@@ -79,6 +127,9 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             let scenario_file = dir.join("scenario.toml");
             std::fs::write(&scenario_file, &text)
                 .with_context(|| format!("writing {}", scenario_file.display()))?;
+            if driver == DriverKind::External && mode == Mode::InProcess {
+                anyhow::bail!("--driver external needs the three-process stack: --mode realtime or lockstep");
+            }
             let (summary, records) = match mode {
                 Mode::InProcess => {
                     let (outcome, records) = supervisor::in_process::run(&s)?;
@@ -101,6 +152,15 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                         interrupt,
                         progress: std::io::stderr().is_terminal(),
                         bin_dir: None,
+                        driver: match driver {
+                            DriverKind::Sim => Driver::Sim,
+                            DriverKind::External => Driver::External {
+                                timeout: std::time::Duration::from_secs_f64(driver_timeout.max(0.0)),
+                            },
+                        },
+                        run_id: run.or_else(|| {
+                            (driver == DriverKind::External).then(|| DEFAULT_EXTERNAL_RUN.to_string())
+                        }),
                     };
                     let run = supervisor::stack::run(&s, &opts)?;
                     for note in &run.notes {

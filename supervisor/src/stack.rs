@@ -34,6 +34,15 @@ use transport::{ports, RunDomain};
 
 /// How long the plant and the controller get to come up.
 const READY_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Who drives the arm.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Driver {
+    /// The supervisor spawns the simulated plant.
+    Sim,
+    /// A driver process started by the user; the supervisor waits this long for it.
+    External { timeout: Duration },
+}
 /// SCHED_FIFO priorities asked for in realtime mode.
 const PLANT_PRIORITY: i32 = 80;
 const CONTROLLER_PRIORITY: i32 = 79;
@@ -51,6 +60,9 @@ pub struct StackOptions {
     pub progress: bool,
     /// Where to find `plant` and `controller` (default: beside this executable).
     pub bin_dir: Option<PathBuf>,
+    pub driver: Driver,
+    /// The run's id; a fresh one when `None`. An external driver must be told it.
+    pub run_id: Option<String>,
 }
 
 /// What a three-process run produced.
@@ -86,7 +98,10 @@ fn ipc<E: core::fmt::Debug>(what: &str) -> impl Fn(E) -> StackError + '_ {
 pub fn run(scenario: &Scenario, opts: &StackOptions) -> Result<StackRun, StackError> {
     // Whatever earlier runs left behind (killed processes, a killed supervisor) goes first.
     transport::domain::clean_stale_runs();
-    let domain = RunDomain::new_unique();
+    let domain = match &opts.run_id {
+        Some(id) => RunDomain::join(id)?,
+        None => RunDomain::new_unique(),
+    };
     let result = with_links!(scenario.links(), N => run_n::<N>(scenario, opts, &domain))
         .unwrap_or(Err(StackError::Links(scenario.links())));
     domain.remove_leftovers();
@@ -242,16 +257,34 @@ fn run_n<const N: usize>(
             .and_then(|p| p.parent().map(Path::to_path_buf))
             .unwrap_or_else(|| PathBuf::from(".")),
     };
-    let mut plant = Peer::spawn("plant", &bin_dir, &plant_args)?;
+    let mut notes = Vec::new();
+    let (mut plant, driver_name, driver_timeout) = match opts.driver {
+        Driver::Sim => (Some(Peer::spawn("plant", &bin_dir, &plant_args)?), "plant", READY_TIMEOUT),
+        Driver::External { timeout } => {
+            eprintln!(
+                "supervisor: waiting {timeout:?} for a driver on run {} (start it with --run {} --scenario {})",
+                domain.run_id(),
+                domain.run_id(),
+                opts.scenario_file.display()
+            );
+            (None, "driver", timeout)
+        }
+    };
     let mut controller = Peer::spawn("controller", &bin_dir, &controller_args)?;
 
-    // Both up: the plant announces its initial state, the controller its readiness.
-    let mut notes = Vec::new();
+    // Both up: the driver announces its initial state, the controller its readiness.
     let (mut plant_rt, mut controller_rt) = (None, None);
     let until = now_ns() + READY_TIMEOUT.as_nanos() as u64;
+    let driver_until = now_ns() + driver_timeout.as_nanos() as u64;
     while plant_rt.is_none() || controller_rt.is_none() {
         while let Some(s) = state_in.receive().map_err(ipc("reading the joint state"))? {
             if s.status == driver_status::READY {
+                if s.links as usize != N {
+                    return Err(StackError::NotReady {
+                        name: driver_name,
+                        detail: format!("it drives {} joints; the scenario's arm has {N}", s.links),
+                    });
+                }
                 plant_rt = Some(s.rt_granted);
             }
         }
@@ -260,24 +293,39 @@ fn run_n<const N: usize>(
                 controller_rt = Some(s.rt_granted);
             }
         }
-        for (peer, up) in [(&mut plant, plant_rt.is_some()), (&mut controller, controller_rt.is_some())] {
+        for (peer, up) in
+            [(plant.as_mut(), plant_rt.is_some()), (Some(&mut controller), controller_rt.is_some())]
+        {
+            let Some(peer) = peer else { continue };
             let name = peer.name;
             if let Some(how) = peer.exited() {
                 return Err(StackError::NotReady { name, detail: how.to_string() });
             }
             if !up && now_ns() > until {
                 return Err(StackError::NotReady {
-                    name: peer.name,
+                    name,
                     detail: format!("no word within {READY_TIMEOUT:?}"),
                 });
             }
+        }
+        if plant.is_none() && plant_rt.is_none() && now_ns() > driver_until {
+            return Err(StackError::NotReady {
+                name: "driver",
+                detail: format!(
+                    "no driver published a ready state on run {} within {driver_timeout:?}; see docs/driver-guide.md",
+                    domain.run_id()
+                ),
+            });
         }
         std::thread::sleep(Duration::from_millis(1));
     }
     let rt_note = |name: &str, pid: u32, req: &RtRequest, granted: u32| {
         format!("{name} (pid {pid}): {}", rt::describe(req, granted))
     };
-    notes.push(rt_note("plant", plant.pid(), &plant_args.rt_request(), plant_rt.unwrap_or(0)));
+    match &plant {
+        Some(p) => notes.push(rt_note("plant", p.pid(), &plant_args.rt_request(), plant_rt.unwrap_or(0))),
+        None => notes.push(format!("driver: external, {}", rt::describe_granted(plant_rt.unwrap_or(0)))),
+    }
     notes.push(rt_note(
         "controller",
         controller.pid(),
@@ -333,7 +381,7 @@ fn run_n<const N: usize>(
             let detail = how.to_string();
             fault(&mut abort, AbortReason::PeerDied { peer: "controller", detail });
         }
-        if let Some(how) = plant.exited() {
+        if let Some(how) = plant.as_mut().and_then(|p| p.exited()) {
             let detail = how.to_string();
             fault(&mut abort, AbortReason::PeerDied { peer: "plant", detail });
             plant_gone = true;
@@ -403,9 +451,10 @@ fn run_n<const N: usize>(
             sets.publish_until(p.seq + window, scenario, &mut obstacles)?;
         }
 
-        if !plant_gone && plant.exited().is_none() && now.saturating_sub(last_state_ns) > hang_ns {
+        let driver_alive = plant.as_mut().is_none_or(|p| p.exited().is_none());
+        if !plant_gone && driver_alive && now.saturating_sub(last_state_ns) > hang_ns {
             let detail = format!("no joint state for {} ms", (now - last_state_ns) / 1_000_000);
-            fault(&mut abort, AbortReason::PeerHung { peer: "plant", detail });
+            fault(&mut abort, AbortReason::PeerHung { peer: driver_name, detail });
             plant_gone = true;
         }
         if matches!(
@@ -451,7 +500,9 @@ fn run_n<const N: usize>(
 
     let _ =
         commands.send(command::STOP, if abort.is_some() { reason::PEER_FAULT } else { reason::COMPLETED });
-    plant.finish(Duration::from_secs(2));
+    if let Some(p) = plant.as_mut() {
+        p.finish(Duration::from_secs(2));
+    }
     controller.finish(Duration::from_secs(2));
     if lost_rows > 0 {
         notes.push(format!("{lost_rows} cycles were not recorded (the supervisor fell behind)"));
@@ -459,7 +510,7 @@ fn run_n<const N: usize>(
     let outcome = Outcome {
         scenario: scenario.name.clone(),
         mode: opts.mode.as_str().into(),
-        driver: "sim".into(),
+        driver: if plant.is_some() { "sim" } else { "external" }.into(),
         redundancy: scenario.redundancy(),
         planned_cycles: planned,
         abort,

@@ -39,6 +39,21 @@ pub fn apply(req: &RtRequest) -> u32 {
     granted
 }
 
+/// What a process that chose its own settings reports it was granted.
+pub fn describe_granted(granted: u32) -> String {
+    let names = [
+        (rt_granted::PINNED, "pinned"),
+        (rt_granted::SCHED_FIFO, "SCHED_FIFO"),
+        (rt_granted::MLOCKALL, "mlockall"),
+    ];
+    let parts: Vec<&str> = names.iter().filter(|(bit, _)| granted & bit != 0).map(|(_, n)| *n).collect();
+    if parts.is_empty() {
+        "no real-time settings granted".into()
+    } else {
+        parts.join(", ")
+    }
+}
+
 /// "core 0 pinned, SCHED_FIFO 80, mlockall" with "refused" where not granted.
 pub fn describe(req: &RtRequest, granted: u32) -> String {
     let mut parts = Vec::new();

@@ -1,0 +1,305 @@
+//! `supervisor check-driver`: the duties every driver of the stack must meet (SPEC
+//! section 8), each checked against the running driver and reported pass or fail.
+//!
+//! The check plays controller and supervisor at once: it starts the driver, answers
+//! its states with torques it chooses, and watches what the driver reports applying.
+
+use iceoryx2::node::{Node, NodeState};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use ipc_types::{
+    command, driver_fault, driver_status, service, JointState, JointTorque, RunCommand, MAX_JOINTS,
+};
+use std::time::Duration;
+use transport::clock::now_ns;
+use transport::{ports, RunDomain};
+
+/// The period every driver cycles at.
+const PERIOD_NS: f64 = 1e6;
+
+/// One duty and how the driver did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Duty {
+    pub name: &'static str,
+    /// Pass with what was seen, or fail with why.
+    pub outcome: Result<String, String>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CheckError {
+    #[error(transparent)]
+    Domain(#[from] transport::domain::DomainError),
+    #[error(transparent)]
+    Port(#[from] transport::ports::PortError),
+    #[error("no driver published a ready state on run {run} within {timeout:?}")]
+    NoDriver { run: String, timeout: Duration },
+    #[error("iceoryx2: {0}")]
+    Ipc(String),
+}
+
+type Ipc = ipc::Service;
+
+struct Bench {
+    states: Subscriber<Ipc, JointState, ()>,
+    torque: Publisher<Ipc, JointTorque, ()>,
+    commands: Publisher<Ipc, RunCommand, ()>,
+    wake_driver: iceoryx2::port::notifier::Notifier<Ipc>,
+    woken: Listener<Ipc>,
+    links: usize,
+    command_seq: u64,
+}
+
+/// What the driver reported while the check answered it.
+type Seen = Vec<JointState>;
+
+impl Bench {
+    fn command(&mut self, c: u32) -> Result<(), CheckError> {
+        self.command_seq += 1;
+        let cmd = RunCommand { seq: self.command_seq, issued_ns: now_ns(), command: c, reason: 0 };
+        self.commands.send_copy(cmd).map_err(|e| CheckError::Ipc(format!("{e:?}")))?;
+        let _ = self.wake_driver.notify();
+        Ok(())
+    }
+
+    /// Makes sure the driver is running, not safe-stopped from an earlier duty: a start
+    /// command re-arms it. Returns whether that was needed.
+    fn ensure_running(&mut self) -> Result<bool, CheckError> {
+        let seen = self.run(5, |_| Some([0.0; MAX_JOINTS]))?;
+        if seen.last().is_some_and(|s| s.status == driver_status::SAFE_STOP) {
+            self.command(command::START)?;
+            self.run(20, |_| Some([0.0; MAX_JOINTS]))?;
+            return Ok(true);
+        }
+        Ok(false)
+    }
+
+    /// For `cycles` states, answers each with `torque(state)` (none: stay silent).
+    fn run(
+        &mut self,
+        cycles: usize,
+        mut torque: impl FnMut(&JointState) -> Option<[f64; MAX_JOINTS]>,
+    ) -> Result<Seen, CheckError> {
+        let mut seen = Vec::with_capacity(cycles);
+        let until = now_ns() + (cycles as u64 + 500) * 2_000_000;
+        while seen.len() < cycles && now_ns() < until {
+            let _ = self.woken.timed_wait(|_| {}, Duration::from_millis(5));
+            while let Some(s) = self.states.receive().map_err(|e| CheckError::Ipc(format!("{e:?}")))? {
+                let s = *s;
+                if s.status == driver_status::READY || s.status == driver_status::STOPPED {
+                    continue;
+                }
+                if let Some(tau) = torque(&s) {
+                    let t = JointTorque {
+                        seq: s.seq,
+                        received_ns: now_ns(),
+                        published_ns: now_ns(),
+                        tau,
+                        links: self.links as u32,
+                        braking: 0,
+                    };
+                    self.torque.send_copy(t).map_err(|e| CheckError::Ipc(format!("{e:?}")))?;
+                    let _ = self.wake_driver.notify();
+                }
+                seen.push(s);
+            }
+        }
+        Ok(seen)
+    }
+}
+
+fn torque_on_joint_1(value: f64) -> [f64; MAX_JOINTS] {
+    let mut t = [0.0; MAX_JOINTS];
+    t[0] = value;
+    t
+}
+
+fn pass(detail: String) -> Result<String, String> {
+    Ok(detail)
+}
+
+/// Checks the driver on `domain`; `timeout` bounds the wait for it to be ready.
+pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckError> {
+    let node = domain.node("check-driver")?;
+    let mut b = Bench {
+        states: ports::subscriber::<JointState>(&node, domain, service::JOINT_STATE, ports::RECORD_BUFFER)?,
+        torque: ports::publisher::<JointTorque>(&node, domain, service::JOINT_TORQUE)?,
+        commands: ports::publisher::<RunCommand>(&node, domain, service::COMMAND)?,
+        wake_driver: ports::notifier(&node, domain, service::DRIVER_WAKE)?,
+        woken: ports::listener(&node, domain, service::CONTROLLER_WAKE)?,
+        links: 0,
+        command_seq: 0,
+    };
+    let until = now_ns() + timeout.as_nanos() as u64;
+    let ready = loop {
+        if let Some(s) = b.states.receive().map_err(|e| CheckError::Ipc(format!("{e:?}")))? {
+            if s.status == driver_status::READY {
+                break *s;
+            }
+        }
+        if now_ns() > until {
+            return Err(CheckError::NoDriver { run: domain.run_id().to_string(), timeout });
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    b.links = ready.links as usize;
+    let mut duties = Vec::new();
+    b.command(command::START)?;
+
+    // 1. Cycle: increasing seq, increasing stamps, 1 ms apart.
+    let seen = b.run(400, |_| Some([0.0; MAX_JOINTS]))?;
+    duties.push(Duty {
+        name: "publishes state at the cycle, seq increasing, stamps monotonic",
+        outcome: cycle_duty(&seen),
+    });
+
+    // 2. Response: a torque on joint 1 makes it turn that way.
+    let rearmed = b.ensure_running()?;
+    let push = 50.0;
+    let seen = b.run(300, |_| Some(torque_on_joint_1(push)))?;
+    let outcome = match (seen.first(), seen.last()) {
+        (Some(a), Some(z)) if seen.len() >= 250 => {
+            let applied = seen.iter().skip(2).filter(|s| s.tau_applied[0] == push).count();
+            let dw = z.qd[0] - a.qd[0];
+            if applied < seen.len() - 5 {
+                Err(format!("reported applying {push} N m in only {applied} of {} cycles", seen.len()))
+            } else if dw <= 0.01 {
+                Err(format!("joint 1 rate changed by {dw:.4} rad/s under {push} N m"))
+            } else {
+                pass(format!("joint 1 rate rose by {dw:.3} rad/s under {push} N m{}", restarted(rearmed)))
+            }
+        }
+        _ => Err(format!("only {} states in 300 cycles", seen.len())),
+    };
+    duties.push(Duty { name: "the state responds to applied torque", outcome });
+    // Slow the arm down again.
+    b.run(400, |s| Some(core::array::from_fn(|i| -100.0 * s.qd[i])))?;
+
+    // 3. Watchdog: hold the last torque, then a safe stop.
+    b.ensure_running()?;
+    let last = 5.0;
+    b.run(20, |_| Some(torque_on_joint_1(last)))?;
+    let seen = b.run(60, |_| None)?;
+    let held = seen.iter().filter(|s| s.status == driver_status::HOLDING && s.tau_applied[0] == last).count();
+    let stop_at = seen.iter().position(|s| s.status == driver_status::SAFE_STOP);
+    let outcome = match stop_at {
+        None => Err(format!("no safe stop within {} cycles without torque", seen.len())),
+        Some(_) if held == 0 => Err("went to a safe stop without holding the last torque".into()),
+        Some(k) if seen[k..].iter().skip(1).any(|s| s.tau_applied[0] == last) => {
+            Err("still applies the last torque after its safe stop".into())
+        }
+        Some(k) if seen[k].faults & driver_fault::CONTROLLER_TIMEOUT == 0 => {
+            Err("safe stop without the CONTROLLER_TIMEOUT fault bit".into())
+        }
+        Some(k) => pass(format!("held {held} cycles, safe stop {k} cycles after the torques stopped")),
+    };
+    duties.push(Duty { name: "holds, then safe-stops, when torques stop", outcome });
+
+    // 4. A new controller (new node, new publisher) and a start command: it runs again.
+    let second = domain.node("check-driver-controller-2")?;
+    b.torque = ports::publisher::<JointTorque>(&second, domain, service::JOINT_TORQUE)?;
+    b.command(command::START)?;
+    let fresh = 3.0;
+    let seen = b.run(100, |_| Some(torque_on_joint_1(fresh)))?;
+    let resumed =
+        seen.iter().filter(|s| s.status == driver_status::RUNNING && s.tau_applied[0] == fresh).count();
+    let outcome = if resumed >= 50 {
+        pass(format!(
+            "running again, applying the new controller's torque in {resumed} of {} cycles",
+            seen.len()
+        ))
+    } else {
+        Err(format!("applied the new controller's torque in only {resumed} of {} cycles", seen.len()))
+    };
+    duties.push(Duty { name: "survives a controller restart", outcome });
+
+    // 5. Bad torques, one at a time between good ones (within the hold time).
+    let rearmed = b.ensure_running()?;
+    let bad = [f64::NAN, f64::INFINITY, 1e9, f64::NEG_INFINITY, -1e9];
+    let mut k = 0usize;
+    let seen = b.run(100, |s| {
+        k += 1;
+        Some(torque_on_joint_1(if s.seq % 2 == 0 { 1.0 } else { bad[k % bad.len()] }))
+    })?;
+    let leaked = seen
+        .iter()
+        .flat_map(|s| s.tau_applied[..b.links].iter())
+        .filter(|t| !t.is_finite() || t.abs() >= 1e9)
+        .count();
+    let faults = seen.last().map_or(0, |s| s.faults);
+    let outcome = if leaked > 0 {
+        Err(format!("applied {leaked} NaN, infinite or over-limit torques"))
+    } else if faults & driver_fault::TORQUE_NOT_FINITE == 0 || faults & driver_fault::TORQUE_OVER_LIMIT == 0 {
+        Err(format!("rejected them but did not report it (faults = {faults:#x})"))
+    } else {
+        pass(format!("none of {} bad torques applied; faults reported{}", seen.len() / 2, restarted(rearmed)))
+    };
+    duties.push(Duty { name: "rejects NaN and over-limit torques", outcome });
+
+    // 6. Stop: the driver leaves, its node with it.
+    b.command(command::STOP)?;
+    let until = now_ns() + 3_000_000_000;
+    let mut others = usize::MAX;
+    while now_ns() < until {
+        // Ours: the checker and its second controller.
+        others = alive_nodes(domain).saturating_sub(2);
+        if others == 0 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let outcome = if others == 0 {
+        pass("its node is gone".into())
+    } else {
+        Err(format!("{others} driver node(s) still alive 3 s after the stop command"))
+    };
+    duties.push(Duty { name: "shuts down on the stop command", outcome });
+    Ok(duties)
+}
+
+fn restarted(rearmed: bool) -> &'static str {
+    if rearmed {
+        " (after a start command: an earlier duty left it safe-stopped)"
+    } else {
+        ""
+    }
+}
+
+fn cycle_duty(seen: &Seen) -> Result<String, String> {
+    if seen.len() < 300 {
+        return Err(format!("only {} states", seen.len()));
+    }
+    if let Some(w) = seen.windows(2).find(|w| w[1].seq != w[0].seq + 1) {
+        return Err(format!("seq went from {} to {}", w[0].seq, w[1].seq));
+    }
+    if let Some(w) = seen.windows(2).find(|w| w[1].published_ns <= w[0].published_ns) {
+        return Err(format!("stamp of seq {} is not after seq {}", w[1].seq, w[0].seq));
+    }
+    let mut gaps: Vec<f64> =
+        seen.windows(2).map(|w| (w[1].published_ns - w[0].published_ns) as f64).collect();
+    gaps.sort_by(f64::total_cmp);
+    let median = gaps[gaps.len() / 2];
+    let span = (seen[seen.len() - 1].published_ns - seen[0].published_ns) as f64 / (seen.len() - 1) as f64;
+    if (median - PERIOD_NS).abs() > 0.1 * PERIOD_NS || (span - PERIOD_NS).abs() > 0.05 * PERIOD_NS {
+        return Err(format!("cycle median {:.3} ms, mean {:.3} ms; expected 1 ms", median / 1e6, span / 1e6));
+    }
+    let late = seen.iter().filter(|s| s.status != driver_status::RUNNING).count();
+    pass(format!(
+        "{} states, seq contiguous, median cycle {:.3} ms, mean {:.4} ms, {late} holding (the checker's answers came late)",
+        seen.len(),
+        median / 1e6,
+        span / 1e6
+    ))
+}
+
+fn alive_nodes(domain: &RunDomain) -> usize {
+    let mut alive = 0;
+    let _ = Node::<Ipc>::list(domain.config(), |s| {
+        if let NodeState::Alive(_) = s {
+            alive += 1;
+        }
+        CallbackProgression::Continue
+    });
+    alive
+}
