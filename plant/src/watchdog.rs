@@ -91,6 +91,8 @@ impl<const N: usize> Watchdog<N> {
                     None
                 }
             },
+            // A safe-stopped driver expects no torque: nothing is late.
+            Incoming::Missing if self.safe_stop => None,
             Incoming::Missing => {
                 self.deadline_misses += 1;
                 self.faults |= driver_fault::DEADLINE_MISS;
@@ -148,6 +150,9 @@ mod tests {
         assert_eq!(d.tau.as_slice(), &[-5.0, 10.0]);
         assert_eq!(w.deadline_misses, u64::from(HOLD_CYCLES) + 1);
         assert_ne!(w.faults & driver_fault::CONTROLLER_TIMEOUT, 0);
+        // No more deadline misses while stopped: no torque is expected.
+        w.decide(Incoming::Missing, &qd());
+        assert_eq!(w.deadline_misses, u64::from(HOLD_CYCLES) + 1);
         // Latched: a good torque does not end the safe stop...
         assert_eq!(w.decide(Incoming::Torque(&[1.0, 2.0]), &qd()).status, driver_status::SAFE_STOP);
         // ...a restart does.

@@ -410,7 +410,7 @@ fn run_n<const N: usize>(
             }
             if s.status == driver_status::SAFE_STOP && s.faults & driver_fault::CONTROLLER_TIMEOUT != 0 {
                 let detail = format!(
-                    "no valid torque for {} cycles; the plant made a safe stop",
+                    "no valid torque for {} cycles; the driver made a safe stop",
                     plant::watchdog::HOLD_CYCLES + 1
                 );
                 if abort.is_none() {

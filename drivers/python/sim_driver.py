@@ -1,0 +1,319 @@
+#!/usr/bin/env python3
+"""A driver for the configuration-control stack, in Python: it simulates the arm that a
+scenario file describes and honours the driver contract (docs/driver-guide.md).
+
+    python3 drivers/python/sim_driver.py --scenario scenarios/wrap.toml [--run 000000000001]
+        [--mode realtime|lockstep] [--core N] [--fifo PRIO] [--mlock]
+
+Per cycle k, on absolute 1 ms deadlines: publish JointState{seq k} and wake the
+controller; wait for JointTorque{seq k} until the deadline; apply it over the period
+(NaN, infinite or over-limit torques never); hold the last good torque for 3 missed
+cycles, then make a safe stop (no drive torque, joints braked by damping) until a start
+command; leave on the stop command.
+"""
+
+import argparse
+import ctypes
+import gc
+import math
+import os
+import sys
+import time
+import tomllib
+
+import iceoryx2 as iox2
+import numpy as np
+
+import ccs_wire as w
+
+HOLD_CYCLES = 3
+TORQUE_PTR = ctypes.POINTER(w.JointTorque)
+COMMAND_PTR = ctypes.POINTER(w.RunCommand)
+PERIOD_NS = 1_000_000
+# The simulation step and the publish must fit after the torque arrives.
+STEP_BUDGET_NS = 250_000
+# In lockstep a torque may take this long before it counts as missing.
+LOCKSTEP_TIMEOUT_NS = 250_000_000
+
+
+class Arm:
+    """Thin uniform rods with revolute joints in a horizontal plane (the paper's (25))."""
+
+    def __init__(self, links):
+        self.l = [float(x["length_m"]) for x in links]
+        self.m = [float(x["mass_kg"]) for x in links]
+        self.c = [float(x["friction_nms"]) for x in links]
+        self.com = [0.5 * l for l in self.l]
+        self.inertia = [m * l * l / 12.0 for m, l in zip(self.m, self.l)]
+        self.n = len(self.l)
+
+    def inverse_dynamics(self, q, qd, qdd):
+        """Recursive Newton-Euler: H qdd + V (friction excluded)."""
+        n = self.n
+        ux, uy, alpha, fx, fy = [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n
+        phi = omega = acc = 0.0
+        ax = ay = 0.0
+        for i in range(n):
+            phi += q[i]
+            omega += qd[i]
+            acc += qdd[i]
+            cx, cy = math.cos(phi), math.sin(phi)
+            alx = acc * -cy - omega * omega * cx
+            aly = acc * cx - omega * omega * cy
+            fx[i] = self.m[i] * (ax + self.com[i] * alx)
+            fy[i] = self.m[i] * (ay + self.com[i] * aly)
+            ax += self.l[i] * alx
+            ay += self.l[i] * aly
+            ux[i], uy[i], alpha[i] = cx, cy, acc
+        tau = [0.0] * n
+        nfx = nfy = moment = 0.0
+        for i in reversed(range(n)):
+            rcx, rcy = self.com[i] * ux[i], self.com[i] * uy[i]
+            rlx, rly = self.l[i] * ux[i], self.l[i] * uy[i]
+            moment = self.inertia[i] * alpha[i] + (rcx * fy[i] - rcy * fx[i]) + (rlx * nfy - rly * nfx) + moment
+            nfx += fx[i]
+            nfy += fy[i]
+            tau[i] = moment
+        return tau
+
+    def acceleration(self, q, qd, tau):
+        n = self.n
+        zero = [0.0] * n
+        h = np.empty((n, n))
+        for j in range(n):
+            e = [0.0] * n
+            e[j] = 1.0
+            h[:, j] = self.inverse_dynamics(q, zero, e)
+        bias = self.inverse_dynamics(q, qd, zero)
+        rhs = np.array([tau[i] - bias[i] - self.c[i] * qd[i] for i in range(n)])
+        return np.linalg.solve(h, rhs)
+
+    def step(self, q, qd, tau, dt):
+        """Semi-implicit Euler with the torque held over the step."""
+        qdd = self.acceleration(q, qd, tau)
+        qd = [qd[i] + dt * qdd[i] for i in range(self.n)]
+        q = [q[i] + dt * qd[i] for i in range(self.n)]
+        return q, qd
+
+
+def check_torque(tau, n, limit):
+    """The fault bit of the first bad value, or 0 when every joint's torque is good."""
+    for t in tau[:n]:
+        if not math.isfinite(t):
+            return w.TORQUE_NOT_FINITE
+        if abs(t) > limit:
+            return w.TORQUE_OVER_LIMIT
+    return 0
+
+
+class Ports:
+    def __init__(self, run):
+        cfg = iox2.config.default()
+        cfg.global_cfg.prefix = iox2.FileName.new(w.domain_prefix(run))
+        self.node = (
+            iox2.NodeBuilder.new()
+            .name(iox2.NodeName.new("py-sim-driver"))
+            .config(cfg)
+            .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+            .create(iox2.ServiceType.Ipc)
+        )
+        self.state_out = self.topic(run, w.JOINT_STATE, w.JointState, w.RECORD_BUFFER).publisher_builder().max_loaned_samples(2).create()
+        self.torque_in = self.topic(run, w.JOINT_TORQUE, w.JointTorque, w.RECORD_BUFFER).subscriber_builder().buffer_size(4).create()
+        self.commands = self.topic(run, w.COMMAND, w.RunCommand, w.COMMAND_BUFFER).subscriber_builder().buffer_size(w.COMMAND_BUFFER).create()
+        self.wake_controller = self.event(run, w.CONTROLLER_WAKE).notifier_builder().create()
+        self.wake = self.event(run, w.DRIVER_WAKE).listener_builder().create()
+
+    def topic(self, run, name, payload, max_buffer):
+        # The same QoS as the Rust side (transport/src/ports.rs), so either may create it.
+        return (
+            self.node.service_builder(iox2.ServiceName.new(w.service_name(run, name)))
+            .publish_subscribe(payload)
+            .history_size(0)
+            .subscriber_max_buffer_size(max_buffer)
+            .subscriber_max_borrowed_samples(2)
+            .enable_safe_overflow(True)
+            .max_publishers(4)
+            .max_subscribers(8)
+            .max_nodes(16)
+            .open_or_create()
+        )
+
+    def event(self, run, name):
+        return (
+            self.node.service_builder(iox2.ServiceName.new(w.service_name(run, name)))
+            .event()
+            .max_notifiers(8)
+            .max_listeners(4)
+            .max_nodes(16)
+            .open_or_create()
+        )
+
+    def publish(self, state):
+        state.published_ns = time.monotonic_ns()
+        self.state_out.send_copy(state)
+        self.wake_controller.notify()
+
+    def newest_command(self):
+        last = None
+        while True:
+            sample = self.commands.receive()
+            if sample is None:
+                return last
+            last = ctypes.cast(sample.payload_ptr, COMMAND_PTR).contents.command
+
+    def wait_torque(self, seq, until_ns):
+        """The torque computed from state `seq`, or None by `until_ns`."""
+        while True:
+            found = None
+            while True:
+                sample = self.torque_in.receive()
+                if sample is None:
+                    break
+                # A direct cast: Sample.payload() costs tens of microseconds per call.
+                t = ctypes.cast(sample.payload_ptr, TORQUE_PTR).contents
+                if t.seq == seq:
+                    found = (list(t.tau), t.links, t.published_ns - t.received_ns)
+            if found is not None:
+                return found
+            now = time.monotonic_ns()
+            if now >= until_ns:
+                return None
+            self.wake.timed_wait(iox2.Duration.from_nanos(until_ns - now))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", required=True, help="scenario TOML file (the arm is read from it)")
+    ap.add_argument("--run", default="000000000001", help="the run id the supervisor uses (12 hex digits)")
+    ap.add_argument("--mode", choices=["realtime", "lockstep"], default="realtime",
+                    help="realtime: 1 ms absolute deadlines; lockstep: each cycle as soon as its torque came")
+    ap.add_argument("--core", type=int, help="pin to this core")
+    ap.add_argument("--fifo", type=int, help="ask for SCHED_FIFO at this priority")
+    ap.add_argument("--mlock", action="store_true", help="ask for mlockall: no page faults in the loop")
+    args = ap.parse_args()
+
+    granted = 0
+    if args.core is not None:
+        try:
+            os.sched_setaffinity(0, {args.core})
+            granted |= 1
+        except OSError as e:
+            print(f"sim_driver: core {args.core} refused: {e}", file=sys.stderr)
+    if args.fifo is not None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.fifo))
+            granted |= 2
+        except OSError as e:
+            print(f"sim_driver: SCHED_FIFO refused: {e}", file=sys.stderr)
+    if args.mlock:
+        libc = ctypes.CDLL(None, use_errno=True)
+        MCL_CURRENT, MCL_FUTURE = 1, 2
+        if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
+            granted |= 4
+        else:
+            print(f"sim_driver: mlockall refused: errno {ctypes.get_errno()}", file=sys.stderr)
+
+    with open(args.scenario, "rb") as f:
+        scenario = tomllib.load(f)
+    arm = Arm(scenario["arm"]["links"])
+    limit = float(scenario["arm"]["torque_limit_nm"])
+    brake = float(scenario["arm"]["brake_damping_nms"])
+    period_s = float(scenario.get("period_s", 0.001))
+    n = arm.n
+    q = [float(x) for x in scenario["arm"]["theta0"]]
+    qd = [0.0] * n
+
+    ports = Ports(args.run)
+    state = w.JointState(links=n, status=w.READY, rt_granted=granted)
+    state.q[:n] = q
+
+    # Ready until the start command.
+    while True:
+        ports.publish(state)
+        ports.wake.timed_wait(iox2.Duration.from_millis(20))
+        c = ports.newest_command()
+        if c == w.START:
+            break
+        if c == w.STOP:
+            return 0
+
+    # The loop makes no reference cycles: without the cyclic collector it has no pauses.
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    start_ns = time.monotonic_ns()
+    applied = [0.0] * n
+    last_good = [0.0] * n
+    misses_in_row = 0
+    safe_stop = False
+    faults = 0
+    deadline_misses = 0
+    prev_rtt = prev_compute = 0
+    k = 0
+    while True:
+        realtime = args.mode == "realtime" or safe_stop
+        due = start_ns + k * PERIOD_NS if realtime else 0
+        now = time.monotonic_ns()
+        if realtime and due > now:
+            time.sleep((due - now) / 1e9)
+        woke = time.monotonic_ns()
+        c = ports.newest_command()
+        if c == w.STOP:
+            state.status = w.STOPPED
+            ports.publish(state)
+            return 0
+        if c == w.START and safe_stop:
+            safe_stop, misses_in_row, last_good = False, 0, [0.0] * n
+
+        state.seq = k
+        state.sim_time_s = k * period_s
+        state.due_ns = due
+        state.q[:n] = q
+        state.qd[:n] = qd
+        state.tau_applied[:n] = applied
+        state.prev_rtt_ns = prev_rtt
+        state.prev_compute_ns = prev_compute
+        state.wake_lateness_ns = max(0, woke - due) if realtime else 0
+        state.deadline_misses = deadline_misses
+        state.status = w.SAFE_STOP if safe_stop else (w.HOLDING if misses_in_row else w.RUNNING)
+        state.faults = faults
+        ports.publish(state)
+
+        if safe_stop:
+            until = time.monotonic_ns()
+        elif realtime:
+            until = due + PERIOD_NS - STEP_BUDGET_NS
+        else:
+            until = time.monotonic_ns() + LOCKSTEP_TIMEOUT_NS
+        got = ports.wait_torque(k, until)
+        held = time.monotonic_ns()
+        good = None
+        if got is None and not safe_stop:
+            # A safe-stopped driver expects no torque: nothing is late.
+            deadline_misses += 1
+            faults |= w.DEADLINE_MISS
+        if got is not None:
+            tau, links, compute = got
+            bad = w.TORQUE_MALFORMED if links != n else check_torque(tau, n, limit)
+            faults |= bad
+            if not bad:
+                good = tau[:n]
+        prev_rtt = held - state.published_ns if got is not None else 0
+        prev_compute = max(0, got[2]) if got is not None else 0
+
+        if not safe_stop and good is not None:
+            last_good, misses_in_row, applied = good, 0, good
+        elif not safe_stop and misses_in_row < HOLD_CYCLES:
+            misses_in_row += 1
+            applied = last_good
+        else:
+            if not safe_stop:
+                faults |= w.CONTROLLER_TIMEOUT
+            safe_stop = True
+            applied = [-brake * v for v in qd]
+        q, qd = arm.step(q, qd, applied, period_s)
+        k += 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
