@@ -282,7 +282,9 @@ def main():
         if safe_stop:
             until = time.monotonic_ns()
         elif realtime:
-            until = due + PERIOD_NS - STEP_BUDGET_NS
+            # The controller's budget runs from when it got the state: after a stall of
+            # the driver itself, catching up must not turn into instant misses.
+            until = max(due, state.published_ns) + PERIOD_NS - STEP_BUDGET_NS
         else:
             until = time.monotonic_ns() + LOCKSTEP_TIMEOUT_NS
         got = ports.wait_torque(k, until)

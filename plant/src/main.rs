@@ -138,7 +138,9 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
             // Braking needs no controller: take a torque only if one is already there.
             now_ns()
         } else if realtime {
-            due_ns + period_ns - STEP_BUDGET_NS
+            // The controller's budget runs from when it got the state: after a stall of
+            // the driver itself, catching up must not turn into instant misses.
+            due_ns.max(state.published_ns) + period_ns - STEP_BUDGET_NS
         } else {
             now_ns() + LOCKSTEP_TIMEOUT.as_nanos() as u64
         };
