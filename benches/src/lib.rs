@@ -1,6 +1,9 @@
 //! Benchmarks of the stack (see `benches/`). Shared set-ups live here so that the
 //! benchmarks and their sanity tests measure the same thing.
 
+pub mod conditions;
+pub mod floors;
+
 use arm_model::obstacle::Obstacle;
 use arm_model::scenario::Scenario;
 use arm_model::{Joints, Vec2};

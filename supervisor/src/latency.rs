@@ -25,6 +25,13 @@ impl Series {
         self.hist.saturating_record(ns.clamp(1, HIGHEST_NS));
     }
 
+    /// Records a value measured once per `interval_ns` cycle, correcting for
+    /// coordinated omission: a value longer than the interval delayed the cycles behind
+    /// it, so each of those is counted too (value - interval, value - 2 interval, ...).
+    pub fn record_periodic(&mut self, ns: u64, interval_ns: u64) {
+        let _ = self.hist.record_correct(ns.clamp(1, HIGHEST_NS), interval_ns);
+    }
+
     pub fn percentiles(&self) -> Percentiles {
         let us = |q: f64| self.hist.value_at_quantile(q) as f64 / 1e3;
         Percentiles {
@@ -32,6 +39,7 @@ impl Series {
             p90: us(0.9),
             p99: us(0.99),
             p999: us(0.999),
+            p9999: us(0.9999),
             max: self.hist.max() as f64 / 1e3,
             count: self.hist.len(),
         }
@@ -121,6 +129,18 @@ impl LatencyRecorder {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_stalled_cycle_counts_against_the_cycles_it_delayed() {
+        let mut s = Series::new("rtt");
+        for _ in 0..96 {
+            s.record_periodic(100_000, 1_000_000);
+        }
+        s.record_periodic(5_000_000, 1_000_000); // a 5 ms stall at a 1 ms period
+                                                 // ...adds the 4, 3, 2 and 1 ms that the next cycles waited.
+        assert_eq!(s.hist.len(), 101);
+        assert!(s.percentiles().p99 >= 4000.0 - 5.0, "{:?}", s.percentiles());
+    }
 
     #[test]
     fn percentiles_are_in_microseconds_and_the_hgrm_ends_at_the_max() {

@@ -95,6 +95,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
         Command::CheckDriver { run, timeout } => {
             let domain = transport::RunDomain::join(&run)?;
             // The checker answers the driver's states: it needs to be as prompt as a controller.
+            let _cores = transport::rt::CoreLock::acquire().context("taking the realtime lock")?;
             let req = transport::rt::RtRequest { core: None, fifo_priority: Some(70), lock_memory: true };
             let granted = transport::rt::apply(&req);
             eprintln!("check-driver: {}", transport::rt::describe(&req, granted));
@@ -161,6 +162,11 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                         run_id: run.or_else(|| {
                             (driver == DriverKind::External).then(|| DEFAULT_EXTERNAL_RUN.to_string())
                         }),
+                    };
+                    let _cores = if mode == Mode::Realtime {
+                        Some(transport::rt::CoreLock::acquire().context("taking the realtime lock")?)
+                    } else {
+                        None
                     };
                     let run = supervisor::stack::run(&s, &opts)?;
                     for note in &run.notes {

@@ -347,6 +347,7 @@ fn run_n<const N: usize>(
     let started_ns = now_ns();
 
     let planned = scenario.cycles();
+    let period_ns = (scenario.period_s * 1e9).round() as u64;
     let mut recorder = Recorder::<N>::new(scenario);
     let mut latency = LatencyRecorder::default();
     let mut abort: Option<(AbortReason, f64)> = None;
@@ -402,10 +403,16 @@ fn run_n<const N: usize>(
             last_state_ns = now;
             deadline_misses = s.deadline_misses;
             if s.seq > 0 && s.prev_rtt_ns > 0 {
-                latency.rtt.record(s.prev_rtt_ns);
+                if realtime {
+                    latency.rtt.record_periodic(s.prev_rtt_ns, period_ns);
+                } else {
+                    latency.rtt.record(s.prev_rtt_ns);
+                }
                 latency.compute.record(s.prev_compute_ns);
             }
             if realtime {
+                // Measured against the absolute schedule: every cycle a stall delayed
+                // wakes late by its own amount and is recorded as such.
                 latency.wake_lateness.record(s.wake_lateness_ns);
             }
             if s.status == driver_status::SAFE_STOP && s.faults & driver_fault::CONTROLLER_TIMEOUT != 0 {

@@ -71,7 +71,6 @@ fn assert_all_duties_pass(o: &Output, who: &str) {
 fn the_rust_simulator_passes_check_driver() {
     let run = fresh_run();
     let scenario = repo().join("scenarios/wrap.toml");
-    let _cores = realtime_lock();
     let mut driver = rust_driver(&run, &scenario, "realtime");
     let o = check_driver(&run);
     assert_all_duties_pass(&o, "the Rust simulator");
@@ -83,7 +82,6 @@ fn the_rust_simulator_passes_check_driver() {
 fn the_python_driver_passes_check_driver() {
     let run = fresh_run();
     let scenario = repo().join("scenarios/wrap.toml");
-    let _cores = realtime_lock();
     let mut driver = python_driver(&run, &scenario, "realtime");
     let o = check_driver(&run);
     assert_all_duties_pass(&o, "the Python driver");

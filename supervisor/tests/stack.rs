@@ -49,7 +49,6 @@ fn a_short_realtime_run_completes_with_latency_data() {
     let tmp = tempfile::tempdir().unwrap();
     let scenario = shortened("wrap", 0.5, tmp.path());
     let out = tmp.path().join("rt");
-    let _cores = realtime_lock();
     let o = start(&[scenario.to_str().unwrap()], &out);
     assert!(o.status.success(), "{}", stderr(&o));
     let s = summary(&out);
@@ -122,7 +121,6 @@ fn signal_mid_run(
     out: &std::path::Path,
 ) -> (std::process::ExitStatus, String, serde_json::Value) {
     require_peers();
-    let _cores = realtime_lock();
     let sup = Command::new(SUPERVISOR)
         .args(["start", "wrap", "--out"])
         .arg(out)

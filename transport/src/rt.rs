@@ -84,3 +84,29 @@ pub fn describe(req: &RtRequest, granted: u32) -> String {
         parts.join(", ")
     }
 }
+
+/// Realtime runs pin to the same cores at SCHED_FIFO: two at once would take each
+/// other's deadlines (and spoil each other's measurements). Whoever starts one holds
+/// this machine-wide lock for its duration; a second waits, and says so.
+pub struct CoreLock(#[allow(dead_code)] std::fs::File);
+
+impl CoreLock {
+    pub fn path() -> std::path::PathBuf {
+        std::env::temp_dir().join("ccs-realtime.lock")
+    }
+
+    pub fn acquire() -> std::io::Result<CoreLock> {
+        use std::os::fd::AsRawFd;
+        let file = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(Self::path())?;
+        let fd = file.as_raw_fd();
+        // SAFETY: flock on a descriptor this struct owns; released when it closes.
+        if unsafe { libc::flock(fd, libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+            eprintln!("waiting for the realtime run that holds {} to finish", Self::path().display());
+            // SAFETY: as above.
+            if unsafe { libc::flock(fd, libc::LOCK_EX) } != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+        }
+        Ok(CoreLock(file))
+    }
+}

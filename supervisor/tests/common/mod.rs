@@ -63,20 +63,3 @@ pub fn last_row(dir: &Path) -> Vec<f64> {
     let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
     csv.lines().last().unwrap().split(',').map(|v| v.parse().unwrap_or(f64::NAN)).collect()
 }
-
-/// Realtime runs pin to cores 0 and 1 at SCHED_FIFO: two at once would take each
-/// other's deadlines. Tests that start one hold this lock (lockstep runs need none).
-pub struct RealtimeLock(std::fs::File);
-
-pub fn realtime_lock() -> RealtimeLock {
-    let file = std::fs::OpenOptions::new()
-        .create(true)
-        .truncate(false)
-        .write(true)
-        .open(std::env::temp_dir().join("ccs-realtime-tests.lock"))
-        .unwrap();
-    use std::os::fd::AsRawFd;
-    // SAFETY: flock on a file descriptor this struct owns; released when it closes.
-    assert_eq!(unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX) }, 0);
-    RealtimeLock(file)
-}

@@ -1,0 +1,218 @@
+//! The floors of this machine, measured beside the stack in the same run (SPEC
+//! section 10): what a 1 ms loop and a ping-pong of the stack's own payloads cost with
+//! nothing else in them.
+//!
+//! Every floor is a periodic leader (core 0) on absolute 1 ms deadlines; the ping-pongs
+//! have a follower process (core 1) that answers each `JointState` with a
+//! `JointTorque` and computes nothing.
+
+use ipc_types::{service, JointState, JointTorque};
+use std::io::{Read, Write};
+use std::os::unix::net::{UnixListener, UnixStream};
+use std::path::Path;
+use std::time::Duration;
+use supervisor::latency::Series;
+use transport::clock::{now_ns, sleep_until_ns};
+use transport::{ports, RunDomain};
+
+pub const PERIOD_NS: u64 = 1_000_000;
+/// A torque later than this after its state is a deadline miss, as in the plant.
+pub const DEADLINE_NS: u64 = 900_000;
+/// `JointState::seq` that tells a follower to leave.
+pub const STOP_SEQ: u64 = u64::MAX;
+
+/// What one floor measured.
+pub struct Floor {
+    pub rtt: Option<Series>,
+    pub wake_lateness: Series,
+    /// Ping-pongs: answers later than the deadline. Empty loop: cycles it overran.
+    pub misses: u64,
+}
+
+/// How a follower waits for the next state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Waiting {
+    /// Sleeps on an iceoryx2 event, like the controller.
+    Event,
+    /// Polls `receive()` in a loop.
+    Busy,
+}
+
+/// A cyclictest-style empty 1 ms loop: wake lateness only.
+pub fn empty_loop(cycles: u64) -> Floor {
+    let mut wake = Series::new("wake_lateness");
+    let mut overruns = 0;
+    let start = now_ns() + PERIOD_NS;
+    for k in 0..cycles {
+        let due = start + k * PERIOD_NS;
+        sleep_until_ns(due);
+        let late = now_ns().saturating_sub(due);
+        if late >= PERIOD_NS {
+            overruns += 1;
+        }
+        wake.record(late);
+    }
+    Floor { rtt: None, wake_lateness: wake, misses: overruns }
+}
+
+fn state(seq: u64) -> JointState {
+    JointState { seq, links: 4, published_ns: now_ns(), ..Default::default() }
+}
+
+/// The leader of an iceoryx2 ping-pong over the stack's services and QoS.
+pub fn iceoryx2_leader(domain: &RunDomain, cycles: u64, waiting: Waiting) -> anyhow::Result<Floor> {
+    let node = domain.node("floor-leader")?;
+    let out = ports::publisher::<JointState>(&node, domain, service::JOINT_STATE)?;
+    let back = ports::subscriber::<JointTorque>(&node, domain, service::JOINT_TORQUE, 4)?;
+    let wake_peer = ports::notifier(&node, domain, service::CONTROLLER_WAKE)?;
+    let woken = ports::listener(&node, domain, service::DRIVER_WAKE)?;
+    // Wait until the follower's subscriber is connected: it answers seq 0 pings.
+    let until = now_ns() + 10_000_000_000;
+    'ready: loop {
+        out.send_copy(state(0)).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let _ = wake_peer.notify();
+        std::thread::sleep(Duration::from_millis(5));
+        while let Some(t) = back.receive().map_err(|e| anyhow::anyhow!("{e:?}"))? {
+            if t.seq == 0 {
+                break 'ready;
+            }
+        }
+        anyhow::ensure!(now_ns() < until, "the ping-pong follower did not answer");
+    }
+    let _ = woken.try_wait(|_| {});
+
+    let (mut rtt, mut wake) = (Series::new("rtt"), Series::new("wake_lateness"));
+    let mut misses = 0;
+    let start = now_ns() + PERIOD_NS;
+    for k in 1..=cycles {
+        let due = start + k * PERIOD_NS;
+        sleep_until_ns(due);
+        let published = now_ns();
+        wake.record(published.saturating_sub(due));
+        out.send_copy(state(k)).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let _ = wake_peer.notify();
+        let deadline = published.max(due) + DEADLINE_NS;
+        let answered = loop {
+            let mut got = false;
+            while let Some(t) = back.receive().map_err(|e| anyhow::anyhow!("{e:?}"))? {
+                got |= t.seq == k;
+            }
+            let now = now_ns();
+            if got {
+                break Some(now);
+            }
+            if now >= deadline {
+                break None;
+            }
+            match waiting {
+                Waiting::Event => {
+                    let _ = woken.timed_wait(|_| {}, Duration::from_nanos(deadline - now));
+                }
+                Waiting::Busy => std::hint::spin_loop(),
+            }
+        };
+        match answered {
+            Some(t) => rtt.record_periodic(t - published, PERIOD_NS),
+            None => misses += 1,
+        }
+    }
+    out.send_copy(state(STOP_SEQ)).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let _ = wake_peer.notify();
+    Ok(Floor { rtt: Some(rtt), wake_lateness: wake, misses })
+}
+
+/// The follower of an iceoryx2 ping-pong: answers every state with a torque.
+pub fn iceoryx2_follower(domain: &RunDomain, waiting: Waiting) -> anyhow::Result<()> {
+    let node = domain.node("floor-follower")?;
+    let states = ports::subscriber::<JointState>(&node, domain, service::JOINT_STATE, 1)?;
+    let out = ports::publisher::<JointTorque>(&node, domain, service::JOINT_TORQUE)?;
+    let wake_peer = ports::notifier(&node, domain, service::DRIVER_WAKE)?;
+    let woken = ports::listener(&node, domain, service::CONTROLLER_WAKE)?;
+    let parent = std::os::unix::process::parent_id();
+    loop {
+        if waiting == Waiting::Event {
+            let _ = woken.timed_wait(|_| {}, Duration::from_millis(100));
+        }
+        while let Some(s) = states.receive().map_err(|e| anyhow::anyhow!("{e:?}"))? {
+            if s.seq == STOP_SEQ {
+                return Ok(());
+            }
+            let t = JointTorque {
+                seq: s.seq,
+                received_ns: now_ns(),
+                published_ns: now_ns(),
+                links: 4,
+                ..Default::default()
+            };
+            out.send_copy(t).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            let _ = wake_peer.notify();
+        }
+        if std::os::unix::process::parent_id() != parent {
+            return Ok(());
+        }
+        if waiting == Waiting::Busy {
+            std::hint::spin_loop();
+        }
+    }
+}
+
+fn as_bytes<T: Copy>(v: &T) -> &[u8] {
+    // SAFETY: T is one of the repr(C) wire types: plain data, no padding.
+    unsafe { core::slice::from_raw_parts((v as *const T).cast::<u8>(), core::mem::size_of::<T>()) }
+}
+
+fn from_bytes<T: Copy + Default>(b: &[u8]) -> T {
+    let mut v = T::default();
+    // SAFETY: as above; `b` holds exactly size_of::<T>() bytes written by as_bytes.
+    unsafe {
+        core::ptr::copy_nonoverlapping(b.as_ptr(), (&mut v as *mut T).cast::<u8>(), core::mem::size_of::<T>())
+    };
+    v
+}
+
+/// The leader of a Unix-domain-socket ping-pong: what a user would otherwise write.
+pub fn uds_leader(listener: UnixListener, cycles: u64) -> anyhow::Result<Floor> {
+    listener.set_nonblocking(false)?;
+    let (mut sock, _) = listener.accept()?;
+    let (mut rtt, mut wake) = (Series::new("rtt"), Series::new("wake_lateness"));
+    let mut misses = 0;
+    let mut buf = [0u8; core::mem::size_of::<JointTorque>()];
+    let start = now_ns() + PERIOD_NS;
+    for k in 1..=cycles {
+        let due = start + k * PERIOD_NS;
+        sleep_until_ns(due);
+        let published = now_ns();
+        wake.record(published.saturating_sub(due));
+        sock.write_all(as_bytes(&state(k)))?;
+        sock.read_exact(&mut buf)?;
+        let t: JointTorque = from_bytes(&buf);
+        anyhow::ensure!(t.seq == k, "the UDS follower answered {} to {k}", t.seq);
+        let took = now_ns() - published;
+        if took > DEADLINE_NS {
+            misses += 1;
+        }
+        rtt.record_periodic(took, PERIOD_NS);
+    }
+    sock.write_all(as_bytes(&state(STOP_SEQ)))?;
+    Ok(Floor { rtt: Some(rtt), wake_lateness: wake, misses })
+}
+
+pub fn uds_follower(path: &Path) -> anyhow::Result<()> {
+    let mut sock = UnixStream::connect(path)?;
+    let mut buf = [0u8; core::mem::size_of::<JointState>()];
+    loop {
+        sock.read_exact(&mut buf)?;
+        let s: JointState = from_bytes(&buf);
+        if s.seq == STOP_SEQ {
+            return Ok(());
+        }
+        let t = JointTorque {
+            seq: s.seq,
+            received_ns: now_ns(),
+            published_ns: now_ns(),
+            links: 4,
+            ..Default::default()
+        };
+        sock.write_all(as_bytes(&t))?;
+    }
+}
