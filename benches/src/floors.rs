@@ -55,6 +55,12 @@ pub fn empty_loop(cycles: u64) -> Floor {
     Floor { rtt: None, wake_lateness: wake, misses: overruns }
 }
 
+/// A follower's answer: the torque for the state's cycle, computing nothing.
+fn answer(s: &JointState) -> JointTorque {
+    let now = now_ns();
+    JointTorque { seq: s.seq, received_ns: now, published_ns: now, links: 4, ..Default::default() }
+}
+
 fn state(seq: u64) -> JointState {
     JointState { seq, links: 4, published_ns: now_ns(), ..Default::default() }
 }
@@ -137,14 +143,7 @@ pub fn iceoryx2_follower(domain: &RunDomain, waiting: Waiting) -> anyhow::Result
             if s.seq == STOP_SEQ {
                 return Ok(());
             }
-            let t = JointTorque {
-                seq: s.seq,
-                received_ns: now_ns(),
-                published_ns: now_ns(),
-                links: 4,
-                ..Default::default()
-            };
-            out.send_copy(t).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            out.send_copy(answer(&s)).map_err(|e| anyhow::anyhow!("{e:?}"))?;
             let _ = wake_peer.notify();
         }
         if std::os::unix::process::parent_id() != parent {
@@ -206,13 +205,6 @@ pub fn uds_follower(path: &Path) -> anyhow::Result<()> {
         if s.seq == STOP_SEQ {
             return Ok(());
         }
-        let t = JointTorque {
-            seq: s.seq,
-            received_ns: now_ns(),
-            published_ns: now_ns(),
-            links: 4,
-            ..Default::default()
-        };
-        sock.write_all(as_bytes(&t))?;
+        sock.write_all(as_bytes(&answer(&s)))?;
     }
 }
