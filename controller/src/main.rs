@@ -32,6 +32,8 @@ const IDLE_POLL: Duration = Duration::from_millis(20);
 const STALE_PERIODS: u64 = 2;
 
 fn main() -> std::process::ExitCode {
+    // iceoryx2's own messages: errors unless IOX2_LOG_LEVEL asks for more.
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     match run(Cli::parse().args) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {

@@ -37,6 +37,8 @@ const LOCKSTEP_SPIN_NS: u64 = 50_000;
 const IDLE_POLL: Duration = Duration::from_millis(20);
 
 fn main() -> std::process::ExitCode {
+    // iceoryx2's own messages: errors unless IOX2_LOG_LEVEL asks for more.
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     match run(Cli::parse().args) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {

@@ -74,6 +74,8 @@ enum Mode {
 }
 
 fn main() -> std::process::ExitCode {
+    // iceoryx2's own messages: errors unless IOX2_LOG_LEVEL asks for more.
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     match run(Cli::parse()) {
         Ok(code) => code,
         Err(e) => {
