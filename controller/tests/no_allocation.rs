@@ -3,23 +3,44 @@
 use arm_model::obstacle::Obstacle;
 use arm_model::scenario::Scenario;
 use arm_model::{Joints, Vec2};
+use controller::obstacle_feed::{ObstacleFeed, ObstacleList};
 use controller::ConfigurationController;
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
+/// Counts the allocations of the calling thread only: tests run in parallel threads.
 struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
+
+#[test]
+fn the_counter_sees_an_allocation() {
+    let before = allocations();
+    let v: Vec<u64> = std::hint::black_box(Vec::with_capacity(16));
+    assert!(allocations() > before, "the counting allocator counts nothing");
+    drop(v);
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -36,12 +57,35 @@ fn a_control_step_with_two_active_constraints_allocates_nothing() {
     let qd = Joints::<4>::new(0.1, -0.2, 0.3, 0.1);
     let obstacles =
         [Obstacle::disk(Vec2::new(1.5, 0.5), 0.2, 0.6), Obstacle::disk(Vec2::new(2.5, -0.5), 0.2, 0.6)];
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = allocations();
     let mut active = 0;
     for k in 0..1000 {
         active = ctl.step(k as f64 * 1e-3, &q, &qd, &obstacles).active;
     }
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    let after = allocations();
     assert_eq!(active, 2);
     assert_eq!(after - before, 0, "the control step allocated");
+}
+
+/// The rest of the controller's cycle without IPC: an obstacle set off the wire into the
+/// feed, the set for the state's cycle out of it, extrapolated in realtime.
+#[test]
+fn taking_obstacle_sets_allocates_nothing() {
+    let obstacles =
+        [Obstacle::disk(Vec2::new(1.5, 0.5), 0.2, 0.6), Obstacle::disk(Vec2::new(2.5, -0.5), 0.2, 0.6)];
+    let mut feed = ObstacleFeed::default();
+    let mut list = ObstacleList::new();
+    // Fill every slot once first: the feed's slots are made on first use.
+    for k in 0..controller::obstacle_feed::FEED_DEPTH as u64 {
+        feed.insert(k, k as f64 * 1e-3, &obstacles);
+    }
+    let before = allocations();
+    for k in 0..1000u64 {
+        let wire = transport::convert::set_to_wire(k, k as f64 * 1e-3, &obstacles);
+        transport::convert::set_from_wire(&wire, &mut list).unwrap();
+        feed.insert(wire.seq, wire.sim_time_s, &list);
+        assert!(feed.exact(k).is_some());
+        assert!(feed.newest_at(k as f64 * 1e-3, &mut list));
+    }
+    assert_eq!(allocations() - before, 0, "taking obstacle sets allocated");
 }
