@@ -188,6 +188,20 @@ impl Commands {
     }
 }
 
+/// Who is to blame for a driver's safe stop at state `seq`: if the controller had
+/// answered the cycles before it, the torques were there and the driver fell behind.
+fn safe_stop_reason(controller_answered: Option<u64>, seq: u64, driver: &'static str) -> AbortReason {
+    let missed = u64::from(plant::watchdog::HOLD_CYCLES) + 1;
+    if controller_answered.is_some_and(|a| a + 1 >= seq) {
+        let detail =
+            format!("missed {missed} deadlines in a row although the controller answered each state; it made a safe stop");
+        AbortReason::PeerHung { peer: driver, detail }
+    } else {
+        let detail = format!("no valid torque for {missed} cycles; the driver made a safe stop");
+        AbortReason::PeerHung { peer: "controller", detail }
+    }
+}
+
 /// Publishes the obstacle set of every cycle, in order, up to a cycle.
 struct ObstacleSets {
     out: Publisher<ipc::Service, ObstacleSet, ()>,
@@ -353,6 +367,8 @@ fn run_n<const N: usize>(
     let mut abort: Option<(AbortReason, f64)> = None;
     let mut prev: Option<JointState> = None;
     let mut latest_active = 0u32;
+    // The state seq of the controller's latest torque.
+    let mut controller_answered: Option<u64> = None;
     let mut lost_rows = 0u64;
     let mut deadline_misses = 0u64;
     let mut last_state_ns = now_ns();
@@ -393,6 +409,10 @@ fn run_n<const N: usize>(
 
         while let Some(s) = status_in.receive().map_err(ipc("reading controller status"))? {
             latest_active = s.active;
+            // The readiness announcement carries no torque: seq 0 and no compute time.
+            if s.seq > 0 || s.compute_ns > 0 {
+                controller_answered = Some(controller_answered.map_or(s.seq, |a| a.max(s.seq)));
+            }
         }
         while let Some(s) = state_in.receive().map_err(ipc("reading the joint state"))? {
             let s = *s;
@@ -415,14 +435,12 @@ fn run_n<const N: usize>(
                 // wakes late by its own amount and is recorded as such.
                 latency.wake_lateness.record(s.wake_lateness_ns);
             }
-            if s.status == driver_status::SAFE_STOP && s.faults & driver_fault::CONTROLLER_TIMEOUT != 0 {
-                let detail = format!(
-                    "no valid torque for {} cycles; the driver made a safe stop",
-                    plant::watchdog::HOLD_CYCLES + 1
-                );
-                if abort.is_none() {
-                    abort = Some((AbortReason::PeerHung { peer: "controller", detail }, s.sim_time_s));
-                }
+            if s.status == driver_status::SAFE_STOP
+                && s.faults & driver_fault::CONTROLLER_TIMEOUT != 0
+                && abort.is_none()
+            {
+                let reason = safe_stop_reason(controller_answered, s.seq, driver_name);
+                abort = Some((reason, s.sim_time_s));
             }
             let qd_max = prev.map_or(0.0, |p| joints::<N>(&p.qd).amax());
             let rows = recorder.records.len() as u64;
@@ -526,4 +544,26 @@ fn run_n<const N: usize>(
         run_id: Some(domain.run_id().to_string()),
     };
     Ok(StackRun { outcome, records: recorder.records, latency, notes })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_safe_stop_is_blamed_on_whoever_was_late() {
+        // The controller's last torque was for seq 95: it stopped answering.
+        assert!(matches!(
+            safe_stop_reason(Some(95), 100, "plant"),
+            AbortReason::PeerHung { peer: "controller", .. }
+        ));
+        assert!(matches!(
+            safe_stop_reason(None, 100, "plant"),
+            AbortReason::PeerHung { peer: "controller", .. }
+        ));
+        // It had answered up to the state before the stop: the driver fell behind.
+        let r = safe_stop_reason(Some(99), 100, "driver");
+        assert!(matches!(r, AbortReason::PeerHung { peer: "driver", .. }));
+        assert!(r.to_string().contains("although the controller answered"));
+    }
 }
