@@ -9,7 +9,7 @@ fn a_short_latency_run_writes_the_full_report() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("latency");
     let o = Command::new(env!("CARGO_BIN_EXE_latency"))
-        .args(["--cycles", "1500", "--out"])
+        .args(["--cycles", "1500", "--rounds", "2", "--out"])
         .arg(&out)
         .output()
         .unwrap();
@@ -19,6 +19,9 @@ fn a_short_latency_run_writes_the_full_report() {
     let report: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("latency.json")).unwrap()).unwrap();
     assert_eq!(report["cycles"], 1500);
+    assert_eq!(report["rounds"], 2);
+    // Both rounds landed in the merged histograms.
+    assert!(report["series"]["empty_loop"]["wake_lateness"]["count"].as_u64().unwrap() >= 1500);
     let expected: &[(&str, &[&str], &str)] = &[
         ("stack", &["rtt", "compute", "wake_lateness"], "deadline_misses"),
         ("iceoryx2_event", &["rtt", "wake_lateness"], "deadline_misses"),

@@ -32,6 +32,11 @@ impl Series {
         let _ = self.hist.record_correct(ns.clamp(1, HIGHEST_NS), interval_ns);
     }
 
+    /// Adds every value of `other` (same bounds), e.g. a series measured in rounds.
+    pub fn merge(&mut self, other: &Series) {
+        let _ = self.hist.add(&other.hist);
+    }
+
     pub fn percentiles(&self) -> Percentiles {
         let us = |q: f64| self.hist.value_at_quantile(q) as f64 / 1e3;
         Percentiles {

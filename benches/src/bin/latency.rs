@@ -6,8 +6,10 @@
 //! SCHED_FIFO and mlockall asked for; the supervisor is this process, unpinned, so it
 //! disturbs least), then the floors: a bare iceoryx2 event ping-pong of the same
 //! payloads between two pinned processes, the same with busy polling, a
-//! cyclictest-style empty 1 ms loop, and a Unix-domain-socket ping-pong. It prints a
-//! table and writes `DIR/latency.json`, one `.hgrm` per series, and `DIR/latency.svg`.
+//! cyclictest-style empty 1 ms loop, and a Unix-domain-socket ping-pong. Each series is
+//! measured in `--rounds` slices taken round-robin with the others and merged, so the
+//! machine's own stalls fall on all of them alike. It prints a table and writes
+//! `DIR/latency.json`, one `.hgrm` per series, and `DIR/latency.svg`.
 
 use anyhow::{Context, Result};
 use arm_model::scenario::Scenario;
@@ -31,6 +33,9 @@ struct Cli {
     /// Cycles per measured series (default: one minute).
     #[arg(long, default_value_t = 60_000)]
     cycles: u64,
+    /// Each series is measured in this many slices, round-robin with the others.
+    #[arg(long, default_value_t = 4)]
+    rounds: u64,
     /// Where to write latency.json, the .hgrm files and latency.svg.
     #[arg(long, default_value = "runs/latency")]
     out: PathBuf,
@@ -54,57 +59,92 @@ fn main() -> Result<()> {
     ensure_peers()?;
     let _cores = CoreLock::acquire().context("taking the realtime lock")?;
     std::fs::create_dir_all(&cli.out).with_context(|| format!("creating {}", cli.out.display()))?;
-    let mut granted = Vec::new();
-    let mut series: Vec<(String, &'static str, Series)> = Vec::new();
-    let mut misses = serde_json::Map::new();
-
-    eprintln!("latency: the stack, realtime, {} cycles", cli.cycles);
-    let run = stack_run(&cli)?;
-    granted.extend(run.notes.iter().filter(|n| n.contains("(pid")).cloned());
-    misses.insert("stack".into(), json!(run.outcome.deadline_misses));
-    let lat = run.latency;
-    series.push(("stack".into(), "rtt", lat.rtt));
-    series.push(("stack".into(), "compute", lat.compute));
-    series.push(("stack".into(), "wake_lateness", lat.wake_lateness));
-
+    let mut got = Collected::default();
     let me = std::env::current_exe()?;
-    for (name, kind, waiting) in
-        [("iceoryx2_event", "event", Waiting::Event), ("iceoryx2_busy", "busy", Waiting::Busy)]
-    {
-        eprintln!("latency: {name} ping-pong, {} cycles", cli.cycles);
-        let domain = RunDomain::new_unique();
-        let floor = {
-            let mut child = spawn_follower(&me, &["--follower", kind, "--run", domain.run_id()])?;
-            let leader = rt::apply(&LEADER);
-            granted.push(format!("{name} leader: {}", rt::describe(&LEADER, leader)));
-            let floor = floors::iceoryx2_leader(&domain, cli.cycles, waiting);
-            let _ = child.wait();
-            floor?
-        };
-        domain.remove_leftovers();
-        push_floor(&mut series, &mut misses, name, floor);
+    // Round-robin: each series measured in `rounds` slices, so that the machine's
+    // stalls fall on all of them alike and the ratios compare like with like.
+    let rounds = cli.rounds.clamp(1, cli.cycles.max(1));
+    for round in 0..rounds {
+        let cycles = cli.cycles / rounds + u64::from(round < cli.cycles % rounds);
+        let first = round == 0;
+        eprintln!("latency: round {} of {rounds}, {cycles} cycles per series", round + 1);
+
+        let run = stack_run(&cli.out, cycles)?;
+        if first {
+            got.granted.extend(run.notes.iter().filter(|n| n.contains("(pid")).cloned());
+        }
+        got.misses("stack", run.outcome.deadline_misses);
+        got.add("stack", "rtt", run.latency.rtt);
+        got.add("stack", "compute", run.latency.compute);
+        got.add("stack", "wake_lateness", run.latency.wake_lateness);
+
+        for (name, kind, waiting) in
+            [("iceoryx2_event", "event", Waiting::Event), ("iceoryx2_busy", "busy", Waiting::Busy)]
+        {
+            let domain = RunDomain::new_unique();
+            let floor = {
+                let mut child = spawn_follower(&me, &["--follower", kind, "--run", domain.run_id()])?;
+                let leader = rt::apply(&LEADER);
+                if first {
+                    got.granted.push(format!("{name} leader: {}", rt::describe(&LEADER, leader)));
+                }
+                let floor = floors::iceoryx2_leader(&domain, cycles, waiting);
+                let _ = child.wait();
+                floor?
+            };
+            domain.remove_leftovers();
+            got.floor(name, floor);
+        }
+
+        rt::apply(&LEADER);
+        got.floor("empty_loop", floors::empty_loop(cycles));
+
+        let path = std::env::temp_dir().join(format!("ccs-latency-{}.sock", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        let listener = std::os::unix::net::UnixListener::bind(&path)?;
+        let mut child =
+            spawn_follower(&me, &["--follower", "uds", "--socket", path.to_str().unwrap_or_default()])?;
+        let floor = floors::uds_leader(listener, cycles);
+        let _ = child.wait();
+        let _ = std::fs::remove_file(&path);
+        got.floor("uds", floor?);
     }
 
-    eprintln!("latency: empty 1 ms loop, {} cycles", cli.cycles);
-    rt::apply(&LEADER);
-    push_floor(&mut series, &mut misses, "empty_loop", floors::empty_loop(cli.cycles));
-
-    eprintln!("latency: Unix-domain-socket ping-pong, {} cycles", cli.cycles);
-    let path = std::env::temp_dir().join(format!("ccs-latency-{}.sock", std::process::id()));
-    let _ = std::fs::remove_file(&path);
-    let listener = std::os::unix::net::UnixListener::bind(&path)?;
-    let mut child =
-        spawn_follower(&me, &["--follower", "uds", "--socket", path.to_str().unwrap_or_default()])?;
-    let floor = floors::uds_leader(listener, cli.cycles);
-    let _ = child.wait();
-    let _ = std::fs::remove_file(&path);
-    push_floor(&mut series, &mut misses, "uds", floor?);
-
-    let conditions = Conditions::of_this_machine(granted);
-    let report = write_report(&cli, &series, misses, &conditions)?;
+    let conditions = Conditions::of_this_machine(std::mem::take(&mut got.granted));
+    let report = write_report(&cli, &got.series, got.missed, &conditions, rounds)?;
     print_table(&report);
     eprintln!("latency: wrote {}", cli.out.join("latency.json").display());
     Ok(())
+}
+
+/// Every series so far, merged across rounds.
+#[derive(Default)]
+struct Collected {
+    series: Vec<(String, &'static str, Series)>,
+    missed: serde_json::Map<String, Value>,
+    granted: Vec<String>,
+}
+
+impl Collected {
+    fn add(&mut self, name: &str, metric: &'static str, s: Series) {
+        match self.series.iter_mut().find(|(n, m, _)| n == name && *m == metric) {
+            Some((_, _, have)) => have.merge(&s),
+            None => self.series.push((name.to_string(), metric, s)),
+        }
+    }
+
+    fn misses(&mut self, name: &str, n: u64) {
+        let total = self.missed.get(name).and_then(Value::as_u64).unwrap_or(0) + n;
+        self.missed.insert(name.to_string(), json!(total));
+    }
+
+    fn floor(&mut self, name: &str, floor: Floor) {
+        self.misses(name, floor.misses);
+        if let Some(rtt) = floor.rtt {
+            self.add(name, "rtt", rtt);
+        }
+        self.add(name, "wake_lateness", floor.wake_lateness);
+    }
 }
 
 fn follower(kind: &str, cli: &Cli) -> Result<()> {
@@ -146,9 +186,9 @@ fn spawn_follower(me: &Path, args: &[&str]) -> Result<std::process::Child> {
 
 /// The stack in realtime mode on a minute-long, periodic version of `moving-obstacle`
 /// (the constraint comes and goes; the arm stays clear however long it runs).
-fn stack_run(cli: &Cli) -> Result<stack::StackRun> {
+fn stack_run(out: &Path, cycles: u64) -> Result<stack::StackRun> {
     let (text, file) = Scenario::resolve_source("moving-obstacle")?;
-    let duration = cli.cycles as f64 / 1000.0;
+    let duration = cycles as f64 / 1000.0;
     let text =
         text.lines()
             .map(|l| {
@@ -161,7 +201,7 @@ fn stack_run(cli: &Cli) -> Result<stack::StackRun> {
             .collect::<Vec<_>>()
             .join("\n");
     let scenario = Scenario::from_toml(&text, &file)?;
-    let scenario_file = std::path::absolute(cli.out.join("scenario.toml"))?;
+    let scenario_file = std::path::absolute(out.join("scenario.toml"))?;
     std::fs::write(&scenario_file, &text)?;
     let opts = StackOptions {
         mode: CycleMode::Realtime,
@@ -178,19 +218,6 @@ fn stack_run(cli: &Cli) -> Result<stack::StackRun> {
     Ok(run)
 }
 
-fn push_floor(
-    series: &mut Vec<(String, &'static str, Series)>,
-    misses: &mut serde_json::Map<String, Value>,
-    name: &str,
-    floor: Floor,
-) {
-    misses.insert(name.into(), json!(floor.misses));
-    if let Some(rtt) = floor.rtt {
-        series.push((name.into(), "rtt", rtt));
-    }
-    series.push((name.into(), "wake_lateness", floor.wake_lateness));
-}
-
 fn percentiles(s: &Series) -> Value {
     let p = s.percentiles();
     json!({ "p50": p.p50, "p90": p.p90, "p99": p.p99, "p999": p.p999, "p9999": p.p9999, "max": p.max, "count": p.count })
@@ -205,6 +232,7 @@ fn write_report(
     series: &[(String, &'static str, Series)],
     misses: serde_json::Map<String, Value>,
     conditions: &Conditions,
+    rounds: u64,
 ) -> Result<Value> {
     let mut by_name = serde_json::Map::new();
     let mut distributions = Vec::new();
@@ -244,6 +272,7 @@ fn write_report(
     });
     let report = json!({
         "cycles": cli.cycles,
+        "rounds": rounds,
         "period_us": 1000,
         "recording": "rtt: coordinated-omission corrected at the 1 ms period (a late answer also counts for the cycles it delayed); wake lateness: against the absolute schedule, so each delayed cycle counts its own lateness",
         "conditions": conditions,
