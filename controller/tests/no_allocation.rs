@@ -5,48 +5,10 @@ use arm_model::scenario::Scenario;
 use arm_model::{Joints, Vec2};
 use controller::obstacle_feed::{ObstacleFeed, ObstacleList};
 use controller::ConfigurationController;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 
-/// Counts the allocations of the calling thread only: tests run in parallel threads.
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn count() {
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
-
-#[test]
-fn the_counter_sees_an_allocation() {
-    let before = allocations();
-    let v: Vec<u64> = std::hint::black_box(Vec::with_capacity(16));
-    assert!(allocations() > before, "the counting allocator counts nothing");
-    drop(v);
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+#[path = "../../testing/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::allocations;
 
 #[test]
 fn a_control_step_with_two_active_constraints_allocates_nothing() {
