@@ -55,6 +55,34 @@ pub fn empty_loop(cycles: u64) -> Floor {
     Floor { rtt: None, wake_lateness: wake, misses: overruns }
 }
 
+/// The periodic leader of every ping-pong: cycle k is due at start + k ms (absolute
+/// deadlines); `exchange(k, deadline_ns)` sends state k and returns when its answer came
+/// (`None`: not by the deadline). An answer after the deadline, or none, is a miss; rtt
+/// is corrected for coordinated omission.
+fn ping_pong_leader(
+    cycles: u64,
+    mut exchange: impl FnMut(u64, u64) -> anyhow::Result<Option<u64>>,
+) -> anyhow::Result<Floor> {
+    let (mut rtt, mut wake) = (Series::new("rtt"), Series::new("wake_lateness"));
+    let mut misses = 0;
+    let start = now_ns() + PERIOD_NS;
+    for k in 1..=cycles {
+        let due = start + k * PERIOD_NS;
+        sleep_until_ns(due);
+        let published = now_ns();
+        wake.record(published.saturating_sub(due));
+        let deadline = published.max(due) + DEADLINE_NS;
+        let answered = exchange(k, deadline)?;
+        if answered.is_none_or(|t| t > deadline) {
+            misses += 1;
+        }
+        if let Some(t) = answered {
+            rtt.record_periodic(t - published, PERIOD_NS);
+        }
+    }
+    Ok(Floor { rtt: Some(rtt), wake_lateness: wake, misses })
+}
+
 /// A follower's answer: the torque for the state's cycle, computing nothing.
 fn answer(s: &JointState) -> JointTorque {
     let now = now_ns();
@@ -87,28 +115,20 @@ pub fn iceoryx2_leader(domain: &RunDomain, cycles: u64, waiting: Waiting) -> any
     }
     let _ = woken.try_wait(|_| {});
 
-    let (mut rtt, mut wake) = (Series::new("rtt"), Series::new("wake_lateness"));
-    let mut misses = 0;
-    let start = now_ns() + PERIOD_NS;
-    for k in 1..=cycles {
-        let due = start + k * PERIOD_NS;
-        sleep_until_ns(due);
-        let published = now_ns();
-        wake.record(published.saturating_sub(due));
+    let floor = ping_pong_leader(cycles, |k, deadline| {
         out.send_copy(state(k)).map_err(|e| anyhow::anyhow!("{e:?}"))?;
         let _ = wake_peer.notify();
-        let deadline = published.max(due) + DEADLINE_NS;
-        let answered = loop {
+        loop {
             let mut got = false;
             while let Some(t) = back.receive().map_err(|e| anyhow::anyhow!("{e:?}"))? {
                 got |= t.seq == k;
             }
             let now = now_ns();
             if got {
-                break Some(now);
+                return Ok(Some(now));
             }
             if now >= deadline {
-                break None;
+                return Ok(None);
             }
             match waiting {
                 Waiting::Event => {
@@ -116,15 +136,11 @@ pub fn iceoryx2_leader(domain: &RunDomain, cycles: u64, waiting: Waiting) -> any
                 }
                 Waiting::Busy => std::hint::spin_loop(),
             }
-        };
-        match answered {
-            Some(t) => rtt.record_periodic(t - published, PERIOD_NS),
-            None => misses += 1,
         }
-    }
+    })?;
     out.send_copy(state(STOP_SEQ)).map_err(|e| anyhow::anyhow!("{e:?}"))?;
     let _ = wake_peer.notify();
-    Ok(Floor { rtt: Some(rtt), wake_lateness: wake, misses })
+    Ok(floor)
 }
 
 /// The follower of an iceoryx2 ping-pong: answers every state with a torque.
@@ -173,27 +189,16 @@ fn from_bytes<T: Copy + Default>(b: &[u8]) -> T {
 pub fn uds_leader(listener: UnixListener, cycles: u64) -> anyhow::Result<Floor> {
     listener.set_nonblocking(false)?;
     let (mut sock, _) = listener.accept()?;
-    let (mut rtt, mut wake) = (Series::new("rtt"), Series::new("wake_lateness"));
-    let mut misses = 0;
     let mut buf = [0u8; core::mem::size_of::<JointTorque>()];
-    let start = now_ns() + PERIOD_NS;
-    for k in 1..=cycles {
-        let due = start + k * PERIOD_NS;
-        sleep_until_ns(due);
-        let published = now_ns();
-        wake.record(published.saturating_sub(due));
+    let floor = ping_pong_leader(cycles, |k, _deadline| {
         sock.write_all(as_bytes(&state(k)))?;
         sock.read_exact(&mut buf)?;
         let t: JointTorque = from_bytes(&buf);
         anyhow::ensure!(t.seq == k, "the UDS follower answered {} to {k}", t.seq);
-        let took = now_ns() - published;
-        if took > DEADLINE_NS {
-            misses += 1;
-        }
-        rtt.record_periodic(took, PERIOD_NS);
-    }
+        Ok(Some(now_ns()))
+    })?;
     sock.write_all(as_bytes(&state(STOP_SEQ)))?;
-    Ok(Floor { rtt: Some(rtt), wake_lateness: wake, misses })
+    Ok(floor)
 }
 
 pub fn uds_follower(path: &Path) -> anyhow::Result<()> {

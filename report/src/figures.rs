@@ -43,6 +43,21 @@ fn draw_err<E: std::fmt::Debug>(file: &Path) -> impl Fn(E) -> ReportError + '_ {
     move |e| ReportError::Draw { file: file.display().to_string(), message: format!("{e:?}") }
 }
 
+/// The series legend every chart uses: a framed, lightly filled box.
+fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+    file: &Path,
+) -> Result<(), ReportError> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(draw_err(file))
+}
+
 /// The rows drawn in the configuration picture: every `stride`-th and the last.
 pub fn drawn_rows(rows: &[Row]) -> Vec<&Row> {
     if rows.is_empty() {
@@ -187,13 +202,7 @@ pub fn configurations(run: &RunData, file: &Path) -> Result<PathBuf, ReportError
             .draw_series(LineSeries::new(joint_points(&lengths, &r.theta), c.stroke_width(2)))
             .map_err(&e)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(&e)?;
+    legend(&mut chart, SeriesLabelPosition::UpperLeft, file)?;
     root.present().map_err(&e)?;
     Ok(file.to_path_buf())
 }
@@ -285,12 +294,7 @@ pub fn tracking(run: &RunData, file: &Path) -> Result<PathBuf, ReportError> {
             .map_err(&e)?
             .label("actual")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], ACTUAL_STROKE));
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(&e)?;
+        legend(&mut chart, SeriesLabelPosition::MiddleRight, file)?;
     }
     root.present().map_err(&e)?;
     Ok(file.to_path_buf())
@@ -366,12 +370,7 @@ pub fn safety(run: &RunData, file: &Path) -> Result<PathBuf, ReportError> {
     if let Some(t) = abort {
         chart.draw_series(LineSeries::new([(t, y.0), (t, y.1)], ABORT_STROKE.stroke_width(2))).map_err(&e)?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(&e)?;
+    legend(&mut chart, SeriesLabelPosition::MiddleRight, file)?;
 
     let r = run.scenario.redundancy() as f64;
     let c_max = run.rows.iter().map(|x| x.active).max().unwrap_or(0) as f64;
@@ -401,12 +400,7 @@ pub fn safety(run: &RunData, file: &Path) -> Result<PathBuf, ReportError> {
             .label(format!("abort at {t:.3} s"))
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], ABORT_STROKE.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(&e)?;
+    legend(&mut chart, SeriesLabelPosition::MiddleRight, file)?;
     root.present().map_err(&e)?;
     Ok(file.to_path_buf())
 }
@@ -453,13 +447,7 @@ pub fn latency(series: &[Distribution], title: &str, file: &Path) -> Result<Path
             .label(s.name.clone())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(&e)?;
+    legend(&mut chart, SeriesLabelPosition::UpperLeft, file)?;
     root.present().map_err(&e)?;
     Ok(file.to_path_buf())
 }
