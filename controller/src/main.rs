@@ -10,7 +10,7 @@ use clap::Parser;
 use controller::obstacle_feed::{ObstacleFeed, ObstacleList};
 use controller::{braking_torque, ConfigurationController};
 use ipc_types::{
-    command, controller_fault, driver_status, service, ControllerStatus, JointState, JointTorque,
+    controller_fault, service, CommandKind, ControllerStatus, DriverStatus, JointState, JointTorque,
     ObstacleSet, RunCommand,
 };
 use std::time::Duration;
@@ -78,9 +78,9 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
             bail!("the supervisor is gone; stopping");
         }
         while let Some(c) = commands.receive().context("reading commands")? {
-            match c.command {
-                command::ABORT => status.aborting = 1,
-                command::STOP => return Ok(()),
+            match c.kind() {
+                Some(CommandKind::Abort) => status.aborting = 1,
+                Some(CommandKind::Stop) => return Ok(()),
                 _ => {}
             }
         }
@@ -92,7 +92,7 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
         }
         while let Some(s) = state_in.receive().context("reading the joint state")? {
             let fresh = last_done.is_none_or(|d| s.seq > d);
-            let cycling = matches!(s.status, driver_status::RUNNING | driver_status::HOLDING);
+            let cycling = matches!(s.driver_status(), Some(DriverStatus::Running | DriverStatus::Holding));
             if fresh && cycling {
                 pending = Some(*s);
             }

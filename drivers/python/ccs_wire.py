@@ -21,11 +21,22 @@ COMMAND = "command"
 CONTROLLER_STATUS = "controller_status"
 CONTROLLER_WAKE = "controller_wake"
 DRIVER_WAKE = "driver_wake"
+HEARTBEAT = "heartbeat"
 
-# Service QoS, as transport/src/ports.rs sets it (openers must not ask for more).
+# Service QoS, as ipc_types::qos sets it (openers must not ask for more).
 RECORD_BUFFER = 4096
 OBSTACLE_BUFFER = 256
 COMMAND_BUFFER = 8
+HEARTBEAT_BUFFER = 4
+
+
+def topic_qos(name: str) -> dict:
+    """max_buffer and max_publishers of a topic, as ipc_types::qos::topic gives them."""
+    single = {JOINT_STATE: RECORD_BUFFER, OBSTACLES: OBSTACLE_BUFFER, COMMAND: COMMAND_BUFFER,
+              HEARTBEAT: HEARTBEAT_BUFFER}
+    if name in single:
+        return {"max_buffer": single[name], "max_publishers": 1, "max_subscribers": 8, "max_nodes": 16}
+    return {"max_buffer": RECORD_BUFFER, "max_publishers": 2, "max_subscribers": 8, "max_nodes": 16}
 
 # JointState.status
 READY, RUNNING, HOLDING, SAFE_STOP, STOPPED = 0, 1, 2, 3, 4

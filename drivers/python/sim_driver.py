@@ -117,24 +117,25 @@ class Ports:
             .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
             .create(iox2.ServiceType.Ipc)
         )
-        self.state_out = self.topic(run, w.JOINT_STATE, w.JointState, w.RECORD_BUFFER).publisher_builder().max_loaned_samples(2).create()
-        self.torque_in = self.topic(run, w.JOINT_TORQUE, w.JointTorque, w.RECORD_BUFFER).subscriber_builder().buffer_size(4).create()
-        self.commands = self.topic(run, w.COMMAND, w.RunCommand, w.COMMAND_BUFFER).subscriber_builder().buffer_size(w.COMMAND_BUFFER).create()
+        self.state_out = self.topic(run, w.JOINT_STATE, w.JointState).publisher_builder().max_loaned_samples(2).create()
+        self.torque_in = self.topic(run, w.JOINT_TORQUE, w.JointTorque).subscriber_builder().buffer_size(4).create()
+        self.commands = self.topic(run, w.COMMAND, w.RunCommand).subscriber_builder().buffer_size(w.COMMAND_BUFFER).create()
         self.wake_controller = self.event(run, w.CONTROLLER_WAKE).notifier_builder().create()
         self.wake = self.event(run, w.DRIVER_WAKE).listener_builder().create()
 
-    def topic(self, run, name, payload, max_buffer):
-        # The same QoS as the Rust side (transport/src/ports.rs), so either may create it.
+    def topic(self, run, name, payload):
+        # The same QoS as the Rust side (ipc_types::qos), so either may create it.
+        qos = w.topic_qos(name)
         return (
             self.node.service_builder(iox2.ServiceName.new(w.service_name(run, name)))
             .publish_subscribe(payload)
             .history_size(0)
-            .subscriber_max_buffer_size(max_buffer)
+            .subscriber_max_buffer_size(qos["max_buffer"])
             .subscriber_max_borrowed_samples(2)
             .enable_safe_overflow(True)
-            .max_publishers(4)
-            .max_subscribers(8)
-            .max_nodes(16)
+            .max_publishers(qos["max_publishers"])
+            .max_subscribers(qos["max_subscribers"])
+            .max_nodes(qos["max_nodes"])
             .open_or_create()
         )
 

@@ -32,6 +32,106 @@ pub mod service {
     /// Event the driver sleeps on: the controller notifies it after a torque, the
     /// supervisor after a command.
     pub const DRIVER_WAKE: &str = "driver_wake";
+    /// `Heartbeat`, supervisor -> driver and controller, every
+    /// [`crate::contract::HEARTBEAT_PERIOD_NS`] for the whole run.
+    pub const HEARTBEAT: &str = "heartbeat";
+}
+
+/// The contract's timing: every driver, controller and supervisor uses these numbers.
+pub mod contract {
+    /// The control period, ns (1 kHz).
+    pub const PERIOD_NS: u64 = 1_000_000;
+    /// Cycles a driver bridges a missing or rejected torque with the last good one
+    /// before it makes a safe stop.
+    pub const HOLD_CYCLES: u32 = 3;
+    /// The supervisor publishes a heartbeat at least this often (100 Hz; the contract
+    /// asks for 50 Hz or faster).
+    pub const HEARTBEAT_PERIOD_NS: u64 = 10_000_000;
+    /// A driver that hears no heartbeat for this long makes a safe stop and holds it;
+    /// the controller stops commanding.
+    pub const HEARTBEAT_TIMEOUT_NS: u64 = 100_000_000;
+    /// A run whose joint states make no progress for this long (wall time) ends.
+    pub const NO_PROGRESS_NS: u64 = 2_000_000_000;
+}
+
+/// Quality of service of every topic. Creator and openers must agree (an opener may
+/// not ask for more than the creator granted), so every process, in any language,
+/// takes these numbers.
+pub mod qos {
+    use crate::service;
+
+    /// Deepest subscriber buffer of the recorded topics: the supervisor records every
+    /// state and drains its buffers a few times per millisecond, even in lockstep.
+    pub const RECORD_BUFFER: usize = 4096;
+    /// Obstacle sets the controller may hold ahead of the state it works on.
+    pub const OBSTACLE_BUFFER: usize = 256;
+    pub const COMMAND_BUFFER: usize = 8;
+    pub const HEARTBEAT_BUFFER: usize = 4;
+
+    /// The QoS of one topic.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub struct Topic {
+        /// Most samples a subscriber may buffer.
+        pub max_buffer: usize,
+        /// Most publishers at once. One for what a single owner writes: a second
+        /// driver, or a second supervisor, on a run is refused by iceoryx2 itself.
+        pub max_publishers: usize,
+        pub max_subscribers: usize,
+        pub max_nodes: usize,
+    }
+
+    /// The QoS of the topic `name` (one of [`service`]).
+    pub fn topic(name: &str) -> Topic {
+        let (max_buffer, max_publishers) = match name {
+            service::JOINT_STATE => (RECORD_BUFFER, 1),
+            service::OBSTACLES => (OBSTACLE_BUFFER, 1),
+            service::COMMAND => (COMMAND_BUFFER, 1),
+            service::HEARTBEAT => (HEARTBEAT_BUFFER, 1),
+            // A restarted controller may overlap its predecessor for a moment.
+            _ => (RECORD_BUFFER, 2),
+        };
+        Topic { max_buffer, max_publishers, max_subscribers: 8, max_nodes: 16 }
+    }
+
+    /// Event services: notifiers and listeners.
+    pub const EVENT_MAX_NOTIFIERS: usize = 8;
+    pub const EVENT_MAX_LISTENERS: usize = 4;
+    pub const EVENT_MAX_NODES: usize = 16;
+}
+
+/// A `u32` code on the wire with a typed side: `from_wire` is the only way in, so an
+/// unknown value is caught where a sample is read.
+macro_rules! wire_code {
+    ($(#[$m:meta])* $name:ident { $($(#[$vm:meta])* $variant:ident = $value:expr),* $(,)? }) => {
+        $(#[$m])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+        #[repr(u32)]
+        pub enum $name {
+            $($(#[$vm])* $variant = $value),*
+        }
+
+        impl $name {
+            /// Every code, in wire order.
+            pub const ALL: &'static [$name] = &[$($name::$variant),*];
+
+            /// The value on the wire.
+            pub const fn wire(self) -> u32 {
+                self as u32
+            }
+
+            /// The code of a wire value, `None` for a value the contract does not know.
+            pub fn from_wire(value: u32) -> Option<$name> {
+                Self::ALL.iter().copied().find(|c| c.wire() == value)
+            }
+
+            /// The variant's name, as the Python mirror spells it too.
+            pub const fn name(self) -> &'static str {
+                match self {
+                    $($name::$variant => stringify!($variant)),*
+                }
+            }
+        }
+    };
 }
 
 /// `<run>/<service>`: every run's services live under its own prefix, so runs never
@@ -40,18 +140,27 @@ pub fn service_name(run: &str, service: &str) -> String {
     format!("ccs/{run}/{service}")
 }
 
-/// `JointState::status`: what the driver is doing.
-pub mod driver_status {
-    /// Ports are up; waiting for the start command. `q` holds the initial angles.
-    pub const READY: u32 = 0;
-    /// Cycling and applying the controller's torques.
-    pub const RUNNING: u32 = 1;
-    /// A torque was missing or rejected; the last good one is held for a few cycles.
-    pub const HOLDING: u32 = 2;
-    /// Safe stop: zero drive torque, joints braked by damping, until a restart.
-    pub const SAFE_STOP: u32 = 3;
-    /// Shutting down on the stop command; this is the last state.
-    pub const STOPPED: u32 = 4;
+wire_code! {
+    /// `JointState::status`: what the driver is doing.
+    DriverStatus {
+        /// Ports are up; waiting for the start command. `q` holds the initial angles.
+        Ready = 0,
+        /// Cycling and applying the controller's torques.
+        Running = 1,
+        /// A torque was missing or rejected; the last good one is held for a few cycles.
+        Holding = 2,
+        /// Safe stop: zero drive torque, joints braked by damping, until a restart.
+        SafeStop = 3,
+        /// Shutting down on the stop command; this is the last state.
+        Stopped = 4,
+    }
+}
+
+impl DriverStatus {
+    /// Cycling: a state of this status carries the next seq.
+    pub fn is_cycling(self) -> bool {
+        matches!(self, DriverStatus::Running | DriverStatus::Holding | DriverStatus::SafeStop)
+    }
 }
 
 /// `JointState::faults` bits, sticky for the run.
@@ -63,6 +172,12 @@ pub mod driver_fault {
     pub const CONTROLLER_TIMEOUT: u32 = 1 << 3;
     /// The torque named a different arm (link count).
     pub const TORQUE_MALFORMED: u32 = 1 << 4;
+    /// No heartbeat from the supervisor for [`crate::contract::HEARTBEAT_TIMEOUT_NS`].
+    pub const SUPERVISOR_TIMEOUT: u32 = 1 << 5;
+    /// The dynamics could not be integrated (a singular mass matrix): the arm is braked.
+    pub const DYNAMICS: u32 = 1 << 6;
+    /// Every bit the contract defines.
+    pub const ALL: u32 = (1 << 7) - 1;
 }
 
 /// Real-time settings a process asked for and was granted (`*_granted` fields).
@@ -70,6 +185,7 @@ pub mod rt_granted {
     pub const PINNED: u32 = 1 << 0;
     pub const SCHED_FIFO: u32 = 1 << 1;
     pub const MLOCKALL: u32 = 1 << 2;
+    pub const ALL: u32 = PINNED | SCHED_FIFO | MLOCKALL;
 }
 
 /// The arm's state at the start of cycle `seq`, published by the driver at t_k.
@@ -108,6 +224,13 @@ pub struct JointState {
     pub faults: u32,
     /// Bits of [`rt_granted`].
     pub rt_granted: u32,
+}
+
+impl JointState {
+    /// The typed status; `None` for a value the contract does not know.
+    pub fn driver_status(&self) -> Option<DriverStatus> {
+        DriverStatus::from_wire(self.status)
+    }
 }
 
 /// The torque for cycle `seq`, published by the controller.
@@ -164,27 +287,31 @@ pub struct ObstacleSet {
     pub obstacles: [ObstacleSample; MAX_OBSTACLES],
 }
 
-/// `RunCommand::command`.
-pub mod command {
-    /// Driver: begin cycling.
-    pub const START: u32 = 1;
-    /// Controller: stop tracking and brake the arm to rest.
-    pub const ABORT: u32 = 2;
-    /// Everyone: shut down.
-    pub const STOP: u32 = 3;
+wire_code! {
+    /// `RunCommand::command`.
+    CommandKind {
+        /// Driver: begin cycling (or leave a safe stop).
+        Start = 1,
+        /// Controller: stop tracking and brake the arm to rest.
+        Abort = 2,
+        /// Everyone: shut down.
+        Stop = 3,
+    }
 }
 
-/// `RunCommand::reason`.
-pub mod reason {
-    pub const NONE: u32 = 0;
-    /// c > r.
-    pub const TOO_MANY_CONSTRAINTS: u32 = 1;
-    /// Ctrl-C or the user asked.
-    pub const USER: u32 = 2;
-    /// A peer died or stopped answering.
-    pub const PEER_FAULT: u32 = 3;
-    /// The scenario ended.
-    pub const COMPLETED: u32 = 4;
+wire_code! {
+    /// `RunCommand::reason`.
+    Reason {
+        None = 0,
+        /// c > r.
+        TooManyConstraints = 1,
+        /// A signal (Ctrl-C, SIGTERM, SIGHUP) or the user asked.
+        User = 2,
+        /// A peer died, stopped answering or published a bad sample.
+        PeerFault = 3,
+        /// The scenario ended.
+        Completed = 4,
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -198,11 +325,27 @@ pub struct RunCommand {
     pub reason: u32,
 }
 
+impl RunCommand {
+    /// A command of `kind` for `reason`.
+    pub fn new(seq: u64, issued_ns: u64, kind: CommandKind, reason: Reason) -> RunCommand {
+        RunCommand { seq, issued_ns, command: kind.wire(), reason: reason.wire() }
+    }
+
+    /// The typed command; `None` for a value the contract does not know.
+    pub fn kind(&self) -> Option<CommandKind> {
+        CommandKind::from_wire(self.command)
+    }
+}
+
 /// `ControllerStatus::faults` bits.
 pub mod controller_fault {
     pub const STATE_NOT_FINITE: u32 = 1 << 0;
     pub const STATE_STALE: u32 = 1 << 1;
     pub const NO_OBSTACLES: u32 = 1 << 2;
+    /// No heartbeat from the supervisor: the controller stopped commanding.
+    pub const SUPERVISOR_TIMEOUT: u32 = 1 << 3;
+    /// Every bit the contract defines.
+    pub const ALL: u32 = (1 << 4) - 1;
 }
 
 /// Published by the controller after each torque, and once with `ready = 1` when its
@@ -226,6 +369,17 @@ pub struct ControllerStatus {
     pub _pad: u32,
 }
 
+/// The supervisor's keep-alive, published every [`contract::HEARTBEAT_PERIOD_NS`].
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("ccs::Heartbeat")]
+#[repr(C)]
+pub struct Heartbeat {
+    /// Increases by one per heartbeat.
+    pub seq: u64,
+    /// Monotonic ns.
+    pub issued_ns: u64,
+}
+
 macro_rules! zeroed_default {
     ($($t:ty),*) => {$(
         impl Default for $t {
@@ -238,7 +392,15 @@ macro_rules! zeroed_default {
         }
     )*};
 }
-zeroed_default!(JointState, JointTorque, ObstacleSample, ObstacleSet, RunCommand, ControllerStatus);
+zeroed_default!(
+    JointState,
+    JointTorque,
+    ObstacleSample,
+    ObstacleSet,
+    RunCommand,
+    ControllerStatus,
+    Heartbeat
+);
 
 #[cfg(test)]
 mod tests {
@@ -255,6 +417,7 @@ mod tests {
         assert_eq!(size_of::<ObstacleSet>(), 8 * 2 + 4 * 2 + MAX_OBSTACLES * size_of::<ObstacleSample>());
         assert_eq!(size_of::<RunCommand>(), 8 * 2 + 4 * 2);
         assert_eq!(size_of::<ControllerStatus>(), 8 * 2 + 4 * 6);
+        assert_eq!(size_of::<Heartbeat>(), 8 * 2);
         for a in [
             align_of::<JointState>(),
             align_of::<JointTorque>(),
@@ -264,6 +427,24 @@ mod tests {
         ] {
             assert_eq!(a, 8);
         }
+    }
+
+    #[test]
+    fn codes_round_trip_and_unknown_values_are_refused() {
+        for c in DriverStatus::ALL {
+            assert_eq!(DriverStatus::from_wire(c.wire()), Some(*c));
+        }
+        assert_eq!(CommandKind::from_wire(2), Some(CommandKind::Abort));
+        assert_eq!(CommandKind::from_wire(0), None);
+        assert_eq!(Reason::from_wire(99), None);
+        assert_eq!(DriverStatus::SafeStop.name(), "SafeStop");
+    }
+
+    #[test]
+    fn single_owner_topics_take_one_publisher() {
+        assert_eq!(qos::topic(service::JOINT_STATE).max_publishers, 1);
+        assert_eq!(qos::topic(service::HEARTBEAT).max_publishers, 1);
+        assert_eq!(qos::topic(service::OBSTACLES).max_buffer, qos::OBSTACLE_BUFFER);
     }
 
     #[test]

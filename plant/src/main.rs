@@ -10,7 +10,7 @@ use arm_model::scenario::Scenario;
 use arm_model::{with_links, Joints};
 use clap::Parser;
 use iceoryx2::prelude::*;
-use ipc_types::{command, driver_status, service, JointState, JointTorque, RunCommand};
+use ipc_types::{service, CommandKind, DriverStatus, JointState, JointTorque, RunCommand};
 use plant::watchdog::{Incoming, Watchdog};
 use plant::{ArmDynamics, Simulator};
 use std::time::Duration;
@@ -82,13 +82,13 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
         Ok(())
     };
     state.q = to_wire(&sim.q);
-    state.status = driver_status::READY;
+    state.status = DriverStatus::Ready.wire();
     loop {
         publish(&mut state)?;
         wake.timed_wait(|_| {}, IDLE_POLL).context("waiting for the start command")?;
         match next_command(&commands)? {
-            Some(command::START) => break,
-            Some(command::STOP) => return Ok(()),
+            Some(CommandKind::Start) => break,
+            Some(CommandKind::Stop) => return Ok(()),
             _ => {}
         }
         if std::os::unix::process::parent_id() != parent {
@@ -109,12 +109,12 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
         let woke_ns = now_ns();
 
         match next_command(&commands)? {
-            Some(command::STOP) => {
-                state.status = driver_status::STOPPED;
+            Some(CommandKind::Stop) => {
+                state.status = DriverStatus::Stopped.wire();
                 publish(&mut state)?;
                 return Ok(());
             }
-            Some(command::START) if watchdog.is_safe_stopped() => watchdog.restart(),
+            Some(CommandKind::Start) if watchdog.is_safe_stopped() => watchdog.restart(),
             _ => {}
         }
         if std::os::unix::process::parent_id() != parent {
@@ -132,7 +132,7 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
         state.prev_compute_ns = prev_compute_ns;
         state.wake_lateness_ns = if realtime { woke_ns.saturating_sub(due_ns) } else { 0 };
         state.deadline_misses = watchdog.deadline_misses;
-        state.status = watchdog.status();
+        state.status = watchdog.status().wire();
         state.faults = watchdog.faults;
         publish(&mut state)?;
 
@@ -166,10 +166,10 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
 /// The newest command, if any arrived.
 fn next_command(
     commands: &iceoryx2::port::subscriber::Subscriber<ipc::Service, RunCommand, ()>,
-) -> Result<Option<u32>> {
+) -> Result<Option<CommandKind>> {
     let mut last = None;
     while let Some(c) = commands.receive().context("reading commands")? {
-        last = Some(c.command);
+        last = c.kind();
     }
     Ok(last)
 }

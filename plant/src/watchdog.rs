@@ -4,10 +4,10 @@
 
 use crate::guard::{check_torque, TorqueFault};
 use arm_model::Joints;
-use ipc_types::{driver_fault, driver_status};
+use ipc_types::{driver_fault, DriverStatus};
 
 /// Cycles a missing torque is bridged with the last good one.
-pub const HOLD_CYCLES: u32 = 3;
+pub use ipc_types::contract::HOLD_CYCLES;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Watchdog<const N: usize> {
@@ -26,7 +26,7 @@ pub struct Watchdog<const N: usize> {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Decision<const N: usize> {
     pub tau: Joints<N>,
-    pub status: u32,
+    pub status: DriverStatus,
 }
 
 /// This cycle's torque as it reached the driver.
@@ -52,13 +52,13 @@ impl<const N: usize> Watchdog<N> {
     }
 
     /// The status the driver reports before this cycle's torque is known.
-    pub fn status(&self) -> u32 {
+    pub fn status(&self) -> DriverStatus {
         if self.safe_stop {
-            driver_status::SAFE_STOP
+            DriverStatus::SafeStop
         } else if self.misses_in_row > 0 {
-            driver_status::HOLDING
+            DriverStatus::Holding
         } else {
-            driver_status::RUNNING
+            DriverStatus::Running
         }
     }
 
@@ -106,12 +106,12 @@ impl<const N: usize> Watchdog<N> {
             Some(tau) => {
                 self.last_good = tau;
                 self.misses_in_row = 0;
-                Decision { tau, status: driver_status::RUNNING }
+                Decision { tau, status: DriverStatus::Running }
             }
             None => {
                 self.misses_in_row += 1;
                 if self.misses_in_row <= HOLD_CYCLES {
-                    Decision { tau: self.last_good, status: driver_status::HOLDING }
+                    Decision { tau: self.last_good, status: DriverStatus::Holding }
                 } else {
                     self.safe_stop = true;
                     self.faults |= driver_fault::CONTROLLER_TIMEOUT;
@@ -122,7 +122,7 @@ impl<const N: usize> Watchdog<N> {
     }
 
     fn brake(&self, qd: &Joints<N>) -> Decision<N> {
-        Decision { tau: -qd * self.brake_damping, status: driver_status::SAFE_STOP }
+        Decision { tau: -qd * self.brake_damping, status: DriverStatus::SafeStop }
     }
 }
 
@@ -140,13 +140,13 @@ mod tests {
     fn holds_the_last_good_torque_then_brakes() {
         let mut w = Watchdog::<2>::new(100.0, 10.0);
         let d = w.decide(Incoming::Torque(&[1.0, 2.0]), &qd());
-        assert_eq!((d.tau.as_slice(), d.status), (&[1.0, 2.0][..], driver_status::RUNNING));
+        assert_eq!((d.tau.as_slice(), d.status), (&[1.0, 2.0][..], DriverStatus::Running));
         for _ in 0..HOLD_CYCLES {
             let d = w.decide(Incoming::Missing, &qd());
-            assert_eq!((d.tau.as_slice(), d.status), (&[1.0, 2.0][..], driver_status::HOLDING));
+            assert_eq!((d.tau.as_slice(), d.status), (&[1.0, 2.0][..], DriverStatus::Holding));
         }
         let d = w.decide(Incoming::Missing, &qd());
-        assert_eq!(d.status, driver_status::SAFE_STOP);
+        assert_eq!(d.status, DriverStatus::SafeStop);
         assert_eq!(d.tau.as_slice(), &[-5.0, 10.0]);
         assert_eq!(w.deadline_misses, u64::from(HOLD_CYCLES) + 1);
         assert_ne!(w.faults & driver_fault::CONTROLLER_TIMEOUT, 0);
@@ -154,7 +154,7 @@ mod tests {
         w.decide(Incoming::Missing, &qd());
         assert_eq!(w.deadline_misses, u64::from(HOLD_CYCLES) + 1);
         // Latched: a good torque does not end the safe stop...
-        assert_eq!(w.decide(Incoming::Torque(&[1.0, 2.0]), &qd()).status, driver_status::SAFE_STOP);
+        assert_eq!(w.decide(Incoming::Torque(&[1.0, 2.0]), &qd()).status, DriverStatus::SafeStop);
         // ...a restart does.
         w.restart();
         assert_eq!(w.decide(Incoming::Torque(&[3.0, 4.0]), &qd()).tau.as_slice(), &[3.0, 4.0]);
@@ -179,7 +179,7 @@ mod tests {
     fn a_torque_for_another_arm_is_rejected() {
         let mut w = Watchdog::<2>::new(100.0, 10.0);
         let d = w.decide(Incoming::Torque(&[1.0, 2.0, 3.0]), &qd());
-        assert_eq!(d.status, driver_status::HOLDING);
+        assert_eq!(d.status, DriverStatus::Holding);
         assert_ne!(w.faults & driver_fault::TORQUE_MALFORMED, 0);
     }
 }

@@ -4,7 +4,7 @@
 
 use arm_model::scenario::Scenario;
 use ipc_types::{
-    command, driver_fault, driver_status, service, JointState, JointTorque, RunCommand, MAX_JOINTS,
+    driver_fault, service, CommandKind, DriverStatus, JointState, JointTorque, Reason, RunCommand, MAX_JOINTS,
 };
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -54,10 +54,8 @@ fn nan_infinite_and_over_limit_torques_are_never_applied() {
             }
         };
         let deadline = Instant::now() + Duration::from_secs(10);
-        while next_state(deadline).status != driver_status::READY {}
-        commands
-            .send_copy(RunCommand { seq: 1, issued_ns: now_ns(), command: command::START, reason: 0 })
-            .unwrap();
+        while next_state(deadline).driver_status() != Some(DriverStatus::Ready) {}
+        commands.send_copy(RunCommand::new(1, now_ns(), CommandKind::Start, Reason::None)).unwrap();
         wake_driver.notify().unwrap();
 
         // Per cycle: good, NaN, good, +inf, good, over the limit, ... Bad ones in a row
@@ -71,7 +69,8 @@ fn nan_infinite_and_over_limit_torques_are_never_applied() {
             let s = next_state(Instant::now() + Duration::from_secs(5));
             assert_eq!(s.seq, k);
             assert!(
-                s.status == driver_status::RUNNING || s.status == driver_status::HOLDING,
+                s.driver_status() == Some(DriverStatus::Running)
+                    || s.driver_status() == Some(DriverStatus::Holding),
                 "status {}",
                 s.status
             );
@@ -108,9 +107,7 @@ fn nan_infinite_and_over_limit_torques_are_never_applied() {
         assert_ne!(faults & driver_fault::TORQUE_NOT_FINITE, 0);
         assert_ne!(faults & driver_fault::TORQUE_OVER_LIMIT, 0);
 
-        commands
-            .send_copy(RunCommand { seq: 2, issued_ns: now_ns(), command: command::STOP, reason: 0 })
-            .unwrap();
+        commands.send_copy(RunCommand::new(2, now_ns(), CommandKind::Stop, Reason::None)).unwrap();
         wake_driver.notify().unwrap();
         assert!(plant.wait().unwrap().success());
     }

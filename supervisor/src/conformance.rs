@@ -10,7 +10,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use ipc_types::{
-    command, driver_fault, driver_status, service, JointState, JointTorque, RunCommand, MAX_JOINTS,
+    driver_fault, service, CommandKind, DriverStatus, JointState, JointTorque, Reason, RunCommand, MAX_JOINTS,
 };
 use std::time::Duration;
 use transport::clock::now_ns;
@@ -55,9 +55,9 @@ struct Bench {
 type Seen = Vec<JointState>;
 
 impl Bench {
-    fn command(&mut self, c: u32) -> Result<(), CheckError> {
+    fn command(&mut self, c: CommandKind) -> Result<(), CheckError> {
         self.command_seq += 1;
-        let cmd = RunCommand { seq: self.command_seq, issued_ns: now_ns(), command: c, reason: 0 };
+        let cmd = RunCommand::new(self.command_seq, now_ns(), c, Reason::None);
         self.commands.send_copy(cmd).map_err(|e| CheckError::Ipc(format!("{e:?}")))?;
         let _ = self.wake_driver.notify();
         Ok(())
@@ -67,8 +67,8 @@ impl Bench {
     /// command re-arms it. Returns whether that was needed.
     fn ensure_running(&mut self) -> Result<bool, CheckError> {
         let seen = self.run(5, |_| Some([0.0; MAX_JOINTS]))?;
-        if seen.last().is_some_and(|s| s.status == driver_status::SAFE_STOP) {
-            self.command(command::START)?;
+        if seen.last().is_some_and(|s| s.driver_status() == Some(DriverStatus::SafeStop)) {
+            self.command(CommandKind::Start)?;
             self.run(20, |_| Some([0.0; MAX_JOINTS]))?;
             return Ok(true);
         }
@@ -87,7 +87,9 @@ impl Bench {
             let _ = self.woken.timed_wait(|_| {}, Duration::from_millis(5));
             while let Some(s) = self.states.receive().map_err(|e| CheckError::Ipc(format!("{e:?}")))? {
                 let s = *s;
-                if s.status == driver_status::READY || s.status == driver_status::STOPPED {
+                if s.driver_status() == Some(DriverStatus::Ready)
+                    || s.driver_status() == Some(DriverStatus::Stopped)
+                {
                     continue;
                 }
                 if let Some(tau) = torque(&s) {
@@ -134,7 +136,7 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
     let until = now_ns() + timeout.as_nanos() as u64;
     let ready = loop {
         if let Some(s) = b.states.receive().map_err(|e| CheckError::Ipc(format!("{e:?}")))? {
-            if s.status == driver_status::READY {
+            if s.driver_status() == Some(DriverStatus::Ready) {
                 break *s;
             }
         }
@@ -145,7 +147,7 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
     };
     b.links = ready.links as usize;
     let mut duties = Vec::new();
-    b.command(command::START)?;
+    b.command(CommandKind::Start)?;
 
     // 1. Cycle: increasing seq, increasing stamps, 1 ms apart.
     let seen = b.run(400, |_| Some([0.0; MAX_JOINTS]))?;
@@ -181,8 +183,11 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
     let last = 5.0;
     b.run(20, |_| Some(torque_on_joint_1(last)))?;
     let seen = b.run(60, |_| None)?;
-    let held = seen.iter().filter(|s| s.status == driver_status::HOLDING && s.tau_applied[0] == last).count();
-    let stop_at = seen.iter().position(|s| s.status == driver_status::SAFE_STOP);
+    let held = seen
+        .iter()
+        .filter(|s| s.driver_status() == Some(DriverStatus::Holding) && s.tau_applied[0] == last)
+        .count();
+    let stop_at = seen.iter().position(|s| s.driver_status() == Some(DriverStatus::SafeStop));
     let outcome = match stop_at {
         None => Err(format!("no safe stop within {} cycles without torque", seen.len())),
         Some(_) if held == 0 => Err("went to a safe stop without holding the last torque".into()),
@@ -199,11 +204,13 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
     // 4. A new controller (new node, new publisher) and a start command: it runs again.
     let second = domain.node("check-driver-controller-2")?;
     b.torque = ports::publisher::<JointTorque>(&second, domain, service::JOINT_TORQUE)?;
-    b.command(command::START)?;
+    b.command(CommandKind::Start)?;
     let fresh = 3.0;
     let seen = b.run(100, |_| Some(torque_on_joint_1(fresh)))?;
-    let resumed =
-        seen.iter().filter(|s| s.status == driver_status::RUNNING && s.tau_applied[0] == fresh).count();
+    let resumed = seen
+        .iter()
+        .filter(|s| s.driver_status() == Some(DriverStatus::Running) && s.tau_applied[0] == fresh)
+        .count();
     let outcome = if resumed >= 50 {
         pass(format!(
             "running again, applying the new controller's torque in {resumed} of {} cycles",
@@ -238,7 +245,7 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
     duties.push(Duty { name: "rejects NaN and over-limit torques", outcome });
 
     // 6. Stop: the driver leaves, its node with it.
-    b.command(command::STOP)?;
+    b.command(CommandKind::Stop)?;
     let until = now_ns() + 3_000_000_000;
     let mut others = usize::MAX;
     while now_ns() < until {
@@ -284,7 +291,7 @@ fn cycle_duty(seen: &Seen) -> Result<String, String> {
     if (median - PERIOD_NS).abs() > 0.1 * PERIOD_NS || (span - PERIOD_NS).abs() > 0.05 * PERIOD_NS {
         return Err(format!("cycle median {:.3} ms, mean {:.3} ms; expected 1 ms", median / 1e6, span / 1e6));
     }
-    let late = seen.iter().filter(|s| s.status != driver_status::RUNNING).count();
+    let late = seen.iter().filter(|s| s.driver_status() != Some(DriverStatus::Running)).count();
     pass(format!(
         "{} states, seq contiguous, median cycle {:.3} ms, mean {:.4} ms, {late} holding (the checker's answers came late)",
         seen.len(),

@@ -17,7 +17,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
 use ipc_types::{
-    command, driver_fault, driver_status, reason, service, ControllerStatus, JointState, ObstacleSet,
+    driver_fault, service, CommandKind, ControllerStatus, DriverStatus, JointState, ObstacleSet, Reason,
     RunCommand,
 };
 use std::os::unix::process::{CommandExt, ExitStatusExt};
@@ -177,9 +177,9 @@ struct Commands {
 }
 
 impl Commands {
-    fn send(&mut self, command: u32, reason: u32) -> Result<(), StackError> {
+    fn send(&mut self, command: CommandKind, reason: Reason) -> Result<(), StackError> {
         self.seq += 1;
-        let c = RunCommand { seq: self.seq, issued_ns: now_ns(), command, reason };
+        let c = RunCommand::new(self.seq, now_ns(), command, reason);
         self.out.send_copy(c).map_err(ipc("sending a command"))?;
         // A peer that is gone cannot be woken; that is not an error here.
         let _ = self.wake_driver.notify();
@@ -292,7 +292,7 @@ fn run_n<const N: usize>(
     let driver_until = now_ns() + driver_timeout.as_nanos() as u64;
     while plant_rt.is_none() || controller_rt.is_none() {
         while let Some(s) = state_in.receive().map_err(ipc("reading the joint state"))? {
-            if s.status == driver_status::READY {
+            if s.driver_status() == Some(DriverStatus::Ready) {
                 if s.links as usize != N {
                     return Err(StackError::NotReady {
                         name: driver_name,
@@ -357,7 +357,7 @@ fn run_n<const N: usize>(
         next: 0,
     };
     sets.publish_until(window, scenario, &mut obstacles)?;
-    commands.send(command::START, reason::NONE)?;
+    commands.send(CommandKind::Start, Reason::None)?;
     let started_ns = now_ns();
 
     let planned = scenario.cycles();
@@ -416,8 +416,7 @@ fn run_n<const N: usize>(
         }
         while let Some(s) = state_in.receive().map_err(ipc("reading the joint state"))? {
             let s = *s;
-            if !matches!(s.status, driver_status::RUNNING | driver_status::HOLDING | driver_status::SAFE_STOP)
-            {
+            if !s.driver_status().is_some_and(DriverStatus::is_cycling) {
                 continue;
             }
             last_state_ns = now;
@@ -435,7 +434,7 @@ fn run_n<const N: usize>(
                 // wakes late by its own amount and is recorded as such.
                 latency.wake_lateness.record(s.wake_lateness_ns);
             }
-            if s.status == driver_status::SAFE_STOP
+            if s.driver_status() == Some(DriverStatus::SafeStop)
                 && s.faults & driver_fault::CONTROLLER_TIMEOUT != 0
                 && abort.is_none()
             {
@@ -462,7 +461,7 @@ fn run_n<const N: usize>(
                             },
                             p.sim_time_s,
                         ));
-                        commands.send(command::ABORT, reason::TOO_MANY_CONSTRAINTS)?;
+                        commands.send(CommandKind::Abort, Reason::TooManyConstraints)?;
                     }
                     let tracking = abort.is_none();
                     recorder.push(p.sim_time_s, &q, &qd, &joints::<N>(&s.tau_applied), &seen, tracking);
@@ -488,7 +487,7 @@ fn run_n<const N: usize>(
         ) {
             // Make sure the controller brakes, if it still can.
             if controller.exited().is_none() {
-                let _ = commands.send(command::ABORT, reason::PEER_FAULT);
+                let _ = commands.send(CommandKind::Abort, Reason::PeerFault);
             }
         }
 
@@ -524,7 +523,7 @@ fn run_n<const N: usize>(
     ));
 
     let _ =
-        commands.send(command::STOP, if abort.is_some() { reason::PEER_FAULT } else { reason::COMPLETED });
+        commands.send(CommandKind::Stop, if abort.is_some() { Reason::PeerFault } else { Reason::Completed });
     if let Some(p) = plant.as_mut() {
         p.finish(Duration::from_secs(2));
     }

@@ -9,14 +9,8 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
-use ipc_types::service;
-
-/// Deepest subscriber buffer of any service: the supervisor records every state and
-/// drains its buffers a few times per millisecond, even in lockstep.
-pub const RECORD_BUFFER: usize = 4096;
-/// Obstacle sets the controller may hold ahead of the state it works on.
-pub const OBSTACLE_BUFFER: usize = 256;
-pub const COMMAND_BUFFER: usize = 8;
+use ipc_types::qos;
+pub use ipc_types::qos::{COMMAND_BUFFER, HEARTBEAT_BUFFER, OBSTACLE_BUFFER, RECORD_BUFFER};
 
 #[derive(Debug, thiserror::Error)]
 #[error("{what} `{service}`: {message}")]
@@ -32,25 +26,25 @@ fn err<'a>(what: &'static str, service: &'a str) -> impl Fn(String) -> PortError
 
 type Ipc = ipc::Service;
 
-/// Latest-value topics with a deep maximum buffer: each subscriber picks its depth.
+/// Latest-value topics with the QoS of [`qos::topic`]: each subscriber picks its depth.
 fn topic<T: core::fmt::Debug + ZeroCopySend + 'static>(
     node: &Node<Ipc>,
     domain: &RunDomain,
     name: &str,
-    max_buffer: usize,
 ) -> Result<PortFactory<Ipc, T, ()>, PortError> {
+    let q = qos::topic(name);
     let full = domain.service_name(name);
     let service_name: ServiceName =
         full.as_str().try_into().map_err(|e| err("service name", &full)(format!("{e:?}")))?;
     node.service_builder(&service_name)
         .publish_subscribe::<T>()
         .history_size(0)
-        .subscriber_max_buffer_size(max_buffer)
+        .subscriber_max_buffer_size(q.max_buffer)
         .subscriber_max_borrowed_samples(2)
         .enable_safe_overflow(true)
-        .max_publishers(4)
-        .max_subscribers(8)
-        .max_nodes(16)
+        .max_publishers(q.max_publishers)
+        .max_subscribers(q.max_subscribers)
+        .max_nodes(q.max_nodes)
         .open_or_create()
         .map_err(|e| err("opening topic", &full)(format!("{e:?}")))
 }
@@ -60,7 +54,7 @@ pub fn publisher<T: core::fmt::Debug + ZeroCopySend + 'static>(
     domain: &RunDomain,
     name: &str,
 ) -> Result<Publisher<Ipc, T, ()>, PortError> {
-    let factory = topic::<T>(node, domain, name, max_buffer_of(name))?;
+    let factory = topic::<T>(node, domain, name)?;
     factory
         .publisher_builder()
         .max_loaned_samples(2)
@@ -75,20 +69,12 @@ pub fn subscriber<T: core::fmt::Debug + ZeroCopySend + 'static>(
     name: &str,
     depth: usize,
 ) -> Result<Subscriber<Ipc, T, ()>, PortError> {
-    let factory = topic::<T>(node, domain, name, max_buffer_of(name))?;
+    let factory = topic::<T>(node, domain, name)?;
     factory
         .subscriber_builder()
         .buffer_size(depth)
         .create()
         .map_err(|e| err("subscriber", name)(format!("{e:?}")))
-}
-
-fn max_buffer_of(name: &str) -> usize {
-    match name {
-        service::OBSTACLES => OBSTACLE_BUFFER,
-        service::COMMAND => COMMAND_BUFFER,
-        _ => RECORD_BUFFER,
-    }
 }
 
 fn event(
@@ -101,9 +87,9 @@ fn event(
         full.as_str().try_into().map_err(|e| err("service name", &full)(format!("{e:?}")))?;
     node.service_builder(&service_name)
         .event()
-        .max_notifiers(8)
-        .max_listeners(4)
-        .max_nodes(16)
+        .max_notifiers(qos::EVENT_MAX_NOTIFIERS)
+        .max_listeners(qos::EVENT_MAX_LISTENERS)
+        .max_nodes(qos::EVENT_MAX_NODES)
         .open_or_create()
         .map_err(|e| err("opening event", &full)(format!("{e:?}")))
 }
