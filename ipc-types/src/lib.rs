@@ -344,8 +344,10 @@ pub mod controller_fault {
     pub const NO_OBSTACLES: u32 = 1 << 2;
     /// No heartbeat from the supervisor: the controller stopped commanding.
     pub const SUPERVISOR_TIMEOUT: u32 = 1 << 3;
+    /// A state failed validation (seq, stamps, codes, link count): not acted on.
+    pub const STATE_INVALID: u32 = 1 << 4;
     /// Every bit the contract defines.
-    pub const ALL: u32 = (1 << 4) - 1;
+    pub const ALL: u32 = (1 << 5) - 1;
 }
 
 /// Published by the controller after each torque, and once with `ready = 1` when its
