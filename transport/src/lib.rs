@@ -8,5 +8,6 @@ pub mod convert;
 pub mod domain;
 pub mod ports;
 pub mod rt;
+pub mod validate;
 
 pub use domain::RunDomain;
