@@ -52,6 +52,10 @@ pub mod contract {
     pub const HEARTBEAT_TIMEOUT_NS: u64 = 100_000_000;
     /// A run whose joint states make no progress for this long (wall time) ends.
     pub const NO_PROGRESS_NS: u64 = 2_000_000_000;
+    /// A braking arm is at rest once every joint is slower than this, rad/s...
+    pub const AT_REST_RAD_S: f64 = 1e-3;
+    /// ...or once it has braked this long (sim time), s.
+    pub const MAX_BRAKING_S: f64 = 10.0;
 }
 
 /// Quality of service of every topic. Creator and openers must agree (an opener may

@@ -3,6 +3,7 @@
 //! [`dynamics`] derives the equations of motion (25) for any planar chain of thin rods;
 //! [`simulator`] integrates them one control period at a time.
 
+pub mod cycle;
 pub mod dynamics;
 pub mod guard;
 pub mod simulator;

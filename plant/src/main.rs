@@ -3,20 +3,28 @@
 //! Per cycle k: publish the state at t_k and wake the controller; wait for the torque
 //! of the same seq until the deadline; let the watchdog decide what to apply; integrate
 //! one period; sleep to t_(k+1) on an absolute deadline (realtime) or go on at once
-//! (lockstep). Started by the supervisor, which passes the run and the scenario.
+//! (lockstep). Started by the supervisor, which passes the run and the scenario. When
+//! the supervisor dies or hangs, the plant brakes the arm to rest and leaves.
 
 use anyhow::{bail, Context, Result};
 use arm_model::scenario::Scenario;
 use arm_model::{with_links, Joints};
 use clap::Parser;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use ipc_types::{service, CommandKind, DriverStatus, JointState, JointTorque, RunCommand};
-use plant::watchdog::{Incoming, Watchdog};
+use ipc_types::{
+    driver_fault, service, CommandKind, DriverStatus, Heartbeat, JointState, JointTorque, RunCommand,
+};
+use plant::cycle::{self, Orphaned, Pacing};
+use plant::watchdog::Watchdog;
 use plant::{ArmDynamics, Simulator};
 use std::time::Duration;
 use transport::args::{CycleMode, ProcessArgs};
 use transport::clock::{now_ns, sleep_until_ns};
 use transport::convert::to_wire;
+use transport::heartbeat::HeartbeatWatch;
+use transport::validate::CommandCheck;
 use transport::{ports, rt, RunDomain};
 
 #[derive(Parser)]
@@ -26,11 +34,6 @@ struct Cli {
     args: ProcessArgs,
 }
 
-/// Time the plant keeps for itself at the end of a realtime cycle: integrating and
-/// publishing must fit before t_(k+1).
-const STEP_BUDGET_NS: u64 = 100_000;
-/// In lockstep a torque may take this long before it counts as missing.
-const LOCKSTEP_TIMEOUT: Duration = Duration::from_millis(250);
 /// In lockstep, how long the plant polls for its torque before it sleeps.
 const LOCKSTEP_SPIN_NS: u64 = 50_000;
 /// How often the plant, idle, looks for commands and for its parent.
@@ -54,16 +57,77 @@ fn run(args: ProcessArgs) -> Result<()> {
         .unwrap_or_else(|| bail!("{} links are not supported", scenario.links()))
 }
 
+type Ipc = ipc::Service;
+
+struct Ports {
+    state_out: iceoryx2::port::publisher::Publisher<Ipc, JointState, ()>,
+    wake_controller: iceoryx2::port::notifier::Notifier<Ipc>,
+    torque_in: Subscriber<Ipc, JointTorque, ()>,
+    commands: Subscriber<Ipc, RunCommand, ()>,
+    heartbeat: Subscriber<Ipc, Heartbeat, ()>,
+    wake: Listener<Ipc>,
+}
+
+impl Ports {
+    fn publish(&self, state: &mut JointState) -> Result<()> {
+        state.published_ns = now_ns();
+        self.state_out.send_copy(*state).context("publishing the joint state")?;
+        self.wake_controller.notify().context("waking the controller")?;
+        Ok(())
+    }
+
+    /// The newest valid command, if any arrived; invalid ones are dropped (the first
+    /// is reported).
+    fn next_command(&self, check: &mut CommandCheck, reported: &mut bool) -> Result<Option<CommandKind>> {
+        let mut last = None;
+        while let Some(c) = self.commands.receive().context("reading commands")? {
+            match check.check(&c) {
+                Ok(c) => last = Some(c.kind),
+                Err(e) if !*reported => {
+                    *reported = true;
+                    eprintln!("plant: ignoring a command: the supervisor published {e}");
+                }
+                Err(_) => {}
+            }
+        }
+        Ok(last)
+    }
+
+    fn hear(&self, watch: &mut HeartbeatWatch) -> Result<()> {
+        while let Some(hb) = self.heartbeat.receive().context("reading heartbeats")? {
+            watch.heard(&hb, now_ns());
+        }
+        Ok(())
+    }
+}
+
 fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> {
     let granted = rt::apply(&args.rt_request());
     let domain = RunDomain::join(&args.run)?;
     let node = domain.node("plant")?;
-    let state_out = ports::publisher::<JointState>(&node, &domain, service::JOINT_STATE)?;
-    let wake_controller = ports::notifier(&node, &domain, service::CONTROLLER_WAKE)?;
-    let torque_in = ports::subscriber::<JointTorque>(&node, &domain, service::JOINT_TORQUE, 4)?;
-    let commands = ports::subscriber::<RunCommand>(&node, &domain, service::COMMAND, ports::COMMAND_BUFFER)?;
-    let wake = ports::listener(&node, &domain, service::DRIVER_WAKE)?;
+    let ports = Ports {
+        state_out: ports::publisher::<JointState>(&node, &domain, service::JOINT_STATE).with_context(
+            || {
+                format!(
+                    "another driver may already drive run {} (one joint-state publisher per run)",
+                    args.run
+                )
+            },
+        )?,
+        wake_controller: ports::notifier(&node, &domain, service::CONTROLLER_WAKE)?,
+        torque_in: ports::subscriber::<JointTorque>(&node, &domain, service::JOINT_TORQUE, 4)?,
+        commands: ports::subscriber::<RunCommand>(&node, &domain, service::COMMAND, ports::COMMAND_BUFFER)?,
+        heartbeat: ports::subscriber::<Heartbeat>(
+            &node,
+            &domain,
+            service::HEARTBEAT,
+            ports::HEARTBEAT_BUFFER,
+        )?,
+        wake: ports::listener(&node, &domain, service::DRIVER_WAKE)?,
+    };
     let parent = std::os::unix::process::parent_id();
+    let mut command_check = CommandCheck::default();
+    let mut reported_bad_command = false;
 
     let mut sim = Simulator::at_rest(
         ArmDynamics::<N>::from_scenario(scenario),
@@ -72,21 +136,16 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
     let mut watchdog = Watchdog::<N>::new(scenario.arm.torque_limit_nm, scenario.arm.brake_damping_nms);
     let period_s = scenario.period_s;
     let period_ns = (period_s * 1e9).round() as u64;
+    let realtime = args.mode == CycleMode::Realtime;
     let mut state = JointState { links: N as u32, rt_granted: granted, ..Default::default() };
 
     // Ready: announce the initial state until the start command comes.
-    let publish = |state: &mut JointState| -> Result<()> {
-        state.published_ns = now_ns();
-        state_out.send_copy(*state).context("publishing the joint state")?;
-        wake_controller.notify().context("waking the controller")?;
-        Ok(())
-    };
     state.q = to_wire(&sim.q);
     state.status = DriverStatus::Ready.wire();
     loop {
-        publish(&mut state)?;
-        wake.timed_wait(|_| {}, IDLE_POLL).context("waiting for the start command")?;
-        match next_command(&commands)? {
+        ports.publish(&mut state)?;
+        ports.wake.timed_wait(|_| {}, IDLE_POLL).context("waiting for the start command")?;
+        match ports.next_command(&mut command_check, &mut reported_bad_command)? {
             Some(CommandKind::Start) => break,
             Some(CommandKind::Stop) => return Ok(()),
             _ => {}
@@ -97,34 +156,59 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
     }
 
     let start_ns = now_ns();
+    let mut heartbeat = HeartbeatWatch::default();
+    heartbeat.arm(start_ns);
+    let mut orphaned: Option<(Orphaned, u64)> = None;
+    let mut prev_start_ns = start_ns;
     let mut prev_rtt_ns = 0;
     let mut prev_compute_ns = 0;
     let mut applied = Joints::<N>::zeros();
     for k in 0u64.. {
-        let realtime = args.mode == CycleMode::Realtime || watchdog.is_safe_stopped();
-        let due_ns = if realtime { start_ns + k * period_ns } else { 0 };
-        if realtime {
-            sleep_until_ns(due_ns);
-        }
+        let due_ns = match cycle::pacing(realtime, watchdog.is_safe_stopped(), cycle::at_rest(&sim.qd)) {
+            Pacing::Schedule => start_ns + k * period_ns,
+            Pacing::Idle => prev_start_ns + period_ns,
+            Pacing::AtOnce => 0,
+        };
+        sleep_until_ns(due_ns);
         let woke_ns = now_ns();
+        prev_start_ns = woke_ns;
 
-        match next_command(&commands)? {
+        match ports.next_command(&mut command_check, &mut reported_bad_command)? {
             Some(CommandKind::Stop) => {
                 state.status = DriverStatus::Stopped.wire();
-                publish(&mut state)?;
+                ports.publish(&mut state)?;
                 return Ok(());
             }
-            Some(CommandKind::Start) if watchdog.is_safe_stopped() => watchdog.restart(),
+            Some(CommandKind::Start) if watchdog.is_safe_stopped() && orphaned.is_none() => {
+                watchdog.restart()
+            }
             _ => {}
         }
-        if std::os::unix::process::parent_id() != parent {
-            // No supervisor: nobody will stop us. Brake and leave.
-            bail!("the supervisor is gone; stopping");
+        ports.hear(&mut heartbeat)?;
+        if orphaned.is_none() {
+            let why = if std::os::unix::process::parent_id() != parent {
+                Some(Orphaned::ParentGone)
+            } else if heartbeat.timed_out(woke_ns) {
+                Some(Orphaned::Silent { silent_ms: heartbeat.silent_ns(woke_ns).unwrap_or(0) / 1_000_000 })
+            } else {
+                None
+            };
+            if let Some(why) = why {
+                // Nobody will stop us, nor record what follows: brake, then leave.
+                watchdog.stop(driver_fault::SUPERVISOR_TIMEOUT);
+                orphaned = Some((why, k));
+            }
+        }
+        if let Some((why, since)) = &orphaned {
+            let braked_s = (k - since) as f64 * period_s;
+            if cycle::orphan_may_leave(cycle::at_rest(&sim.qd), braked_s) {
+                bail!("{why}: braked the arm to rest in {braked_s:.3} s; stopping");
+            }
         }
 
         state.seq = k;
         state.sim_time_s = k as f64 * period_s;
-        state.due_ns = due_ns;
+        state.due_ns = if realtime { due_ns } else { 0 };
         state.q = to_wire(&sim.q);
         state.qd = to_wire(&sim.qd);
         state.tau_applied = to_wire(&applied);
@@ -134,27 +218,14 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
         state.deadline_misses = watchdog.deadline_misses;
         state.status = watchdog.status().wire();
         state.faults = watchdog.faults;
-        publish(&mut state)?;
+        ports.publish(&mut state)?;
 
-        let until_ns = if watchdog.is_safe_stopped() {
-            // Braking needs no controller: take a torque only if one is already there.
-            now_ns()
-        } else if realtime {
-            // The controller's budget runs from when it got the state: after a stall of
-            // the driver itself, catching up must not turn into instant misses.
-            due_ns.max(state.published_ns) + period_ns - STEP_BUDGET_NS
-        } else {
-            now_ns() + LOCKSTEP_TIMEOUT.as_nanos() as u64
-        };
+        let safe_stopped = watchdog.is_safe_stopped();
+        let until_ns = cycle::torque_deadline(realtime, safe_stopped, due_ns, state.published_ns, period_ns);
         let spin_ns = if realtime { 0 } else { LOCKSTEP_SPIN_NS };
-        let torque = wait_for_torque(&torque_in, &wake, k, until_ns, spin_ns)?;
+        let torque = wait_for_torque(&ports, k, until_ns, spin_ns)?;
         let held_ns = now_ns();
-        let incoming = match &torque {
-            Some(t) if t.links as usize == N => Incoming::Torque(&t.tau[..N]),
-            Some(t) => Incoming::Torque(&t.tau[..(t.links as usize).min(t.tau.len())]),
-            None => Incoming::Missing,
-        };
-        let decision = watchdog.decide(incoming, &sim.qd);
+        let decision = watchdog.decide(cycle::incoming::<N>(torque.as_ref(), k, held_ns), &sim.qd);
         prev_rtt_ns = torque.map_or(0, |_| held_ns - state.published_ns);
         prev_compute_ns = torque.map_or(0, |t| t.published_ns.saturating_sub(t.received_ns));
         applied = decision.tau;
@@ -163,32 +234,17 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
     Ok(())
 }
 
-/// The newest command, if any arrived.
-fn next_command(
-    commands: &iceoryx2::port::subscriber::Subscriber<ipc::Service, RunCommand, ()>,
-) -> Result<Option<CommandKind>> {
-    let mut last = None;
-    while let Some(c) = commands.receive().context("reading commands")? {
-        last = c.kind();
-    }
-    Ok(last)
-}
-
 /// Waits until `until_ns` for the torque computed from state `seq`; older torques
-/// are dropped. For the first `spin_ns` it polls instead of sleeping: in lockstep the
-/// answer is usually microseconds away, and a wake-up across cores costs more.
-fn wait_for_torque(
-    torque_in: &iceoryx2::port::subscriber::Subscriber<ipc::Service, JointTorque, ()>,
-    wake: &iceoryx2::port::listener::Listener<ipc::Service>,
-    seq: u64,
-    until_ns: u64,
-    spin_ns: u64,
-) -> Result<Option<JointTorque>> {
+/// are dropped, a newer one (a controller ahead of the driver) is returned for the
+/// watchdog to reject. For the first `spin_ns` it polls instead of sleeping: in
+/// lockstep the answer is usually microseconds away, and a wake-up across cores costs
+/// more.
+fn wait_for_torque(ports: &Ports, seq: u64, until_ns: u64, spin_ns: u64) -> Result<Option<JointTorque>> {
     let spin_until = now_ns() + spin_ns;
     loop {
         let mut found = None;
-        while let Some(t) = torque_in.receive().context("reading torques")? {
-            if t.seq == seq {
+        while let Some(t) = ports.torque_in.receive().context("reading torques")? {
+            if t.seq >= seq {
                 found = Some(*t);
             }
         }
@@ -203,6 +259,9 @@ fn wait_for_torque(
             std::hint::spin_loop();
             continue;
         }
-        wake.timed_wait(|_| {}, Duration::from_nanos(until_ns - now)).context("waiting for the torque")?;
+        ports
+            .wake
+            .timed_wait(|_| {}, Duration::from_nanos(until_ns - now))
+            .context("waiting for the torque")?;
     }
 }

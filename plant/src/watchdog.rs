@@ -34,6 +34,9 @@ pub struct Decision<const N: usize> {
 pub enum Incoming<'a> {
     /// A torque for this cycle's state.
     Torque(&'a [f64]),
+    /// A torque that failed validation (another arm's, a seq from the future, bad
+    /// flags or stamps): it arrived, but nothing of it is applied.
+    Malformed,
     /// None by the deadline.
     Missing,
 }
@@ -73,10 +76,22 @@ impl<const N: usize> Watchdog<N> {
         self.last_good = Joints::zeros();
     }
 
+    /// A safe stop that no torque ends, only a restart: the supervisor is gone
+    /// ([`driver_fault::SUPERVISOR_TIMEOUT`]) or the arm cannot be simulated
+    /// ([`driver_fault::DYNAMICS`]).
+    pub fn stop(&mut self, fault: u32) {
+        self.safe_stop = true;
+        self.faults |= fault;
+    }
+
     /// Decides the torque for this cycle from what arrived and the joint rates.
     pub fn decide(&mut self, incoming: Incoming<'_>, qd: &Joints<N>) -> Decision<N> {
         let good = match incoming {
             Incoming::Torque(tau) if tau.len() != N => {
+                self.faults |= driver_fault::TORQUE_MALFORMED;
+                None
+            }
+            Incoming::Malformed => {
                 self.faults |= driver_fault::TORQUE_MALFORMED;
                 None
             }
@@ -122,7 +137,13 @@ impl<const N: usize> Watchdog<N> {
     }
 
     fn brake(&self, qd: &Joints<N>) -> Decision<N> {
-        Decision { tau: -qd * self.brake_damping, status: DriverStatus::SafeStop }
+        // Damping opposes the motion; clamped so a fast arm is never pushed harder than
+        // the limit allows.
+        let limit = self.torque_limit;
+        Decision {
+            tau: (-qd * self.brake_damping).map(|t| t.clamp(-limit, limit)),
+            status: DriverStatus::SafeStop,
+        }
     }
 }
 
@@ -176,10 +197,25 @@ mod tests {
     }
 
     #[test]
+    fn a_forced_stop_brakes_whatever_comes_and_names_its_cause() {
+        let mut w = Watchdog::<2>::new(100.0, 10.0);
+        w.decide(Incoming::Torque(&[1.0, 2.0]), &qd());
+        w.stop(driver_fault::SUPERVISOR_TIMEOUT);
+        let d = w.decide(Incoming::Torque(&[1.0, 2.0]), &qd());
+        assert_eq!((d.status, d.tau.as_slice()), (DriverStatus::SafeStop, &[-5.0, 10.0][..]));
+        assert_ne!(w.faults & driver_fault::SUPERVISOR_TIMEOUT, 0);
+        // A fast arm: the brake never exceeds the torque limit.
+        let fast = Joints::<2>::new(1e6, -1e6);
+        assert_eq!(w.decide(Incoming::Missing, &fast).tau.as_slice(), &[-100.0, 100.0]);
+    }
+
+    #[test]
     fn a_torque_for_another_arm_is_rejected() {
         let mut w = Watchdog::<2>::new(100.0, 10.0);
         let d = w.decide(Incoming::Torque(&[1.0, 2.0, 3.0]), &qd());
         assert_eq!(d.status, DriverStatus::Holding);
         assert_ne!(w.faults & driver_fault::TORQUE_MALFORMED, 0);
+        assert_eq!(w.decide(Incoming::Malformed, &qd()).status, DriverStatus::Holding);
+        assert_eq!(w.deadline_misses, 0, "a malformed torque arrived: not a miss");
     }
 }

@@ -6,6 +6,7 @@ pub mod args;
 pub mod clock;
 pub mod convert;
 pub mod domain;
+pub mod heartbeat;
 pub mod ports;
 pub mod rt;
 pub mod validate;

@@ -1,0 +1,63 @@
+//! The heartbeat rule of the driver contract (SPEC section 8), for the processes that
+//! listen: the supervisor publishes a [`Heartbeat`] every
+//! [`contract::HEARTBEAT_PERIOD_NS`]; a listener that hears none for
+//! [`contract::HEARTBEAT_TIMEOUT_NS`] treats the supervisor as gone or hung.
+
+use ipc_types::{contract, Heartbeat};
+
+/// When the supervisor was last heard. Plain data: fed heartbeats and clock readings.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct HeartbeatWatch {
+    /// When the rule started to apply, or the last heartbeat came (monotonic ns).
+    last_ns: Option<u64>,
+    last_seq: Option<u64>,
+}
+
+impl HeartbeatWatch {
+    /// The rule applies from `now_ns` on (the start of the run): silence is counted
+    /// from here even if no heartbeat ever comes.
+    pub fn arm(&mut self, now_ns: u64) {
+        self.last_ns = Some(self.last_ns.map_or(now_ns, |t| t.max(now_ns)));
+    }
+
+    /// A heartbeat read at `now_ns`. One that does not advance (a stale or repeated
+    /// sample) is not a sign of life.
+    pub fn heard(&mut self, hb: &Heartbeat, now_ns: u64) {
+        if self.last_seq.is_none_or(|s| hb.seq > s) {
+            self.last_seq = Some(hb.seq);
+            self.last_ns = Some(now_ns);
+        }
+    }
+
+    /// How long the supervisor has been silent at `now_ns`; `None` before [`Self::arm`].
+    pub fn silent_ns(&self, now_ns: u64) -> Option<u64> {
+        self.last_ns.map(|t| now_ns.saturating_sub(t))
+    }
+
+    /// Silent for longer than the contract allows.
+    pub fn timed_out(&self, now_ns: u64) -> bool {
+        self.silent_ns(now_ns).is_some_and(|s| s > contract::HEARTBEAT_TIMEOUT_NS)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn silence_counts_from_arming_and_from_each_new_heartbeat() {
+        let mut w = HeartbeatWatch::default();
+        assert!(!w.timed_out(u64::MAX), "not armed: no rule yet");
+        w.arm(1000 * MS);
+        assert!(!w.timed_out(1100 * MS));
+        assert!(w.timed_out(1101 * MS));
+        w.heard(&Heartbeat { seq: 1, issued_ns: 0 }, 1090 * MS);
+        assert!(!w.timed_out(1190 * MS));
+        // A repeated heartbeat is no sign of life.
+        w.heard(&Heartbeat { seq: 1, issued_ns: 0 }, 1180 * MS);
+        assert!(w.timed_out(1191 * MS));
+        assert_eq!(w.silent_ns(1191 * MS), Some(101 * MS));
+    }
+}
