@@ -7,6 +7,49 @@ use crate::{Vec2, MAX_LINKS, MAX_OBSTACLES, MIN_LINKS};
 use serde::Deserialize;
 use std::path::Path;
 
+// Bounds on scenario values. Each is far beyond anything the paper or the shipped
+// scenarios use, and tight enough that no value inside them can make a run hang, a
+// buffer sized from the scenario exhaust memory, or the geometry overflow f64.
+
+/// Longest run: an hour.
+pub const MAX_DURATION_S: f64 = 3600.0;
+/// Shortest control period: 10 kHz.
+pub const MIN_PERIOD_S: f64 = 1e-4;
+/// Longest control period: 100 Hz; slower and the discrete adaptive law is not the paper's.
+pub const MAX_PERIOD_S: f64 = 1e-2;
+/// Most control cycles in one run: an hour at the stack's 1 kHz. Records are kept per
+/// cycle, so this bounds every buffer sized from the scenario.
+pub const MAX_CYCLES: u64 = 3_600_000;
+/// Shortest link: below a millimetre the mass matrix is numerically singular.
+pub const MIN_LINK_LENGTH_M: f64 = 1e-3;
+/// Longest link; an arm of 8 such links still spans only 80 m.
+pub const MAX_LINK_LENGTH_M: f64 = 10.0;
+/// Lightest link (a gram), for the same reason as the shortest.
+pub const MIN_LINK_MASS_KG: f64 = 1e-3;
+pub const MAX_LINK_MASS_KG: f64 = 1000.0;
+/// Joint viscous friction and brake damping, N m per rad/s.
+pub const MAX_FRICTION_NMS: f64 = 1e4;
+pub const MAX_BRAKE_DAMPING_NMS: f64 = 1e4;
+pub const MAX_TORQUE_LIMIT_NM: f64 = 1e5;
+/// Initial joint angles, two turns either way; more is the same pose with less precision.
+pub const MAX_ABS_THETA0_RAD: f64 = 4.0 * std::f64::consts::PI;
+/// The adaptation gains k_i, h_i of (10) (the paper uses at most 2).
+pub const MAX_ADAPTATION_GAIN: f64 = 1e3;
+/// The weights W_p, W_v of (10) (the paper uses at most 6000).
+pub const MAX_WEIGHT: f64 = 1e6;
+pub const MAX_SOI_GROWTH_GAIN_S: f64 = 10.0;
+pub const MAX_SOI_GROWTH_M: f64 = 10.0;
+/// Every offset and amplitude of a path, per axis: obstacles may be far from the arm,
+/// but not so far that distances lose all precision.
+pub const MAX_POSITION_M: f64 = 1000.0;
+/// Angular rate of a path; 100 rad/s is well under the Nyquist rate of the slowest period.
+pub const MAX_OMEGA_RAD_S: f64 = 100.0;
+/// Disk radius and SOI radius.
+pub const MAX_OBSTACLE_RADIUS_M: f64 = 100.0;
+/// A finite rectangle side (`inf` is allowed as well).
+pub const MAX_RECTANGLE_SIDE_M: f64 = 1000.0;
+pub const MAX_BOUNDARY_LAYER_M: f64 = 10.0;
+
 /// One link: a thin uniform rod driven by a joint with viscous friction.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -235,33 +278,54 @@ impl Scenario {
 
     fn validate(&self) -> Result<(), (String, String)> {
         let bad = |field: String, problem: &str| Err((field, problem.to_string()));
-        let positive = |field: String, v: f64| {
-            if v.is_finite() && v > 0.0 {
+        // Every number must be finite and inside [lo, hi] (or (0, hi] when `open_low`);
+        // NaN fails every comparison, so it is caught here too.
+        let within = |field: String, v: f64, lo: f64, hi: f64, open_low: bool, unit: &str| {
+            let above = if open_low { v > lo } else { v >= lo };
+            if v.is_finite() && above && v <= hi {
                 Ok(())
             } else {
-                bad(field, &format!("must be a positive number, is {v}"))
+                let range = match (lo == 0.0, open_low) {
+                    (true, true) => format!("positive and at most {hi}{unit}"),
+                    (true, false) => format!("zero or more and at most {hi}{unit}"),
+                    (false, _) => format!("in [{lo}, {hi}]{unit}"),
+                };
+                bad(field, &format!("must be {range}, is {v}"))
             }
         };
-        let nonneg = |field: String, v: f64| {
-            if v.is_finite() && v >= 0.0 {
-                Ok(())
-            } else {
-                bad(field, &format!("must be zero or more, is {v}"))
-            }
-        };
-        let finite = |field: String, v: &[f64]| match v.iter().find(|x| !x.is_finite()) {
-            Some(x) => bad(field, &format!("must be finite, holds {x}")),
-            None => Ok(()),
-        };
+        let positive = |field: String, v: f64, hi: f64, unit: &str| within(field, v, 0.0, hi, true, unit);
+        let nonneg = |field: String, v: f64, hi: f64, unit: &str| within(field, v, 0.0, hi, false, unit);
+        let symmetric =
+            |field: String, v: &[f64], max: f64, unit: &str| match v.iter().find(|x| !(x.abs() <= max)) {
+                Some(x) => bad(field, &format!("every entry must be in [-{max}, {max}]{unit}, holds {x}")),
+                None => Ok(()),
+            };
         let path = |field: &str, p: &SinePath| {
-            finite(format!("{field}.offset"), &p.offset)?;
-            finite(format!("{field}.sin_amp"), &p.sin_amp)?;
-            finite(format!("{field}.cos_amp"), &p.cos_amp)?;
-            finite(format!("{field}.omega"), &[p.omega])
+            symmetric(format!("{field}.offset"), &p.offset, MAX_POSITION_M, " m")?;
+            symmetric(format!("{field}.sin_amp"), &p.sin_amp, MAX_POSITION_M, " m")?;
+            symmetric(format!("{field}.cos_amp"), &p.cos_amp, MAX_POSITION_M, " m")?;
+            symmetric(format!("{field}.omega"), &[p.omega], MAX_OMEGA_RAD_S, " rad/s")
         };
 
-        positive("duration_s".into(), self.duration_s)?;
-        positive("period_s".into(), self.period_s)?;
+        positive("duration_s".into(), self.duration_s, MAX_DURATION_S, " s")?;
+        within("period_s".into(), self.period_s, MIN_PERIOD_S, MAX_PERIOD_S, false, " s")?;
+        // Both are finite and positive here, so the quotient is too.
+        let cycles = (self.duration_s / self.period_s).round();
+        if cycles < 1.0 {
+            return bad(
+                "duration_s".into(),
+                &format!("{} s is shorter than one period (period_s = {})", self.duration_s, self.period_s),
+            );
+        }
+        if cycles > MAX_CYCLES as f64 {
+            return bad(
+                "duration_s".into(),
+                &format!(
+                    "{} s at period_s = {} is {cycles} cycles; a run has at most {MAX_CYCLES}",
+                    self.duration_s, self.period_s
+                ),
+            );
+        }
         let n = self.arm.links.len();
         if !(MIN_LINKS..=MAX_LINKS).contains(&n) {
             return bad(
@@ -272,30 +336,57 @@ impl Scenario {
             );
         }
         for (i, l) in self.arm.links.iter().enumerate() {
-            positive(format!("arm.links[{i}].length_m"), l.length_m)?;
-            positive(format!("arm.links[{i}].mass_kg"), l.mass_kg)?;
-            nonneg(format!("arm.links[{i}].friction_nms"), l.friction_nms)?;
+            within(
+                format!("arm.links[{i}].length_m"),
+                l.length_m,
+                MIN_LINK_LENGTH_M,
+                MAX_LINK_LENGTH_M,
+                false,
+                " m",
+            )?;
+            within(
+                format!("arm.links[{i}].mass_kg"),
+                l.mass_kg,
+                MIN_LINK_MASS_KG,
+                MAX_LINK_MASS_KG,
+                false,
+                " kg",
+            )?;
+            nonneg(format!("arm.links[{i}].friction_nms"), l.friction_nms, MAX_FRICTION_NMS, " N m s/rad")?;
         }
         if self.arm.theta0.len() != n {
             return bad("arm.theta0".into(), &format!("has {} angles for {n} links", self.arm.theta0.len()));
         }
-        finite("arm.theta0".into(), &self.arm.theta0)?;
-        positive("arm.torque_limit_nm".into(), self.arm.torque_limit_nm)?;
-        nonneg("arm.brake_damping_nms".into(), self.arm.brake_damping_nms)?;
+        for (i, &a) in self.arm.theta0.iter().enumerate() {
+            within(format!("arm.theta0[{i}]"), a, -MAX_ABS_THETA0_RAD, MAX_ABS_THETA0_RAD, false, " rad")?;
+        }
+        positive("arm.torque_limit_nm".into(), self.arm.torque_limit_nm, MAX_TORQUE_LIMIT_NM, " N m")?;
+        nonneg(
+            "arm.brake_damping_nms".into(),
+            self.arm.brake_damping_nms,
+            MAX_BRAKE_DAMPING_NMS,
+            " N m s/rad",
+        )?;
         path("desired", &self.desired)?;
+        self.desired_within_reach()?;
         for (name, g) in [
             ("controller.end_effector", &self.controller.end_effector),
             ("controller.constraint", &self.controller.constraint),
         ] {
             for i in 0..6 {
-                nonneg(format!("{name}.k[{i}]"), g.k[i])?;
-                nonneg(format!("{name}.h[{i}]"), g.h[i])?;
+                nonneg(format!("{name}.k[{i}]"), g.k[i], MAX_ADAPTATION_GAIN, "")?;
+                nonneg(format!("{name}.h[{i}]"), g.h[i], MAX_ADAPTATION_GAIN, "")?;
             }
-            positive(format!("{name}.wp"), g.wp)?;
-            positive(format!("{name}.wv"), g.wv)?;
+            positive(format!("{name}.wp"), g.wp, MAX_WEIGHT, "")?;
+            positive(format!("{name}.wv"), g.wv, MAX_WEIGHT, "")?;
         }
-        nonneg("avoidance.soi_growth_gain_s".into(), self.avoidance.soi_growth_gain_s)?;
-        nonneg("avoidance.soi_growth_max_m".into(), self.avoidance.soi_growth_max_m)?;
+        nonneg(
+            "avoidance.soi_growth_gain_s".into(),
+            self.avoidance.soi_growth_gain_s,
+            MAX_SOI_GROWTH_GAIN_S,
+            " s",
+        )?;
+        nonneg("avoidance.soi_growth_max_m".into(), self.avoidance.soi_growth_max_m, MAX_SOI_GROWTH_M, " m")?;
         if self.obstacle_count() > MAX_OBSTACLES {
             return bad(
                 "disk".into(),
@@ -304,8 +395,8 @@ impl Scenario {
         }
         for (i, d) in self.disk.iter().enumerate() {
             path(&format!("disk[{i}].centre"), &d.centre)?;
-            positive(format!("disk[{i}].radius_m"), d.radius_m)?;
-            positive(format!("disk[{i}].soi_radius_m"), d.soi_radius_m)?;
+            positive(format!("disk[{i}].radius_m"), d.radius_m, MAX_OBSTACLE_RADIUS_M, " m")?;
+            positive(format!("disk[{i}].soi_radius_m"), d.soi_radius_m, MAX_OBSTACLE_RADIUS_M, " m")?;
             if d.soi_radius_m <= d.radius_m {
                 return bad(
                     format!("disk[{i}].soi_radius_m"),
@@ -320,20 +411,73 @@ impl Scenario {
         for (i, r) in self.rectangle.iter().enumerate() {
             path(&format!("rectangle[{i}].corner"), &r.corner)?;
             for (k, s) in r.size_m.iter().enumerate() {
-                if s.is_nan() || *s <= 0.0 {
+                // An infinite side is a half-plane's worth of obstacle; a huge finite one
+                // would only put far-off corners into the geometry and the pictures.
+                if s.is_nan() || *s <= 0.0 || (s.is_finite() && *s > MAX_RECTANGLE_SIDE_M) {
                     return bad(
                         format!("rectangle[{i}].size_m[{k}]"),
-                        &format!("must be positive (inf allowed), is {s}"),
+                        &format!("must be in (0, {MAX_RECTANGLE_SIDE_M}] m or inf, is {s}"),
                     );
                 }
             }
-            positive(format!("rectangle[{i}].boundary_layer_m"), r.boundary_layer_m)?;
-            nonneg(format!("rectangle[{i}].tip_exempt_m"), r.tip_exempt_m)?;
+            positive(
+                format!("rectangle[{i}].boundary_layer_m"),
+                r.boundary_layer_m,
+                MAX_BOUNDARY_LAYER_M,
+                " m",
+            )?;
+            nonneg(format!("rectangle[{i}].tip_exempt_m"), r.tip_exempt_m, MAX_LINK_LENGTH_M, " m")?;
             if r.tip_exempt_m >= last {
                 return bad(
                     format!("rectangle[{i}].tip_exempt_m"),
                     &format!("must be shorter than the last link ({last} m)"),
                 );
+            }
+        }
+        Ok(())
+    }
+
+    /// X_d(t) must lie in the arm's workspace at every control instant of the run: the
+    /// annulus about the base from max(0, 2 l_max - sum l) to sum l. Needs the links, the
+    /// desired path and the cycle count already validated (all finite and bounded).
+    fn desired_within_reach(&self) -> Result<(), (String, String)> {
+        let reach: f64 = self.arm.links.iter().map(|l| l.length_m).sum();
+        let longest = self.arm.links.iter().map(|l| l.length_m).fold(0.0, f64::max);
+        let inner = (2.0 * longest - reach).max(0.0);
+        // Slack for rounding: a path that just touches the boundary is fine.
+        let tol = 1e-9 * reach;
+        let p = &self.desired;
+        let offset = Vec2::from(p.offset).norm();
+        let field = if p.is_fixed() { "desired.offset" } else { "desired" };
+        let outside = |r: f64| r > reach + tol || r < inner - tol;
+        let describe = |t: f64, at: Vec2| {
+            let where_ = if at.norm() > reach + tol {
+                format!("beyond the arm's reach of {reach} m (the sum of the link lengths)")
+            } else {
+                format!("inside the {inner} m the arm cannot fold in to")
+            };
+            Err((
+                field.to_string(),
+                format!("X_d(t = {t} s) = [{}, {}] is {} m from the base, {where_}", at.x, at.y, at.norm()),
+            ))
+        };
+        if p.is_fixed() {
+            let at = p.sample(0.0).p;
+            return if outside(at.norm()) { describe(0.0, at) } else { Ok(()) };
+        }
+        // |a sin + b cos| <= sqrt(|a|^2 + |b|^2): when the whole band around the offset
+        // lies in the annulus, no instant can leave it.
+        let swing = (Vec2::from(p.sin_amp).norm_squared() + Vec2::from(p.cos_amp).norm_squared()).sqrt();
+        if offset + swing <= reach && offset - swing >= inner {
+            return Ok(());
+        }
+        // Otherwise check every instant the controller will sample: the cycle count is
+        // bounded by MAX_CYCLES, so this loop is too.
+        for k in 0..=self.cycles() {
+            let t = k as f64 * self.period_s;
+            let at = p.sample(t).p;
+            if outside(at.norm()) {
+                return describe(t, at);
             }
         }
         Ok(())

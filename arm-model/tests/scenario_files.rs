@@ -91,7 +91,9 @@ fn an_unknown_name_lists_the_built_in_ones() {
 #[test]
 fn arms_of_three_five_and_seven_links_load() {
     for n in [3usize, 5, 7] {
-        let links = vec!["  { length_m = 0.8, mass_kg = 5.0, friction_nms = 10.0 },"; n].join("\n");
+        // 4 m of reach in all, as the paper's arm: wrap's path needs 3.4 m.
+        let link = format!("  {{ length_m = {}, mass_kg = 5.0, friction_nms = 10.0 }},", 4.0 / n as f64);
+        let links = vec![link; n].join("\n");
         let theta0 = vec!["0.1"; n].join(", ");
         let start = WRAP.find("links = [").unwrap();
         let end = WRAP.find("torque_limit_nm").unwrap();
