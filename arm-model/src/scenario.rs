@@ -295,11 +295,13 @@ impl Scenario {
         };
         let positive = |field: String, v: f64, hi: f64, unit: &str| within(field, v, 0.0, hi, true, unit);
         let nonneg = |field: String, v: f64, hi: f64, unit: &str| within(field, v, 0.0, hi, false, unit);
-        let symmetric =
-            |field: String, v: &[f64], max: f64, unit: &str| match v.iter().find(|x| !(x.abs() <= max)) {
-                Some(x) => bad(field, &format!("every entry must be in [-{max}, {max}]{unit}, holds {x}")),
-                None => Ok(()),
-            };
+        let symmetric = |field: String, v: &[f64], max: f64, unit: &str| match v
+            .iter()
+            .find(|x| x.is_nan() || x.abs() > max)
+        {
+            Some(x) => bad(field, &format!("every entry must be in [-{max}, {max}]{unit}, holds {x}")),
+            None => Ok(()),
+        };
         let path = |field: &str, p: &SinePath| {
             symmetric(format!("{field}.offset"), &p.offset, MAX_POSITION_M, " m")?;
             symmetric(format!("{field}.sin_amp"), &p.sin_amp, MAX_POSITION_M, " m")?;
