@@ -2,18 +2,20 @@
 
 Mirrors the Rust crate `ipc-types` field by field. A Rust test
 (`ipc-types/tests/python_layout.rs`) runs `python3 ccs_wire.py --layout` and compares
-every size, alignment and field offset with the Rust types, so drift fails CI.
+every size, alignment and field offset, every code, fault bit, timing constant and QoS
+with the Rust values, so drift fails CI.
 Standard library only: importable without iceoryx2.
 """
 
 import ctypes
+import enum
 import json
 import sys
 
 MAX_JOINTS = 8
 MAX_OBSTACLES = 8
 
-# Service names, relative to a run: "ccs/<run>/<name>".
+# Service names, relative to a run: "ccs/<run>/<name>" (ipc_types::service).
 JOINT_STATE = "joint_state"
 JOINT_TORQUE = "joint_torque"
 OBSTACLES = "obstacles"
@@ -22,32 +24,135 @@ CONTROLLER_STATUS = "controller_status"
 CONTROLLER_WAKE = "controller_wake"
 DRIVER_WAKE = "driver_wake"
 HEARTBEAT = "heartbeat"
+SERVICES = {
+    "JOINT_STATE": JOINT_STATE,
+    "JOINT_TORQUE": JOINT_TORQUE,
+    "OBSTACLES": OBSTACLES,
+    "COMMAND": COMMAND,
+    "CONTROLLER_STATUS": CONTROLLER_STATUS,
+    "CONTROLLER_WAKE": CONTROLLER_WAKE,
+    "DRIVER_WAKE": DRIVER_WAKE,
+    "HEARTBEAT": HEARTBEAT,
+}
+# The publish-subscribe services (the others, and joint_state and joint_torque too, are
+# also event services of the same name).
+TOPICS = [JOINT_STATE, JOINT_TORQUE, OBSTACLES, COMMAND, CONTROLLER_STATUS, HEARTBEAT]
+
+# The contract's timing (ipc_types::contract).
+PERIOD_NS = 1_000_000
+HOLD_CYCLES = 3
+HEARTBEAT_PERIOD_NS = 10_000_000
+HEARTBEAT_TIMEOUT_NS = 100_000_000
+NO_PROGRESS_NS = 2_000_000_000
+# A braking arm is at rest once every joint is slower than this, rad/s, or once it has
+# braked MAX_BRAKING_S (sim time).
+AT_REST_RAD_S = 1e-3
+MAX_BRAKING_S = 10.0
+CONTRACT = {
+    "PERIOD_NS": PERIOD_NS,
+    "HOLD_CYCLES": HOLD_CYCLES,
+    "HEARTBEAT_PERIOD_NS": HEARTBEAT_PERIOD_NS,
+    "HEARTBEAT_TIMEOUT_NS": HEARTBEAT_TIMEOUT_NS,
+    "NO_PROGRESS_NS": NO_PROGRESS_NS,
+    "AT_REST_RAD_S": AT_REST_RAD_S,
+    "MAX_BRAKING_S": MAX_BRAKING_S,
+}
 
 # Service QoS, as ipc_types::qos sets it (openers must not ask for more).
 RECORD_BUFFER = 4096
 OBSTACLE_BUFFER = 256
 COMMAND_BUFFER = 8
 HEARTBEAT_BUFFER = 4
+EVENT_MAX_NOTIFIERS = 8
+EVENT_MAX_LISTENERS = 4
+EVENT_MAX_NODES = 16
 
 
 def topic_qos(name: str) -> dict:
-    """max_buffer and max_publishers of a topic, as ipc_types::qos::topic gives them."""
+    """The QoS of a topic, as ipc_types::qos::topic gives it. One publisher on what a
+    single owner writes: a second driver on a run is refused by iceoryx2 itself."""
     single = {JOINT_STATE: RECORD_BUFFER, OBSTACLES: OBSTACLE_BUFFER, COMMAND: COMMAND_BUFFER,
               HEARTBEAT: HEARTBEAT_BUFFER}
     if name in single:
         return {"max_buffer": single[name], "max_publishers": 1, "max_subscribers": 8, "max_nodes": 16}
     return {"max_buffer": RECORD_BUFFER, "max_publishers": 2, "max_subscribers": 8, "max_nodes": 16}
 
+
+class DriverStatus(enum.IntEnum):
+    """JointState.status (ipc_types::DriverStatus)."""
+    Ready = 0
+    Running = 1
+    Holding = 2
+    SafeStop = 3
+    Stopped = 4
+
+
+class CommandKind(enum.IntEnum):
+    """RunCommand.command (ipc_types::CommandKind)."""
+    Start = 1
+    Abort = 2
+    Stop = 3
+
+
+class Reason(enum.IntEnum):
+    """RunCommand.reason (ipc_types::Reason)."""
+    None_ = 0
+    TooManyConstraints = 1
+    User = 2
+    PeerFault = 3
+    Completed = 4
+
+
+CODES = [DriverStatus, CommandKind, Reason]
+
+
+def code_name(member) -> str:
+    """The member's name as Rust spells it (`None` is a Python keyword)."""
+    return member.name.rstrip("_")
+
+
+def from_wire(code, value):
+    """The member of `code` for a wire value, None for a value the contract does not know."""
+    try:
+        return code(value)
+    except ValueError:
+        return None
+
+
 # JointState.status
-READY, RUNNING, HOLDING, SAFE_STOP, STOPPED = 0, 1, 2, 3, 4
-# JointState.faults bits
+READY, RUNNING, HOLDING, SAFE_STOP, STOPPED = (
+    DriverStatus.Ready, DriverStatus.Running, DriverStatus.Holding, DriverStatus.SafeStop, DriverStatus.Stopped)
+# RunCommand.command
+START, ABORT, STOP = CommandKind.Start, CommandKind.Abort, CommandKind.Stop
+
+# JointState.faults bits, sticky for the run (ipc_types::driver_fault).
 DEADLINE_MISS = 1 << 0
 TORQUE_NOT_FINITE = 1 << 1
 TORQUE_OVER_LIMIT = 1 << 2
 CONTROLLER_TIMEOUT = 1 << 3
 TORQUE_MALFORMED = 1 << 4
-# RunCommand.command
-START, ABORT, STOP = 1, 2, 3
+SUPERVISOR_TIMEOUT = 1 << 5
+DYNAMICS = 1 << 6
+DRIVER_FAULT = {
+    "DEADLINE_MISS": DEADLINE_MISS,
+    "TORQUE_NOT_FINITE": TORQUE_NOT_FINITE,
+    "TORQUE_OVER_LIMIT": TORQUE_OVER_LIMIT,
+    "CONTROLLER_TIMEOUT": CONTROLLER_TIMEOUT,
+    "TORQUE_MALFORMED": TORQUE_MALFORMED,
+    "SUPERVISOR_TIMEOUT": SUPERVISOR_TIMEOUT,
+    "DYNAMICS": DYNAMICS,
+}
+# ControllerStatus.faults bits (ipc_types::controller_fault).
+CONTROLLER_FAULT = {
+    "STATE_NOT_FINITE": 1 << 0,
+    "STATE_STALE": 1 << 1,
+    "NO_OBSTACLES": 1 << 2,
+    "SUPERVISOR_TIMEOUT": 1 << 3,
+    "STATE_INVALID": 1 << 4,
+}
+# *_granted bits (ipc_types::rt_granted).
+RT_GRANTED = {"PINNED": 1 << 0, "SCHED_FIFO": 1 << 1, "MLOCKALL": 1 << 2}
+BITS = {"driver_fault": DRIVER_FAULT, "controller_fault": CONTROLLER_FAULT, "rt_granted": RT_GRANTED}
 
 
 def service_name(run: str, name: str) -> str:
@@ -161,18 +266,48 @@ class ControllerStatus(ctypes.Structure):
         return "ccs::ControllerStatus"
 
 
-ALL = [JointState, JointTorque, ObstacleSample, ObstacleSet, RunCommand, ControllerStatus]
+class Heartbeat(ctypes.Structure):
+    """The supervisor's keep-alive, every HEARTBEAT_PERIOD_NS for the whole run."""
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("issued_ns", ctypes.c_uint64),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "ccs::Heartbeat"
+
+
+ALL = [JointState, JointTorque, ObstacleSample, ObstacleSet, RunCommand, ControllerStatus, Heartbeat]
 
 
 def layout() -> dict:
-    """Size, alignment and field offsets of every wire type, keyed by its type name."""
+    """Everything a Rust test compares with ipc-types: size, alignment and field offsets of
+    every wire type (keyed by type name), every code, fault bit, timing constant and QoS."""
     return {
-        t.type_name(): {
-            "size": ctypes.sizeof(t),
-            "align": ctypes.alignment(t),
-            "fields": {name: getattr(t, name).offset for name, _ in t._fields_},
-        }
-        for t in ALL
+        "types": {
+            t.type_name(): {
+                "size": ctypes.sizeof(t),
+                "align": ctypes.alignment(t),
+                "fields": {name: getattr(t, name).offset for name, _ in t._fields_},
+            }
+            for t in ALL
+        },
+        "codes": {c.__name__: {code_name(m): int(m) for m in c} for c in CODES},
+        "bits": BITS,
+        "contract": CONTRACT,
+        "limits": {"MAX_JOINTS": MAX_JOINTS, "MAX_OBSTACLES": MAX_OBSTACLES},
+        "services": SERVICES,
+        "qos": {
+            "topics": {name: topic_qos(name) for name in TOPICS},
+            "RECORD_BUFFER": RECORD_BUFFER,
+            "OBSTACLE_BUFFER": OBSTACLE_BUFFER,
+            "COMMAND_BUFFER": COMMAND_BUFFER,
+            "HEARTBEAT_BUFFER": HEARTBEAT_BUFFER,
+            "EVENT_MAX_NOTIFIERS": EVENT_MAX_NOTIFIERS,
+            "EVENT_MAX_LISTENERS": EVENT_MAX_LISTENERS,
+            "EVENT_MAX_NODES": EVENT_MAX_NODES,
+        },
     }
 
 
