@@ -4,6 +4,7 @@
 
 pub mod adaptive;
 pub mod configuration;
+pub mod cycle;
 pub mod obstacle_feed;
 
 pub use configuration::{braking_torque, ConfigurationController, ControlOutput};

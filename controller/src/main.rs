@@ -1,22 +1,26 @@
-//! `controller`: sleeps on an event, never spins. Per cycle: the newest joint state and
-//! obstacle set in, the torque out, status to the supervisor. It brakes the arm on an
-//! abort command, on a stale state and on a state that is not finite. It never knows
-//! whether the driver is the simulator or a robot.
+//! `controller`: per cycle, the newest joint state and obstacle set in, the torque out,
+//! status to the supervisor. Every sample it reads is validated first; it brakes the
+//! arm on an abort command, on a stale state and on a state that fails validation; it
+//! stops commanding when the supervisor falls silent. It never knows whether the driver
+//! is the simulator or a robot.
 
 use anyhow::{bail, Context, Result};
 use arm_model::scenario::Scenario;
 use arm_model::{with_links, Joints};
 use clap::Parser;
+use controller::cycle::{decide, Action, Situation, STALE_PERIODS};
 use controller::obstacle_feed::{ObstacleFeed, ObstacleList};
 use controller::{braking_torque, ConfigurationController};
 use ipc_types::{
-    controller_fault, service, CommandKind, ControllerStatus, DriverStatus, JointState, JointTorque,
-    ObstacleSet, RunCommand,
+    controller_fault, service, CommandKind, ControllerStatus, DriverStatus, Heartbeat, JointState,
+    JointTorque, ObstacleSet, RunCommand,
 };
 use std::time::Duration;
 use transport::args::{CycleMode, ProcessArgs};
 use transport::clock::now_ns;
 use transport::convert::{joints, set_from_wire, to_wire};
+use transport::heartbeat::HeartbeatWatch;
+use transport::validate::{CommandCheck, SampleFault, SeqRule, StateCheck};
 use transport::{ports, rt, RunDomain};
 
 #[derive(Parser)]
@@ -28,8 +32,6 @@ struct Cli {
 
 /// How long the controller sleeps before it looks at its parent again.
 const IDLE_POLL: Duration = Duration::from_millis(20);
-/// In realtime, a state older than this many periods when taken is stale.
-const STALE_PERIODS: u64 = 2;
 
 fn main() -> std::process::ExitCode {
     // iceoryx2's own messages: errors unless IOX2_LOG_LEVEL asks for more.
@@ -57,6 +59,8 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
     let obstacles_in =
         ports::subscriber::<ObstacleSet>(&node, &domain, service::OBSTACLES, ports::OBSTACLE_BUFFER)?;
     let commands = ports::subscriber::<RunCommand>(&node, &domain, service::COMMAND, ports::COMMAND_BUFFER)?;
+    let heartbeat_in =
+        ports::subscriber::<Heartbeat>(&node, &domain, service::HEARTBEAT, ports::HEARTBEAT_BUFFER)?;
     let torque_out = ports::publisher::<JointTorque>(&node, &domain, service::JOINT_TORQUE)?;
     let status_out = ports::publisher::<ControllerStatus>(&node, &domain, service::CONTROLLER_STATUS)?;
     let wake_driver = ports::notifier(&node, &domain, service::DRIVER_WAKE)?;
@@ -67,21 +71,36 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
     let mut feed = ObstacleFeed::default();
     let mut obstacles = ObstacleList::new();
     let stale_ns = STALE_PERIODS * (scenario.period_s * 1e9).round() as u64;
+    let lockstep = args.mode == CycleMode::Lockstep;
     let mut status = ControllerStatus { ready: 1, rt_granted: granted, ..Default::default() };
     status_out.send_copy(status).context("announcing readiness")?;
 
-    let mut pending: Option<JointState> = None;
-    let mut last_done: Option<u64> = None;
+    let mut states = StateCheck::new(N, scenario.period_s, SeqRule::Increasing);
+    let mut command_check = CommandCheck::default();
+    let mut heartbeat = HeartbeatWatch::default();
+    let mut pending: Option<(JointState, Option<SampleFault>)> = None;
     loop {
         wake.timed_wait(|_| {}, IDLE_POLL).context("waiting for a state")?;
+        let now = now_ns();
         if std::os::unix::process::parent_id() != parent {
             bail!("the supervisor is gone; stopping");
         }
+        while let Some(hb) = heartbeat_in.receive().context("reading heartbeats")? {
+            heartbeat.heard(&hb, now);
+        }
+        if heartbeat.timed_out(now) {
+            // Stop commanding: the driver brakes on its own heartbeat rule.
+            let silent_ms = heartbeat.silent_ns(now).unwrap_or(0) / 1_000_000;
+            status.faults |= controller_fault::SUPERVISOR_TIMEOUT;
+            let _ = status_out.send_copy(status);
+            bail!("no heartbeat from the supervisor for {silent_ms} ms; stopping");
+        }
         while let Some(c) = commands.receive().context("reading commands")? {
-            match c.kind() {
-                Some(CommandKind::Abort) => status.aborting = 1,
-                Some(CommandKind::Stop) => return Ok(()),
-                _ => {}
+            // A command that fails validation is not acted on.
+            match command_check.check(&c).map(|c| c.kind) {
+                Ok(CommandKind::Abort) => status.aborting = 1,
+                Ok(CommandKind::Stop) => return Ok(()),
+                Ok(CommandKind::Start) | Err(_) => {}
             }
         }
         while let Some(set) = obstacles_in.receive().context("reading obstacles")? {
@@ -91,33 +110,21 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
             }
         }
         while let Some(s) = state_in.receive().context("reading the joint state")? {
-            let fresh = last_done.is_none_or(|d| s.seq > d);
-            let cycling = matches!(s.driver_status(), Some(DriverStatus::Running | DriverStatus::Holding));
-            if fresh && cycling {
-                pending = Some(*s);
+            match states.check(&s, now) {
+                Ok(DriverStatus::Running | DriverStatus::Holding) => {
+                    // The rule applies from the first cycle on.
+                    heartbeat.arm(now);
+                    pending = Some((*s, None));
+                }
+                Ok(_) => {}
+                Err(fault) => pending = Some((*s, Some(fault))),
             }
         }
-        let Some(state) = pending else { continue };
+        let Some((state, invalid)) = pending else { continue };
         let received_ns = now_ns();
 
-        let q = joints::<N>(&state.q);
-        let qd = joints::<N>(&state.qd);
-        let finite = q.iter().chain(qd.iter()).all(|v| v.is_finite());
-        let stale =
-            args.mode == CycleMode::Realtime && received_ns.saturating_sub(state.published_ns) > stale_ns;
-        let mut braking = status.aborting == 1 || !finite || stale;
-        let tau = if braking {
-            if !finite {
-                status.faults |= controller_fault::STATE_NOT_FINITE;
-            }
-            if stale {
-                status.faults |= controller_fault::STATE_STALE;
-            }
-            // A rate that is not finite cannot be damped: no torque on that joint.
-            let qd_safe = Joints::<N>::from_fn(|i, _| if qd[i].is_finite() { qd[i] } else { 0.0 });
-            braking_torque(&qd_safe, scenario.arm.brake_damping_nms)
-        } else {
-            let ready = match args.mode {
+        let obstacles_ready = invalid.is_none()
+            && match args.mode {
                 // Lockstep: the set for this very cycle, or wait for it.
                 CycleMode::Lockstep => match feed.exact(state.seq) {
                     Some(set) => {
@@ -129,17 +136,26 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
                 },
                 CycleMode::Realtime => feed.newest_at(state.sim_time_s, &mut obstacles),
             };
-            if !ready {
-                if args.mode == CycleMode::Lockstep {
-                    continue;
-                }
-                status.faults |= controller_fault::NO_OBSTACLES;
-                braking = true;
-                braking_torque(&qd, scenario.arm.brake_damping_nms)
-            } else {
-                let out = ctl.step(state.sim_time_s, &q, &qd, &obstacles);
+        let action = decide(&Situation {
+            invalid,
+            aborting: status.aborting == 1,
+            stale: !lockstep && received_ns.saturating_sub(state.published_ns) > stale_ns,
+            obstacles_ready,
+            lockstep,
+        });
+        let qd = joints::<N>(&state.qd);
+        let tau = match action {
+            Action::Wait => continue,
+            Action::Control => {
+                let out = ctl.step(state.sim_time_s, &joints::<N>(&state.q), &qd, &obstacles);
                 status.active = out.active as u32;
                 out.tau
+            }
+            Action::Brake { faults } => {
+                status.faults |= faults;
+                // A rate that is not finite cannot be damped: no torque on that joint.
+                let qd_safe = Joints::<N>::from_fn(|i, _| if qd[i].is_finite() { qd[i] } else { 0.0 });
+                braking_torque(&qd_safe, scenario.arm.brake_damping_nms)
             }
         };
         let published_ns = now_ns();
@@ -149,14 +165,16 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
             published_ns,
             tau: to_wire(&tau),
             links: N as u32,
-            braking: u32::from(braking),
+            braking: u32::from(action != Action::Control),
         };
         torque_out.send_copy(torque).context("publishing the torque")?;
         wake_driver.notify().context("waking the driver")?;
-        status.seq = state.seq;
+        if invalid.is_none() {
+            // The seq of an invalid state may be the very thing that is wrong.
+            status.seq = state.seq;
+        }
         status.compute_ns = published_ns - received_ns;
         status_out.send_copy(status).context("publishing status")?;
-        last_done = Some(state.seq);
         pending = None;
     }
 }

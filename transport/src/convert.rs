@@ -29,6 +29,27 @@ pub enum ObstacleSetError {
     Count(u32),
     #[error("obstacle {0} has an unknown kind {1}")]
     Kind(usize, u32),
+    #[error("obstacle {0}: {1}")]
+    Value(usize, &'static str),
+}
+
+/// Finite position, velocity and extents; a disk's radius positive and its SOI larger;
+/// a box's sides positive (infinite allowed) and its layer positive.
+fn check_obstacle(s: &ObstacleSample) -> Result<(), &'static str> {
+    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    if !finite(&s.position) || !finite(&s.velocity) || !finite(&[s.radius, s.soi, s.tip_exempt]) {
+        return Err("a position, velocity, radius, SOI or exemption that is not finite");
+    }
+    if s.tip_exempt < 0.0 {
+        return Err("a negative tip exemption");
+    }
+    match s.kind {
+        obstacle_kind::DISK if !(s.radius > 0.0 && s.soi > s.radius) => Err("a disk needs 0 < radius < SOI"),
+        obstacle_kind::BOX if !(s.size.iter().all(|x| *x > 0.0) && s.soi > 0.0) => {
+            Err("a box needs positive sides and a positive boundary layer")
+        }
+        _ => Ok(()),
+    }
 }
 
 pub fn obstacle_from_wire(s: &ObstacleSample) -> Option<Obstacle> {
@@ -69,7 +90,13 @@ pub fn set_from_wire(
         return Err(ObstacleSetError::Count(set.count));
     }
     for (i, s) in set.obstacles[..set.count as usize].iter().enumerate() {
-        out.push(obstacle_from_wire(s).ok_or(ObstacleSetError::Kind(i, s.kind))?);
+        let o = obstacle_from_wire(s).ok_or(ObstacleSetError::Kind(i, s.kind))?;
+        check_obstacle(s).map_err(|what| ObstacleSetError::Value(i, what))?;
+        out.push(o);
+    }
+    if !set.sim_time_s.is_finite() {
+        out.clear();
+        return Err(ObstacleSetError::Value(0, "the set's sim time is not finite"));
     }
     Ok(())
 }
@@ -111,5 +138,15 @@ mod tests {
         let mut set = set_to_wire(0, 0.0, &[Obstacle::disk(Vec2::zeros(), 0.1, 0.2)]);
         set.obstacles[0].kind = 9;
         assert_eq!(set_from_wire(&set, &mut ArrayVec::new()), Err(ObstacleSetError::Kind(0, 9)));
+        for spoil in [
+            |s: &mut ObstacleSample| s.position[1] = f64::NAN,
+            |s: &mut ObstacleSample| s.soi = s.radius / 2.0,
+            |s: &mut ObstacleSample| s.radius = -1.0,
+            |s: &mut ObstacleSample| s.velocity[0] = f64::INFINITY,
+        ] {
+            let mut set = set_to_wire(0, 0.0, &[Obstacle::disk(Vec2::zeros(), 0.1, 0.2)]);
+            spoil(&mut set.obstacles[0]);
+            assert!(matches!(set_from_wire(&set, &mut ArrayVec::new()), Err(ObstacleSetError::Value(0, _))));
+        }
     }
 }
