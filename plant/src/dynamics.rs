@@ -12,6 +12,30 @@ use nalgebra::{SMatrix, Vector2};
 
 type Vec2 = Vector2<f64>;
 
+/// Why the equations of motion could not be integrated. Plain data (no heap), so the
+/// 1 kHz loop can return it without allocating.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum DynamicsFault {
+    #[error("mass matrix entry ({row}, {col}) is not finite")]
+    NonFiniteMassMatrix { row: usize, col: usize },
+    #[error("mass matrix is singular (not positive definite)")]
+    SingularMassMatrix,
+    #[error("acceleration of joint {joint} is not finite ({value})")]
+    NonFiniteAcceleration { joint: usize, value: f64 },
+    #[error("joint {joint} is not finite after the step (theta = {q}, theta_dot = {qd})")]
+    NonFiniteState { joint: usize, q: f64, qd: f64 },
+    #[error(
+        "joint {joint} diverged (theta = {q} rad, theta_dot = {qd} rad/s; at most {} either)",
+        MAX_STATE_ABS
+    )]
+    Diverged { joint: usize, q: f64, qd: f64 },
+}
+
+/// Largest |theta| (rad) and |theta_dot| (rad/s) the simulator accepts: far past any
+/// arm, and small enough that every derived quantity (positions, energies, plot axes)
+/// stays finite.
+pub const MAX_STATE_ABS: f64 = 1e9;
+
 /// Mass properties and friction of an `N`-link arm.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ArmDynamics<const N: usize> {
@@ -108,14 +132,32 @@ impl<const N: usize> ArmDynamics<N> {
         self.inverse_dynamics(q, qd, &Joints::zeros())
     }
 
-    /// Forward dynamics: theta'' = H^-1 (T - V - C theta').
+    /// Forward dynamics: theta'' = H^-1 (T - V - C theta'). A singular or non-finite
+    /// mass matrix gives zero acceleration; [`Self::try_acceleration`] names it instead.
     pub fn acceleration(&self, q: &Joints<N>, qd: &Joints<N>, tau: &Joints<N>) -> Joints<N> {
+        self.try_acceleration(q, qd, tau).unwrap_or_else(|_| Joints::zeros())
+    }
+
+    /// Forward dynamics, or the fault that makes it meaningless: a mass matrix that is
+    /// not finite or not positive definite, or an acceleration that is not finite.
+    pub fn try_acceleration(
+        &self,
+        q: &Joints<N>,
+        qd: &Joints<N>,
+        tau: &Joints<N>,
+    ) -> Result<Joints<N>, DynamicsFault> {
+        let h = self.mass_matrix(q);
+        if let Some(index) = h.iter().position(|x| !x.is_finite()) {
+            return Err(DynamicsFault::NonFiniteMassMatrix { row: index % N, col: index / N });
+        }
+        // H is symmetric positive definite for any physical arm; Cholesky fails exactly
+        // when it is not (numerically), and then there is no acceleration to integrate.
+        let chol = h.cholesky().ok_or(DynamicsFault::SingularMassMatrix)?;
         let friction = Joints::<N>::from_fn(|i, _| self.friction[i] * qd[i]);
-        let rhs = tau - self.bias(q, qd) - friction;
-        // H is symmetric positive definite for any physical arm.
-        match self.mass_matrix(q).cholesky() {
-            Some(chol) => chol.solve(&rhs),
-            None => Joints::zeros(),
+        let qdd = chol.solve(&(tau - self.bias(q, qd) - friction));
+        match qdd.iter().position(|x| !x.is_finite()) {
+            Some(joint) => Err(DynamicsFault::NonFiniteAcceleration { joint, value: qdd[joint] }),
+            None => Ok(qdd),
         }
     }
 
@@ -206,6 +248,44 @@ mod tests {
                 assert!((v[3] - v4).abs() < 1e-9, "v4 {} vs {v4}", v[3]);
             }
         }
+    }
+
+    #[test]
+    fn a_massless_arm_has_a_singular_mass_matrix_named_as_such() {
+        let arm = ArmDynamics::<4>::thin_rods([1.0; 4], [0.0; 4], [40.0; 4]);
+        let q = Joints::<4>::zeros();
+        let r = arm.try_acceleration(&q, &Joints::zeros(), &Joints::repeat(1.0));
+        assert_eq!(r, Err(DynamicsFault::SingularMassMatrix));
+        // The infallible form keeps its old meaning: no acceleration.
+        assert_eq!(arm.acceleration(&q, &Joints::zeros(), &Joints::repeat(1.0)), Joints::<4>::zeros());
+    }
+
+    #[test]
+    fn a_non_finite_mass_matrix_names_its_entry() {
+        let mut arm = paper_arm();
+        arm.inertia[2] = f64::NAN;
+        let r = arm.try_acceleration(&Joints::zeros(), &Joints::zeros(), &Joints::zeros());
+        assert!(matches!(r, Err(DynamicsFault::NonFiniteMassMatrix { .. })), "{r:?}");
+        // Link 3's inertia enters H only in the rows and columns of joints 1 to 3.
+        if let Err(DynamicsFault::NonFiniteMassMatrix { row, col }) = r {
+            assert!(row < 3 && col < 3, "({row}, {col})");
+        }
+    }
+
+    #[test]
+    fn an_infinite_torque_is_a_non_finite_acceleration() {
+        let tau = Joints::<4>::new(0.0, f64::INFINITY, 0.0, 0.0);
+        let r = paper_arm().try_acceleration(&Joints::zeros(), &Joints::zeros(), &tau);
+        assert!(matches!(r, Err(DynamicsFault::NonFiniteAcceleration { .. })), "{r:?}");
+    }
+
+    #[test]
+    fn try_acceleration_agrees_with_the_mass_matrix_on_a_regular_arm() {
+        let (q, qd) = (configurations()[1], Joints::<4>::new(0.5, -1.2, 0.8, 2.0));
+        let tau = Joints::<4>::new(10.0, -5.0, 2.0, 1.0);
+        let qdd = paper_arm().try_acceleration(&q, &qd, &tau).unwrap();
+        let back = paper_arm().inverse_dynamics(&q, &qd, &qdd) + qd * 40.0;
+        assert!((back - tau).norm() < 1e-9, "{back} vs {tau}");
     }
 
     /// V must equal dH/dt qd - d(qd' H qd / 2)/dq (Lagrange); checked by differences.

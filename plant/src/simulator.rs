@@ -1,7 +1,7 @@
 //! One control period of the simulated arm: RK4 with the torque held constant
 //! (zero-order hold) over the step.
 
-use crate::dynamics::ArmDynamics;
+use crate::dynamics::{ArmDynamics, DynamicsFault, MAX_STATE_ABS};
 use arm_model::Joints;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -17,21 +17,55 @@ impl<const N: usize> Simulator<N> {
         Simulator { arm, q, qd: Joints::zeros() }
     }
 
-    /// Advances by `dt` with `tau` held over the whole step (classical RK4).
+    /// Advances by `dt` with `tau` held over the whole step (classical RK4). A singular
+    /// mass matrix counts as zero acceleration; prefer [`Self::try_step`], which names it.
     pub fn step(&mut self, tau: &Joints<N>, dt: f64) {
-        let f = |q: &Joints<N>, qd: &Joints<N>| (*qd, self.arm.acceleration(q, qd, tau));
-        let (q, qd) = (self.q, self.qd);
-        let (k1q, k1v) = f(&q, &qd);
-        let (k2q, k2v) = f(&(q + k1q * (dt / 2.0)), &(qd + k1v * (dt / 2.0)));
-        let (k3q, k3v) = f(&(q + k2q * (dt / 2.0)), &(qd + k2v * (dt / 2.0)));
-        let (k4q, k4v) = f(&(q + k3q * dt), &(qd + k3v * dt));
-        self.q = q + (k1q + k2q * 2.0 + k3q * 2.0 + k4q) * (dt / 6.0);
-        self.qd = qd + (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (dt / 6.0);
+        let f = |q: &Joints<N>, qd: &Joints<N>| Ok((*qd, self.arm.acceleration(q, qd, tau)));
+        if let Ok((q, qd)) = rk4(self.q, self.qd, dt, f) {
+            (self.q, self.qd) = (q, qd);
+        }
+    }
+
+    /// Advances by `dt` with `tau` held over the whole step, or names why it cannot: a
+    /// mass matrix that is singular or not finite at any RK4 stage, or a state after the
+    /// step that is not finite or beyond [`MAX_STATE_ABS`]. On a fault the state is left
+    /// as it was before the step, so the caller can still brake from it.
+    pub fn try_step(&mut self, tau: &Joints<N>, dt: f64) -> Result<(), DynamicsFault> {
+        let f = |q: &Joints<N>, qd: &Joints<N>| Ok((*qd, self.arm.try_acceleration(q, qd, tau)?));
+        let (q, qd) = rk4(self.q, self.qd, dt, f)?;
+        for joint in 0..N {
+            let (a, v) = (q[joint], qd[joint]);
+            if !a.is_finite() || !v.is_finite() {
+                return Err(DynamicsFault::NonFiniteState { joint, q: a, qd: v });
+            }
+            if a.abs() > MAX_STATE_ABS || v.abs() > MAX_STATE_ABS {
+                return Err(DynamicsFault::Diverged { joint, q: a, qd: v });
+            }
+        }
+        (self.q, self.qd) = (q, qd);
+        Ok(())
     }
 
     pub fn kinetic_energy(&self) -> f64 {
         self.arm.kinetic_energy(&self.q, &self.qd)
     }
+}
+
+/// One classical RK4 step of (q, qd)' = f(q, qd); the first fault of `f` ends it.
+fn rk4<const N: usize>(
+    q: Joints<N>,
+    qd: Joints<N>,
+    dt: f64,
+    f: impl Fn(&Joints<N>, &Joints<N>) -> Result<(Joints<N>, Joints<N>), DynamicsFault>,
+) -> Result<(Joints<N>, Joints<N>), DynamicsFault> {
+    let (k1q, k1v) = f(&q, &qd)?;
+    let (k2q, k2v) = f(&(q + k1q * (dt / 2.0)), &(qd + k1v * (dt / 2.0)))?;
+    let (k3q, k3v) = f(&(q + k2q * (dt / 2.0)), &(qd + k2v * (dt / 2.0)))?;
+    let (k4q, k4v) = f(&(q + k3q * dt), &(qd + k3v * dt))?;
+    Ok((
+        q + (k1q + k2q * 2.0 + k3q * 2.0 + k4q) * (dt / 6.0),
+        qd + (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (dt / 6.0),
+    ))
 }
 
 #[cfg(test)]
@@ -78,5 +112,68 @@ mod tests {
         let dt = 1e-6;
         sim.step(&tau, dt);
         assert!((sim.qd / dt - expect).norm() < 1e-3 * expect.norm());
+    }
+
+    #[test]
+    fn try_step_matches_step_on_a_regular_arm() {
+        let (mut a, mut b) = (spinning::<4>(40.0), spinning::<4>(40.0));
+        let tau = Joints::<4>::new(10.0, -5.0, 2.0, 1.0);
+        for _ in 0..100 {
+            a.step(&tau, 1e-3);
+            b.try_step(&tau, 1e-3).unwrap();
+        }
+        assert_eq!((a.q, a.qd), (b.q, b.qd));
+        assert!(b.qd.norm() > 0.1, "the arm moved");
+    }
+
+    #[test]
+    fn a_singular_mass_matrix_is_a_named_fault_and_leaves_the_state_alone() {
+        let arm = ArmDynamics::<4>::thin_rods([1.0; 4], [0.0; 4], [40.0; 4]);
+        let mut sim = Simulator::at_rest(arm, Joints::<4>::new(0.1, 0.2, 0.3, 0.4));
+        sim.qd = Joints::repeat(0.5);
+        let before = sim;
+        let r = sim.try_step(&Joints::repeat(1.0), 1e-3);
+        assert_eq!(r, Err(DynamicsFault::SingularMassMatrix));
+        assert!(r.unwrap_err().to_string().contains("singular"));
+        assert_eq!(sim, before);
+    }
+
+    #[test]
+    fn a_non_finite_torque_is_a_named_fault() {
+        let mut sim = spinning::<4>(40.0);
+        let before = sim;
+        let r = sim.try_step(&Joints::<4>::new(0.0, 0.0, f64::NAN, 0.0), 1e-3);
+        assert!(matches!(r, Err(DynamicsFault::NonFiniteAcceleration { .. })), "{r:?}");
+        assert_eq!(sim, before);
+    }
+
+    /// A finite torque so large that the step leaves the finite range: named, not stored.
+    #[test]
+    fn a_state_that_overflows_in_the_step_is_a_named_fault() {
+        let mut sim = spinning::<4>(40.0);
+        let before = sim;
+        let r = sim.try_step(&Joints::<4>::new(1e307, -1e307, 1e307, -1e307), 1e-3);
+        assert!(
+            matches!(
+                r,
+                Err(DynamicsFault::NonFiniteState { .. } | DynamicsFault::NonFiniteAcceleration { .. })
+            ),
+            "{r:?}"
+        );
+        assert_eq!(sim, before);
+    }
+
+    #[test]
+    fn a_diverging_state_is_a_named_fault() {
+        let mut sim = spinning::<4>(40.0);
+        let r = sim.try_step(&Joints::<4>::new(1e14, 0.0, 0.0, 0.0), 1e-3);
+        match r {
+            Err(DynamicsFault::Diverged { qd, .. }) => assert!(qd.abs() > MAX_STATE_ABS),
+            other => panic!("{other:?}"),
+        }
+        // Without the fault this torque would give a finite state: the bound is what fired.
+        let mut loose = spinning::<4>(40.0);
+        loose.step(&Joints::<4>::new(1e14, 0.0, 0.0, 0.0), 1e-3);
+        assert!(loose.qd.iter().all(|v| v.is_finite()));
     }
 }
