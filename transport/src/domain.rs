@@ -2,7 +2,7 @@
 //! see each other's services, and everything a run leaves can be found and removed.
 
 use iceoryx2::config::Config;
-use iceoryx2::node::{Node, NodeBuilder, NodeState};
+use iceoryx2::node::{Node, NodeBuilder, NodeState, NodeView};
 use iceoryx2::prelude::*;
 use std::path::Path;
 
@@ -18,7 +18,25 @@ pub enum DomainError {
     Config(String),
     #[error("creating node `{name}`: {message}")]
     Node { name: String, message: String },
+    #[error("run {run} is in use by {holder}; choose another --run or stop that process")]
+    InUse { run: String, holder: String },
 }
+
+/// A live process of a run, as iceoryx2 knows it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LiveNode {
+    pub name: String,
+    pub pid: i32,
+}
+
+impl std::fmt::Display for LiveNode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} (pid {})", if self.name.is_empty() { "a process" } else { &self.name }, self.pid)
+    }
+}
+
+/// The node names of the stack's own processes; a driver's node may have any other.
+pub const OWNER_NODES: &[&str] = &["supervisor", "controller", "check-driver", "plant"];
 
 /// The domain of one run.
 #[derive(Debug, Clone)]
@@ -70,6 +88,40 @@ impl RunDomain {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| err(format!("{e:?}")))
+    }
+
+    /// The live nodes of this run (dead ones' resources are removed on the way).
+    pub fn live_nodes(&self) -> Vec<LiveNode> {
+        let mut live = Vec::new();
+        let _ = Node::<ipc::Service>::list(&self.config, |state| {
+            match state {
+                NodeState::Alive(view) => {
+                    if let Some(d) = view.details() {
+                        live.push(LiveNode { name: d.name().to_string(), pid: d.process_id().value() });
+                    }
+                }
+                NodeState::Dead(view) => {
+                    let _ = view.try_remove_stale_resources();
+                }
+                NodeState::Inaccessible(_) | NodeState::Undefined(_) => {}
+            }
+            CallbackProgression::Continue
+        });
+        live
+    }
+
+    /// One owner per run: refuses a run that a live process already takes part in,
+    /// naming it. With `driver_expected` (an external driver), a node that is not one
+    /// of the stack's own ([`OWNER_NODES`]) is the driver the run waits for.
+    pub fn claim(&self, driver_expected: bool) -> Result<(), DomainError> {
+        let holder = self.live_nodes().into_iter().find(|n| {
+            let ours = OWNER_NODES.contains(&n.name.as_str());
+            !driver_expected || ours
+        });
+        match holder {
+            Some(n) => Err(DomainError::InUse { run: self.run.clone(), holder: n.to_string() }),
+            None => Ok(()),
+        }
     }
 
     /// Removes what the run left in shared memory once none of its nodes is alive: the
@@ -126,10 +178,10 @@ fn remove_domain_files(prefix: &str, config: &Config) {
 }
 
 /// What [`clean_stale_runs`] did.
-#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Default, Clone, PartialEq, Eq)]
 pub struct CleanupReport {
-    /// Runs whose nodes were all dead and whose files are now gone.
-    pub runs_removed: usize,
+    /// Runs whose processes had all died and whose shared memory is now gone, by id.
+    pub runs_removed: Vec<String>,
     /// Dead nodes whose resources were removed.
     pub dead_nodes: usize,
 }
@@ -144,7 +196,12 @@ pub fn clean_stale_runs() -> CleanupReport {
         report.dead_nodes += dead;
         if alive == 0 {
             remove_domain_files(&prefix, &config);
-            report.runs_removed += 1;
+            if dead > 0 {
+                // A domain with only its management segment left had nothing to clean.
+                report
+                    .runs_removed
+                    .push(prefix[PREFIX_HEAD.len()..PREFIX_HEAD.len() + RUN_ID_LEN].to_string());
+            }
         }
     }
     report
@@ -197,6 +254,24 @@ mod tests {
         assert_eq!(parse_prefix("iox2_abc"), None);
         assert_eq!(parse_prefix("ccs0123_"), None);
         assert_eq!(parse_prefix("ccs0123456789abX"), None);
+    }
+
+    #[test]
+    fn a_run_with_a_live_owner_is_refused_naming_it() {
+        let d = RunDomain::new_unique();
+        assert!(d.claim(false).is_ok());
+        let _supervisor = d.node("supervisor").unwrap();
+        let e = d.claim(true).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("run {} is in use by supervisor (pid {})", d.run_id(), std::process::id())),
+            "{e}"
+        );
+        drop(_supervisor);
+        let _driver = d.node("my-robot").unwrap();
+        assert!(d.claim(true).is_ok(), "an external driver is what the run waits for");
+        assert!(d.claim(false).is_err(), "with the simulator, nobody else belongs here");
+        drop(_driver);
+        d.remove_leftovers();
     }
 
     #[test]
