@@ -229,7 +229,16 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
         prev_rtt_ns = torque.map_or(0, |_| held_ns - state.published_ns);
         prev_compute_ns = torque.map_or(0, |t| t.published_ns.saturating_sub(t.received_ns));
         applied = decision.tau;
-        sim.step(&applied, period_s);
+        if let Err(fault) = sim.try_step(&applied, period_s) {
+            // The arm cannot be simulated on: say so in one more state, then leave.
+            watchdog.stop(driver_fault::DYNAMICS);
+            state.seq = k + 1;
+            state.sim_time_s = (k + 1) as f64 * period_s;
+            state.status = watchdog.status().wire();
+            state.faults = watchdog.faults;
+            ports.publish(&mut state)?;
+            bail!("cycle {k}: the dynamics failed: {fault}");
+        }
     }
     Ok(())
 }
