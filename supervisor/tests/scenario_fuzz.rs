@@ -1,0 +1,311 @@
+//! A bounded, deterministic fuzz of the scenario parser inside `cargo test` (the
+//! open-ended one is `fuzz/`, on nightly). From every shipped scenario it makes
+//! thousands of variants, by random byte mutations and by putting extreme values in
+//! place of each number in turn, and checks SPEC section 7 for each:
+//! - `Scenario::from_toml` never panics;
+//! - a variant it accepts runs the closed loop (plant, controller, watchdog, the
+//!   supervisor's constraint geometry, wired as in-process mode does) for a bounded
+//!   number of cycles without a panic, applying only finite torques within the limit;
+//! - nothing hangs: a watcher thread fails the test, naming the case, if one case or
+//!   the whole run takes too long.
+
+use arm_model::constraints::{active_count, link_obstacle_pairs, min_clearance, Pairs};
+use arm_model::kinematics::Pose;
+use arm_model::obstacle::ObstacleList;
+use arm_model::scenario::{builtin_names, Scenario};
+use arm_model::{with_links, Joints};
+use controller::ConfigurationController;
+use plant::watchdog::{Incoming, Watchdog};
+use plant::{ArmDynamics, Simulator};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// Random byte-mutation cases per source file.
+const BYTE_CASES_PER_FILE: usize = 400;
+/// Cycles of closed loop for every accepted variant.
+const LOOP_CYCLES: u64 = 200;
+/// No single case may take this long: far above the ~1 ms a case takes, so only a hang
+/// (or a pathologically slow path) trips it, even on a loaded machine.
+const CASE_LIMIT: Duration = Duration::from_secs(5);
+/// The whole fuzz, typically 1-3 s in the dev profile.
+const TOTAL_LIMIT: Duration = Duration::from_secs(40);
+
+/// What replaces a number in the structured mutations.
+const EXTREMES: &[&str] = &[
+    "0",
+    "-0.0",
+    "-1",
+    "1e-300",
+    "5e-324",
+    "1e308",
+    "-1e308",
+    "1.7976931348623157e308",
+    "nan",
+    "inf",
+    "-inf",
+    "9223372036854775807",
+    "-9223372036854775808",
+    "99999999999999999999999",
+];
+
+/// Bytes that matter to TOML and to numbers, for the random mutations.
+const INTERESTING: &[u8] = b"0123456789.eE+-_[]{}=,\"'#\n inftyna\xff\x00";
+
+/// xorshift64*: small, deterministic, good enough to pick mutations.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n.max(1) as u64) as usize
+    }
+}
+
+/// Every shipped scenario and the abort fixture, as (name, TOML text).
+fn sources() -> Vec<(String, String)> {
+    let mut out: Vec<(String, String)> = builtin_names()
+        .into_iter()
+        .map(|n| {
+            let (text, _) = Scenario::resolve_source(n).expect("built-in scenario");
+            (n.to_string(), text)
+        })
+        .collect();
+    out.push(("three-at-once".into(), include_str!("fixtures/three-at-once.toml").to_string()));
+    out
+}
+
+/// Byte ranges of the numeric literals that are values (outside strings, comments and
+/// key names): a digit, sign, `inf` or `nan` that starts a token after `=`, `[`, `,`,
+/// `{` or blanks.
+fn numeric_values(text: &str) -> Vec<(usize, usize)> {
+    let b = text.as_bytes();
+    let mut out = Vec::new();
+    let (mut i, mut in_string, mut in_comment) = (0, false, false);
+    let is_num = |c: u8| c.is_ascii_alphanumeric() || matches!(c, b'.' | b'+' | b'-' | b'_');
+    while i < b.len() {
+        let c = b[i];
+        if in_comment {
+            in_comment = c != b'\n';
+        } else if in_string {
+            in_string = c != b'"';
+        } else if c == b'#' {
+            in_comment = true;
+        } else if c == b'"' {
+            in_string = true;
+        } else if is_num(c) {
+            let start = i;
+            while i < b.len() && is_num(b[i]) {
+                i += 1;
+            }
+            let before = b[..start].iter().rev().find(|c| **c != b' ');
+            let token = &text[start..i];
+            let numeric = token.starts_with(|c: char| c.is_ascii_digit() || c == '-' || c == '+')
+                || token == "inf"
+                || token == "nan";
+            if numeric && matches!(before, Some(b'=' | b'[' | b',' | b'{')) {
+                out.push((start, i));
+            }
+            continue;
+        }
+        i += 1;
+    }
+    out
+}
+
+/// One to four random edits: flip a bit, overwrite or insert an interesting byte,
+/// delete a short range, or duplicate one.
+fn mutate_bytes(text: &str, rng: &mut Rng) -> Vec<u8> {
+    let mut b = text.as_bytes().to_vec();
+    for _ in 0..1 + rng.below(4) {
+        if b.is_empty() {
+            break;
+        }
+        let at = rng.below(b.len());
+        match rng.below(5) {
+            0 => b[at] ^= 1 << rng.below(8),
+            1 => b[at] = INTERESTING[rng.below(INTERESTING.len())],
+            2 => b.insert(at, INTERESTING[rng.below(INTERESTING.len())]),
+            3 => {
+                let end = (at + 1 + rng.below(16)).min(b.len());
+                b.drain(at..end);
+            }
+            _ => {
+                let end = (at + 1 + rng.below(32)).min(b.len());
+                let copy = b[at..end].to_vec();
+                let to = rng.below(b.len());
+                b.splice(to..to, copy);
+            }
+        }
+    }
+    b
+}
+
+/// Shared with the watcher: which case runs, since when, and how many are done.
+struct Progress {
+    case: Mutex<String>,
+    started_ms: AtomicU64,
+    done: AtomicBool,
+}
+
+#[derive(Debug, Default)]
+struct Tally {
+    cases: usize,
+    accepted: usize,
+    dynamics_faults: usize,
+    cycles: u64,
+    failures: Vec<String>,
+}
+
+/// The closed loop as in-process mode wires it, for `cycles` cycles. Returns the
+/// cycles run and whether the plant named a dynamics fault; any broken promise is an
+/// error message.
+fn closed_loop<const N: usize>(s: &Scenario, cycles: u64) -> Result<(u64, bool), String> {
+    let mut sim =
+        Simulator::at_rest(ArmDynamics::<N>::from_scenario(s), Joints::<N>::from_column_slice(&s.arm.theta0));
+    let mut ctl = ConfigurationController::<N>::from_scenario(s);
+    let mut watchdog = Watchdog::<N>::new(s.arm.torque_limit_nm, s.arm.brake_damping_nms);
+    let mut obstacles = ObstacleList::new();
+    let mut pairs = Pairs::<N>::new();
+    let lengths = s.lengths::<N>();
+    let limit = s.arm.torque_limit_nm;
+    for k in 0..cycles.min(s.cycles()) {
+        let t = k as f64 * s.period_s;
+        s.obstacles_at(t, &mut obstacles);
+        // The supervisor's own look at the state: c and the clearance.
+        link_obstacle_pairs(
+            &Pose::new(&lengths, &sim.q),
+            &sim.qd,
+            &obstacles,
+            s.avoidance_growth(),
+            &mut pairs,
+        );
+        let _ = (active_count(&pairs), min_clearance(&pairs));
+        let command = ctl.step(t, &sim.q, &sim.qd, &obstacles).tau;
+        let tau = watchdog.decide(Incoming::Torque(command.as_slice()), &sim.qd).tau;
+        if let Some(bad) = tau.iter().find(|x| !(x.is_finite() && x.abs() <= limit)) {
+            return Err(format!("cycle {k}: the watchdog let torque {bad} through (limit {limit})"));
+        }
+        if sim.try_step(&tau, s.period_s).is_err() {
+            // A named fault ends the run; the state stays the last good one.
+            if sim.q.iter().chain(sim.qd.iter()).any(|x| !x.is_finite()) {
+                return Err(format!("cycle {k}: a dynamics fault left a non-finite state"));
+            }
+            return Ok((k, true));
+        }
+    }
+    Ok((cycles.min(s.cycles()), false))
+}
+
+/// Parses one variant and, if accepted, runs it; panics are caught and recorded.
+fn check(label: String, bytes: &[u8], progress: &Progress, tally: &mut Tally, epoch: Instant) {
+    *progress.case.lock().unwrap_or_else(|e| e.into_inner()) = label.clone();
+    progress.started_ms.store(epoch.elapsed().as_millis() as u64, Ordering::SeqCst);
+    tally.cases += 1;
+    // Invalid UTF-8 cannot reach `from_toml` (it takes &str); the lossy text still can.
+    let text = String::from_utf8_lossy(bytes);
+    let parsed = catch_unwind(AssertUnwindSafe(|| Scenario::from_toml(&text, "fuzz.toml")));
+    let scenario = match parsed {
+        Err(_) => {
+            tally.failures.push(format!("{label}: from_toml panicked on:\n{text}"));
+            return;
+        }
+        Ok(Err(_)) => return,
+        Ok(Ok(s)) => s,
+    };
+    tally.accepted += 1;
+    let ran = catch_unwind(AssertUnwindSafe(
+        || with_links!(scenario.links(), N => closed_loop::<N>(&scenario, LOOP_CYCLES)),
+    ));
+    match ran {
+        Err(_) => tally.failures.push(format!("{label}: the closed loop panicked on:\n{text}")),
+        Ok(None) => tally.failures.push(format!("{label}: accepted {} links", scenario.links())),
+        Ok(Some(Err(e))) => tally.failures.push(format!("{label}: {e}\n{text}")),
+        Ok(Some(Ok((cycles, fault)))) => {
+            tally.cycles += cycles;
+            tally.dynamics_faults += usize::from(fault);
+        }
+    }
+}
+
+fn fuzz_all(progress: &Progress, epoch: Instant) -> Tally {
+    let mut tally = Tally::default();
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    for (name, text) in sources() {
+        // Structured: every numeric value in turn, with every extreme.
+        for (k, &(start, end)) in numeric_values(&text).iter().enumerate() {
+            for extreme in EXTREMES {
+                let variant = format!("{}{extreme}{}", &text[..start], &text[end..]);
+                let label = format!("{name}: value {k} (`{}`) -> {extreme}", &text[start..end]);
+                check(label, variant.as_bytes(), progress, &mut tally, epoch);
+            }
+        }
+        // Random byte edits.
+        for k in 0..BYTE_CASES_PER_FILE {
+            let bytes = mutate_bytes(&text, &mut rng);
+            check(format!("{name}: byte mutation {k}"), &bytes, progress, &mut tally, epoch);
+        }
+    }
+    tally
+}
+
+#[test]
+fn the_value_scanner_finds_every_number_of_a_scenario() {
+    let text = include_str!("../../scenarios/wrap.toml");
+    let values: Vec<&str> = numeric_values(text).iter().map(|&(a, b)| &text[a..b]).collect();
+    // 2 timing, 12 link, 4 theta0, 2 limits, 7 path, 2 x (12 + 2) gains, 2 growth, 4 disk.
+    assert_eq!(values.len(), 61, "{values:?}");
+    assert_eq!(values[..3], ["14.0", "0.001", "1.0"]);
+    assert!(values.contains(&"-0.313") && values.contains(&"0.65"));
+    let rect = include_str!("../../scenarios/rectangle.toml");
+    let values: Vec<&str> = numeric_values(rect).iter().map(|&(a, b)| &rect[a..b]).collect();
+    assert!(values.contains(&"inf"), "{values:?}");
+}
+
+#[test]
+fn mutated_scenarios_never_panic_or_hang_and_accepted_ones_run_safely() {
+    let progress = Arc::new(Progress {
+        case: Mutex::new(String::new()),
+        started_ms: AtomicU64::new(0),
+        done: AtomicBool::new(false),
+    });
+    let epoch = Instant::now();
+    let worker = {
+        let progress = Arc::clone(&progress);
+        std::thread::spawn(move || {
+            let tally = fuzz_all(&progress, epoch);
+            progress.done.store(true, Ordering::SeqCst);
+            tally
+        })
+    };
+    // The watcher: a hung case never returns, so only another thread can see it.
+    while !progress.done.load(Ordering::SeqCst) {
+        std::thread::sleep(Duration::from_millis(20));
+        let now = epoch.elapsed();
+        let case_time = now.saturating_sub(Duration::from_millis(progress.started_ms.load(Ordering::SeqCst)));
+        let case = progress.case.lock().unwrap_or_else(|e| e.into_inner()).clone();
+        assert!(case_time < CASE_LIMIT, "case `{case}` has run for {case_time:?}: a hang");
+        assert!(now < TOTAL_LIMIT, "the fuzz has run for {now:?} (at case `{case}`)");
+    }
+    let tally = worker.join().expect("the fuzz thread does not panic");
+    let elapsed = epoch.elapsed();
+    eprintln!(
+        "scenario fuzz: {} cases, {} accepted, {} cycles of closed loop, {} dynamics faults, in {elapsed:?}",
+        tally.cases, tally.accepted, tally.cycles, tally.dynamics_faults
+    );
+    assert!(
+        tally.failures.is_empty(),
+        "{} failures; the first:\n{}",
+        tally.failures.len(),
+        tally.failures.iter().take(3).cloned().collect::<Vec<_>>().join("\n---\n")
+    );
+    // The fuzz did what it says: thousands of cases, and enough accepted to exercise the loop.
+    assert!(tally.cases >= 5_000, "{tally:?}");
+    assert!(tally.accepted >= 200 && tally.cycles >= 200 * 100, "{tally:?}");
+}
