@@ -263,6 +263,32 @@ impl StatusCheck {
     }
 }
 
+/// Wire types made only of integers, floats and arrays of them: every bit pattern is a
+/// valid value, so raw bytes (a fuzzer's, a foreign writer's) can be read as one.
+pub trait Plain: Copy + Default + sealed::Sealed {}
+
+mod sealed {
+    pub trait Sealed {}
+}
+
+macro_rules! plain {
+    ($($t:ty),*) => {$(
+        impl sealed::Sealed for $t {}
+        impl Plain for $t {}
+    )*};
+}
+plain!(JointState, JointTorque, RunCommand, ControllerStatus, ipc_types::ObstacleSet, ipc_types::Heartbeat);
+
+/// `bytes` read as a `T`: as many bytes as `T` has, zeros after a short input.
+pub fn from_bytes<T: Plain>(bytes: &[u8]) -> T {
+    let mut value = T::default();
+    let n = bytes.len().min(core::mem::size_of::<T>());
+    // SAFETY: `T` is `Plain` (sealed to the repr(C) wire types, whose fields are all
+    // integers and floats): any bit pattern is a valid `T`; `n` bytes fit in it.
+    unsafe { core::ptr::copy_nonoverlapping(bytes.as_ptr(), (&mut value as *mut T).cast::<u8>(), n) };
+    value
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
