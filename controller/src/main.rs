@@ -20,6 +20,7 @@ use transport::args::{CycleMode, ProcessArgs};
 use transport::clock::now_ns;
 use transport::convert::{joints, set_from_wire, to_wire};
 use transport::heartbeat::HeartbeatWatch;
+use transport::inject::{Fault, Injection};
 use transport::validate::{CommandCheck, SampleFault, SeqRule, StateCheck};
 use transport::{ports, rt, RunDomain};
 
@@ -66,6 +67,7 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
     let wake_driver = ports::notifier(&node, &domain, service::DRIVER_WAKE)?;
     let wake = ports::listener(&node, &domain, service::CONTROLLER_WAKE)?;
     let parent = std::os::unix::process::parent_id();
+    let inject = Injection::from_env("controller")?;
 
     let mut ctl = ConfigurationController::<N>::from_scenario(scenario);
     let mut feed = ObstacleFeed::default();
@@ -158,12 +160,18 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
                 braking_torque(&qd_safe, scenario.arm.brake_damping_nms)
             }
         };
+        let mut tau = to_wire(&tau);
+        match inject.at(state.seq) {
+            Some(Fault::NanTorque) => tau[0] = f64::NAN,
+            Some(Fault::OverLimitTorque) => tau[0] = 10.0 * scenario.arm.torque_limit_nm,
+            _ => {}
+        }
         let published_ns = now_ns();
         let torque = JointTorque {
             seq: state.seq,
             received_ns,
             published_ns,
-            tau: to_wire(&tau),
+            tau,
             links: N as u32,
             braking: u32::from(action != Action::Control),
         };

@@ -24,6 +24,7 @@ use transport::args::{CycleMode, ProcessArgs};
 use transport::clock::{now_ns, sleep_until_ns};
 use transport::convert::to_wire;
 use transport::heartbeat::HeartbeatWatch;
+use transport::inject::{Fault, Injection};
 use transport::validate::CommandCheck;
 use transport::{ports, rt, RunDomain};
 
@@ -126,6 +127,7 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
         wake: ports::listener(&node, &domain, service::DRIVER_WAKE)?,
     };
     let parent = std::os::unix::process::parent_id();
+    let inject = Injection::from_env("plant")?;
     let mut command_check = CommandCheck::default();
     let mut reported_bad_command = false;
 
@@ -218,6 +220,11 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
         state.deadline_misses = watchdog.deadline_misses;
         state.status = watchdog.status().wire();
         state.faults = watchdog.faults;
+        match inject.at(k) {
+            Some(Fault::SeqJump) => state.seq = k + 1_000_000_000_000,
+            Some(Fault::NanState) => state.q[0] = f64::NAN,
+            _ => {}
+        }
         ports.publish(&mut state)?;
 
         let safe_stopped = watchdog.is_safe_stopped();

@@ -7,6 +7,7 @@ pub mod clock;
 pub mod convert;
 pub mod domain;
 pub mod heartbeat;
+pub mod inject;
 pub mod ports;
 pub mod rt;
 pub mod validate;
