@@ -155,6 +155,20 @@ fn default_period() -> f64 {
     0.001
 }
 
+/// A number as an error shows it: `1e308`, not three hundred digits.
+struct Num(f64);
+
+impl std::fmt::Display for Num {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let a = self.0.abs();
+        if a.is_finite() && a != 0.0 && !(1e-4..1e6).contains(&a) {
+            write!(f, "{:e}", self.0)
+        } else {
+            write!(f, "{}", self.0)
+        }
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
     #[error("{file}: cannot read: {source}")]
@@ -290,7 +304,7 @@ impl Scenario {
                     (true, false) => format!("zero or more and at most {hi}{unit}"),
                     (false, _) => format!("in [{lo}, {hi}]{unit}"),
                 };
-                bad(field, &format!("must be {range}, is {v}"))
+                bad(field, &format!("must be {range}, is {}", Num(v)))
             }
         };
         let positive = |field: String, v: f64, hi: f64, unit: &str| within(field, v, 0.0, hi, true, unit);
@@ -299,7 +313,9 @@ impl Scenario {
             .iter()
             .find(|x| x.is_nan() || x.abs() > max)
         {
-            Some(x) => bad(field, &format!("every entry must be in [-{max}, {max}]{unit}, holds {x}")),
+            Some(x) => {
+                bad(field, &format!("every entry must be in [-{max}, {max}]{unit}, holds {}", Num(*x)))
+            }
             None => Ok(()),
         };
         let path = |field: &str, p: &SinePath| {
@@ -418,7 +434,7 @@ impl Scenario {
                 if s.is_nan() || *s <= 0.0 || (s.is_finite() && *s > MAX_RECTANGLE_SIDE_M) {
                     return bad(
                         format!("rectangle[{i}].size_m[{k}]"),
-                        &format!("must be in (0, {MAX_RECTANGLE_SIDE_M}] m or inf, is {s}"),
+                        &format!("must be in (0, {MAX_RECTANGLE_SIDE_M}] m or inf, is {}", Num(*s)),
                     );
                 }
             }

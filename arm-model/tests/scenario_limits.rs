@@ -168,3 +168,13 @@ fn a_held_point_inside_the_unreachable_core_is_named() {
     assert!(problem.contains("cannot fold"), "{problem}");
     Scenario::from_toml(&text, "far.toml").unwrap_or_else(|e| panic!("{e}"));
 }
+
+/// The value that used to hang `supervisor start`: named, and shown as `1e308`.
+#[test]
+fn a_link_of_1e308_m_is_named_with_its_value_in_short() {
+    let first = "{ length_m = 1.0, mass_kg = 10.0, friction_nms = 40.0 }";
+    let text = with(WRAP, first, "{ length_m = 1e308, mass_kg = 10.0, friction_nms = 40.0 }");
+    let problem = assert_names(&text, "arm.links[0].length_m");
+    assert!(problem.ends_with("is 1e308"), "{problem}");
+    assert!(problem.contains("[0.001, 10] m"), "{problem}");
+}
