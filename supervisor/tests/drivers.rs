@@ -3,6 +3,8 @@
 //! controller or the supervisor.
 
 mod common;
+#[path = "common/python.rs"]
+mod python;
 
 use common::*;
 use std::path::{Path, PathBuf};
@@ -39,14 +41,8 @@ fn rust_driver(run: &str, scenario: &Path, mode: &str) -> DriverProcess {
 }
 
 fn python_driver(run: &str, scenario: &Path, mode: &str) -> DriverProcess {
-    let probe =
-        Command::new("python3").args(["-c", "import iceoryx2, numpy"]).output().expect("python3 runs");
-    assert!(
-        probe.status.success(),
-        "the Python driver needs its packages: pip install -r drivers/python/requirements.txt\n{}",
-        String::from_utf8_lossy(&probe.stderr)
-    );
-    let child = Command::new("python3")
+    // The system python3 if it has the pinned packages, else a venv the tests build.
+    let child = Command::new(python::interpreter())
         .arg(repo().join("drivers/python/sim_driver.py"))
         .args(["--run", run, "--mode", mode, "--scenario"])
         .arg(scenario)
@@ -56,6 +52,16 @@ fn python_driver(run: &str, scenario: &Path, mode: &str) -> DriverProcess {
     DriverProcess(child)
 }
 
+#[test]
+fn a_python_with_the_pinned_packages_is_provided() {
+    let o = Command::new(python::interpreter())
+        .args(["-c", "import iceoryx2, numpy, importlib.metadata as m; print(m.version('iceoryx2'))"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(String::from_utf8_lossy(&o.stdout).trim(), "0.10.0", "the Rust crate's iceoryx2 version");
+}
+
 fn check_driver(run: &str) -> Output {
     Command::new(SUPERVISOR).args(["check-driver", "--run", run, "--timeout", "20"]).output().unwrap()
 }
@@ -63,8 +69,8 @@ fn check_driver(run: &str) -> Output {
 fn assert_all_duties_pass(o: &Output, who: &str) {
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{who} failed check-driver:\n{out}\n{}", stderr(o));
-    assert_eq!(out.lines().filter(|l| l.starts_with("PASS")).count(), 6, "{out}");
-    assert!(out.contains("check-driver: 6 of 6 duties met"), "{out}");
+    assert_eq!(out.lines().filter(|l| l.starts_with("PASS")).count(), 7, "{out}");
+    assert!(out.contains("check-driver: 7 of 7 duties met"), "{out}");
 }
 
 #[test]
