@@ -10,6 +10,15 @@ controller; wait for JointTorque{seq k} until the deadline; apply it over the pe
 (NaN, infinite or over-limit torques never); hold the last good torque for 3 missed
 cycles, then make a safe stop (no drive torque, joints braked by damping) until a start
 command; leave on the stop command.
+
+The heartbeat rule: from the start command on, a driver that hears no new heartbeat from
+the supervisor for HEARTBEAT_TIMEOUT_NS makes a safe stop (fault bit SUPERVISOR_TIMEOUT)
+and holds it, whatever torques come; only a start command after heartbeats resume
+re-arms it. Silent for NO_PROGRESS_NS, with the arm braked to rest, it leaves (exit 1,
+named on stderr), so an orphaned driver never runs on forever. Every sample read is
+checked: a torque for another arm (links) is rejected, a command with an unknown code or
+a seq that does not increase is ignored, a heartbeat that does not advance is no sign
+of life.
 """
 
 import argparse
@@ -26,10 +35,11 @@ import numpy as np
 
 import ccs_wire as w
 
-HOLD_CYCLES = 3
+HOLD_CYCLES = w.HOLD_CYCLES
 TORQUE_PTR = ctypes.POINTER(w.JointTorque)
 COMMAND_PTR = ctypes.POINTER(w.RunCommand)
-PERIOD_NS = 1_000_000
+HEARTBEAT_PTR = ctypes.POINTER(w.Heartbeat)
+PERIOD_NS = w.PERIOD_NS
 # The simulation step and the publish must fit after the torque arrives.
 STEP_BUDGET_NS = 250_000
 # In lockstep a torque may take this long before it counts as missing.
@@ -96,6 +106,35 @@ class Arm:
         return q, qd
 
 
+class HeartbeatWatch:
+    """When the supervisor was last heard (as transport::heartbeat::HeartbeatWatch)."""
+
+    def __init__(self):
+        self.last_ns = None
+        self.last_seq = None
+
+    def arm(self, now_ns):
+        """The rule applies from now on: silence counts from here even if none comes."""
+        self.last_ns = now_ns if self.last_ns is None else max(self.last_ns, now_ns)
+
+    def heard(self, seq, now_ns):
+        # A heartbeat that does not advance (stale or repeated) is no sign of life.
+        if self.last_seq is None or seq > self.last_seq:
+            self.last_seq = seq
+            self.last_ns = now_ns
+
+    def silent_ns(self, now_ns):
+        return None if self.last_ns is None else max(0, now_ns - self.last_ns)
+
+    def timed_out(self, now_ns):
+        silent = self.silent_ns(now_ns)
+        return silent is not None and silent > w.HEARTBEAT_TIMEOUT_NS
+
+
+def at_rest(qd):
+    return all(abs(v) < w.AT_REST_RAD_S for v in qd)
+
+
 def check_torque(tau, n, limit):
     """The fault bit of the first bad value, or 0 when every joint's torque is good."""
     for t in tau[:n]:
@@ -120,6 +159,9 @@ class Ports:
         self.state_out = self.topic(run, w.JOINT_STATE, w.JointState).publisher_builder().max_loaned_samples(2).create()
         self.torque_in = self.topic(run, w.JOINT_TORQUE, w.JointTorque).subscriber_builder().buffer_size(4).create()
         self.commands = self.topic(run, w.COMMAND, w.RunCommand).subscriber_builder().buffer_size(w.COMMAND_BUFFER).create()
+        self.heartbeat = self.topic(run, w.HEARTBEAT, w.Heartbeat).subscriber_builder().buffer_size(w.HEARTBEAT_BUFFER).create()
+        self.last_command_seq = 0
+        self.reported_bad_command = False
         self.wake_controller = self.event(run, w.CONTROLLER_WAKE).notifier_builder().create()
         self.wake = self.event(run, w.DRIVER_WAKE).listener_builder().create()
 
@@ -143,9 +185,9 @@ class Ports:
         return (
             self.node.service_builder(iox2.ServiceName.new(w.service_name(run, name)))
             .event()
-            .max_notifiers(8)
-            .max_listeners(4)
-            .max_nodes(16)
+            .max_notifiers(w.EVENT_MAX_NOTIFIERS)
+            .max_listeners(w.EVENT_MAX_LISTENERS)
+            .max_nodes(w.EVENT_MAX_NODES)
             .open_or_create()
         )
 
@@ -155,12 +197,31 @@ class Ports:
         self.wake_controller.notify()
 
     def newest_command(self):
+        """The newest valid command (a w.CommandKind), or None. A command with an unknown
+        code or reason, or a seq that does not increase, is ignored and said once."""
         last = None
         while True:
             sample = self.commands.receive()
             if sample is None:
                 return last
-            last = ctypes.cast(sample.payload_ptr, COMMAND_PTR).contents.command
+            c = ctypes.cast(sample.payload_ptr, COMMAND_PTR).contents
+            kind = w.from_wire(w.CommandKind, c.command)
+            if kind is None or w.from_wire(w.Reason, c.reason) is None or c.seq <= self.last_command_seq:
+                if not self.reported_bad_command:
+                    self.reported_bad_command = True
+                    print(f"sim_driver: ignoring a command: seq {c.seq} (after {self.last_command_seq}), "
+                          f"command {c.command}, reason {c.reason}", file=sys.stderr)
+                continue
+            self.last_command_seq = c.seq
+            last = kind
+
+    def hear(self, watch, now_ns):
+        """Feeds every heartbeat that came to `watch`."""
+        while True:
+            sample = self.heartbeat.receive()
+            if sample is None:
+                return
+            watch.heard(ctypes.cast(sample.payload_ptr, HEARTBEAT_PTR).contents.seq, now_ns)
 
     def wait_torque(self, seq, until_ns):
         """The torque computed from state `seq`, or None by `until_ns`."""
@@ -228,21 +289,34 @@ def main():
     state = w.JointState(links=n, status=w.READY, rt_granted=granted)
     state.q[:n] = q
 
-    # Ready until the start command.
+    # Ready until the start command. A supervisor that was heard and then fell silent for
+    # NO_PROGRESS_NS is gone: leave (the arm is at rest).
+    watch = HeartbeatWatch()
     while True:
         ports.publish(state)
         ports.wake.timed_wait(iox2.Duration.from_millis(20))
         c = ports.newest_command()
+        now = time.monotonic_ns()
+        ports.hear(watch, now)
         if c == w.START:
             break
         if c == w.STOP:
             return 0
+        silent = watch.silent_ns(now)
+        if silent is not None and silent >= w.NO_PROGRESS_NS:
+            print(f"sim_driver: no heartbeat from the supervisor for {silent / 1e9:.1f} s before the start "
+                  "command: leaving", file=sys.stderr)
+            return 1
 
     # The loop makes no reference cycles: without the cyclic collector it has no pauses.
     gc.collect()
     gc.freeze()
     gc.disable()
     start_ns = time.monotonic_ns()
+    # Silence counts from the start command even if no heartbeat ever comes.
+    watch.arm(start_ns)
+    orphaned = False
+    braking_cycles = 0
     applied = [0.0] * n
     last_good = [0.0] * n
     misses_in_row = 0
@@ -263,8 +337,22 @@ def main():
             state.status = w.STOPPED
             ports.publish(state)
             return 0
-        if c == w.START and safe_stop:
-            safe_stop, misses_in_row, last_good = False, 0, [0.0] * n
+        ports.hear(watch, woke)
+        alive = not watch.timed_out(woke)
+        # A start re-arms a safe stop; after a heartbeat timeout, only once they resumed.
+        if c == w.START and safe_stop and alive:
+            safe_stop, orphaned, misses_in_row, last_good = False, False, 0, [0.0] * n
+        if not alive and not orphaned:
+            orphaned = safe_stop = True
+            faults |= w.SUPERVISOR_TIMEOUT
+            print(f"sim_driver: no heartbeat from the supervisor for {watch.silent_ns(woke) // 1_000_000} ms: "
+                  "safe stop, held until a start command after heartbeats resume", file=sys.stderr)
+        braking_cycles = braking_cycles + 1 if safe_stop else 0
+        silent = watch.silent_ns(woke)
+        if orphaned and silent >= w.NO_PROGRESS_NS and (at_rest(qd) or braking_cycles * period_s >= w.MAX_BRAKING_S):
+            print(f"sim_driver: the supervisor has been silent for {silent / 1e9:.1f} s; braked the arm to rest "
+                  f"in {braking_cycles * period_s:.3f} s: leaving", file=sys.stderr)
+            return 1
 
         state.seq = k
         state.sim_time_s = k * period_s

@@ -3,6 +3,8 @@
 //!
 //! The check plays controller and supervisor at once: it starts the driver, answers
 //! its states with torques it chooses, and watches what the driver reports applying.
+//! Like a supervisor it publishes a heartbeat every [`contract::HEARTBEAT_PERIOD_NS`]
+//! (from inside every waiting loop), except while a duty checks what silence does.
 
 use iceoryx2::node::{Node, NodeState};
 use iceoryx2::port::listener::Listener;
@@ -10,14 +12,22 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use ipc_types::{
-    driver_fault, service, CommandKind, DriverStatus, JointState, JointTorque, Reason, RunCommand, MAX_JOINTS,
+    contract, driver_fault, service, CommandKind, DriverStatus, Heartbeat, JointState, JointTorque, Reason,
+    RunCommand, MAX_JOINTS,
 };
 use std::time::Duration;
 use transport::clock::now_ns;
 use transport::{ports, RunDomain};
 
 /// The period every driver cycles at.
-const PERIOD_NS: f64 = 1e6;
+const PERIOD_NS: f64 = contract::PERIOD_NS as f64;
+/// Longest sleep of any waiting loop: with heartbeats sent once half a period has passed,
+/// no gap between two exceeds [`contract::HEARTBEAT_PERIOD_NS`].
+const MAX_WAIT: Duration = Duration::from_millis(2);
+/// How long the heartbeat duty stays silent.
+const SILENCE_NS: u64 = 300_000_000;
+/// What the heartbeat duty allows past [`contract::HEARTBEAT_TIMEOUT_NS`]: a few cycles.
+const STOP_SLACK_NS: u64 = 10 * contract::PERIOD_NS;
 
 /// One duty and how the driver did.
 #[derive(Debug, Clone, PartialEq)]
@@ -47,6 +57,11 @@ struct Bench {
     commands: Publisher<Ipc, RunCommand, ()>,
     wake_driver: iceoryx2::port::notifier::Notifier<Ipc>,
     woken: Listener<Ipc>,
+    heartbeat: Publisher<Ipc, Heartbeat, ()>,
+    /// Heartbeats go out while this is set.
+    beating: bool,
+    beat_seq: u64,
+    last_beat_ns: u64,
     links: usize,
     command_seq: u64,
 }
@@ -55,6 +70,31 @@ struct Bench {
 type Seen = Vec<JointState>;
 
 impl Bench {
+    /// Sends a heartbeat if half a period passed since the last one (and beats are on).
+    fn beat(&mut self) -> Result<(), CheckError> {
+        let now = now_ns();
+        if self.beating && now.saturating_sub(self.last_beat_ns) >= contract::HEARTBEAT_PERIOD_NS / 2 {
+            self.beat_seq += 1;
+            let hb = Heartbeat { seq: self.beat_seq, issued_ns: now };
+            self.heartbeat.send_copy(hb).map_err(|e| CheckError::Ipc(format!("{e:?}")))?;
+            self.last_beat_ns = now;
+        }
+        Ok(())
+    }
+
+    /// Sleeps `d`, heartbeats going on.
+    fn pause(&mut self, d: Duration) -> Result<(), CheckError> {
+        let until = now_ns() + d.as_nanos() as u64;
+        loop {
+            self.beat()?;
+            let left = until.saturating_sub(now_ns());
+            if left == 0 {
+                return Ok(());
+            }
+            std::thread::sleep(MAX_WAIT.min(Duration::from_nanos(left)));
+        }
+    }
+
     fn command(&mut self, c: CommandKind) -> Result<(), CheckError> {
         self.command_seq += 1;
         let cmd = RunCommand::new(self.command_seq, now_ns(), c, Reason::None);
@@ -84,7 +124,8 @@ impl Bench {
         let mut seen = Vec::with_capacity(cycles);
         let until = now_ns() + (cycles as u64 + 500) * 2_000_000;
         while seen.len() < cycles && now_ns() < until {
-            let _ = self.woken.timed_wait(|_| {}, Duration::from_millis(5));
+            self.beat()?;
+            let _ = self.woken.timed_wait(|_| {}, MAX_WAIT);
             while let Some(s) = self.states.receive().map_err(|e| CheckError::Ipc(format!("{e:?}")))? {
                 let s = *s;
                 if s.driver_status() == Some(DriverStatus::Ready)
@@ -130,6 +171,11 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
         commands: ports::publisher::<RunCommand>(&node, domain, service::COMMAND)?,
         wake_driver: ports::notifier(&node, domain, service::DRIVER_WAKE)?,
         woken: ports::listener(&node, domain, service::CONTROLLER_WAKE)?,
+        // One publisher per run: a second supervisor (or checker) on this run is refused here.
+        heartbeat: ports::publisher::<Heartbeat>(&node, domain, service::HEARTBEAT)?,
+        beating: true,
+        beat_seq: 0,
+        last_beat_ns: 0,
         links: 0,
         command_seq: 0,
     };
@@ -143,7 +189,7 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
         if now_ns() > until {
             return Err(CheckError::NoDriver { run: domain.run_id().to_string(), timeout });
         }
-        std::thread::sleep(Duration::from_millis(1));
+        b.pause(Duration::from_millis(1))?;
     };
     b.links = ready.links as usize;
     let mut duties = Vec::new();
@@ -244,7 +290,27 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
     };
     duties.push(Duty { name: "rejects NaN and over-limit torques", outcome });
 
-    // 6. Stop: the driver leaves, its node with it.
+    // 6. Heartbeat: torques keep coming but heartbeats stop. The driver must make a safe
+    // stop with SUPERVISOR_TIMEOUT within the timeout and a few cycles, and hold it, even
+    // after heartbeats resume, until a start command.
+    let rearmed = b.ensure_running()?;
+    let push = 2.0;
+    let before = b.run(50, |_| Some(torque_on_joint_1(push)))?;
+    b.beating = false;
+    let last_beat = b.last_beat_ns;
+    let mut during = Seen::new();
+    while now_ns() < last_beat + SILENCE_NS {
+        during.extend(b.run(10, |_| Some(torque_on_joint_1(push)))?);
+    }
+    b.beating = true;
+    let after = b.run(50, |_| Some(torque_on_joint_1(push)))?;
+    b.command(CommandKind::Start)?;
+    let resumed = b.run(100, |_| Some(torque_on_joint_1(push)))?;
+    let outcome =
+        heartbeat_duty(&before, &during, &after, &resumed, last_beat, push).map(|d| d + restarted(rearmed));
+    duties.push(Duty { name: "safe-stops when the supervisor's heartbeat stops", outcome });
+
+    // 7. Stop: the driver leaves, its node with it.
     b.command(CommandKind::Stop)?;
     let until = now_ns() + 3_000_000_000;
     let mut others = usize::MAX;
@@ -254,7 +320,7 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
         if others == 0 {
             break;
         }
-        std::thread::sleep(Duration::from_millis(20));
+        b.pause(Duration::from_millis(20))?;
     }
     let outcome = if others == 0 {
         pass("its node is gone".into())
@@ -263,6 +329,65 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
     };
     duties.push(Duty { name: "shuts down on the stop command", outcome });
     Ok(duties)
+}
+
+/// The heartbeat duty: `before` with heartbeats, `during` the silence after the one sent
+/// at `last_beat`, `after` heartbeats resumed, `resumed` after a start command; the
+/// checker answered every state with `push` on joint 1.
+fn heartbeat_duty(
+    before: &Seen,
+    during: &Seen,
+    after: &Seen,
+    resumed: &Seen,
+    last_beat: u64,
+    push: f64,
+) -> Result<String, String> {
+    let timed_out = |s: &JointState| s.faults & driver_fault::SUPERVISOR_TIMEOUT != 0;
+    let stopped = |s: &JointState| s.driver_status() == Some(DriverStatus::SafeStop);
+    if let Some(s) = before.iter().find(|s| timed_out(s)) {
+        return Err(format!("SUPERVISOR_TIMEOUT set at seq {} while heartbeats were coming", s.seq));
+    }
+    let Some(k) = during.iter().position(|s| stopped(s) && timed_out(s)) else {
+        return Err(format!(
+            "no safe stop with SUPERVISOR_TIMEOUT in {} ms without heartbeats ({} states)",
+            SILENCE_NS / 1_000_000,
+            during.len()
+        ));
+    };
+    let after_ms = during[k].published_ns.saturating_sub(last_beat) as f64 / 1e6;
+    let allowed = contract::HEARTBEAT_TIMEOUT_NS + STOP_SLACK_NS;
+    if during[k].published_ns.saturating_sub(last_beat) > allowed {
+        return Err(format!(
+            "safe stop {after_ms:.1} ms after the last heartbeat; the contract allows {} ms and a few cycles",
+            contract::HEARTBEAT_TIMEOUT_NS / 1_000_000
+        ));
+    }
+    // The stop's own state still reports the torque of the cycle before it.
+    let held: Vec<&JointState> = during[k..].iter().chain(after).collect();
+    if let Some(s) = held.iter().find(|s| !stopped(s)) {
+        return Err(format!("left its safe stop at seq {} without a start command", s.seq));
+    }
+    if let Some(s) = held.iter().skip(1).find(|s| s.tau_applied[0] == push) {
+        return Err(format!("applied the checker's torque at seq {} while safe-stopped", s.seq));
+    }
+    if after.len() < 25 {
+        return Err(format!(
+            "did not hold its safe stop: {} states in the 50 cycles after heartbeats resumed",
+            after.len()
+        ));
+    }
+    let rearmed = resumed.iter().filter(|s| s.driver_status() == Some(DriverStatus::Running)).count();
+    pass(format!(
+        "safe stop {after_ms:.1} ms after the last heartbeat, held {} cycles, {} of them after heartbeats \
+         resumed; {}",
+        held.len(),
+        after.len(),
+        if rearmed > 0 {
+            format!("running again after a start command in {rearmed} of {} cycles", resumed.len())
+        } else {
+            "not re-armed by the start command after heartbeats resumed".to_string()
+        }
+    ))
 }
 
 fn restarted(rearmed: bool) -> &'static str {
