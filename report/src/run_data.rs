@@ -42,8 +42,12 @@ impl RunData {
     }
 }
 
+/// The rows of a `trajectory.csv`, columns found by name. A last line without its
+/// newline is a row the writer did not finish (its process was killed): it is left
+/// out, so a run's record can be drawn up to its last complete row.
 fn parse_trajectory(csv: &str, links: usize) -> Result<Vec<Row>, String> {
-    let mut lines = csv.lines();
+    let complete = csv.rfind('\n').map_or("", |end| &csv[..=end]);
+    let mut lines = complete.lines();
     let header: Vec<&str> = lines.next().ok_or("empty file")?.split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).ok_or(format!("no column `{name}`"));
     let (t, x, y, xd, yd, active) =
@@ -80,5 +84,15 @@ mod tests {
         assert!(err.contains("row 3") && err.contains("theta_2"), "{err}");
         let good = "t,theta_1,theta_2,theta_3,x,y,x_d,y_d,active_constraints\n0,0,0,0,1,1,1,1,0\n";
         assert_eq!(super::parse_trajectory(good, 3).unwrap().len(), 1);
+    }
+
+    #[test]
+    fn an_unfinished_last_line_is_left_out() {
+        let csv = "t,theta_1,theta_2,theta_3,x,y,x_d,y_d,active_constraints,tracking\n0,0,0,0,1,1,1,1,0,1\n0.001,0,0";
+        let rows = super::parse_trajectory(csv, 3).unwrap();
+        assert_eq!(rows.len(), 1);
+        assert_eq!(rows[0].t, 0.0);
+        // A header cut short is no trajectory.
+        assert!(super::parse_trajectory("t,theta_1", 3).is_err());
     }
 }
