@@ -1,9 +1,10 @@
 //! `--mode in-process`: plant, controller and supervisor logic in one loop, no IPC.
 //! The reference the three-process modes are checked against.
 
-use crate::record::{run_is_over, CycleRecord, Recorder};
-use crate::results::Outcome;
+use crate::record::{run_is_over, RecordTo, Recorded, Recorder};
+use crate::results::{Outcome, WriteError};
 use crate::safety::AbortReason;
+use crate::signals::Interrupt;
 use arm_model::obstacle::ObstacleList;
 use arm_model::scenario::Scenario;
 use arm_model::{with_links, Joints};
@@ -15,14 +16,26 @@ use plant::{ArmDynamics, Simulator};
 pub enum RunError {
     #[error("{0} links are not supported (3 to 8)")]
     Links(usize),
+    #[error(transparent)]
+    Record(#[from] WriteError),
 }
 
-/// Runs a scenario to its end (or its abort and braking) and returns every cycle.
-pub fn run(scenario: &Scenario) -> Result<(Outcome, Vec<CycleRecord>), RunError> {
-    with_links!(scenario.links(), N => run_n::<N>(scenario)).ok_or(RunError::Links(scenario.links()))
+/// Runs a scenario to its end (or its abort and braking), recording every cycle to
+/// `to`. An interrupt aborts the task: the arm brakes to rest and the run ends.
+pub fn run(
+    scenario: &Scenario,
+    to: &RecordTo,
+    interrupt: &Interrupt,
+) -> Result<(Outcome, Recorded), RunError> {
+    with_links!(scenario.links(), N => run_n::<N>(scenario, to, interrupt))
+        .unwrap_or(Err(RunError::Links(scenario.links())))
 }
 
-fn run_n<const N: usize>(scenario: &Scenario) -> (Outcome, Vec<CycleRecord>) {
+fn run_n<const N: usize>(
+    scenario: &Scenario,
+    to: &RecordTo,
+    interrupt: &Interrupt,
+) -> Result<(Outcome, Recorded), RunError> {
     let period = scenario.period_s;
     let planned = scenario.cycles();
     let mut sim = Simulator::at_rest(
@@ -31,7 +44,7 @@ fn run_n<const N: usize>(scenario: &Scenario) -> (Outcome, Vec<CycleRecord>) {
     );
     let mut ctl = ConfigurationController::<N>::from_scenario(scenario);
     let mut watchdog = Watchdog::<N>::new(scenario.arm.torque_limit_nm, scenario.arm.brake_damping_nms);
-    let mut recorder = Recorder::<N>::new(scenario);
+    let mut recorder = Recorder::<N>::new(scenario, to)?;
     let mut obstacles = ObstacleList::new();
     let mut abort: Option<(AbortReason, f64)> = None;
 
@@ -43,6 +56,9 @@ fn run_n<const N: usize>(scenario: &Scenario) -> (Outcome, Vec<CycleRecord>) {
         }
         scenario.obstacles_at(t, &mut obstacles);
         let seen = recorder.observe(&sim.q, &sim.qd, &obstacles);
+        if let (None, Some(signal)) = (&abort, interrupt.raised()) {
+            abort = Some((AbortReason::Interrupted(signal), t));
+        }
         if seen.over_redundancy && abort.is_none() {
             abort = Some((
                 AbortReason::TooManyConstraints { active: seen.active, redundancy: scenario.redundancy() },
@@ -71,5 +87,5 @@ fn run_n<const N: usize>(scenario: &Scenario) -> (Outcome, Vec<CycleRecord>) {
         latency: None,
         run_id: None,
     };
-    (outcome, recorder.records)
+    Ok((outcome, recorder.finish()))
 }

@@ -1,6 +1,7 @@
 //! The supervisor's logic, without its process plumbing: the c <= r policy
 //! ([`safety`]), the record of a run ([`record`]), the results it writes
-//! ([`results`]), and the in-process mode that runs plant, controller and supervisor
+//! ([`results`]), the signals that end a run in order ([`signals`]), and the
+//! in-process mode that runs plant, controller and supervisor
 //! in one loop ([`in_process`]).
 
 pub mod conformance;
@@ -9,4 +10,5 @@ pub mod latency;
 pub mod record;
 pub mod results;
 pub mod safety;
+pub mod signals;
 pub mod stack;

@@ -4,10 +4,10 @@ use anyhow::{Context, Result};
 use arm_model::scenario::{builtin_names, Scenario};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::io::IsTerminal;
-use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
-use supervisor::results::{self, Summary};
+use std::path::{Path, PathBuf};
+use supervisor::record::RecordTo;
+use supervisor::results::{self, RunInfo, Summary};
+use supervisor::signals::Interrupt;
 use supervisor::stack::{Driver, StackOptions};
 
 /// The run id an external driver uses when none is given (see docs/driver-guide.md).
@@ -47,7 +47,8 @@ enum Command {
     },
     /// List the built-in scenarios.
     List,
-    /// Redraw the pictures and index.html of a results directory.
+    /// Redraw the pictures and index.html of a results directory; first rebuild its
+    /// summary.json from run.json and trajectory.csv if the supervisor died.
     Report { dir: PathBuf },
     /// Check a running driver against every duty of the driver contract.
     CheckDriver {
@@ -116,6 +117,19 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             Ok(if failed == 0 { std::process::ExitCode::SUCCESS } else { std::process::ExitCode::FAILURE })
         }
         Command::Report { dir } => {
+            if dir.join(results::SUMMARY_JSON).exists() {
+                println!("{}: summary.json is there; redrawing the pictures", dir.display());
+            } else {
+                let rebuilt = results::rebuild_summary(&dir).context("rebuilding summary.json")?;
+                let s = &rebuilt.summary;
+                println!(
+                    "{}: no summary.json (the supervisor died): rebuilt it from run.json and {} rows of trajectory.csv{}, last row at t = {}",
+                    dir.display(),
+                    rebuilt.csv.rows,
+                    if rebuilt.csv.truncated_tail { " (a truncated last line ignored)" } else { "" },
+                    s.abort_time_s.map_or("-".into(), |t| format!("{t:.3} s")),
+                );
+            }
             for file in report::redraw(&dir)? {
                 println!("{}", file.display());
             }
@@ -124,35 +138,55 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
         Command::Start { scenario, mode, out, cores, driver, driver_timeout, run } => {
             let (text, file) = Scenario::resolve_source(&scenario)?;
             let s = Scenario::from_toml(&text, &file)?;
+            if driver == DriverKind::External && mode == Mode::InProcess {
+                anyhow::bail!("--driver external needs the three-process stack: --mode realtime or lockstep");
+            }
             let dir = out.unwrap_or_else(|| default_out_dir(&s.name));
             // The run's own copy of its scenario: the processes load it, pictures use it.
             std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
             let scenario_file = dir.join("scenario.toml");
             std::fs::write(&scenario_file, &text)
                 .with_context(|| format!("writing {}", scenario_file.display()))?;
-            if driver == DriverKind::External && mode == Mode::InProcess {
-                anyhow::bail!("--driver external needs the three-process stack: --mode realtime or lockstep");
-            }
-            let (summary, records) = match mode {
-                Mode::InProcess => {
-                    let (outcome, records) = supervisor::in_process::run(&s)?;
-                    (Summary::new(&outcome, &records, s.period_s), records)
+            // Before the first cycle: a signal from here on ends the run in order.
+            let interrupt = Interrupt::install().context("installing the signal handlers")?;
+            let three_process = mode != Mode::InProcess;
+            // Chosen here, not by the stack, so that run.json can name it.
+            let run_id = three_process.then(|| {
+                run.unwrap_or_else(|| match driver {
+                    DriverKind::External => DEFAULT_EXTERNAL_RUN.to_string(),
+                    DriverKind::Sim => transport::RunDomain::new_unique().run_id().to_string(),
+                })
+            });
+            let info = RunInfo {
+                scenario: s.name.clone(),
+                mode: match mode {
+                    Mode::Realtime => CycleMode::Realtime.as_str(),
+                    Mode::Lockstep => CycleMode::Lockstep.as_str(),
+                    Mode::InProcess => "in-process",
                 }
+                .into(),
+                driver: match driver {
+                    DriverKind::Sim => "sim",
+                    DriverKind::External => "external",
+                }
+                .into(),
+                run_id: run_id.clone(),
+                redundancy: s.redundancy(),
+                planned_cycles: s.cycles(),
+                period_s: s.period_s,
+                links: s.links(),
+            };
+            info.write(&dir).context("writing run.json")?;
+            let record = RecordTo::Dir(dir.clone());
+            let (outcome, recorded) = match mode {
+                Mode::InProcess => supervisor::in_process::run(&s, &record, &interrupt)?,
                 Mode::Realtime | Mode::Lockstep => {
-                    // The children load the very file this run used, kept with its results.
-                    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-                    let scenario_file = dir.join("scenario.toml");
-                    std::fs::write(&scenario_file, &text)
-                        .with_context(|| format!("writing {}", scenario_file.display()))?;
-                    let interrupt = Arc::new(AtomicBool::new(false));
-                    let flag = interrupt.clone();
-                    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
-                        .context("installing the Ctrl-C handler")?;
                     let opts = StackOptions {
                         mode: if mode == Mode::Realtime { CycleMode::Realtime } else { CycleMode::Lockstep },
                         cores,
                         scenario_file: std::path::absolute(&scenario_file)?,
                         interrupt,
+                        record,
                         progress: std::io::stderr().is_terminal(),
                         bin_dir: None,
                         driver: match driver {
@@ -161,9 +195,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                                 timeout: std::time::Duration::from_secs_f64(driver_timeout.max(0.0)),
                             },
                         },
-                        run_id: run.or_else(|| {
-                            (driver == DriverKind::External).then(|| DEFAULT_EXTERNAL_RUN.to_string())
-                        }),
+                        run_id,
                     };
                     let _cores = if mode == Mode::Realtime {
                         Some(transport::rt::CoreLock::acquire().context("taking the realtime lock")?)
@@ -177,10 +209,15 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                     run.latency
                         .write(&dir)
                         .with_context(|| format!("writing latency histograms to {}", dir.display()))?;
-                    (Summary::new(&run.outcome, &run.records, s.period_s), run.records)
+                    (run.outcome, run.recorded)
                 }
             };
-            results::write(&dir, &summary, &records).context("writing results")?;
+            // The summary first: its numbers do not depend on the file having been written.
+            let summary = Summary::new(&outcome, &recorded.stats, s.period_s);
+            summary.write(&dir).context("writing results")?;
+            if let Some(e) = recorded.error {
+                return Err(e).context("writing results");
+            }
             report::redraw(&dir).context("drawing the pictures")?;
             report(&summary, &dir)
         }
@@ -200,7 +237,7 @@ fn parse_cores(s: &str) -> Result<[usize; 2], String> {
 
 /// One line on stdout for a completed run; the reason on stderr and a non-zero exit
 /// code otherwise.
-fn report(s: &Summary, dir: &std::path::Path) -> Result<std::process::ExitCode> {
+fn report(s: &Summary, dir: &Path) -> Result<std::process::ExitCode> {
     let clearance = s
         .min_clearance_m
         .map_or("n/a".to_string(), |c| format!("{c:.4} m (link {})", s.min_clearance_link.unwrap_or(0)));

@@ -1,14 +1,23 @@
-//! The record of a run: one fixed-size row per cycle, kept in a buffer allocated
-//! before the run starts, and the rule that says when a run is over. The in-process
-//! loop and the three-process supervisor both record through [`Recorder`], so their
-//! trajectories are comparable bit for bit.
+//! The record of a run: one fixed-size row per cycle, streamed to `trajectory.csv` as
+//! the run goes and folded into the summary's [`RunStats`], and the rule that says
+//! when a run is over. The in-process loop and the three-process supervisor both
+//! record through [`Recorder`], so their trajectories are comparable bit for bit.
+//!
+//! Memory does not grow with duration: a row is formatted into one reused line and
+//! appended to a fixed-size buffer, which is flushed to the file at least every
+//! [`FLUSH_ROWS`] rows and every [`FLUSH_INTERVAL`] of wall time, so a killed
+//! supervisor leaves every row up to its last flush (SPEC section 7).
 
+use crate::results::{csv_header, csv_row, RunStats, WriteError, TRAJECTORY_CSV};
 use crate::safety::{Observation, SafetyMonitor};
 use arm_model::kinematics::Pose;
 use arm_model::obstacle::Obstacle;
 use arm_model::path::SinePath;
 use arm_model::scenario::Scenario;
 use arm_model::{Joints, MAX_LINKS};
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
 
 /// After an abort the arm brakes until every joint is slower than this, rad/s...
 pub const AT_REST_RAD_S: f64 = 1e-3;
@@ -54,19 +63,138 @@ impl CycleRecord {
     }
 }
 
-/// Observes each cycle with the supervisor's own safety monitor and keeps its row.
-#[derive(Debug, Clone)]
+/// Rows are flushed to the file at least this often...
+pub const FLUSH_INTERVAL: Duration = Duration::from_millis(100);
+/// ...and after at most this many rows.
+pub const FLUSH_ROWS: u32 = 1000;
+/// The write buffer: room for [`FLUSH_ROWS`] rows of the widest arm, so flushes, not
+/// a full buffer, decide when the file is written.
+const BUFFER_BYTES: usize = 1 << 20;
+
+/// Where a recorder writes its rows.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RecordTo {
+    /// `trajectory.csv` in this directory, created afresh.
+    Dir(PathBuf),
+    /// Nowhere: the summary's numbers only (benchmarks).
+    Nowhere,
+}
+
+/// `trajectory.csv` as it is written: header first, then each row appended to a
+/// fixed-size buffer that is flushed by row count and by wall time. A write error
+/// does not stop the run (the arm matters more than its record): the first one is
+/// kept, nothing more is written, and [`Recorder::finish`] returns it.
+struct TrajectoryWriter {
+    out: std::io::BufWriter<Box<dyn Write + Send>>,
+    path: PathBuf,
+    /// One formatted row, reused so that a row costs no allocation.
+    line: String,
+    unflushed: u32,
+    last_flush: Instant,
+    error: Option<WriteError>,
+}
+
+impl TrajectoryWriter {
+    fn new(to: &RecordTo, links: usize) -> Result<TrajectoryWriter, WriteError> {
+        let (sink, path): (Box<dyn Write + Send>, PathBuf) = match to {
+            RecordTo::Dir(dir) => {
+                let path = dir.join(TRAJECTORY_CSV);
+                let file = std::fs::File::create(&path).map_err(|e| WriteError::new(&path, e))?;
+                (Box::new(file), path)
+            }
+            RecordTo::Nowhere => (Box::new(std::io::sink()), PathBuf::from("(nowhere)")),
+        };
+        let mut w = TrajectoryWriter {
+            out: std::io::BufWriter::with_capacity(BUFFER_BYTES, sink),
+            path,
+            line: String::with_capacity(64 * (3 * MAX_LINKS + 8)),
+            unflushed: 0,
+            last_flush: Instant::now(),
+            error: None,
+        };
+        // The header reaches the file at once: a run killed in its first cycles still
+        // leaves a readable (empty) trajectory.
+        let header = csv_header(links);
+        w.out
+            .write_all(header.as_bytes())
+            .and_then(|()| w.out.flush())
+            .map_err(|e| WriteError::new(&w.path, e))?;
+        Ok(w)
+    }
+
+    fn row(&mut self, r: &CycleRecord, now: Instant) {
+        if self.error.is_some() {
+            return;
+        }
+        self.line.clear();
+        csv_row(&mut self.line, r);
+        // One write per row: the buffer is only ever written out on a row boundary.
+        if let Err(e) = self.out.write_all(self.line.as_bytes()) {
+            self.error = Some(WriteError::new(&self.path, e));
+            return;
+        }
+        self.unflushed += 1;
+        if self.unflushed >= FLUSH_ROWS {
+            self.flush(now);
+        } else {
+            self.flush_if_due(now);
+        }
+    }
+
+    fn flush_if_due(&mut self, now: Instant) {
+        if self.unflushed > 0 && now.saturating_duration_since(self.last_flush) >= FLUSH_INTERVAL {
+            self.flush(now);
+        }
+    }
+
+    fn flush(&mut self, now: Instant) {
+        if self.error.is_some() {
+            return;
+        }
+        if let Err(e) = self.out.flush() {
+            self.error = Some(WriteError::new(&self.path, e));
+        }
+        self.unflushed = 0;
+        self.last_flush = now;
+    }
+
+    fn finish(mut self) -> Option<WriteError> {
+        self.flush(Instant::now());
+        self.error
+    }
+}
+
+/// What a recorder leaves when the run is over.
+#[derive(Debug)]
+pub struct Recorded {
+    /// The summary's numbers over every row pushed (written to the file or not).
+    pub stats: RunStats,
+    /// The first error writing `trajectory.csv`, if there was one.
+    pub error: Option<WriteError>,
+}
+
+/// Observes each cycle with the supervisor's own safety monitor and records its row:
+/// appended to `trajectory.csv` and folded into the summary's [`RunStats`]. Holds no
+/// row after it is written.
 pub struct Recorder<const N: usize> {
     lengths: [f64; N],
     desired: SinePath,
     monitor: SafetyMonitor<N>,
-    pub records: Vec<CycleRecord>,
+    out: TrajectoryWriter,
+    stats: RunStats,
+}
+
+impl<const N: usize> std::fmt::Debug for Recorder<N> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recorder").field("to", &self.out.path).field("stats", &self.stats).finish()
+    }
 }
 
 impl<const N: usize> Recorder<N> {
-    pub fn new(scenario: &Scenario) -> Self {
-        let capacity = scenario.cycles() as usize + (MAX_BRAKING_S / scenario.period_s) as usize + 1;
-        Recorder {
+    /// Creates `trajectory.csv` (in `to`'s directory, which must exist) and writes its
+    /// header.
+    pub fn new(scenario: &Scenario, to: &RecordTo) -> Result<Self, WriteError> {
+        Ok(Recorder {
             lengths: scenario.lengths(),
             desired: scenario.desired,
             monitor: SafetyMonitor::new(
@@ -74,8 +202,9 @@ impl<const N: usize> Recorder<N> {
                 scenario.avoidance_growth(),
                 scenario.redundancy(),
             ),
-            records: Vec::with_capacity(capacity),
-        }
+            out: TrajectoryWriter::new(to, N)?,
+            stats: RunStats::default(),
+        })
     }
 
     /// The active set and clearance of the state (q, qd) at time t.
@@ -83,7 +212,8 @@ impl<const N: usize> Recorder<N> {
         self.monitor.observe(q, qd, obstacles)
     }
 
-    /// Keeps the row of cycle k: the state at t_k and the torque applied after it.
+    /// Records the row of cycle k: the state at t_k and the torque applied after it.
+    /// Flushes the file when [`FLUSH_ROWS`] rows or [`FLUSH_INTERVAL`] have passed.
     pub fn push(
         &mut self,
         t: f64,
@@ -94,7 +224,7 @@ impl<const N: usize> Recorder<N> {
         tracking: bool,
     ) {
         let (clearance, link) = seen.min_clearance.unwrap_or((f64::INFINITY, 0));
-        self.records.push(CycleRecord {
+        let row = CycleRecord {
             t,
             links: N,
             theta: padded(q),
@@ -106,7 +236,30 @@ impl<const N: usize> Recorder<N> {
             min_clearance: clearance,
             min_clearance_link: link,
             tracking,
-        });
+        };
+        self.stats.add(&row);
+        self.out.row(&row, Instant::now());
+    }
+
+    /// Flushes the rows written so far if [`FLUSH_INTERVAL`] has passed since the last
+    /// flush: for a loop to call when no rows arrive.
+    pub fn flush_if_due(&mut self, now: Instant) {
+        self.out.flush_if_due(now);
+    }
+
+    /// Rows recorded so far.
+    pub fn rows(&self) -> u64 {
+        self.stats.cycles
+    }
+
+    /// The summary's numbers so far.
+    pub fn stats(&self) -> &RunStats {
+        &self.stats
+    }
+
+    /// Flushes the file and hands over the numbers.
+    pub fn finish(self) -> Recorded {
+        Recorded { stats: self.stats, error: self.out.finish() }
     }
 }
 

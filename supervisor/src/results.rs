@@ -1,10 +1,19 @@
-//! The results of a run, SPEC section 6: `summary.json` and `trajectory.csv`.
+//! The results of a run, SPEC sections 6 and 7: `run.json` (written at the start),
+//! `trajectory.csv` (streamed by [`crate::record::Recorder`]), and `summary.json`
+//! (from a [`RunStats`] accumulated row by row, so it can be rebuilt from the CSV
+//! alone when the supervisor died).
 
 use crate::record::CycleRecord;
 use crate::safety::AbortReason;
-use serde::Serialize;
+use arm_model::MAX_LINKS;
+use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
+use std::io::BufRead;
 use std::path::Path;
+
+pub const RUN_JSON: &str = "run.json";
+pub const SUMMARY_JSON: &str = "summary.json";
+pub const TRAJECTORY_CSV: &str = "trajectory.csv";
 
 /// Percentiles of one latency series, microseconds.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -62,27 +71,17 @@ pub struct Summary {
     pub max_active_constraints: usize,
     pub redundancy: usize,
     pub peak_torque_nm: f64,
-    pub deadline_misses: u64,
+    /// Null when the supervisor died and the count died with it.
+    pub deadline_misses: Option<u64>,
     pub latency_us: Option<Latency>,
     /// The run's iceoryx2 domain (`ccs<run_id>_`), three-process modes only.
     pub run_id: Option<String>,
 }
 
 impl Summary {
-    pub fn new(outcome: &Outcome, records: &[CycleRecord], period_s: f64) -> Summary {
-        let tracked: Vec<f64> =
-            records.iter().filter(|r| r.tracking).map(CycleRecord::tracking_error).collect();
-        let max_err = tracked.iter().copied().fold(0.0, f64::max);
-        let rms = if tracked.is_empty() {
-            0.0
-        } else {
-            (tracked.iter().map(|e| e * e).sum::<f64>() / tracked.len() as f64).sqrt()
-        };
-        let closest = records
-            .iter()
-            .filter(|r| r.min_clearance.is_finite())
-            .min_by(|a, b| a.min_clearance.total_cmp(&b.min_clearance));
-        let cycles = records.len() as u64;
+    /// The summary of a run that ended under the supervisor's eyes.
+    pub fn new(outcome: &Outcome, stats: &RunStats, period_s: f64) -> Summary {
+        let cycles = stats.cycles;
         let aborted = outcome.abort.is_some();
         Summary {
             scenario: outcome.scenario.clone(),
@@ -94,47 +93,341 @@ impl Summary {
             aborted,
             abort_reason: outcome.abort.as_ref().map(|(r, _)| r.to_string()),
             abort_time_s: outcome.abort.as_ref().map(|(_, t)| *t),
-            tracking_error_max_m: max_err,
-            tracking_error_rms_m: rms,
-            min_clearance_m: closest.map(|r| r.min_clearance),
-            min_clearance_time_s: closest.map(|r| r.t),
-            min_clearance_link: closest.map(|r| r.min_clearance_link + 1),
-            max_active_constraints: records.iter().map(|r| r.active).max().unwrap_or(0),
-            redundancy: outcome.redundancy,
-            peak_torque_nm: records.iter().flat_map(|r| r.tau().iter().map(|t| t.abs())).fold(0.0, f64::max),
-            deadline_misses: outcome.deadline_misses,
+            deadline_misses: Some(outcome.deadline_misses),
             latency_us: outcome.latency,
             run_id: outcome.run_id.clone(),
+            ..Summary::of_rows(stats, outcome.redundancy)
+        }
+    }
+
+    /// The summary of a run whose supervisor died: what `run.json` and the rows on
+    /// disk tell, nothing more.
+    pub fn supervisor_died(info: &RunInfo, stats: &RunStats) -> Summary {
+        Summary {
+            scenario: info.scenario.clone(),
+            mode: info.mode.clone(),
+            driver: info.driver.clone(),
+            cycles: stats.cycles,
+            sim_time_s: stats.cycles as f64 * info.period_s,
+            completed: false,
+            aborted: true,
+            abort_reason: Some(SUPERVISOR_DIED.into()),
+            abort_time_s: stats.last_t,
+            deadline_misses: None,
+            latency_us: None,
+            run_id: info.run_id.clone(),
+            ..Summary::of_rows(stats, info.redundancy)
+        }
+    }
+
+    /// The keys the rows alone decide.
+    fn of_rows(stats: &RunStats, redundancy: usize) -> Summary {
+        let closest = stats.closest;
+        Summary {
+            scenario: String::new(),
+            mode: String::new(),
+            driver: String::new(),
+            cycles: stats.cycles,
+            sim_time_s: 0.0,
+            completed: false,
+            aborted: false,
+            abort_reason: None,
+            abort_time_s: None,
+            tracking_error_max_m: stats.tracking_error_max,
+            tracking_error_rms_m: stats.tracking_error_rms(),
+            min_clearance_m: closest.map(|c| c.clearance),
+            min_clearance_time_s: closest.map(|c| c.t),
+            min_clearance_link: closest.map(|c| c.link + 1),
+            max_active_constraints: stats.max_active,
+            redundancy,
+            peak_torque_nm: stats.peak_torque,
+            deadline_misses: None,
+            latency_us: None,
+            run_id: None,
+        }
+    }
+
+    /// Writes `summary.json` into `dir`.
+    pub fn write(&self, dir: &Path) -> Result<(), WriteError> {
+        write_json(&dir.join(SUMMARY_JSON), self)
+    }
+}
+
+/// The abort reason of a summary rebuilt after the supervisor was killed.
+pub const SUPERVISOR_DIED: &str = "supervisor died";
+
+/// The closest approach of any link to any obstacle surface.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Closest {
+    pub clearance: f64,
+    pub t: f64,
+    /// 0-based.
+    pub link: usize,
+}
+
+/// What `summary.json` says about the rows, accumulated one row at a time: bounded
+/// memory for any duration, and the same accumulator serves a run in progress and a
+/// CSV read back from disk. The definitions are those of SPEC section 6: tracking
+/// error over the rows where the task ran, the first smallest finite clearance, the
+/// largest active count and absolute torque over all rows.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RunStats {
+    pub cycles: u64,
+    /// Time of the last row.
+    pub last_t: Option<f64>,
+    pub tracking_rows: u64,
+    pub tracking_error_max: f64,
+    /// Sum of squared tracking errors, in row order.
+    pub tracking_error_sq_sum: f64,
+    pub closest: Option<Closest>,
+    pub max_active: usize,
+    pub peak_torque: f64,
+}
+
+impl RunStats {
+    pub fn add(&mut self, r: &CycleRecord) {
+        self.cycles += 1;
+        self.last_t = Some(r.t);
+        if r.tracking {
+            let e = r.tracking_error();
+            self.tracking_rows += 1;
+            self.tracking_error_max = self.tracking_error_max.max(e);
+            self.tracking_error_sq_sum += e * e;
+        }
+        // Strictly less: on a tie the earliest row stays, as a `min_by` over all rows would.
+        if r.min_clearance.is_finite()
+            && self.closest.is_none_or(|c| r.min_clearance.total_cmp(&c.clearance).is_lt())
+        {
+            self.closest = Some(Closest { clearance: r.min_clearance, t: r.t, link: r.min_clearance_link });
+        }
+        self.max_active = self.max_active.max(r.active);
+        self.peak_torque = r.tau().iter().fold(self.peak_torque, |m, t| m.max(t.abs()));
+    }
+
+    pub fn tracking_error_rms(&self) -> f64 {
+        if self.tracking_rows == 0 {
+            0.0
+        } else {
+            (self.tracking_error_sq_sum / self.tracking_rows as f64).sqrt()
         }
     }
 }
 
-/// One row per cycle: t, theta, theta_dot, tau, X, X_d, active constraints, min
-/// clearance. Floats print in Rust's shortest round-trip form, so equal files mean
-/// bit-identical trajectories.
-pub fn trajectory_csv(records: &[CycleRecord]) -> String {
-    let n = records.first().map_or(0, |r| r.links);
-    let mut out = String::with_capacity(records.len() * 40 * (n + 2));
-    out.push('t');
+/// `run.json`: what a run is, written before its first cycle so that a run whose
+/// supervisor was killed can still be summarised (`supervisor report DIR`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunInfo {
+    pub scenario: String,
+    pub mode: String,
+    pub driver: String,
+    /// The iceoryx2 run id of a three-process run.
+    pub run_id: Option<String>,
+    pub redundancy: usize,
+    pub planned_cycles: u64,
+    pub period_s: f64,
+    pub links: usize,
+}
+
+impl RunInfo {
+    pub fn write(&self, dir: &Path) -> Result<(), WriteError> {
+        write_json(&dir.join(RUN_JSON), self)
+    }
+
+    pub fn read(dir: &Path) -> Result<RunInfo, ReadError> {
+        let path = dir.join(RUN_JSON);
+        let text = std::fs::read_to_string(&path).map_err(|e| ReadError::at(&path, e.to_string()))?;
+        serde_json::from_str(&text).map_err(|e| ReadError::at(&path, e.to_string()))
+    }
+}
+
+fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), WriteError> {
+    let json = serde_json::to_string_pretty(value).map_err(|e| WriteError::new(path, e.into()))?;
+    // Whole or not at all: a reader never sees half a file, even if this process dies.
+    let tmp = path.with_extension("json.tmp");
+    std::fs::write(&tmp, json + "\n").map_err(|e| WriteError::new(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| WriteError::new(path, e))
+}
+
+/// The header of `trajectory.csv` for an arm of `links` links.
+pub fn csv_header(links: usize) -> String {
+    let mut out = String::from("t");
     for name in ["theta", "theta_dot", "tau"] {
-        for i in 1..=n {
+        for i in 1..=links {
             let _ = write!(out, ",{name}_{i}");
         }
     }
-    out.push_str(",x,y,x_d,y_d,active_constraints,min_clearance_m,min_clearance_link\n");
+    out.push_str(",x,y,x_d,y_d,active_constraints,min_clearance_m,min_clearance_link,tracking\n");
+    out
+}
+
+/// Appends one row, newline included: t, theta, theta_dot, tau, X, X_d, active
+/// constraints, min clearance and its 1-based link (empty without obstacles), and
+/// whether the task was running (1/0). Floats print in Rust's shortest round-trip
+/// form, so equal files mean bit-identical trajectories.
+pub fn csv_row(out: &mut String, r: &CycleRecord) {
+    let _ = write!(out, "{}", r.t);
+    for v in r.theta().iter().chain(r.theta_dot()).chain(r.tau()) {
+        let _ = write!(out, ",{v}");
+    }
+    let _ = write!(out, ",{},{},{},{},{}", r.x[0], r.x[1], r.x_d[0], r.x_d[1], r.active);
+    if r.min_clearance.is_finite() {
+        let _ = write!(out, ",{},{}", r.min_clearance, r.min_clearance_link + 1);
+    } else {
+        out.push_str(",,");
+    }
+    out.push_str(if r.tracking { ",1\n" } else { ",0\n" });
+}
+
+/// A whole `trajectory.csv` in memory (tests; runs stream theirs).
+pub fn trajectory_csv(records: &[CycleRecord]) -> String {
+    let mut out = csv_header(records.first().map_or(0, |r| r.links));
     for r in records {
-        let _ = write!(out, "{}", r.t);
-        for v in r.theta().iter().chain(r.theta_dot()).chain(r.tau()) {
-            let _ = write!(out, ",{v}");
-        }
-        let _ = write!(out, ",{},{},{},{},{}", r.x[0], r.x[1], r.x_d[0], r.x_d[1], r.active);
-        if r.min_clearance.is_finite() {
-            let _ = writeln!(out, ",{},{}", r.min_clearance, r.min_clearance_link + 1);
-        } else {
-            out.push_str(",,\n");
-        }
+        csv_row(&mut out, r);
     }
     out
+}
+
+/// What reading a `trajectory.csv` found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CsvScan {
+    /// Complete rows read.
+    pub rows: u64,
+    /// The file ended in a line without its newline (the writer was killed mid-row);
+    /// it was ignored.
+    pub truncated_tail: bool,
+}
+
+/// The columns of a `trajectory.csv` header.
+struct Columns {
+    links: usize,
+    count: usize,
+}
+
+impl Columns {
+    fn parse(header: &str) -> Result<Columns, String> {
+        let names: Vec<&str> = header.trim_end_matches('\n').split(',').collect();
+        let links = names.iter().filter(|n| n.starts_with("theta_") && !n.starts_with("theta_dot")).count();
+        if !(1..=MAX_LINKS).contains(&links) {
+            return Err(format!("header has {links} theta columns (1 to {MAX_LINKS})"));
+        }
+        let expected = csv_header(links);
+        if header.trim_end_matches('\n') != expected.trim_end_matches('\n') {
+            return Err(format!("header is not that of a {links}-link trajectory: {expected}"));
+        }
+        Ok(Columns { links, count: names.len() })
+    }
+
+    fn row(&self, line: &str) -> Result<CycleRecord, String> {
+        let cells: Vec<&str> = line.split(',').collect();
+        if cells.len() != self.count {
+            return Err(format!("{} cells, expected {}", cells.len(), self.count));
+        }
+        let n = self.links;
+        let num = |i: usize| -> Result<f64, String> {
+            cells[i].parse().map_err(|_| format!("cell {} is not a number: `{}`", i + 1, cells[i]))
+        };
+        let int = |i: usize| -> Result<usize, String> {
+            cells[i].parse().map_err(|_| format!("cell {} is not a count: `{}`", i + 1, cells[i]))
+        };
+        let mut r = CycleRecord {
+            t: num(0)?,
+            links: n,
+            theta: [0.0; MAX_LINKS],
+            theta_dot: [0.0; MAX_LINKS],
+            tau: [0.0; MAX_LINKS],
+            x: [0.0; 2],
+            x_d: [0.0; 2],
+            active: 0,
+            min_clearance: f64::INFINITY,
+            min_clearance_link: 0,
+            tracking: false,
+        };
+        for j in 0..n {
+            r.theta[j] = num(1 + j)?;
+            r.theta_dot[j] = num(1 + n + j)?;
+            r.tau[j] = num(1 + 2 * n + j)?;
+        }
+        let c = 1 + 3 * n;
+        r.x = [num(c)?, num(c + 1)?];
+        r.x_d = [num(c + 2)?, num(c + 3)?];
+        r.active = int(c + 4)?;
+        match (cells[c + 5], cells[c + 6]) {
+            ("", "") => {}
+            _ => {
+                r.min_clearance = num(c + 5)?;
+                let link = int(c + 6)?;
+                if !(1..=n).contains(&link) {
+                    return Err(format!("min_clearance_link {link} is not a link (1 to {n})"));
+                }
+                r.min_clearance_link = link - 1;
+            }
+        }
+        r.tracking = match cells[c + 7] {
+            "1" => true,
+            "0" => false,
+            other => return Err(format!("tracking is `{other}`, not 1 or 0")),
+        };
+        Ok(r)
+    }
+}
+
+/// Reads a `trajectory.csv` row by row, in bounded memory, handing each complete row
+/// to `each`. A last line without its newline is a row the writer did not finish: it
+/// is ignored and reported. Any other bad line is an error naming its line.
+pub fn read_trajectory(
+    mut input: impl BufRead,
+    mut each: impl FnMut(&CycleRecord),
+) -> Result<CsvScan, String> {
+    let mut line = String::new();
+    let mut read_line = |line: &mut String| {
+        line.clear();
+        input.read_line(line).map_err(|e| e.to_string())
+    };
+    read_line(&mut line)?;
+    if !line.ends_with('\n') {
+        return Err("no complete header line".into());
+    }
+    let columns = Columns::parse(&line).map_err(|e| format!("line 1: {e}"))?;
+    let mut scan = CsvScan { rows: 0, truncated_tail: false };
+    loop {
+        if read_line(&mut line)? == 0 {
+            return Ok(scan);
+        }
+        let Some(text) = line.strip_suffix('\n') else {
+            scan.truncated_tail = true;
+            return Ok(scan);
+        };
+        let r = columns.row(text).map_err(|e| format!("line {}: {e}", scan.rows + 2))?;
+        each(&r);
+        scan.rows += 1;
+    }
+}
+
+/// Reads `trajectory.csv` of `dir` into a [`RunStats`].
+pub fn stats_of_csv(dir: &Path) -> Result<(RunStats, CsvScan), ReadError> {
+    let path = dir.join(TRAJECTORY_CSV);
+    let file = std::fs::File::open(&path).map_err(|e| ReadError::at(&path, e.to_string()))?;
+    let mut stats = RunStats::default();
+    let scan = read_trajectory(std::io::BufReader::new(file), |r| stats.add(r))
+        .map_err(|e| ReadError::at(&path, e))?;
+    Ok((stats, scan))
+}
+
+/// What [`rebuild_summary`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rebuilt {
+    pub summary: Summary,
+    pub csv: CsvScan,
+}
+
+/// Writes the `summary.json` of a run whose supervisor died, from its `run.json` and
+/// the rows of its `trajectory.csv`.
+pub fn rebuild_summary(dir: &Path) -> Result<Rebuilt, RebuildError> {
+    let info = RunInfo::read(dir)?;
+    let (stats, csv) = stats_of_csv(dir)?;
+    let summary = Summary::supervisor_died(&info, &stats);
+    summary.write(dir)?;
+    Ok(Rebuilt { summary, csv })
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -144,18 +437,29 @@ pub struct WriteError {
     source: std::io::Error,
 }
 
-/// Writes `summary.json` and `trajectory.csv` into `dir`, creating it.
-pub fn write(dir: &Path, summary: &Summary, records: &[CycleRecord]) -> Result<(), WriteError> {
-    let io = |path: &Path| {
-        let path = path.display().to_string();
-        move |source| WriteError { path, source }
-    };
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
-    let json = serde_json::to_string_pretty(summary)
-        .map_err(|e| WriteError { path: "summary.json".into(), source: e.into() })?;
-    let p = dir.join("summary.json");
-    std::fs::write(&p, json + "\n").map_err(io(&p))?;
-    let p = dir.join("trajectory.csv");
-    std::fs::write(&p, trajectory_csv(records)).map_err(io(&p))?;
-    Ok(())
+impl WriteError {
+    pub fn new(path: &Path, source: std::io::Error) -> WriteError {
+        WriteError { path: path.display().to_string(), source }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {message}")]
+pub struct ReadError {
+    path: String,
+    message: String,
+}
+
+impl ReadError {
+    fn at(path: &Path, message: String) -> ReadError {
+        ReadError { path: path.display().to_string(), message }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RebuildError {
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    #[error(transparent)]
+    Write(#[from] WriteError),
 }

@@ -53,8 +53,8 @@ pub enum AbortReason {
     PeerDied { peer: &'static str, detail: String },
     /// A process of the stack is alive but stopped answering.
     PeerHung { peer: &'static str, detail: String },
-    /// Ctrl-C.
-    Interrupted,
+    /// SIGINT, SIGTERM or SIGHUP.
+    Interrupted(crate::signals::Signal),
 }
 
 impl std::fmt::Display for AbortReason {
@@ -65,7 +65,7 @@ impl std::fmt::Display for AbortReason {
             }
             AbortReason::PeerDied { peer, detail } => write!(f, "{peer} died: {detail}"),
             AbortReason::PeerHung { peer, detail } => write!(f, "{peer} stopped answering: {detail}"),
-            AbortReason::Interrupted => write!(f, "interrupted"),
+            AbortReason::Interrupted(signal) => write!(f, "interrupted by {signal}"),
         }
     }
 }

@@ -7,9 +7,10 @@
 //! run safely when the scenario is done, aborted, interrupted, or a peer fails.
 
 use crate::latency::LatencyRecorder;
-use crate::record::{run_is_over, CycleRecord, Recorder};
-use crate::results::Outcome;
+use crate::record::{run_is_over, RecordTo, Recorded, Recorder};
+use crate::results::{Outcome, WriteError};
 use crate::safety::AbortReason;
+use crate::signals::Interrupt;
 use arm_model::obstacle::ObstacleList;
 use arm_model::scenario::Scenario;
 use arm_model::with_links;
@@ -23,8 +24,6 @@ use ipc_types::{
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::Duration;
 use transport::args::{CycleMode, ProcessArgs};
 use transport::clock::now_ns;
@@ -54,8 +53,10 @@ pub struct StackOptions {
     pub cores: Option<[usize; 2]>,
     /// The scenario file the children load.
     pub scenario_file: PathBuf,
-    /// Set by the binary's Ctrl-C handler.
-    pub interrupt: Arc<AtomicBool>,
+    /// SIGINT, SIGTERM or SIGHUP (the binary's handlers) ends the run in order.
+    pub interrupt: Interrupt,
+    /// Where the recorder streams `trajectory.csv`.
+    pub record: RecordTo,
     /// Show progress on stderr.
     pub progress: bool,
     /// Where to find `plant` and `controller` (default: beside this executable).
@@ -69,7 +70,8 @@ pub struct StackOptions {
 #[derive(Debug)]
 pub struct StackRun {
     pub outcome: Outcome,
-    pub records: Vec<CycleRecord>,
+    /// The summary's numbers; the rows are in `trajectory.csv`.
+    pub recorded: Recorded,
     pub latency: LatencyRecorder,
     /// What each process asked for and was granted, and other things worth saying.
     pub notes: Vec<String>,
@@ -89,6 +91,8 @@ pub enum StackError {
     NotReady { name: &'static str, detail: String },
     #[error("iceoryx2: {0}")]
     Ipc(String),
+    #[error(transparent)]
+    Record(#[from] WriteError),
 }
 
 fn ipc<E: core::fmt::Debug>(what: &str) -> impl Fn(E) -> StackError + '_ {
@@ -362,7 +366,7 @@ fn run_n<const N: usize>(
 
     let planned = scenario.cycles();
     let period_ns = (scenario.period_s * 1e9).round() as u64;
-    let mut recorder = Recorder::<N>::new(scenario);
+    let mut recorder = Recorder::<N>::new(scenario, &opts.record)?;
     let mut latency = LatencyRecorder::default();
     let mut abort: Option<(AbortReason, f64)> = None;
     let mut prev: Option<JointState> = None;
@@ -403,8 +407,8 @@ fn run_n<const N: usize>(
             fault(&mut abort, AbortReason::PeerDied { peer: "plant", detail });
             plant_gone = true;
         }
-        if opts.interrupt.load(Ordering::Relaxed) {
-            fault(&mut abort, AbortReason::Interrupted);
+        if let Some(signal) = opts.interrupt.raised() {
+            fault(&mut abort, AbortReason::Interrupted(signal));
         }
 
         while let Some(s) = status_in.receive().map_err(ipc("reading controller status"))? {
@@ -442,7 +446,7 @@ fn run_n<const N: usize>(
                 abort = Some((reason, s.sim_time_s));
             }
             let qd_max = prev.map_or(0.0, |p| joints::<N>(&p.qd).amax());
-            let rows = recorder.records.len() as u64;
+            let rows = recorder.rows();
             if run_is_over(rows, planned, t_latest, abort.as_ref().map(|a| a.1), qd_max) {
                 break;
             }
@@ -483,7 +487,10 @@ fn run_n<const N: usize>(
         }
         if matches!(
             abort,
-            Some((AbortReason::PeerDied { .. } | AbortReason::PeerHung { .. } | AbortReason::Interrupted, _))
+            Some((
+                AbortReason::PeerDied { .. } | AbortReason::PeerHung { .. } | AbortReason::Interrupted(_),
+                _
+            ))
         ) {
             // Make sure the controller brakes, if it still can.
             if controller.exited().is_none() {
@@ -506,7 +513,7 @@ fn run_n<const N: usize>(
         }
 
         let qd_max = prev.map_or(0.0, |p| joints::<N>(&p.qd).amax());
-        let rows = recorder.records.len() as u64;
+        let rows = recorder.rows();
         if plant_gone || run_is_over(rows, planned, t_latest, abort.as_ref().map(|a| a.1), qd_max) {
             break;
         }
@@ -515,7 +522,7 @@ fn run_n<const N: usize>(
         eprintln!();
     }
     let wall_s = (now_ns() - started_ns) as f64 / 1e9;
-    let rows = recorder.records.len();
+    let rows = recorder.rows();
     notes.push(format!(
         "{rows} cycles in {:.1} ms of wall time: {:.0}x real time",
         wall_s * 1e3,
@@ -542,7 +549,7 @@ fn run_n<const N: usize>(
         latency: Some(latency.summary()),
         run_id: Some(domain.run_id().to_string()),
     };
-    Ok(StackRun { outcome, records: recorder.records, latency, notes })
+    Ok(StackRun { outcome, recorded: recorder.finish(), latency, notes })
 }
 
 #[cfg(test)]

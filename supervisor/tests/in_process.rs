@@ -62,11 +62,12 @@ fn the_four_shipped_scenarios_complete_with_every_link_clear() {
         assert!(s["tracking_error_max_m"].as_f64().unwrap() <= 0.05, "{name}: {}", s["tracking_error_max_m"]);
         assert!(s["latency_us"].is_null());
 
-        // One row per cycle, with n angles, rates and torques.
+        // One row per cycle, with n angles, rates and torques, and whether it tracked.
         let csv = std::fs::read_to_string(dir.path().join("trajectory.csv")).unwrap();
         let mut lines = csv.lines();
         let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-        assert_eq!(header.len(), 1 + 3 * 4 + 4 + 3);
+        assert_eq!(header.len(), 1 + 3 * 4 + 4 + 3 + 1);
+        assert_eq!(header.last(), Some(&"tracking"));
         assert_eq!(lines.count() as u64, s["cycles"].as_u64().unwrap());
     }
 }
