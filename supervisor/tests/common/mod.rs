@@ -63,3 +63,82 @@ pub fn last_row(dir: &Path) -> Vec<f64> {
     let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
     csv.lines().last().unwrap().split(',').map(|v| v.parse().unwrap_or(f64::NAN)).collect()
 }
+
+/// Starts `supervisor start ARGS --out OUT` and returns at once, its output piped.
+pub fn spawn_start(args: &[&str], out: &Path) -> std::process::Child {
+    require_peers();
+    Command::new(SUPERVISOR)
+        .arg("start")
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("supervisor starts")
+}
+
+/// The name (comm) and parent of a live process.
+fn comm_and_parent(pid: i32) -> Option<(String, u32)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // pid (comm) state ppid ...
+    let (open, close) = (stat.find('(')?, stat.rfind(')')?);
+    let ppid = stat.get(close + 2..)?.split(' ').nth(1)?.parse().ok()?;
+    Some((stat[open + 1..close].to_string(), ppid))
+}
+
+/// The pids of `parent`'s children called `name`, once there is one (empty if none
+/// came within `within`).
+pub fn children_named(parent: u32, name: &str, within: std::time::Duration) -> Vec<i32> {
+    let until = std::time::Instant::now() + within;
+    loop {
+        let found: Vec<i32> = std::fs::read_dir("/proc")
+            .unwrap()
+            .flatten()
+            .filter_map(|e| e.file_name().to_string_lossy().parse::<i32>().ok())
+            .filter(|&pid| comm_and_parent(pid).is_some_and(|(comm, ppid)| ppid == parent && comm == name))
+            .collect();
+        if !found.is_empty() || std::time::Instant::now() > until {
+            return found;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+}
+
+/// Processes a test started indirectly (a killed supervisor's plant and controller),
+/// killed when it ends, pass or fail; each only if it still has its name, so a
+/// reused pid is never hit.
+pub struct Orphans(pub Vec<(i32, String)>);
+
+impl Drop for Orphans {
+    fn drop(&mut self) {
+        for (pid, name) in &self.0 {
+            if comm_and_parent(*pid).is_some_and(|(comm, _)| comm == *name) {
+                // SAFETY: plain kill(2) of a process this test caused to exist.
+                unsafe { libc::kill(*pid, libc::SIGKILL) };
+            }
+        }
+    }
+}
+
+/// The complete lines of a trajectory.csv (each ended by its newline), header first.
+pub fn complete_lines(dir: &Path) -> Vec<String> {
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap_or_default();
+    let end = csv.rfind('\n').map_or(0, |i| i + 1);
+    csv[..end].lines().map(str::to_string).collect()
+}
+
+/// Waits until trajectory.csv of `dir` holds at least one complete row; false if
+/// none came within `within`.
+pub fn wait_for_rows(dir: &Path, within: std::time::Duration) -> bool {
+    let until = std::time::Instant::now() + within;
+    while std::time::Instant::now() < until {
+        let csv = std::fs::read(dir.join("trajectory.csv")).unwrap_or_default();
+        if csv.iter().filter(|&&b| b == b'\n').count() >= 2 {
+            return true;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    false
+}
