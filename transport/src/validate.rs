@@ -131,12 +131,7 @@ impl StateCheck {
             });
         }
         if status.is_cycling() {
-            let expected = s.seq as f64 * self.period_s;
-            // Drivers compute k * P in floating point: allow its rounding, not a skew.
-            if (s.sim_time_s - expected).abs() > 1e-9 * expected.abs().max(1.0) {
-                return Err(SampleFault::SimTime { got: s.sim_time_s, seq: s.seq, expected });
-            }
-            if let Some((seq, _, due, misses)) = self.last {
+            if let Some((seq, ..)) = self.last {
                 let ok = match self.rule {
                     SeqRule::Next => seq.checked_add(1) == Some(s.seq),
                     SeqRule::Increasing => s.seq > seq,
@@ -144,6 +139,13 @@ impl StateCheck {
                 if !ok {
                     return Err(SampleFault::Seq { got: s.seq, after: seq });
                 }
+            }
+            let expected = s.seq as f64 * self.period_s;
+            // Drivers compute k * P in floating point: allow its rounding, not a skew.
+            if (s.sim_time_s - expected).abs() > 1e-9 * expected.abs().max(1.0) {
+                return Err(SampleFault::SimTime { got: s.sim_time_s, seq: s.seq, expected });
+            }
+            if let Some((seq, _, due, misses)) = self.last {
                 if s.due_ns != 0 && s.due_ns < due {
                     return Err(SampleFault::StampBackwards { field: "due_ns", got: s.due_ns, prev: due });
                 }
