@@ -202,6 +202,16 @@ impl<const N: usize> Supervision<N> {
         if s.faults & driver_fault::CONTROLLER_TIMEOUT == 0 {
             return None;
         }
+        // Torques came but were rejected: say what was wrong with them.
+        let rejected = [
+            (driver_fault::TORQUE_NOT_FINITE, "torques that are not finite"),
+            (driver_fault::TORQUE_OVER_LIMIT, "torques over the limit"),
+            (driver_fault::TORQUE_MALFORMED, "malformed torques"),
+        ];
+        if let Some((_, what)) = rejected.iter().find(|(bit, _)| s.faults & bit != 0) {
+            let detail = format!("{driver} rejected {what} and made a safe stop");
+            return Some(AbortReason::Misbehaved { peer: "controller", detail });
+        }
         // Who is to blame: if the controller had answered the cycles before the stop,
         // the torques were there and the driver fell behind.
         let missed = u64::from(contract::HOLD_CYCLES) + 1;
@@ -483,6 +493,22 @@ mod tests {
         assert!(
             r.starts_with("driver stopped answering") && r.contains("although the controller answered"),
             "{r}"
+        );
+    }
+
+    #[test]
+    fn rejected_torques_are_blamed_on_the_controller_with_what_was_wrong() {
+        let scenario = short("wrap", 1.0);
+        let mut states = stream(&scenario, 101);
+        let stop = &mut states[100];
+        stop.status = DriverStatus::SafeStop.wire();
+        stop.faults = driver_fault::CONTROLLER_TIMEOUT | driver_fault::TORQUE_NOT_FINITE;
+        let mut sup = Supervision::<4>::new(&scenario, facts(), NOW);
+        sup.on_status(&ControllerStatus { seq: 99, compute_ns: 1, ..Default::default() });
+        feed(&mut sup, &states);
+        assert_eq!(
+            sup.abort().unwrap().0.to_string(),
+            "controller misbehaved: driver rejected torques that are not finite and made a safe stop"
         );
     }
 
