@@ -1,0 +1,19 @@
+//! Arbitrary bytes into the scenario parser: `Scenario::from_toml` must never panic,
+//! and whatever it accepts must be inside the documented bounds (SPEC section 7).
+#![no_main]
+
+use arm_model::scenario::{Scenario, MAX_CYCLES};
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| {
+    // `from_toml` takes text: invalid UTF-8 is rejected before it, as a file read would.
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
+    if let Ok(s) = Scenario::from_toml(text, "fuzz.toml") {
+        // What sizes buffers and loops downstream must be bounded for every accepted file.
+        assert!((1..=MAX_CYCLES).contains(&s.cycles()), "cycles {}", s.cycles());
+        assert!(s.arm.links.iter().all(|l| l.length_m.is_finite() && l.length_m > 0.0));
+        assert_eq!(s.arm.theta0.len(), s.links());
+    }
+});
