@@ -156,7 +156,13 @@ class Ports:
             .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
             .create(iox2.ServiceType.Ipc)
         )
-        self.state_out = self.topic(run, w.JOINT_STATE, w.JointState).publisher_builder().max_loaned_samples(2).create()
+        try:
+            self.state_out = self.topic(run, w.JOINT_STATE, w.JointState).publisher_builder().max_loaned_samples(2).create()
+        except Exception as e:
+            # joint_state takes one publisher: iceoryx2 refuses a second driver on a run.
+            if "ExceedsMaxSupportedPublishers" in repr(e):
+                raise SystemExit(f"sim_driver: another driver already publishes joint_state on run {run}") from None
+            raise
         self.torque_in = self.topic(run, w.JOINT_TORQUE, w.JointTorque).subscriber_builder().buffer_size(4).create()
         self.commands = self.topic(run, w.COMMAND, w.RunCommand).subscriber_builder().buffer_size(w.COMMAND_BUFFER).create()
         self.heartbeat = self.topic(run, w.HEARTBEAT, w.Heartbeat).subscriber_builder().buffer_size(w.HEARTBEAT_BUFFER).create()

@@ -18,6 +18,14 @@ fn fresh_run() -> String {
     transport::RunDomain::new_unique().run_id().to_string()
 }
 
+/// Tests that run a driver take turns: the cycle duty measures 1 ms periods, which a
+/// lockstep run or a starting interpreter on the same two cores would disturb.
+fn one_driver_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    // A test that failed holding the turn does not fail the others.
+    TURN.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// A driver process, killed if a test fails before it leaves.
 struct DriverProcess(Child);
 
@@ -75,6 +83,7 @@ fn assert_all_duties_pass(o: &Output, who: &str) {
 
 #[test]
 fn the_rust_simulator_passes_check_driver() {
+    let _turn = one_driver_at_a_time();
     let run = fresh_run();
     let scenario = repo().join("scenarios/wrap.toml");
     let mut driver = rust_driver(&run, &scenario, "realtime");
@@ -86,6 +95,7 @@ fn the_rust_simulator_passes_check_driver() {
 
 #[test]
 fn the_python_driver_passes_check_driver() {
+    let _turn = one_driver_at_a_time();
     let run = fresh_run();
     let scenario = repo().join("scenarios/wrap.toml");
     let mut driver = python_driver(&run, &scenario, "realtime");
@@ -93,6 +103,113 @@ fn the_python_driver_passes_check_driver() {
     assert_all_duties_pass(&o, "the Python driver");
     assert!(driver.0.wait().unwrap().success(), "it shut down cleanly on the stop command");
     assert!(shm_files_of(&run).is_empty());
+}
+
+/// The Python driver against a test that plays supervisor and controller by hand: it
+/// ignores a command with an unknown code, rejects torques for another arm, safe-stops
+/// when heartbeats stop, and leaves once the supervisor has been silent for
+/// NO_PROGRESS_NS with the arm at rest.
+#[test]
+fn the_python_driver_validates_what_it_reads_and_leaves_when_orphaned() {
+    let _turn = one_driver_at_a_time();
+    use ipc_types::{
+        contract, driver_fault, service, CommandKind, DriverStatus, Heartbeat, JointState, JointTorque,
+        Reason, RunCommand,
+    };
+    use std::time::{Duration, Instant};
+    use transport::{clock::now_ns, ports};
+
+    let run = fresh_run();
+    let scenario = repo().join("scenarios/wrap.toml");
+    let child = Command::new(python::interpreter())
+        .arg(repo().join("drivers/python/sim_driver.py"))
+        .args(["--run", &run, "--scenario"])
+        .arg(&scenario)
+        .stdin(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut driver = DriverProcess(child);
+    let domain = transport::RunDomain::join(&run).unwrap();
+    let node = domain.node("test-supervisor").unwrap();
+    let states =
+        ports::subscriber::<JointState>(&node, &domain, service::JOINT_STATE, ports::RECORD_BUFFER).unwrap();
+    let commands = ports::publisher::<RunCommand>(&node, &domain, service::COMMAND).unwrap();
+    let heartbeat = ports::publisher::<Heartbeat>(&node, &domain, service::HEARTBEAT).unwrap();
+    let torque = ports::publisher::<JointTorque>(&node, &domain, service::JOINT_TORQUE).unwrap();
+    let wake = ports::notifier(&node, &domain, service::DRIVER_WAKE).unwrap();
+    let mut beats = 0;
+    // For `d`: heartbeats every 5 ms if `beating`, every state answered with a torque for
+    // an arm of 99 links; returns the states seen.
+    let mut exchange = |d: Duration, beating: bool| {
+        let (until, mut seen, mut next_beat) = (Instant::now() + d, Vec::new(), Instant::now());
+        while Instant::now() < until {
+            if beating && Instant::now() >= next_beat {
+                beats += 1;
+                heartbeat.send_copy(Heartbeat { seq: beats, issued_ns: now_ns() }).unwrap();
+                next_beat += Duration::from_millis(5);
+            }
+            while let Some(s) = states.receive().unwrap() {
+                let t = JointTorque { seq: s.seq, links: 99, ..Default::default() };
+                torque.send_copy(t).unwrap();
+                let _ = wake.notify();
+                seen.push(*s);
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        seen
+    };
+    let send = |seq: u64, command: u32| {
+        commands
+            .send_copy(RunCommand { seq, issued_ns: now_ns(), command, reason: Reason::None.wire() })
+            .unwrap();
+        let _ = wake.notify();
+    };
+
+    let ready = exchange(Duration::from_millis(500), true);
+    assert!(ready.iter().any(|s| s.driver_status() == Some(DriverStatus::Ready)), "a ready state");
+    send(1, 42);
+    let seen = exchange(Duration::from_millis(200), true);
+    assert!(
+        !seen.is_empty() && seen.iter().all(|s| s.driver_status() == Some(DriverStatus::Ready)),
+        "an unknown command is ignored"
+    );
+    send(2, CommandKind::Start.wire());
+    let seen = exchange(Duration::from_millis(300), true);
+    let last = seen.last().expect("states after the start command");
+    assert_eq!(
+        last.driver_status(),
+        Some(DriverStatus::SafeStop),
+        "torques for another arm are never applied"
+    );
+    assert_ne!(last.faults & driver_fault::TORQUE_MALFORMED, 0);
+    assert_eq!(last.faults & driver_fault::SUPERVISOR_TIMEOUT, 0, "heartbeats came");
+
+    // Silence: a safe stop with SUPERVISOR_TIMEOUT, then it leaves (the arm never moved).
+    let silent_from = Instant::now();
+    let seen = exchange(Duration::from_millis(300), false);
+    assert!(seen.iter().any(|s| s.faults & driver_fault::SUPERVISOR_TIMEOUT != 0), "SUPERVISOR_TIMEOUT");
+    let status = loop {
+        if let Some(status) = driver.0.try_wait().unwrap() {
+            break status;
+        }
+        assert!(
+            silent_from.elapsed() < Duration::from_secs(10),
+            "an orphaned driver is still running after 10 s"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let waited = silent_from.elapsed();
+    let mut err = String::new();
+    std::io::Read::read_to_string(driver.0.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(waited >= Duration::from_nanos(contract::NO_PROGRESS_NS), "left after {waited:?}: {err}");
+    assert!(err.contains("ignoring a command"), "{err}");
+    assert!(err.contains("the supervisor has been silent for"), "{err}");
+    assert!(!err.contains("Traceback"), "{err}");
+    drop((states, commands, heartbeat, torque, wake, node));
+    domain.remove_leftovers();
+    assert!(shm_files_of(&run).is_empty(), "{:?}", shm_files_of(&run));
 }
 
 /// Runs `scenario` with `--driver external` on `run`; returns the exit and summary.
@@ -103,6 +220,7 @@ fn external_run(scenario: &Path, run: &str, mode: &str, out: &Path) -> (Output, 
 
 #[test]
 fn the_python_driver_completes_wrap_with_the_simulators_acceptance() {
+    let _turn = one_driver_at_a_time();
     let tmp = tempfile::tempdir().unwrap();
     let run = fresh_run();
     let scenario = repo().join("scenarios/wrap.toml");
@@ -120,6 +238,7 @@ fn the_python_driver_completes_wrap_with_the_simulators_acceptance() {
 
 #[test]
 fn the_rust_simulator_runs_a_short_scenario_as_an_external_driver() {
+    let _turn = one_driver_at_a_time();
     let tmp = tempfile::tempdir().unwrap();
     let run = fresh_run();
     let scenario = shortened("moving-obstacle", 1.0, tmp.path());
