@@ -8,8 +8,6 @@
 use arm_model::scenario::Scenario;
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
 use supervisor::stack::{self, StackOptions};
 use transport::args::CycleMode;
 
@@ -38,7 +36,8 @@ fn lockstep_wrap(c: &mut Criterion) {
         mode: CycleMode::Lockstep,
         cores: None,
         scenario_file,
-        interrupt: Arc::new(AtomicBool::new(false)),
+        interrupt: supervisor::signals::Interrupt::manual(),
+        record: supervisor::record::RecordTo::Nowhere,
         progress: false,
         bin_dir: Some(release_dir()),
         driver: stack::Driver::Sim,
@@ -49,7 +48,7 @@ fn lockstep_wrap(c: &mut Criterion) {
     group.bench_function("wrap_14000_cycles", |b| {
         b.iter(|| {
             let run = stack::run(&scenario, &opts).expect("runs");
-            assert_eq!(run.records.len(), 14_000);
+            assert_eq!(run.recorded.stats.cycles, 14_000);
             run
         })
     });

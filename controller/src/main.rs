@@ -112,7 +112,7 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
             }
         }
         while let Some(s) = state_in.receive().context("reading the joint state")? {
-            match states.check(&s, now) {
+            match states.check(&s, now_ns()) {
                 Ok(DriverStatus::Running | DriverStatus::Holding) => {
                     // The rule applies from the first cycle on.
                     heartbeat.arm(now);

@@ -56,6 +56,9 @@ pub mod contract {
     pub const AT_REST_RAD_S: f64 = 1e-3;
     /// ...or once it has braked this long (sim time), s.
     pub const MAX_BRAKING_S: f64 = 10.0;
+    /// Largest magnitude of a joint angle (rad), rate (rad/s) or torque (N m) on the
+    /// wire: a value beyond it is no arm's, and would overflow what is derived from it.
+    pub const MAX_JOINT_ABS: f64 = 1e9;
 }
 
 /// Quality of service of every topic. Creator and openers must agree (an opener may

@@ -34,7 +34,7 @@ pub enum DynamicsFault {
 /// Largest |theta| (rad) and |theta_dot| (rad/s) the simulator accepts: far past any
 /// arm, and small enough that every derived quantity (positions, energies, plot axes)
 /// stays finite.
-pub const MAX_STATE_ABS: f64 = 1e9;
+pub const MAX_STATE_ABS: f64 = ipc_types::contract::MAX_JOINT_ABS;
 
 /// Mass properties and friction of an `N`-link arm.
 #[derive(Debug, Clone, Copy, PartialEq)]

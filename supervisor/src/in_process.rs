@@ -73,7 +73,14 @@ fn run_n<const N: usize>(
         };
         let tau = watchdog.decide(Incoming::Torque(command.as_slice()), &sim.qd).tau;
         recorder.push(t, &sim.q, &sim.qd, &tau, &seen, tracking);
-        sim.step(&tau, period);
+        if sim.try_step(&tau, period).is_err() {
+            // The arm cannot be simulated on: the run ends here, named.
+            abort.get_or_insert((
+                AbortReason::DriverSafeStop { peer: "plant", cause: "its dynamics failed" },
+                t,
+            ));
+            break;
+        }
         k += 1;
     }
     let outcome = Outcome {

@@ -112,6 +112,24 @@ impl Default for LatencyRecorder {
 }
 
 impl LatencyRecorder {
+    /// The figures a valid state carries about its cycle and the one before it.
+    pub fn record(&mut self, s: &ipc_types::JointState, realtime: bool, period_ns: u64) {
+        // State 0 has no cycle before it; a cycle whose torque never came has no rtt.
+        if s.seq > 0 && s.prev_rtt_ns > 0 {
+            if realtime {
+                self.rtt.record_periodic(s.prev_rtt_ns, period_ns);
+            } else {
+                self.rtt.record(s.prev_rtt_ns);
+            }
+            self.compute.record(s.prev_compute_ns);
+        }
+        if realtime {
+            // Measured against the absolute schedule: every cycle a stall delayed wakes
+            // late by its own amount and is recorded as such.
+            self.wake_lateness.record(s.wake_lateness_ns);
+        }
+    }
+
     pub fn summary(&self) -> Latency {
         Latency {
             rtt: self.rtt.percentiles(),

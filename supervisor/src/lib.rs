@@ -12,3 +12,4 @@ pub mod results;
 pub mod safety;
 pub mod signals;
 pub mod stack;
+pub mod supervision;

@@ -55,6 +55,12 @@ pub enum AbortReason {
     PeerHung { peer: &'static str, detail: String },
     /// SIGINT, SIGTERM or SIGHUP.
     Interrupted(crate::signals::Signal),
+    /// A peer published a sample that failed validation, at the given cycle.
+    BadSample { peer: &'static str, fault: transport::validate::SampleFault, cycle: u64 },
+    /// A peer's output was rejected by another (torques the driver would not apply).
+    Misbehaved { peer: &'static str, detail: String },
+    /// The driver made a safe stop of its own, for this cause.
+    DriverSafeStop { peer: &'static str, cause: &'static str },
 }
 
 impl std::fmt::Display for AbortReason {
@@ -66,6 +72,18 @@ impl std::fmt::Display for AbortReason {
             AbortReason::PeerDied { peer, detail } => write!(f, "{peer} died: {detail}"),
             AbortReason::PeerHung { peer, detail } => write!(f, "{peer} stopped answering: {detail}"),
             AbortReason::Interrupted(signal) => write!(f, "interrupted by {signal}"),
+            AbortReason::BadSample {
+                peer,
+                fault: fault @ transport::validate::SampleFault::Seq { .. },
+                ..
+            } => {
+                write!(f, "{peer} published {fault}")
+            }
+            AbortReason::BadSample { peer, fault, cycle } => {
+                write!(f, "{peer} published {fault}, at cycle {cycle}")
+            }
+            AbortReason::DriverSafeStop { peer, cause } => write!(f, "{peer} made a safe stop: {cause}"),
+            AbortReason::Misbehaved { peer, detail } => write!(f, "{peer} misbehaved: {detail}"),
         }
     }
 }

@@ -7,10 +7,10 @@
 //! run safely when the scenario is done, aborted, interrupted, or a peer fails.
 
 use crate::latency::LatencyRecorder;
-use crate::record::{run_is_over, RecordTo, Recorded, Recorder};
+use crate::record::{RecordTo, Recorded, Recorder};
 use crate::results::{Outcome, WriteError};
-use crate::safety::AbortReason;
 use crate::signals::Interrupt;
+use crate::supervision::{RunFacts, Supervision};
 use arm_model::obstacle::ObstacleList;
 use arm_model::scenario::Scenario;
 use arm_model::with_links;
@@ -18,8 +18,8 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
 use ipc_types::{
-    driver_fault, service, CommandKind, ControllerStatus, DriverStatus, JointState, ObstacleSet, Reason,
-    RunCommand,
+    contract, service, CommandKind, ControllerStatus, DriverStatus, Heartbeat, JointState, ObstacleSet,
+    Reason, RunCommand,
 };
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
@@ -27,7 +27,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 use transport::args::{CycleMode, ProcessArgs};
 use transport::clock::now_ns;
-use transport::convert::{joints, set_to_wire};
+use transport::convert::set_to_wire;
 use transport::rt::{self, RtRequest};
 use transport::{ports, RunDomain};
 
@@ -101,11 +101,15 @@ fn ipc<E: core::fmt::Debug>(what: &str) -> impl Fn(E) -> StackError + '_ {
 
 pub fn run(scenario: &Scenario, opts: &StackOptions) -> Result<StackRun, StackError> {
     // Whatever earlier runs left behind (killed processes, a killed supervisor) goes first.
-    transport::domain::clean_stale_runs();
+    for run in transport::domain::clean_stale_runs().runs_removed {
+        eprintln!("supervisor: removed the shared memory of dead run {run}");
+    }
     let domain = match &opts.run_id {
         Some(id) => RunDomain::join(id)?,
         None => RunDomain::new_unique(),
     };
+    // One owner per run: nothing is touched, not even the leftovers, if it is taken.
+    domain.claim(matches!(opts.driver, Driver::External { .. }))?;
     let result = with_links!(scenario.links(), N => run_n::<N>(scenario, opts, &domain))
         .unwrap_or(Err(StackError::Links(scenario.links())));
     domain.remove_leftovers();
@@ -192,17 +196,25 @@ impl Commands {
     }
 }
 
-/// Who is to blame for a driver's safe stop at state `seq`: if the controller had
-/// answered the cycles before it, the torques were there and the driver fell behind.
-fn safe_stop_reason(controller_answered: Option<u64>, seq: u64, driver: &'static str) -> AbortReason {
-    let missed = u64::from(plant::watchdog::HOLD_CYCLES) + 1;
-    if controller_answered.is_some_and(|a| a + 1 >= seq) {
-        let detail =
-            format!("missed {missed} deadlines in a row although the controller answered each state; it made a safe stop");
-        AbortReason::PeerHung { peer: driver, detail }
-    } else {
-        let detail = format!("no valid torque for {missed} cycles; the driver made a safe stop");
-        AbortReason::PeerHung { peer: "controller", detail }
+/// The supervisor's keep-alive (SPEC section 8): one heartbeat every
+/// [`contract::HEARTBEAT_PERIOD_NS`], sent from the supervision loop, so a supervisor
+/// that dies or hangs falls silent and its driver brakes.
+struct Heartbeats {
+    out: Publisher<ipc::Service, Heartbeat, ()>,
+    seq: u64,
+    next_ns: u64,
+}
+
+impl Heartbeats {
+    fn tick(&mut self, now_ns: u64) -> Result<(), StackError> {
+        if now_ns >= self.next_ns {
+            self.seq += 1;
+            self.out
+                .send_copy(Heartbeat { seq: self.seq, issued_ns: now_ns })
+                .map_err(ipc("sending a heartbeat"))?;
+            self.next_ns = now_ns + contract::HEARTBEAT_PERIOD_NS;
+        }
+        Ok(())
     }
 }
 
@@ -361,165 +373,83 @@ fn run_n<const N: usize>(
         next: 0,
     };
     sets.publish_until(window, scenario, &mut obstacles)?;
+    let mut heartbeats = Heartbeats {
+        out: ports::publisher::<Heartbeat>(&node, domain, service::HEARTBEAT)?,
+        seq: 0,
+        next_ns: 0,
+    };
+    heartbeats.tick(now_ns())?;
     commands.send(CommandKind::Start, Reason::None)?;
     let started_ns = now_ns();
 
-    let planned = scenario.cycles();
     let period_ns = (scenario.period_s * 1e9).round() as u64;
     let mut recorder = Recorder::<N>::new(scenario, &opts.record)?;
     let mut latency = LatencyRecorder::default();
-    let mut abort: Option<(AbortReason, f64)> = None;
-    let mut prev: Option<JointState> = None;
-    let mut latest_active = 0u32;
-    // The state seq of the controller's latest torque.
-    let mut controller_answered: Option<u64> = None;
-    let mut lost_rows = 0u64;
-    let mut deadline_misses = 0u64;
-    let mut last_state_ns = now_ns();
-    let hang_ns: u64 = if realtime { 200_000_000 } else { 1_500_000_000 };
+    let mut sup = Supervision::<N>::new(scenario, RunFacts { driver: driver_name, realtime }, now_ns());
     let poll = if realtime { Duration::from_micros(1000) } else { Duration::from_micros(100) };
     let mut next_progress_ns = now_ns();
-    let mut plant_gone = false;
 
-    loop {
+    // The supervision loop, off the critical path: it carries out what `sup` decides.
+    while !sup.is_over(now_ns()) {
         std::thread::sleep(poll);
         let now = now_ns();
-        let t_latest = prev.map_or(0.0, |p| p.sim_time_s);
-        let fault =
-            |abort: &mut Option<(AbortReason, f64)>, reason: AbortReason| match (abort.as_mut(), reason) {
-                (None, reason) => *abort = Some((reason, t_latest)),
-                // A peer seen to stop answering and then found dead: say it died, keep the time.
-                (
-                    Some((AbortReason::PeerHung { peer, .. }, _)),
-                    AbortReason::PeerDied { peer: dead, detail },
-                ) if *peer == dead => {
-                    abort.as_mut().expect("matched Some").0 = AbortReason::PeerDied { peer: dead, detail };
-                }
-                _ => {}
-            };
+        heartbeats.tick(now)?;
+        recorder.flush_if_due(std::time::Instant::now());
+        let mut aborts: [Option<Reason>; 4] = [None; 4];
 
         if let Some(how) = controller.exited() {
-            let detail = how.to_string();
-            fault(&mut abort, AbortReason::PeerDied { peer: "controller", detail });
+            aborts[0] = sup.on_peer_exit("controller", how.to_string());
         }
         if let Some(how) = plant.as_mut().and_then(|p| p.exited()) {
-            let detail = how.to_string();
-            fault(&mut abort, AbortReason::PeerDied { peer: "plant", detail });
-            plant_gone = true;
+            aborts[1] = sup.on_peer_exit("plant", how.to_string());
         }
         if let Some(signal) = opts.interrupt.raised() {
-            fault(&mut abort, AbortReason::Interrupted(signal));
+            aborts[2] = sup.on_signal(signal);
         }
-
         while let Some(s) = status_in.receive().map_err(ipc("reading controller status"))? {
-            latest_active = s.active;
-            // The readiness announcement carries no torque: seq 0 and no compute time.
-            if s.seq > 0 || s.compute_ns > 0 {
-                controller_answered = Some(controller_answered.map_or(s.seq, |a| a.max(s.seq)));
-            }
+            aborts[3] = aborts[3].or(sup.on_status(&s).abort);
         }
         while let Some(s) = state_in.receive().map_err(ipc("reading the joint state"))? {
-            let s = *s;
-            if !s.driver_status().is_some_and(DriverStatus::is_cycling) {
-                continue;
+            let d = sup.on_state(&s, now_ns());
+            if d.accepted {
+                latency.record(&s, realtime, period_ns);
             }
-            last_state_ns = now;
-            deadline_misses = s.deadline_misses;
-            if s.seq > 0 && s.prev_rtt_ns > 0 {
-                if realtime {
-                    latency.rtt.record_periodic(s.prev_rtt_ns, period_ns);
-                } else {
-                    latency.rtt.record(s.prev_rtt_ns);
-                }
-                latency.compute.record(s.prev_compute_ns);
+            if let Some(row) = d.row {
+                recorder.push(row.t, &row.q, &row.qd, &row.tau, &row.seen, row.tracking);
             }
-            if realtime {
-                // Measured against the absolute schedule: every cycle a stall delayed
-                // wakes late by its own amount and is recorded as such.
-                latency.wake_lateness.record(s.wake_lateness_ns);
+            if let Some(reason) = d.abort {
+                commands.send(CommandKind::Abort, reason)?;
             }
-            if s.driver_status() == Some(DriverStatus::SafeStop)
-                && s.faults & driver_fault::CONTROLLER_TIMEOUT != 0
-                && abort.is_none()
-            {
-                let reason = safe_stop_reason(controller_answered, s.seq, driver_name);
-                abort = Some((reason, s.sim_time_s));
-            }
-            let qd_max = prev.map_or(0.0, |p| joints::<N>(&p.qd).amax());
-            let rows = recorder.rows();
-            if run_is_over(rows, planned, t_latest, abort.as_ref().map(|a| a.1), qd_max) {
-                break;
-            }
-            // Row k is complete when state k+1 brings the torque applied after k.
-            match prev {
-                Some(p) if s.seq == p.seq + 1 => {
-                    let q = joints::<N>(&p.q);
-                    let qd = joints::<N>(&p.qd);
-                    scenario.obstacles_at(p.sim_time_s, &mut obstacles);
-                    let seen = recorder.observe(&q, &qd, &obstacles);
-                    if seen.over_redundancy && abort.is_none() {
-                        abort = Some((
-                            AbortReason::TooManyConstraints {
-                                active: seen.active,
-                                redundancy: scenario.redundancy(),
-                            },
-                            p.sim_time_s,
-                        ));
-                        commands.send(CommandKind::Abort, Reason::TooManyConstraints)?;
-                    }
-                    let tracking = abort.is_none();
-                    recorder.push(p.sim_time_s, &q, &qd, &joints::<N>(&s.tau_applied), &seen, tracking);
-                }
-                Some(p) if s.seq > p.seq + 1 => lost_rows += s.seq - p.seq - 1,
-                _ => {}
-            }
-            prev = Some(s);
         }
-        if let Some(p) = prev {
-            sets.publish_until(p.seq + window, scenario, &mut obstacles)?;
-        }
-
-        let driver_alive = plant.as_mut().is_none_or(|p| p.exited().is_none());
-        if !plant_gone && driver_alive && now.saturating_sub(last_state_ns) > hang_ns {
-            let detail = format!("no joint state for {} ms", (now - last_state_ns) / 1_000_000);
-            fault(&mut abort, AbortReason::PeerHung { peer: driver_name, detail });
-            plant_gone = true;
-        }
-        if matches!(
-            abort,
-            Some((
-                AbortReason::PeerDied { .. } | AbortReason::PeerHung { .. } | AbortReason::Interrupted(_),
-                _
-            ))
-        ) {
+        for reason in aborts.into_iter().flatten().chain(sup.on_tick(now)) {
             // Make sure the controller brakes, if it still can.
             if controller.exited().is_none() {
-                let _ = commands.send(CommandKind::Abort, Reason::PeerFault);
+                let _ = commands.send(CommandKind::Abort, reason);
             }
+        }
+        if let Some(k) = sup.last_seq() {
+            sets.publish_until(k + window, scenario, &mut obstacles)?;
         }
 
         if opts.progress && now >= next_progress_ns {
             next_progress_ns = now + 250_000_000;
-            let rtt = latency.rtt.percentiles();
-            eprint!(
+            // A closed terminal (SIGHUP) must not end the run: progress is best effort.
+            use std::io::Write as _;
+            let _ = write!(
+                std::io::stderr(),
                 "\r{}: t = {:6.2} s / {:.2} s  active = {}  rtt p99 = {:.0} us  misses = {}   ",
                 scenario.name,
-                prev.map_or(0.0, |p| p.sim_time_s),
+                sup.sim_time_s(),
                 scenario.duration_s,
-                latest_active,
-                rtt.p99,
-                deadline_misses
+                sup.latest_active(),
+                latency.rtt.percentiles().p99,
+                sup.deadline_misses()
             );
-        }
-
-        let qd_max = prev.map_or(0.0, |p| joints::<N>(&p.qd).amax());
-        let rows = recorder.rows();
-        if plant_gone || run_is_over(rows, planned, t_latest, abort.as_ref().map(|a| a.1), qd_max) {
-            break;
         }
     }
     if opts.progress {
-        eprintln!();
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr());
     }
     let wall_s = (now_ns() - started_ns) as f64 / 1e9;
     let rows = recorder.rows();
@@ -529,47 +459,23 @@ fn run_n<const N: usize>(
         rows as f64 * scenario.period_s / wall_s
     ));
 
-    let _ =
-        commands.send(CommandKind::Stop, if abort.is_some() { Reason::PeerFault } else { Reason::Completed });
+    let aborted = sup.abort().is_some();
+    let _ = commands.send(CommandKind::Stop, if aborted { Reason::PeerFault } else { Reason::Completed });
     if let Some(p) = plant.as_mut() {
         p.finish(Duration::from_secs(2));
     }
     controller.finish(Duration::from_secs(2));
-    if lost_rows > 0 {
-        notes.push(format!("{lost_rows} cycles were not recorded (the supervisor fell behind)"));
-    }
+    let deadline_misses = sup.deadline_misses();
     let outcome = Outcome {
         scenario: scenario.name.clone(),
         mode: opts.mode.as_str().into(),
         driver: if plant.is_some() { "sim" } else { "external" }.into(),
         redundancy: scenario.redundancy(),
-        planned_cycles: planned,
-        abort,
+        planned_cycles: scenario.cycles(),
+        abort: sup.into_abort(),
         deadline_misses,
         latency: Some(latency.summary()),
         run_id: Some(domain.run_id().to_string()),
     };
     Ok(StackRun { outcome, recorded: recorder.finish(), latency, notes })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_safe_stop_is_blamed_on_whoever_was_late() {
-        // The controller's last torque was for seq 95: it stopped answering.
-        assert!(matches!(
-            safe_stop_reason(Some(95), 100, "plant"),
-            AbortReason::PeerHung { peer: "controller", .. }
-        ));
-        assert!(matches!(
-            safe_stop_reason(None, 100, "plant"),
-            AbortReason::PeerHung { peer: "controller", .. }
-        ));
-        // It had answered up to the state before the stop: the driver fell behind.
-        let r = safe_stop_reason(Some(99), 100, "driver");
-        assert!(matches!(r, AbortReason::PeerHung { peer: "driver", .. }));
-        assert!(r.to_string().contains("although the controller answered"));
-    }
 }

@@ -8,8 +8,8 @@
 //! the real-time path.
 
 use ipc_types::{
-    controller_fault, driver_fault, rt_granted, CommandKind, ControllerStatus, DriverStatus, JointState,
-    JointTorque, Reason, RunCommand, MAX_JOINTS,
+    contract, controller_fault, driver_fault, rt_granted, CommandKind, ControllerStatus, DriverStatus,
+    JointState, JointTorque, Reason, RunCommand, MAX_JOINTS,
 };
 
 /// What is wrong with a sample. Displayed after "<peer> published ", e.g. "driver
@@ -20,6 +20,8 @@ pub enum SampleFault {
     Seq { got: u64, after: u64 },
     #[error("{field}[{index}] = {value}, not finite")]
     NotFinite { field: &'static str, index: usize, value: f64 },
+    #[error("{field}[{index}] = {value:e}, beyond any arm's (|value| <= {max:e})", max = contract::MAX_JOINT_ABS)]
+    OutOfRange { field: &'static str, index: usize, value: f64 },
     #[error("{field} = {value}, not finite")]
     NotFiniteScalar { field: &'static str, value: f64 },
     #[error("links = {got} for an arm of {expected}")]
@@ -45,7 +47,10 @@ const FUTURE_SLACK_NS: u64 = 1_000_000;
 fn finite(field: &'static str, v: &[f64]) -> Result<(), SampleFault> {
     match v.iter().position(|x| !x.is_finite()) {
         Some(index) => Err(SampleFault::NotFinite { field, index, value: v[index] }),
-        None => Ok(()),
+        None => match v.iter().position(|x| x.abs() > contract::MAX_JOINT_ABS) {
+            Some(index) => Err(SampleFault::OutOfRange { field, index, value: v[index] }),
+            None => Ok(()),
+        },
     }
 }
 
@@ -356,6 +361,10 @@ mod tests {
         let e = StateCheck::new(4, P, SeqRule::Next).check(&bad, NOW).unwrap_err();
         assert_eq!(e.to_string(), "q[2] = NaN, not finite");
         // Beyond the arm's joints the wire holds nothing the stack reads.
+        let mut huge = state(0);
+        huge.qd[1] = 1e300;
+        let e = StateCheck::new(4, P, SeqRule::Next).check(&huge, NOW).unwrap_err();
+        assert!(matches!(e, SampleFault::OutOfRange { field: "qd", index: 1, .. }), "{e}");
         let mut spare = state(0);
         spare.qd[6] = f64::INFINITY;
         assert!(StateCheck::new(4, P, SeqRule::Next).check(&spare, NOW).is_ok());

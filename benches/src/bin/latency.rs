@@ -19,8 +19,6 @@ use clap::Parser;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
 use supervisor::latency::Series;
 use supervisor::stack::{self, Driver, StackOptions};
 use transport::args::CycleMode;
@@ -207,7 +205,8 @@ fn stack_run(out: &Path, cycles: u64) -> Result<stack::StackRun> {
         mode: CycleMode::Realtime,
         cores: Some([0, 1]),
         scenario_file,
-        interrupt: Arc::new(AtomicBool::new(false)),
+        interrupt: supervisor::signals::Interrupt::manual(),
+        record: supervisor::record::RecordTo::Nowhere,
         progress: false,
         bin_dir: None,
         driver: Driver::Sim,
