@@ -141,6 +141,10 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             if driver == DriverKind::External && mode == Mode::InProcess {
                 anyhow::bail!("--driver external needs the three-process stack: --mode realtime or lockstep");
             }
+            if let Some(id) = &run {
+                // One owner per run, in every mode: refused before anything is written.
+                transport::RunDomain::join(id)?.claim(driver == DriverKind::External)?;
+            }
             let dir = out.unwrap_or_else(|| default_out_dir(&s.name));
             // The run's own copy of its scenario: the processes load it, pictures use it.
             std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;

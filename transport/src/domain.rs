@@ -161,20 +161,27 @@ fn reap_dead_nodes(config: &Config) -> (usize, usize) {
     (alive, dead)
 }
 
-fn remove_domain_files(prefix: &str, config: &Config) {
+/// Removes the domain's management segment once no node is alive; returns how many
+/// files went.
+fn remove_domain_files(prefix: &str, config: &Config) -> usize {
     let (alive, _) = reap_dead_nodes(config);
     if alive > 0 {
-        return;
+        return 0;
     }
+    let mut removed = 0;
     if let Ok(entries) = std::fs::read_dir("/dev/shm") {
         for entry in entries.flatten() {
             let name = entry.file_name();
             let name = name.to_string_lossy();
-            if name.starts_with(prefix) && name.ends_with("global_mgmt") {
-                let _ = std::fs::remove_file(entry.path());
+            if name.starts_with(prefix)
+                && name.ends_with("global_mgmt")
+                && std::fs::remove_file(entry.path()).is_ok()
+            {
+                removed += 1;
             }
         }
     }
+    removed
 }
 
 /// What [`clean_stale_runs`] did.
@@ -194,14 +201,10 @@ pub fn clean_stale_runs() -> CleanupReport {
         let Ok(config) = config_for(&prefix) else { continue };
         let (alive, dead) = reap_dead_nodes(&config);
         report.dead_nodes += dead;
-        if alive == 0 {
-            remove_domain_files(&prefix, &config);
-            if dead > 0 {
-                // A domain with only its management segment left had nothing to clean.
-                report
-                    .runs_removed
-                    .push(prefix[PREFIX_HEAD.len()..PREFIX_HEAD.len() + RUN_ID_LEN].to_string());
-            }
+        // A dead run's survivors may have removed its dead nodes already (iceoryx2
+        // cleans up when a node closes); what is left then is its management segment.
+        if alive == 0 && (remove_domain_files(&prefix, &config) > 0 || dead > 0) {
+            report.runs_removed.push(prefix[PREFIX_HEAD.len()..PREFIX_HEAD.len() + RUN_ID_LEN].to_string());
         }
     }
     report
