@@ -54,8 +54,14 @@ fn main() -> std::process::ExitCode {
 
 fn run(args: ProcessArgs) -> Result<()> {
     let scenario = Scenario::load(&args.scenario)?;
-    with_links!(scenario.links(), N => run_n::<N>(&args, &scenario))
-        .unwrap_or_else(|| bail!("{} links are not supported", scenario.links()))
+    let result = with_links!(scenario.links(), N => run_n::<N>(&args, &scenario))
+        .unwrap_or_else(|| bail!("{} links are not supported", scenario.links()));
+    // The last one out of a run (an external driver may outlive its supervisor)
+    // removes what iceoryx2 leaves of the run's domain.
+    if let Ok(domain) = RunDomain::join(&args.run) {
+        domain.remove_leftovers();
+    }
+    result
 }
 
 type Ipc = ipc::Service;

@@ -9,6 +9,7 @@
 use crate::latency::LatencyRecorder;
 use crate::record::{RecordTo, Recorded, Recorder};
 use crate::results::{Outcome, WriteError};
+use crate::safety::AbortReason;
 use crate::signals::Interrupt;
 use crate::supervision::{RunFacts, Supervision};
 use arm_model::obstacle::ObstacleList;
@@ -461,10 +462,17 @@ fn run_n<const N: usize>(
 
     let aborted = sup.abort().is_some();
     let _ = commands.send(CommandKind::Stop, if aborted { Reason::PeerFault } else { Reason::Completed });
+    // A peer judged hung will not hear the stop: it is killed at once, the others get
+    // time to leave in order.
+    let hung = match sup.abort() {
+        Some((AbortReason::PeerHung { peer, .. }, _)) => Some(*peer),
+        _ => None,
+    };
+    let grace = |name: &str| if hung == Some(name) { Duration::ZERO } else { Duration::from_secs(2) };
     if let Some(p) = plant.as_mut() {
-        p.finish(Duration::from_secs(2));
+        p.finish(grace(p.name));
     }
-    controller.finish(Duration::from_secs(2));
+    controller.finish(grace(controller.name));
     let deadline_misses = sup.deadline_misses();
     let outcome = Outcome {
         scenario: scenario.name.clone(),

@@ -136,9 +136,10 @@ impl<const N: usize> Supervision<N> {
         self.fault(reason).then_some(Reason::PeerFault)
     }
 
-    /// A joint state read at `now_ns`.
+    /// A joint state read at `now_ns`. What a driver published before it died is
+    /// still taken: a dead driver's brake phase sits in the buffer.
     pub fn on_state(&mut self, s: &JointState, now_ns: u64) -> Decision<N> {
-        if self.is_over(now_ns) {
+        if self.is_complete() || self.bad_sample_ns.is_some() {
             return Decision::default();
         }
         let status = match self.states.check(s, now_ns) {
@@ -275,11 +276,14 @@ impl<const N: usize> Supervision<N> {
     /// abort, the arm is at rest or has braked long enough; or nothing more can come
     /// (the driver is gone, or its samples can no longer be trusted).
     pub fn is_over(&self, now_ns: u64) -> bool {
-        if self.driver_gone
+        self.driver_gone
             || self.bad_sample_ns.is_some_and(|t| now_ns.saturating_sub(t) > BAD_SAMPLE_GRACE_NS)
-        {
-            return true;
-        }
+            || self.is_complete()
+    }
+
+    /// The scenario's cycles are done, or, after an abort, the arm is at rest or has
+    /// braked long enough: nothing more is recorded.
+    fn is_complete(&self) -> bool {
         let t = self.prev.map_or(0.0, |p| p.sim_time_s);
         match &self.abort {
             None => self.rows >= self.planned,

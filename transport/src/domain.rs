@@ -35,8 +35,9 @@ impl std::fmt::Display for LiveNode {
     }
 }
 
-/// The node names of the stack's own processes; a driver's node may have any other.
-pub const OWNER_NODES: &[&str] = &["supervisor", "controller", "check-driver", "plant"];
+/// The node names of the processes that own a run; a driver's node (the simulator's
+/// `plant` included, which may run as an external driver) has any other.
+pub const OWNER_NODES: &[&str] = &["supervisor", "controller", "check-driver"];
 
 /// The domain of one run.
 #[derive(Debug, Clone)]
@@ -114,10 +115,13 @@ impl RunDomain {
     /// naming it. With `driver_expected` (an external driver), a node that is not one
     /// of the stack's own ([`OWNER_NODES`]) is the driver the run waits for.
     pub fn claim(&self, driver_expected: bool) -> Result<(), DomainError> {
-        let holder = self.live_nodes().into_iter().find(|n| {
-            let ours = OWNER_NODES.contains(&n.name.as_str());
-            !driver_expected || ours
-        });
+        // Name the most telling holder: a supervisor before its controller.
+        let rank = |n: &LiveNode| OWNER_NODES.iter().position(|o| *o == n.name).unwrap_or(OWNER_NODES.len());
+        let holder = self
+            .live_nodes()
+            .into_iter()
+            .filter(|n| !driver_expected || OWNER_NODES.contains(&n.name.as_str()))
+            .min_by_key(rank);
         match holder {
             Some(n) => Err(DomainError::InUse { run: self.run.clone(), holder: n.to_string() }),
             None => Ok(()),
