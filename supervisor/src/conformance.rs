@@ -17,6 +17,7 @@ use ipc_types::{
 };
 use std::time::Duration;
 use transport::clock::now_ns;
+use transport::validate::{SeqRule, StateCheck};
 use transport::{ports, RunDomain};
 
 /// The period every driver cycles at.
@@ -47,6 +48,8 @@ pub enum CheckError {
     NoDriver { run: String, timeout: Duration },
     #[error("iceoryx2: {0}")]
     Ipc(String),
+    #[error("the driver announced an arm of {0} joints; the stack drives {min} to {MAX_JOINTS}", min = arm_model::MIN_LINKS)]
+    Links(u32),
 }
 
 type Ipc = ipc::Service;
@@ -64,6 +67,9 @@ struct Bench {
     last_beat_ns: u64,
     links: usize,
     command_seq: u64,
+    /// Every state is validated as the supervisor would; the first failure is kept.
+    check: StateCheck,
+    first_invalid: Option<String>,
 }
 
 /// What the driver reported while the check answered it.
@@ -128,6 +134,12 @@ impl Bench {
             let _ = self.woken.timed_wait(|_| {}, MAX_WAIT);
             while let Some(s) = self.states.receive().map_err(|e| CheckError::Ipc(format!("{e:?}")))? {
                 let s = *s;
+                if let Err(fault) = self.check.check(&s, now_ns()) {
+                    // Not answered, not counted: the supervisor would end the run here.
+                    let after = self.check.last_seq().map_or("the start".to_string(), |k| format!("seq {k}"));
+                    self.first_invalid.get_or_insert(format!("published {fault}, after {after}"));
+                    continue;
+                }
                 if s.driver_status() == Some(DriverStatus::Ready)
                     || s.driver_status() == Some(DriverStatus::Stopped)
                 {
@@ -178,6 +190,8 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
         last_beat_ns: 0,
         links: 0,
         command_seq: 0,
+        check: StateCheck::new(0, PERIOD_NS / 1e9, SeqRule::Next),
+        first_invalid: None,
     };
     let until = now_ns() + timeout.as_nanos() as u64;
     let ready = loop {
@@ -192,13 +206,17 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
         b.pause(Duration::from_millis(1))?;
     };
     b.links = ready.links as usize;
+    if !(arm_model::MIN_LINKS..=MAX_JOINTS).contains(&b.links) {
+        return Err(CheckError::Links(ready.links));
+    }
+    b.check = StateCheck::new(b.links, PERIOD_NS / 1e9, SeqRule::Next);
     let mut duties = Vec::new();
     b.command(CommandKind::Start)?;
 
     // 1. Cycle: increasing seq, increasing stamps, 1 ms apart.
     let seen = b.run(400, |_| Some([0.0; MAX_JOINTS]))?;
     duties.push(Duty {
-        name: "publishes state at the cycle, seq increasing, stamps monotonic",
+        name: "publishes valid states at the cycle, seq increasing, stamps monotonic",
         outcome: cycle_duty(&seen),
     });
 
@@ -328,6 +346,13 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
         Err(format!("{others} driver node(s) still alive 3 s after the stop command"))
     };
     duties.push(Duty { name: "shuts down on the stop command", outcome });
+
+    // Throughout: every state passes the stack's validation (transport::validate).
+    if let Some(why) = b.first_invalid {
+        if let Some(cycle) = duties.first_mut() {
+            cycle.outcome = Err(format!("a state the stack would reject: {why}"));
+        }
+    }
     Ok(duties)
 }
 

@@ -93,6 +93,34 @@ fn the_rust_simulator_passes_check_driver() {
     assert!(shm_files_of(&run).is_empty());
 }
 
+/// check-driver validates every state as the supervisor does: a driver whose seq
+/// jumps fails the cycle duty, named.
+#[test]
+fn check_driver_rejects_a_driver_whose_seq_jumps() {
+    let _turn = one_driver_at_a_time();
+    let run = fresh_run();
+    let scenario = repo().join("scenarios/wrap.toml");
+    require_peers();
+    let plant = Path::new(SUPERVISOR).parent().unwrap().join("plant");
+    let child = Command::new(plant)
+        .args(["--run", &run, "--mode", "realtime", "--scenario"])
+        .arg(&scenario)
+        .env(transport::inject::VAR, "plant:seq-jump@200")
+        .stdin(Stdio::null())
+        .spawn()
+        .unwrap();
+    let _driver = DriverProcess(child);
+    let o = check_driver(&run);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(!o.status.success(), "{out}");
+    let first = out.lines().next().unwrap_or_default();
+    assert!(
+        first.starts_with("FAIL")
+            && first.contains("a state the stack would reject: published seq 1000000000200 after 199"),
+        "{out}"
+    );
+}
+
 #[test]
 fn the_python_driver_passes_check_driver() {
     let _turn = one_driver_at_a_time();
