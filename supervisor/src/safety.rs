@@ -59,6 +59,9 @@ pub enum AbortReason {
     BadSample { peer: &'static str, fault: transport::validate::SampleFault, cycle: u64 },
     /// A peer's output was rejected by another (torques the driver would not apply).
     Misbehaved { peer: &'static str, detail: String },
+    /// The supervisor itself did not run for this long (stopped, or starved of CPU):
+    /// longer than its heartbeat may pause, so its peers brake and leave.
+    SupervisorStalled { ms: u64 },
     /// The driver made a safe stop of its own, for this cause.
     DriverSafeStop { peer: &'static str, cause: &'static str },
 }
@@ -84,6 +87,9 @@ impl std::fmt::Display for AbortReason {
             }
             AbortReason::DriverSafeStop { peer, cause } => write!(f, "{peer} made a safe stop: {cause}"),
             AbortReason::Misbehaved { peer, detail } => write!(f, "{peer} misbehaved: {detail}"),
+            AbortReason::SupervisorStalled { ms } => {
+                write!(f, "the supervisor stalled for {ms} ms (stopped or starved of CPU); its peers braked and left")
+            }
         }
     }
 }

@@ -391,12 +391,16 @@ fn run_n<const N: usize>(
     let mut next_progress_ns = now_ns();
 
     // The supervision loop, off the critical path: it carries out what `sup` decides.
+    let mut last_loop_ns = now_ns();
     while !sup.is_over(now_ns()) {
         std::thread::sleep(poll);
         let now = now_ns();
         heartbeats.tick(now)?;
         recorder.flush_if_due(std::time::Instant::now());
-        let mut aborts: [Option<Reason>; 4] = [None; 4];
+        let mut aborts: [Option<Reason>; 5] = [None; 5];
+        // First: had this process itself stopped running (SIGSTOP, starved)?
+        aborts[4] = sup.on_loop_gap(now.saturating_sub(last_loop_ns));
+        last_loop_ns = now;
 
         if let Some(how) = controller.exited() {
             aborts[0] = sup.on_peer_exit("controller", how.to_string());

@@ -260,6 +260,16 @@ impl<const N: usize> Supervision<N> {
         self.fault(AbortReason::Interrupted(signal)).then_some(Reason::User)
     }
 
+    /// The supervision loop ran again after `gap_ns`: a gap longer than the heartbeat
+    /// may pause means the peers have given the supervisor up, and whatever they did
+    /// next (brake and leave) follows from that.
+    pub fn on_loop_gap(&mut self, gap_ns: u64) -> Option<Reason> {
+        if gap_ns <= contract::HEARTBEAT_TIMEOUT_NS {
+            return None;
+        }
+        self.fault(AbortReason::SupervisorStalled { ms: gap_ns / 1_000_000 }).then_some(Reason::PeerFault)
+    }
+
     /// The clock at `now_ns`: a driver silent for too long is hung.
     pub fn on_tick(&mut self, now_ns: u64) -> Option<Reason> {
         let hang_ns = if self.facts.realtime { REALTIME_HANG_NS } else { contract::NO_PROGRESS_NS };
@@ -474,6 +484,16 @@ mod tests {
         assert_eq!(sup.on_peer_exit("plant", "killed by signal 9".into()), None, "already aborted");
         assert_eq!(sup.abort().unwrap().0.to_string(), "plant died: killed by signal 9");
         assert!((sup.abort().unwrap().1 - 0.009).abs() < 1e-12, "at the time it stopped");
+    }
+
+    #[test]
+    fn a_stalled_supervisor_names_itself_before_what_followed() {
+        let scenario = short("wrap", 1.0);
+        let mut sup = Supervision::<4>::new(&scenario, facts(), NOW);
+        assert_eq!(sup.on_loop_gap(contract::HEARTBEAT_TIMEOUT_NS), None);
+        assert_eq!(sup.on_loop_gap(3000 * MS), Some(Reason::PeerFault));
+        sup.on_peer_exit("controller", "exited with status 1".into());
+        assert!(sup.abort().unwrap().0.to_string().starts_with("the supervisor stalled for 3000 ms"));
     }
 
     #[test]

@@ -262,6 +262,8 @@ fn a_stopped_supervisor_is_outlived_safely_and_names_what_happened_when_it_wakes
     assert!(err.contains("braked the arm to rest"), "{err}");
     let s = summary(&dir);
     assert_eq!(s["completed"], false);
+    let reason = s["abort_reason"].as_str().unwrap();
+    assert!(reason.starts_with("the supervisor stalled for"), "{reason}");
     // What the plant published while braking was still in the supervisor's buffer.
     assert_at_rest(&dir);
     assert!(shm_files_of(s["run_id"].as_str().unwrap()).is_empty());

@@ -136,7 +136,7 @@ impl Fault {
             Fault::StopPlant => "SIGSTOP of the plant (hung driver)",
             Fault::StopController => "SIGSTOP of the controller (hung controller)",
             Fault::StopSupervisor => {
-                "SIGSTOP of the supervisor: orphans brake and exit; SIGCONT, it names them"
+                "SIGSTOP of the supervisor: orphans brake and exit; SIGCONT, it names its own stall"
             }
             Fault::NanTorque => "CCS_INJECT controller:nan-torque at a cycle in 300..3000",
             Fault::OverLimitTorque => "CCS_INJECT controller:over-limit-torque at a cycle in 300..3000",
@@ -174,7 +174,7 @@ impl Fault {
             Fault::KillPlant | Fault::StopPlant => &[&["plant"]],
             Fault::KillController | Fault::StopController => &[&["controller"]],
             Fault::KillSupervisor => &[&["supervisor died"]],
-            Fault::StopSupervisor => &[&["plant", "controller"]],
+            Fault::StopSupervisor => &[&["supervisor stalled"]],
             Fault::NanTorque => &[&["controller"], &["nan", "not finite"]],
             Fault::OverLimitTorque => &[&["controller"], &["limit"]],
             Fault::SeqJump => &[&["plant", "driver"], &["seq"]],

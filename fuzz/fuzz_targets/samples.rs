@@ -1,0 +1,40 @@
+//! Arbitrary bytes as every wire sample, checked as the stack checks what another
+//! process publishes (`transport::validate`, `transport::convert::set_from_wire`):
+//! never a panic, and a state that passes is one the stack can use (finite, bounded,
+//! the arm's joint count, a known status).
+#![no_main]
+
+use ipc_types::{contract, ControllerStatus, Heartbeat, JointState, JointTorque, ObstacleSet, RunCommand};
+use libfuzzer_sys::fuzz_target;
+use transport::convert::set_from_wire;
+use transport::heartbeat::HeartbeatWatch;
+use transport::validate::{check_torque, from_bytes, CommandCheck, SeqRule, StateCheck, StatusCheck};
+
+const NOW: u64 = 1 << 62;
+
+fuzz_target!(|data: &[u8]| {
+    // Two states in a row from the same bytes, so the stream rules (seq, stamps,
+    // misses) are exercised too, not only the single-sample ones.
+    let size = core::mem::size_of::<JointState>();
+    let (a, b) = data.split_at(data.len().min(size));
+    for rule in [SeqRule::Next, SeqRule::Increasing] {
+        let mut check = StateCheck::new(4, 1e-3, rule);
+        for bytes in [a, b] {
+            let s: JointState = from_bytes(bytes);
+            if check.check(&s, NOW).is_ok() {
+                assert_eq!(s.links, 4);
+                assert!(s.q[..4].iter().chain(&s.qd[..4]).all(|v| v.is_finite() && v.abs() <= contract::MAX_JOINT_ABS));
+                assert!(s.driver_status().is_some());
+            }
+        }
+    }
+    let _ = check_torque(&from_bytes::<JointTorque>(data), 4, NOW);
+    let _ = CommandCheck::default().check(&from_bytes::<RunCommand>(data));
+    let _ = StatusCheck::new(32).check(&from_bytes::<ControllerStatus>(data));
+    let mut obstacles = arrayvec::ArrayVec::new();
+    if set_from_wire(&from_bytes::<ObstacleSet>(data), &mut obstacles).is_ok() {
+        assert!(obstacles.iter().all(|o| o.position.iter().all(|x| x.is_finite()) && o.soi > 0.0));
+    }
+    let mut watch = HeartbeatWatch::default();
+    watch.heard(&from_bytes::<Heartbeat>(data), NOW);
+});
