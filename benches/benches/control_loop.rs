@@ -35,12 +35,14 @@ fn wrap_in_process(c: &mut Criterion) {
     let mut group = c.benchmark_group("wrap_in_process");
     group.sample_size(10);
     group.bench_function("14000_cycles", |b| {
-        b.iter(|| supervisor::in_process::run(
+        b.iter(|| {
+            supervisor::in_process::run(
                 black_box(&s),
                 &supervisor::record::RecordTo::Nowhere,
                 &supervisor::signals::Interrupt::manual(),
             )
-            .expect("runs"))
+            .expect("runs")
+        })
     });
     group.finish();
 }
