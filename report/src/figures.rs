@@ -106,7 +106,7 @@ struct Bounds {
 impl Bounds {
     fn around(points: impl Iterator<Item = (f64, f64)>) -> Bounds {
         let mut b = Bounds { x: (f64::INFINITY, f64::NEG_INFINITY), y: (f64::INFINITY, f64::NEG_INFINITY) };
-        for (x, y) in points.filter(|(x, y)| x.is_finite() && y.is_finite()) {
+        for (x, y) in points.filter(|(x, y)| plottable(*x) && plottable(*y)) {
             b.x = (b.x.0.min(x), b.x.1.max(x));
             b.y = (b.y.0.min(y), b.y.1.max(y));
         }
@@ -243,9 +243,17 @@ fn time_chart<'a, 'b: 'a>(
     Ok(chart)
 }
 
+/// Values beyond this never span an axis: plotters' tick search does not end on spans
+/// that overflow, and a record may hold anything a faulty driver published.
+const PLOTTABLE: f64 = 1e9;
+
+fn plottable(v: f64) -> bool {
+    v.is_finite() && v.abs() <= PLOTTABLE
+}
+
 fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     values
-        .filter(|v| v.is_finite())
+        .filter(|v| plottable(*v))
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
 }
 
