@@ -17,9 +17,9 @@ impl Rng {
         self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
     }
 
-    /// Uniform in 0..n (n > 0).
+    /// Uniform in 0..n (0 for n = 0).
     pub fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
+        (self.next() % n.max(1) as u64) as usize
     }
 
     pub fn bytes(&mut self, out: &mut [u8]) {

@@ -53,20 +53,9 @@ const EXTREMES: &[&str] = &[
 /// Bytes that matter to TOML and to numbers, for the random mutations.
 const INTERESTING: &[u8] = b"0123456789.eE+-_[]{}=,\"'#\n inftyna\xff\x00";
 
-/// xorshift64*: small, deterministic, good enough to pick mutations.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-}
+#[path = "../../testing/rng.rs"]
+mod rng;
+use rng::Rng;
 
 /// Every shipped scenario and the abort fixture, as (name, TOML text).
 fn sources() -> Vec<(String, String)> {
@@ -236,7 +225,7 @@ fn check(label: String, bytes: &[u8], progress: &Progress, tally: &mut Tally, ep
 
 fn fuzz_all(progress: &Progress, epoch: Instant) -> Tally {
     let mut tally = Tally::default();
-    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let mut rng = Rng::new(0x9E37_79B9_7F4A_7C15);
     for (name, text) in sources() {
         // Structured: every numeric value in turn, with every extreme.
         for (k, &(start, end)) in numeric_values(&text).iter().enumerate() {

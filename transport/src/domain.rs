@@ -188,6 +188,19 @@ fn remove_domain_files(prefix: &str, config: &Config) -> usize {
     removed
 }
 
+/// The files run `run_id` has in shared memory (none once it ended cleanly).
+pub fn shm_files_of(run_id: &str) -> Vec<String> {
+    let prefix = prefix_of(run_id);
+    std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with(&prefix))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
 /// What [`clean_stale_runs`] did.
 #[derive(Debug, Default, Clone, PartialEq, Eq)]
 pub struct CleanupReport {

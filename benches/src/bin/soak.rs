@@ -391,7 +391,7 @@ fn run_case(setup: &Setup, index: usize, fault: Fault, mode: Mode, rng: &mut Rng
     }
     // A killed supervisor's files are for the next start to clean: checked then.
     if fault != Fault::KillSupervisor {
-        let files = shm_files(&case.run_id);
+        let files = transport::domain::shm_files_of(&case.run_id);
         case.check("no shared memory left", files.is_empty(), shm_detail(&files));
     }
     case
@@ -891,18 +891,6 @@ fn kill_if_of_run(pid: i32, run_id: &str) {
     }
 }
 
-fn shm_files(run_id: &str) -> Vec<String> {
-    let prefix = format!("ccs{run_id}_");
-    std::fs::read_dir("/dev/shm")
-        .map(|d| {
-            d.flatten()
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.starts_with(&prefix))
-                .collect()
-        })
-        .unwrap_or_default()
-}
-
 fn shm_detail(files: &[String]) -> String {
     if files.is_empty() {
         "none".into()
@@ -1062,7 +1050,7 @@ fn main() -> Result<ExitCode> {
 fn check_pending(cases: &mut [Case], pending: &mut Vec<usize>, when: &str, said: &str) {
     for i in pending.drain(..) {
         let Some(case) = cases.get_mut(i) else { continue };
-        let files = shm_files(&case.run_id);
+        let files = transport::domain::shm_files_of(&case.run_id);
         let named = said.lines().any(|l| l.contains("dead run") && l.contains(&case.run_id));
         let how =
             if named { "it said it removed this run's shared memory" } else { "it named no such clean-up" };

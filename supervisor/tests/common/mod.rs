@@ -46,17 +46,8 @@ pub fn shortened(name: &str, duration_s: f64, dir: &Path) -> PathBuf {
 }
 
 /// Files in /dev/shm that belong to run `run_id`.
-pub fn shm_files_of(run_id: &str) -> Vec<String> {
-    let prefix = format!("ccs{run_id}_");
-    std::fs::read_dir("/dev/shm")
-        .map(|d| {
-            d.flatten()
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.starts_with(&prefix))
-                .collect()
-        })
-        .unwrap_or_default()
-}
+#[allow(unused_imports)]
+pub use transport::domain::shm_files_of;
 
 /// Last row of a trajectory.csv as numbers (empty cells as NaN).
 pub fn last_row(dir: &Path) -> Vec<f64> {
