@@ -183,6 +183,7 @@ class JointState(ctypes.Structure):
         ("status", ctypes.c_uint32),
         ("faults", ctypes.c_uint32),
         ("rt_granted", ctypes.c_uint32),
+        ("overruns", ctypes.c_uint64),
     ]
 
     @staticmethod

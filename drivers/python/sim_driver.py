@@ -329,6 +329,7 @@ def main():
     safe_stop = False
     faults = 0
     deadline_misses = 0
+    overruns = 0  # cycles this driver itself started more than a period late
     prev_rtt = prev_compute = 0
     k = 0
     while True:
@@ -370,6 +371,9 @@ def main():
         state.prev_compute_ns = prev_compute
         state.wake_lateness_ns = max(0, woke - due) if realtime else 0
         state.deadline_misses = deadline_misses
+        if realtime and woke - due > PERIOD_NS:
+            overruns += 1
+        state.overruns = overruns
         state.status = w.SAFE_STOP if safe_stop else (w.HOLDING if misses_in_row else w.RUNNING)
         state.faults = faults
         ports.publish(state)

@@ -231,6 +231,9 @@ pub struct JointState {
     pub faults: u32,
     /// Bits of [`rt_granted`].
     pub rt_granted: u32,
+    /// Cycles the driver itself started more than a period late, since start: a stalled
+    /// driver never reads as zero misses.
+    pub overruns: u64,
 }
 
 impl JointState {
@@ -420,7 +423,7 @@ mod tests {
     /// padding (every size is the sum of its fields).
     #[test]
     fn layouts_are_fixed_and_unpadded() {
-        assert_eq!(size_of::<JointState>(), 8 * 4 + 8 * MAX_JOINTS * 3 + 8 * 4 + 4 * 4);
+        assert_eq!(size_of::<JointState>(), 8 * 4 + 8 * MAX_JOINTS * 3 + 8 * 4 + 4 * 4 + 8);
         assert_eq!(size_of::<JointTorque>(), 8 * 3 + 8 * MAX_JOINTS + 4 * 2);
         assert_eq!(size_of::<ObstacleSample>(), 4 * 2 + 8 * 6 + 8 * 3);
         assert_eq!(size_of::<ObstacleSet>(), 8 * 2 + 4 * 2 + MAX_OBSTACLES * size_of::<ObstacleSample>());

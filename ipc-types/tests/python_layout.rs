@@ -35,7 +35,8 @@ fn rust_layouts() -> BTreeMap<&'static str, Layout> {
                 links,
                 status,
                 faults,
-                rt_granted
+                rt_granted,
+                overruns
             }),
         ),
         ("ccs::JointTorque", layout!(JointTorque { seq, received_ns, published_ns, tau, links, braking })),

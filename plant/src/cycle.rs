@@ -35,6 +35,12 @@ pub fn pacing(realtime: bool, safe_stopped: bool, at_rest: bool) -> Pacing {
     }
 }
 
+/// A realtime cycle the plant itself started more than a period late (woke after
+/// t_k + P): counted beside deadline misses, so a stalled plant never reads as none.
+pub fn is_overrun(realtime: bool, woke_ns: u64, due_ns: u64, period_ns: u64) -> bool {
+    realtime && woke_ns.saturating_sub(due_ns) > period_ns
+}
+
 /// Until when the plant waits for the torque of the state it published at
 /// `published_ns` (cycle due at `due_ns`, realtime).
 pub fn torque_deadline(
@@ -100,6 +106,14 @@ mod tests {
         assert_eq!(pacing(false, false, true), Pacing::AtOnce);
         assert_eq!(pacing(false, true, false), Pacing::AtOnce, "the brake phase is not slowed down");
         assert_eq!(pacing(false, true, true), Pacing::Idle);
+    }
+
+    #[test]
+    fn only_a_cycle_started_more_than_a_period_late_is_an_overrun() {
+        let p = 1_000_000;
+        assert!(!is_overrun(true, 10 * p + p, 10 * p, p));
+        assert!(is_overrun(true, 10 * p + p + 1, 10 * p, p));
+        assert!(!is_overrun(false, 99 * p, 0, p), "lockstep has no schedule to be late for");
     }
 
     #[test]

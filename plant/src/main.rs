@@ -171,6 +171,7 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
     let mut prev_rtt_ns = 0;
     let mut prev_compute_ns = 0;
     let mut applied = Joints::<N>::zeros();
+    let mut overruns = 0u64;
     for k in 0u64.. {
         let due_ns = match cycle::pacing(realtime, watchdog.is_safe_stopped(), cycle::at_rest(&sim.qd)) {
             Pacing::Schedule => start_ns + k * period_ns,
@@ -180,6 +181,7 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
         sleep_until_ns(due_ns);
         let woke_ns = now_ns();
         prev_start_ns = woke_ns;
+        overruns += u64::from(cycle::is_overrun(realtime, woke_ns, due_ns, period_ns));
 
         match ports.next_command(&mut command_check, &mut reported_bad_command)? {
             Some(CommandKind::Stop) => {
@@ -224,6 +226,7 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
         state.prev_compute_ns = prev_compute_ns;
         state.wake_lateness_ns = if realtime { woke_ns.saturating_sub(due_ns) } else { 0 };
         state.deadline_misses = watchdog.deadline_misses;
+        state.overruns = overruns;
         state.status = watchdog.status().wire();
         state.faults = watchdog.faults;
         match inject.at(k) {

@@ -91,6 +91,7 @@ fn run_n<const N: usize>(
         planned_cycles: planned,
         abort,
         deadline_misses: 0,
+        overruns: 0,
         latency: None,
         run_id: None,
     };

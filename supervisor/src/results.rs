@@ -45,6 +45,8 @@ pub struct Outcome {
     pub planned_cycles: u64,
     pub abort: Option<(AbortReason, f64)>,
     pub deadline_misses: u64,
+    /// Cycles the driver itself started more than a period late.
+    pub overruns: u64,
     pub latency: Option<Latency>,
     /// The iceoryx2 domain of a three-process run.
     pub run_id: Option<String>,
@@ -73,6 +75,8 @@ pub struct Summary {
     pub peak_torque_nm: f64,
     /// Null when the supervisor died and the count died with it.
     pub deadline_misses: Option<u64>,
+    /// Cycles the driver itself started more than a period late; null as above.
+    pub overruns: Option<u64>,
     pub latency_us: Option<Latency>,
     /// The run's iceoryx2 domain (`ccs<run_id>_`), three-process modes only.
     pub run_id: Option<String>,
@@ -94,6 +98,7 @@ impl Summary {
             abort_reason: outcome.abort.as_ref().map(|(r, _)| r.to_string()),
             abort_time_s: outcome.abort.as_ref().map(|(_, t)| *t),
             deadline_misses: Some(outcome.deadline_misses),
+            overruns: Some(outcome.overruns),
             latency_us: outcome.latency,
             run_id: outcome.run_id.clone(),
             ..Summary::of_rows(stats, outcome.redundancy)
@@ -114,6 +119,7 @@ impl Summary {
             abort_reason: Some(SUPERVISOR_DIED.into()),
             abort_time_s: stats.last_t,
             deadline_misses: None,
+            overruns: None,
             latency_us: None,
             run_id: info.run_id.clone(),
             ..Summary::of_rows(stats, info.redundancy)
@@ -142,6 +148,7 @@ impl Summary {
             redundancy,
             peak_torque_nm: stats.peak_torque,
             deadline_misses: None,
+            overruns: None,
             latency_us: None,
             run_id: None,
         }

@@ -442,13 +442,14 @@ fn run_n<const N: usize>(
             use std::io::Write as _;
             let _ = write!(
                 std::io::stderr(),
-                "\r{}: t = {:6.2} s / {:.2} s  active = {}  rtt p99 = {:.0} us  misses = {}   ",
+                "\r{}: t = {:6.2} s / {:.2} s  active = {}  rtt p99 = {:.0} us  misses = {}  overruns = {}   ",
                 scenario.name,
                 sup.sim_time_s(),
                 scenario.duration_s,
                 sup.latest_active(),
                 latency.rtt.percentiles().p99,
-                sup.deadline_misses()
+                sup.deadline_misses(),
+                sup.overruns()
             );
         }
     }
@@ -477,7 +478,7 @@ fn run_n<const N: usize>(
         p.finish(grace(p.name));
     }
     controller.finish(grace(controller.name));
-    let deadline_misses = sup.deadline_misses();
+    let (deadline_misses, overruns) = (sup.deadline_misses(), sup.overruns());
     let outcome = Outcome {
         scenario: scenario.name.clone(),
         mode: opts.mode.as_str().into(),
@@ -486,6 +487,7 @@ fn run_n<const N: usize>(
         planned_cycles: scenario.cycles(),
         abort: sup.into_abort(),
         deadline_misses,
+        overruns,
         latency: Some(latency.summary()),
         run_id: Some(domain.run_id().to_string()),
     };

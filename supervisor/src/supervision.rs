@@ -20,7 +20,7 @@ use transport::validate::{SeqRule, StateCheck, StatusCheck};
 /// After a bad sample from the driver nothing it says is trusted: the run ends this
 /// long after it (wall time) even if no valid state shows the arm at rest. The
 /// controller brakes meanwhile, and so does a driver whose torques stop fitting.
-pub const BAD_SAMPLE_GRACE_NS: u64 = 500_000_000;
+pub const BAD_SAMPLE_GRACE_NS: u64 = 250_000_000;
 /// Realtime: a driver with no valid state for this long is hung (200 cycles).
 pub const REALTIME_HANG_NS: u64 = 200_000_000;
 
@@ -76,6 +76,7 @@ pub struct Supervision<const N: usize> {
     controller_answered: Option<u64>,
     latest_active: usize,
     deadline_misses: u64,
+    overruns: u64,
     rows: u64,
     last_state_ns: u64,
     bad_sample_ns: Option<u64>,
@@ -102,6 +103,7 @@ impl<const N: usize> Supervision<N> {
             controller_answered: None,
             latest_active: 0,
             deadline_misses: 0,
+            overruns: 0,
             rows: 0,
             last_state_ns: now_ns,
             bad_sample_ns: None,
@@ -161,6 +163,7 @@ impl<const N: usize> Supervision<N> {
         }
         self.last_state_ns = now_ns;
         self.deadline_misses = s.deadline_misses;
+        self.overruns = s.overruns;
         let mut decision = Decision { accepted: true, ..Default::default() };
         if status == DriverStatus::SafeStop {
             if let Some(reason) = self.safe_stop_reason(s) {
@@ -328,6 +331,11 @@ impl<const N: usize> Supervision<N> {
 
     pub fn deadline_misses(&self) -> u64 {
         self.deadline_misses
+    }
+
+    /// Cycles the driver itself started more than a period late, as it last said.
+    pub fn overruns(&self) -> u64 {
+        self.overruns
     }
 
     pub fn latest_active(&self) -> usize {

@@ -41,6 +41,7 @@ const KEYS: &[&str] = &[
     "redundancy",
     "peak_torque_nm",
     "deadline_misses",
+    "overruns",
     "latency_us",
 ];
 

@@ -188,6 +188,28 @@ fn a_killed_controller_in_lockstep_brakes_to_rest_on_record() {
     assert!(braking > 50, "only {braking} rows of braking recorded");
 }
 
+/// A plant that stalls (here: stopped for 100 ms, under the 200 ms hang rule) starts
+/// the cycles behind it late: each is counted as an overrun, so the stall shows.
+#[test]
+fn a_stalled_plant_counts_its_overruns() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = shortened("wrap", 2.0, tmp.path());
+    let dir = tmp.path().join("run");
+    let sup = spawn_start(&[scenario.to_str().unwrap()], &dir);
+    let plant = children_named(sup.id(), "plant", Duration::from_secs(20));
+    assert!(wait_for_rows(&dir, Duration::from_secs(20)));
+    std::thread::sleep(Duration::from_millis(300));
+    // SAFETY: plain kill(2) of the plant this test's supervisor spawned.
+    unsafe { libc::kill(plant[0], libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(100));
+    // SAFETY: as above.
+    unsafe { libc::kill(plant[0], libc::SIGCONT) };
+    let o = sup.wait_with_output().unwrap();
+    let s = summary(&dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(s["overruns"].as_u64().unwrap() >= 50, "a 100 ms stall shows as overruns: {s}");
+}
+
 // --- A supervisor that dies or hangs ------------------------------------------------
 
 fn orphans_brake_and_leave(mode: &str) {

@@ -34,8 +34,8 @@ pub enum SampleFault {
     StampFromFuture { field: &'static str, got: u64, now: u64 },
     #[error("sim_time_s = {got} for seq {seq} (expected {expected})")]
     SimTime { got: f64, seq: u64, expected: f64 },
-    #[error("deadline_misses = {got} after {prev}: more misses than cycles")]
-    Misses { got: u64, prev: u64 },
+    #[error("{field} = {got} after {prev}: never back, never more than cycles")]
+    Misses { field: &'static str, got: u64, prev: u64 },
     #[error("{field} = {value}, not 0 or 1")]
     Flag { field: &'static str, value: u32 },
 }
@@ -94,8 +94,8 @@ pub struct StateCheck {
     links: usize,
     period_s: f64,
     rule: SeqRule,
-    /// The last valid cycling state: seq, published_ns, due_ns, deadline_misses.
-    last: Option<(u64, u64, u64, u64)>,
+    /// The last valid cycling state: seq, published_ns, due_ns, deadline_misses, overruns.
+    last: Option<(u64, u64, u64, u64, u64)>,
     last_published_ns: u64,
 }
 
@@ -150,15 +150,19 @@ impl StateCheck {
             if (s.sim_time_s - expected).abs() > 1e-9 * expected.abs().max(1.0) {
                 return Err(SampleFault::SimTime { got: s.sim_time_s, seq: s.seq, expected });
             }
-            if let Some((seq, _, due, misses)) = self.last {
+            if let Some((seq, _, due, misses, overruns)) = self.last {
                 if s.due_ns != 0 && s.due_ns < due {
                     return Err(SampleFault::StampBackwards { field: "due_ns", got: s.due_ns, prev: due });
                 }
-                if s.deadline_misses < misses || s.deadline_misses - misses > s.seq - seq {
-                    return Err(SampleFault::Misses { got: s.deadline_misses, prev: misses });
+                for (field, got, prev) in
+                    [("deadline_misses", s.deadline_misses, misses), ("overruns", s.overruns, overruns)]
+                {
+                    if got < prev || got - prev > s.seq - seq {
+                        return Err(SampleFault::Misses { field, got, prev });
+                    }
                 }
             }
-            self.last = Some((s.seq, s.published_ns, s.due_ns, s.deadline_misses));
+            self.last = Some((s.seq, s.published_ns, s.due_ns, s.deadline_misses, s.overruns));
         }
         self.last_published_ns = s.published_ns;
         Ok(status)
