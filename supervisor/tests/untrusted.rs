@@ -61,19 +61,6 @@ fn wrap_file(dir: &Path) -> PathBuf {
     p
 }
 
-/// `supervisor start` with `CCS_INJECT` set for its children.
-fn start_injected(args: &[&str], inject: &str, out: &Path) -> Output {
-    require_peers();
-    Command::new(SUPERVISOR)
-        .arg("start")
-        .args(args)
-        .arg("--out")
-        .arg(out)
-        .env(transport::inject::VAR, inject)
-        .output()
-        .unwrap()
-}
-
 fn assert_at_rest(dir: &Path) {
     let row = last_row(dir);
     assert!(row[5..9].iter().all(|w| w.abs() < 2e-3), "the arm is not at rest: {:?}", &row[5..9]);
@@ -155,7 +142,8 @@ fn nan_and_over_limit_torques_are_named_and_the_arm_brakes_to_rest_on_record() {
         [("nan-torque", "torques that are not finite"), ("over-limit-torque", "torques over the limit")]
     {
         let dir = tmp.path().join(fault);
-        let o = start_injected(&["wrap", "--mode", "lockstep"], &format!("controller:{fault}@1000"), &dir);
+        let inject = format!("controller:{fault}@1000");
+        let o = start_with_env(&["wrap", "--mode", "lockstep"], &[(transport::inject::VAR, &inject)], &dir);
         assert!(!o.status.success());
         let s = summary(&dir);
         let reason = s["abort_reason"].as_str().unwrap();

@@ -165,8 +165,9 @@ fn reap_dead_nodes(config: &Config) -> (usize, usize) {
     (alive, dead)
 }
 
-/// Removes the domain's management segment once no node is alive; returns how many
-/// files went.
+/// Removes what is left of the domain in shared memory once no node is alive (its
+/// management segment, and the files of a process killed half-way through making a
+/// service); returns how many files went.
 fn remove_domain_files(prefix: &str, config: &Config) -> usize {
     let (alive, _) = reap_dead_nodes(config);
     if alive > 0 {
@@ -177,10 +178,7 @@ fn remove_domain_files(prefix: &str, config: &Config) -> usize {
         for entry in entries.flatten() {
             let name = entry.file_name();
             let name = name.to_string_lossy();
-            if name.starts_with(prefix)
-                && name.ends_with("global_mgmt")
-                && std::fs::remove_file(entry.path()).is_ok()
-            {
+            if name.starts_with(prefix) && std::fs::remove_file(entry.path()).is_ok() {
                 removed += 1;
             }
         }

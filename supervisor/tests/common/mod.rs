@@ -21,8 +21,20 @@ pub fn require_peers() {
 }
 
 pub fn start(args: &[&str], out: &Path) -> Output {
+    start_with_env(args, &[], out)
+}
+
+/// `supervisor start ARGS --out OUT` with `env` set for it and the children it spawns.
+pub fn start_with_env(args: &[&str], env: &[(&str, &str)], out: &Path) -> Output {
     require_peers();
-    Command::new(SUPERVISOR).arg("start").args(args).arg("--out").arg(out).output().expect("supervisor runs")
+    Command::new(SUPERVISOR)
+        .arg("start")
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .envs(env.iter().copied())
+        .output()
+        .expect("supervisor runs")
 }
 
 pub fn summary(dir: &Path) -> Value {
