@@ -18,15 +18,18 @@ fn heartbeat_loss_brakes_the_arm_to_rest(mode: CycleMode) {
     let push = 30.0;
     // Move the arm, with the supervisor's heartbeat going.
     let mut s = bench.next_state(Duration::from_secs(5));
+    let mut last_beat = Instant::now();
     for _ in 0..300 {
+        last_beat = Instant::now();
         bench.beat();
         bench.torque(s.seq, push);
         s = bench.next_state(Duration::from_secs(5));
     }
     assert!(rate(&s) > 0.05, "the arm moves: {:?}", &s.qd[..4]);
 
-    // The heartbeat stops; the "controller" goes on answering every state.
-    let silent_from = Instant::now();
+    // The heartbeat stops (silence counts from the last one sent); the "controller"
+    // goes on answering every state.
+    let silent_from = last_beat;
     let mut stopped_after = None;
     let mut last = s;
     let mut applied_after_stop = 0;
