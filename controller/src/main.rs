@@ -8,7 +8,7 @@ use anyhow::{bail, Context, Result};
 use arm_model::scenario::Scenario;
 use arm_model::{with_links, Joints};
 use clap::Parser;
-use controller::cycle::{decide, Action, Situation, STALE_PERIODS};
+use controller::cycle::{decide, Action, Situation, LOCKSTEP_POLL_NS, STALE_PERIODS};
 use controller::obstacle_feed::{ObstacleFeed, ObstacleList};
 use controller::{braking_torque, ConfigurationController};
 use ipc_types::{
@@ -88,7 +88,14 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
     let mut heartbeat = HeartbeatWatch::default();
     let mut pending: Option<(JointState, Option<SampleFault>)> = None;
     loop {
-        wake.timed_wait(|_| {}, IDLE_POLL).context("waiting for a state")?;
+        // Lockstep: the next state is usually microseconds away, and waking across
+        // cores costs more; poll a bounded window, then sleep on the event. After a
+        // poll found it, drain its notification or the next wait returns at once.
+        if lockstep && poll_for_state(&state_in, LOCKSTEP_POLL_NS)? {
+            wake.try_wait(|_| {}).context("draining the wake-up")?;
+        } else {
+            wake.timed_wait(|_| {}, IDLE_POLL).context("waiting for a state")?;
+        }
         let now = now_ns();
         if std::os::unix::process::parent_id() != parent {
             bail!("the supervisor is gone; stopping");
@@ -191,4 +198,19 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
         status_out.send_copy(status).context("publishing status")?;
         pending = None;
     }
+}
+
+/// Polls for up to `window_ns` until a state is there; whether one came.
+fn poll_for_state(
+    state_in: &iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, JointState, ()>,
+    window_ns: u64,
+) -> Result<bool> {
+    let until = now_ns() + window_ns;
+    while now_ns() < until {
+        if state_in.has_samples().context("polling for a state")? {
+            return Ok(true);
+        }
+        std::hint::spin_loop();
+    }
+    Ok(false)
 }

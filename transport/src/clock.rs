@@ -12,6 +12,11 @@ pub fn now_ns() -> u64 {
 
 /// Sleeps until monotonic time `deadline_ns` (returns at once if it has passed).
 pub fn sleep_until_ns(deadline_ns: u64) {
+    // A deadline already past needs no syscall: the kernel's path for it still costs
+    // tens of microseconds here (measured in lockstep, where every cycle is "at once").
+    if deadline_ns <= now_ns() {
+        return;
+    }
     let ts = libc::timespec {
         tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
         tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
