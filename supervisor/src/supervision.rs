@@ -198,9 +198,10 @@ impl<const N: usize> Supervision<N> {
             return Some(AbortReason::DriverSafeStop { peer: driver, cause: "its dynamics failed" });
         }
         if s.faults & driver_fault::SUPERVISOR_TIMEOUT != 0 {
+            // Whatever the supervisor saw first after waking, the cause was its stall.
             return Some(AbortReason::DriverSafeStop {
                 peer: driver,
-                cause: "it heard no heartbeat from the supervisor",
+                cause: "it heard no heartbeat: the supervisor stalled",
             });
         }
         if s.faults & driver_fault::CONTROLLER_TIMEOUT == 0 {

@@ -273,7 +273,8 @@ fn a_stopped_supervisor_is_outlived_safely_and_names_what_happened_when_it_wakes
     let s = summary(&dir);
     assert_eq!(s["completed"], false);
     let reason = s["abort_reason"].as_str().unwrap();
-    assert!(reason.starts_with("the supervisor stalled for"), "{reason}");
+    // Named from its own loop gap, or from the driver's word if that came first.
+    assert!(reason.contains("supervisor stalled"), "{reason}");
     // What the plant published while braking was still in the supervisor's buffer.
     assert_at_rest(&dir);
     assert!(shm_files_of(s["run_id"].as_str().unwrap()).is_empty());

@@ -72,7 +72,7 @@ const CSV_POLL: Duration = Duration::from_millis(10);
 /// The scenarios' period (both shipped scenarios use 1 ms).
 const PERIOD_S: f64 = 1e-3;
 const WRAP_S: f64 = 4.0;
-const RECTANGLE_S: f64 = 120.0;
+const RECTANGLE_S: f64 = 600.0;
 const INJECT_CYCLES: std::ops::Range<u64> = 300..3000;
 const SIGNAL_DELAY_S: (f64, f64) = (0.3, 2.5);
 
