@@ -19,10 +19,9 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-/// After an abort the arm brakes until every joint is slower than this, rad/s...
-pub const AT_REST_RAD_S: f64 = 1e-3;
-/// ...or for at most this long, s.
-pub const MAX_BRAKING_S: f64 = 10.0;
+// After an abort the arm brakes to rest, or for at most the contract's longest
+// braking time: one rule for drivers and supervisor.
+use ipc_types::contract::{AT_REST_RAD_S, MAX_BRAKING_S};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CycleRecord {

@@ -8,6 +8,7 @@
 //! is bad (every sample from another process is validated), when a silent peer counts
 //! as hung, and when the run is over.
 
+use crate::record::run_is_over;
 use crate::safety::{AbortReason, Observation, SafetyMonitor};
 use crate::signals::Signal;
 use arm_model::obstacle::ObstacleList;
@@ -298,15 +299,8 @@ impl<const N: usize> Supervision<N> {
     /// The scenario's cycles are done, or, after an abort, the arm is at rest or has
     /// braked long enough: nothing more is recorded.
     fn is_complete(&self) -> bool {
-        let t = self.prev.map_or(0.0, |p| p.sim_time_s);
-        match &self.abort {
-            None => self.rows >= self.planned,
-            Some((_, at)) => {
-                let qd_max =
-                    self.prev.map_or(0.0, |p| p.qd[..N].iter().fold(0.0, |m: f64, w| m.max(w.abs())));
-                qd_max < contract::AT_REST_RAD_S || t - at > contract::MAX_BRAKING_S
-            }
-        }
+        let qd_max = self.prev.map_or(0.0, |p| joints::<N>(&p.qd).amax());
+        run_is_over(self.rows, self.planned, self.sim_time_s(), self.abort.as_ref().map(|a| a.1), qd_max)
     }
 
     pub fn abort(&self) -> Option<&(AbortReason, f64)> {
