@@ -33,6 +33,7 @@ fn lockstep_wrap(c: &mut Criterion) {
     let scenario_file = tmp.join("wrap.toml");
     std::fs::write(&scenario_file, text).expect("scenario file");
     let opts = StackOptions {
+        wait: transport::args::WaitMode::default(),
         mode: CycleMode::Lockstep,
         cores: None,
         scenario_file,

@@ -86,6 +86,7 @@ fn run_n<const N: usize>(
     let outcome = Outcome {
         scenario: scenario.name.clone(),
         mode: "in-process".into(),
+        wait: None,
         driver: "sim".into(),
         redundancy: scenario.redundancy(),
         planned_cycles: planned,

@@ -12,7 +12,7 @@ use supervisor::stack::{Driver, StackOptions};
 
 /// The run id an external driver uses when none is given (see docs/driver-guide.md).
 const DEFAULT_EXTERNAL_RUN: &str = "000000000001";
-use transport::args::CycleMode;
+use transport::args::{CycleMode, WaitMode};
 
 #[derive(Parser)]
 #[command(version, about = "Configuration-control stack: run scenarios and write their results")]
@@ -44,6 +44,9 @@ enum Command {
         /// 000000000001, the id drivers use by default).
         #[arg(long)]
         run: Option<String>,
+        /// How the plant and the controller wait for their samples (SPEC section 3).
+        #[arg(long, value_enum, default_value_t = WaitMode::Hybrid)]
+        wait: WaitMode,
     },
     /// List the built-in scenarios.
     List,
@@ -135,7 +138,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             }
             Ok(std::process::ExitCode::SUCCESS)
         }
-        Command::Start { scenario, mode, out, cores, driver, driver_timeout, run } => {
+        Command::Start { scenario, mode, out, cores, driver, driver_timeout, run, wait } => {
             let (text, file) = Scenario::resolve_source(&scenario)?;
             let s = Scenario::from_toml(&text, &file)?;
             if driver == DriverKind::External && mode == Mode::InProcess {
@@ -169,6 +172,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                     Mode::InProcess => "in-process",
                 }
                 .into(),
+                wait: three_process.then(|| wait.as_str().to_string()),
                 driver: match driver {
                     DriverKind::Sim => "sim",
                     DriverKind::External => "external",
@@ -187,6 +191,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                 Mode::Realtime | Mode::Lockstep => {
                     let opts = StackOptions {
                         mode: if mode == Mode::Realtime { CycleMode::Realtime } else { CycleMode::Lockstep },
+                        wait,
                         cores,
                         scenario_file: std::path::absolute(&scenario_file)?,
                         interrupt,

@@ -39,6 +39,8 @@ pub struct Latency {
 pub struct Outcome {
     pub scenario: String,
     pub mode: String,
+    /// The wait strategy of a three-process run (`sleep`, `hybrid`, `spin`).
+    pub wait: Option<String>,
     pub driver: String,
     pub redundancy: usize,
     /// Cycles the scenario asked for.
@@ -57,6 +59,8 @@ pub struct Outcome {
 pub struct Summary {
     pub scenario: String,
     pub mode: String,
+    /// The wait strategy of a three-process run (`sleep`, `hybrid`, `spin`).
+    pub wait: Option<String>,
     pub driver: String,
     pub cycles: u64,
     pub sim_time_s: f64,
@@ -90,6 +94,7 @@ impl Summary {
         Summary {
             scenario: outcome.scenario.clone(),
             mode: outcome.mode.clone(),
+            wait: outcome.wait.clone(),
             driver: outcome.driver.clone(),
             cycles,
             sim_time_s: cycles as f64 * period_s,
@@ -111,6 +116,7 @@ impl Summary {
         Summary {
             scenario: info.scenario.clone(),
             mode: info.mode.clone(),
+            wait: info.wait.clone(),
             driver: info.driver.clone(),
             cycles: stats.cycles,
             sim_time_s: stats.cycles as f64 * info.period_s,
@@ -132,6 +138,7 @@ impl Summary {
         Summary {
             scenario: String::new(),
             mode: String::new(),
+            wait: None,
             driver: String::new(),
             cycles: stats.cycles,
             sim_time_s: 0.0,
@@ -226,6 +233,9 @@ impl RunStats {
 pub struct RunInfo {
     pub scenario: String,
     pub mode: String,
+    /// The wait strategy of a three-process run (`sleep`, `hybrid`, `spin`).
+    #[serde(default)]
+    pub wait: Option<String>,
     pub driver: String,
     /// The iceoryx2 run id of a three-process run.
     pub run_id: Option<String>,

@@ -26,7 +26,7 @@ use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
-use transport::args::{CycleMode, ProcessArgs};
+use transport::args::{CycleMode, ProcessArgs, WaitMode};
 use transport::clock::now_ns;
 use transport::convert::set_to_wire;
 use transport::rt::{self, RtRequest};
@@ -50,6 +50,8 @@ const CONTROLLER_PRIORITY: i32 = 79;
 #[derive(Debug, Clone)]
 pub struct StackOptions {
     pub mode: CycleMode,
+    /// How the plant and the controller wait for their samples.
+    pub wait: WaitMode,
     /// Cores for the plant and the controller (realtime: default 0 and 1).
     pub cores: Option<[usize; 2]>,
     /// The scenario file the children load.
@@ -275,6 +277,7 @@ fn run_n<const N: usize>(
         run: domain.run_id().to_string(),
         scenario: opts.scenario_file.clone(),
         mode: opts.mode,
+        wait: opts.wait,
         core,
         fifo: realtime.then_some(priority),
         mlock: realtime,
@@ -482,6 +485,7 @@ fn run_n<const N: usize>(
     let outcome = Outcome {
         scenario: scenario.name.clone(),
         mode: opts.mode.as_str().into(),
+        wait: Some(opts.wait.as_str().into()),
         driver: if plant.is_some() { "sim" } else { "external" }.into(),
         redundancy: scenario.redundancy(),
         planned_cycles: scenario.cycles(),

@@ -21,6 +21,32 @@ impl CycleMode {
     }
 }
 
+/// How the plant and the controller wait for the samples of a cycle (SPEC section 3;
+/// the constants of each are in [`crate::wait`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum WaitMode {
+    /// Block on the iceoryx2 event: least CPU, and on a VM the slowest wake-up.
+    Sleep,
+    /// Sleep on absolute deadlines until shortly before a sample is due, poll a
+    /// bounded window, then fall back to the event.
+    #[default]
+    Hybrid,
+    /// Poll without sleeping: least latency, a whole core each.
+    Spin,
+}
+
+impl WaitMode {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            WaitMode::Sleep => "sleep",
+            WaitMode::Hybrid => "hybrid",
+            WaitMode::Spin => "spin",
+        }
+    }
+
+    pub const ALL: [WaitMode; 3] = [WaitMode::Sleep, WaitMode::Hybrid, WaitMode::Spin];
+}
+
 #[derive(Debug, Clone, PartialEq, clap::Args)]
 pub struct ProcessArgs {
     /// The run's id (its iceoryx2 domain).
@@ -31,6 +57,9 @@ pub struct ProcessArgs {
     pub scenario: PathBuf,
     #[arg(long, value_enum, default_value_t = CycleMode::Realtime)]
     pub mode: CycleMode,
+    /// How to wait for the samples of a cycle.
+    #[arg(long, value_enum, default_value_t = WaitMode::Hybrid)]
+    pub wait: WaitMode,
     /// Pin to this core.
     #[arg(long)]
     pub core: Option<usize>,
@@ -56,6 +85,8 @@ impl ProcessArgs {
             self.scenario.display().to_string(),
             "--mode".into(),
             self.mode.as_str().into(),
+            "--wait".into(),
+            self.wait.as_str().into(),
         ];
         if let Some(c) = self.core {
             v.extend(["--core".into(), c.to_string()]);
@@ -87,6 +118,7 @@ mod tests {
             run: "0123456789ab".into(),
             scenario: "/tmp/x y/scenario.toml".into(),
             mode: CycleMode::Lockstep,
+            wait: WaitMode::Spin,
             core: Some(1),
             fifo: Some(80),
             mlock: true,

@@ -202,6 +202,7 @@ fn stack_run(out: &Path, cycles: u64) -> Result<stack::StackRun> {
     let scenario_file = std::path::absolute(out.join("scenario.toml"))?;
     std::fs::write(&scenario_file, &text)?;
     let opts = StackOptions {
+        wait: transport::args::WaitMode::default(),
         mode: CycleMode::Realtime,
         cores: Some([0, 1]),
         scenario_file,

@@ -15,7 +15,7 @@ use ipc_types::{
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-use transport::args::{CycleMode, ProcessArgs};
+use transport::args::{CycleMode, ProcessArgs, WaitMode};
 use transport::clock::now_ns;
 use transport::{ports, RunDomain};
 
@@ -57,6 +57,7 @@ impl Bench {
             run: domain.run_id().into(),
             scenario: scenario_file,
             mode,
+            wait: WaitMode::default(),
             core: None,
             fifo: None,
             mlock: false,
