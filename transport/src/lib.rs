@@ -1,6 +1,7 @@
 //! How the stack's processes meet over iceoryx2: one domain per run ([`domain`]), the
 //! services with their QoS in one place ([`ports`]), the monotonic clock ([`clock`])
-//! and the real-time settings a process asks for ([`rt`]).
+//! the real-time settings a process asks for ([`rt`]) and how it waits for a sample
+//! ([`wait`]).
 
 pub mod args;
 pub mod clock;
@@ -11,5 +12,6 @@ pub mod inject;
 pub mod ports;
 pub mod rt;
 pub mod validate;
+pub mod wait;
 
 pub use domain::RunDomain;

@@ -1,0 +1,75 @@
+//! The wait primitives over real iceoryx2 events: a wake-up ends a sleep, a deadline
+//! ends it too, and a poll that found its sample leaves the peer's notify without a
+//! syscall until the waiter drains. Nothing here asserts how fast.
+
+use ipc_types::{service, JointState};
+use std::time::Duration;
+use transport::clock::now_ns;
+use transport::wait::EventWait;
+use transport::{ports, RunDomain};
+
+struct Pair {
+    domain: RunDomain,
+}
+
+impl Drop for Pair {
+    fn drop(&mut self) {
+        self.domain.remove_leftovers();
+    }
+}
+
+#[test]
+fn a_sample_and_its_notification_end_the_wait_and_a_deadline_ends_it_without() {
+    let pair = Pair { domain: RunDomain::new_unique() };
+    let d = &pair.domain;
+    let node = d.node("waiter").unwrap();
+    let states = ports::subscriber::<JointState>(&node, d, service::JOINT_STATE, 1).unwrap();
+    let listener = ports::listener(&node, d, service::CONTROLLER_WAKE).unwrap();
+    let wait = EventWait::new(&listener);
+
+    // Nobody publishes: the wait ends at its deadline with nothing.
+    let until = now_ns() + 2_000_000;
+    let got = wait.wait_for::<Box<dyn std::error::Error>>(0, until, || Ok(states.has_samples()?)).unwrap();
+    assert!(!got);
+    assert!(now_ns() >= until);
+
+    // Another thread publishes and notifies while this one sleeps on the event.
+    let run = d.run_id().to_string();
+    let publisher = std::thread::spawn(move || {
+        let d = RunDomain::join(&run).unwrap();
+        let node = d.node("notifier").unwrap();
+        let out = ports::publisher::<JointState>(&node, &d, service::JOINT_STATE).unwrap();
+        let wake = ports::notifier(&node, &d, service::CONTROLLER_WAKE).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        out.send_copy(JointState { seq: 7, ..Default::default() }).unwrap();
+        wake.notify().unwrap();
+        std::thread::sleep(Duration::from_millis(200));
+    });
+    let until = now_ns() + 5_000_000_000;
+    let got = wait.wait_for::<Box<dyn std::error::Error>>(0, until, || Ok(states.has_samples()?)).unwrap();
+    assert!(got, "the notification woke the waiter before its deadline");
+    assert!(now_ns() < until);
+    assert_eq!(states.receive().unwrap().unwrap().seq, 7);
+    publisher.join().unwrap();
+}
+
+#[test]
+fn an_undrained_notification_wakes_the_next_sleep_at_once_and_a_drain_clears_it() {
+    let pair = Pair { domain: RunDomain::new_unique() };
+    let d = &pair.domain;
+    let node = d.node("both").unwrap();
+    let listener = ports::listener(&node, d, service::DRIVER_WAKE).unwrap();
+    let notifier = ports::notifier(&node, d, service::DRIVER_WAKE).unwrap();
+    let wait = EventWait::new(&listener);
+
+    notifier.notify().unwrap();
+    // Queued and not drained: a sleep of up to 10 s returns because the fd is readable.
+    let until = now_ns() + 10_000_000_000;
+    wait.sleep_until(until).unwrap();
+    assert!(now_ns() < until);
+    // Drained: the same sleep now runs to its (short) deadline.
+    wait.drain().unwrap();
+    let until = now_ns() + 3_000_000;
+    wait.sleep_until(until).unwrap();
+    assert!(now_ns() >= until, "woke without a notification");
+}
