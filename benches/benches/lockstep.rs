@@ -43,6 +43,7 @@ fn lockstep_wrap(c: &mut Criterion) {
         bin_dir: Some(release_dir()),
         driver: stack::Driver::Sim,
         run_id: None,
+        trace_cycles: false,
     };
     let mut group = c.benchmark_group("lockstep_three_processes");
     group.sample_size(10);

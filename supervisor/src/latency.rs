@@ -93,12 +93,74 @@ fn cumulative(h: &Histogram<u64>, upto: u64) -> u64 {
     h.iter_recorded().take_while(|v| v.value_iterated_to() <= upto).map(|v| v.count_at_value()).sum()
 }
 
-/// The three series of a realtime run.
+/// One cycle as the states of a run told it (the latency tool's per-cycle record, so a
+/// stall can be found in time). State k carries cycle k's wake lateness and overrun
+/// count, and cycle k-1's rtt, compute and deadline-miss count: those are filled in
+/// when state k+1 comes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CycleSample {
+    pub seq: u64,
+    /// When the cycle was due, monotonic ns (0 in lockstep).
+    pub due_ns: u64,
+    pub wake_lateness_ns: u64,
+    /// `None`: no torque came (a miss), or the run ended before the next state.
+    pub rtt_ns: Option<u64>,
+    pub compute_ns: Option<u64>,
+    /// This cycle's torque did not arrive by the deadline.
+    pub missed: bool,
+    /// The driver itself started this cycle more than a period late.
+    pub overrun: bool,
+}
+
+/// Per-cycle samples in a buffer reserved once: recording never allocates, and cycles
+/// beyond the reserved capacity are counted, not kept.
+#[derive(Debug, Clone, Default)]
+pub struct CycleTrace {
+    pub cycles: Vec<CycleSample>,
+    /// Cycles that did not fit.
+    pub dropped: u64,
+    /// Cumulative counts of the last state, to tell which cycle added to them.
+    last_misses: u64,
+    last_overruns: u64,
+}
+
+impl CycleTrace {
+    pub fn with_capacity(cycles: usize) -> CycleTrace {
+        CycleTrace { cycles: Vec::with_capacity(cycles), ..Default::default() }
+    }
+
+    fn record(&mut self, s: &ipc_types::JointState) {
+        if let Some(prev) = self.cycles.last_mut().filter(|p| p.seq + 1 == s.seq) {
+            prev.rtt_ns = (s.prev_rtt_ns > 0).then_some(s.prev_rtt_ns);
+            prev.compute_ns = (s.prev_rtt_ns > 0).then_some(s.prev_compute_ns);
+            prev.missed = s.deadline_misses > self.last_misses;
+        }
+        let overrun = s.overruns > self.last_overruns;
+        (self.last_misses, self.last_overruns) = (s.deadline_misses, s.overruns);
+        if self.cycles.len() == self.cycles.capacity() {
+            self.dropped += 1;
+            return;
+        }
+        self.cycles.push(CycleSample {
+            seq: s.seq,
+            due_ns: s.due_ns,
+            wake_lateness_ns: s.wake_lateness_ns,
+            rtt_ns: None,
+            compute_ns: None,
+            missed: false,
+            overrun,
+        });
+    }
+}
+
+/// The three series of a realtime run, and, when asked for, every cycle.
 #[derive(Debug, Clone)]
 pub struct LatencyRecorder {
     pub rtt: Series,
     pub compute: Series,
     pub wake_lateness: Series,
+    /// Empty (capacity 0) unless made with [`LatencyRecorder::with_trace`].
+    pub trace: CycleTrace,
 }
 
 impl Default for LatencyRecorder {
@@ -107,13 +169,22 @@ impl Default for LatencyRecorder {
             rtt: Series::new("rtt"),
             compute: Series::new("compute"),
             wake_lateness: Series::new("wake_lateness"),
+            trace: CycleTrace::default(),
         }
     }
 }
 
 impl LatencyRecorder {
+    /// Also keeps up to `cycles` cycles one by one (reserved here, once).
+    pub fn with_trace(cycles: usize) -> Self {
+        LatencyRecorder { trace: CycleTrace::with_capacity(cycles), ..Default::default() }
+    }
+
     /// The figures a valid state carries about its cycle and the one before it.
     pub fn record(&mut self, s: &ipc_types::JointState, realtime: bool, period_ns: u64) {
+        if self.trace.cycles.capacity() > 0 {
+            self.trace.record(s);
+        }
         // State 0 has no cycle before it; a cycle whose torque never came has no rtt.
         if s.seq > 0 && s.prev_rtt_ns > 0 {
             if realtime {
@@ -163,6 +234,46 @@ mod tests {
                                                  // ...adds the 4, 3, 2 and 1 ms that the next cycles waited.
         assert_eq!(s.hist.len(), 101);
         assert!(s.percentiles().p99 >= 4000.0 - 5.0, "{:?}", s.percentiles());
+    }
+
+    fn state(seq: u64, rtt: u64, misses: u64, overruns: u64) -> ipc_types::JointState {
+        ipc_types::JointState {
+            seq,
+            due_ns: 1_000 + seq * 1_000_000,
+            wake_lateness_ns: 10 + seq,
+            prev_rtt_ns: rtt,
+            prev_compute_ns: rtt / 10,
+            deadline_misses: misses,
+            overruns,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn the_trace_puts_each_figure_on_its_own_cycle_and_never_grows() {
+        let mut l = LatencyRecorder::with_trace(3);
+        let ptr = l.trace.cycles.as_ptr();
+        // Cycle 1's torque never came (state 2: rtt 0, one miss); cycle 2 overran.
+        for s in [state(0, 0, 0, 0), state(1, 500, 0, 0), state(2, 0, 1, 1), state(3, 700, 1, 1)] {
+            l.record(&s, true, 1_000_000);
+        }
+        let c = &l.trace.cycles;
+        assert_eq!((c.len(), l.trace.dropped), (3, 1));
+        assert_eq!(c.as_ptr(), ptr, "the reserved buffer was reallocated");
+        assert_eq!(c.iter().map(|c| c.seq).collect::<Vec<_>>(), [0, 1, 2]);
+        assert_eq!(c.iter().map(|c| c.rtt_ns).collect::<Vec<_>>(), [Some(500), None, Some(700)]);
+        assert_eq!(c[2].compute_ns, Some(70));
+        assert_eq!(c.iter().map(|c| c.missed).collect::<Vec<_>>(), [false, true, false]);
+        assert_eq!(c.iter().map(|c| c.overrun).collect::<Vec<_>>(), [false, false, true]);
+        assert_eq!(c[1].wake_lateness_ns, 11);
+        assert_eq!(l.wake_lateness.hist.len(), 4, "the histograms still see every state");
+    }
+
+    #[test]
+    fn without_a_trace_nothing_is_kept() {
+        let mut l = LatencyRecorder::default();
+        l.record(&state(0, 0, 0, 0), true, 1_000_000);
+        assert!(l.trace.cycles.is_empty() && l.trace.dropped == 0);
     }
 
     #[test]

@@ -5,6 +5,7 @@
 //! in one loop ([`in_process`]).
 
 pub mod conformance;
+pub mod cpu;
 pub mod in_process;
 pub mod latency;
 pub mod record;

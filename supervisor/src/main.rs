@@ -205,6 +205,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                             },
                         },
                         run_id,
+                        trace_cycles: false,
                     };
                     let _cores = if mode == Mode::Realtime {
                         Some(transport::rt::CoreLock::acquire().context("taking the realtime lock")?)

@@ -6,6 +6,7 @@
 //! it records every cycle, enforces c <= r on its own, watches its peers, and ends the
 //! run safely when the scenario is done, aborted, interrupted, or a peer fails.
 
+use crate::cpu::{CpuWindow, PeerCpu};
 use crate::latency::LatencyRecorder;
 use crate::record::{RecordTo, Recorded, Recorder};
 use crate::results::{Outcome, WriteError};
@@ -34,6 +35,9 @@ use transport::{ports, RunDomain};
 
 /// How long the plant and the controller get to come up.
 const READY_TIMEOUT: Duration = Duration::from_secs(10);
+/// Cycles a per-cycle trace keeps beyond the scenario's own (a brake phase, the last
+/// states of a stop).
+const TRACE_SLACK: usize = 4096;
 
 /// Who drives the arm.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -67,6 +71,9 @@ pub struct StackOptions {
     pub driver: Driver,
     /// The run's id; a fresh one when `None`. An external driver must be told it.
     pub run_id: Option<String>,
+    /// Keep every cycle's latency figures in [`LatencyRecorder::trace`] (the latency
+    /// tool); off for normal runs.
+    pub trace_cycles: bool,
 }
 
 /// What a three-process run produced.
@@ -76,6 +83,8 @@ pub struct StackRun {
     /// The summary's numbers; the rows are in `trajectory.csv`.
     pub recorded: Recorded,
     pub latency: LatencyRecorder,
+    /// CPU time of each spawned peer from the start command to the end of cycling.
+    pub cpu: Vec<PeerCpu>,
     /// What each process asked for and was granted, and other things worth saying.
     pub notes: Vec<String>,
 }
@@ -383,12 +392,19 @@ fn run_n<const N: usize>(
         next_ns: 0,
     };
     heartbeats.tick(now_ns())?;
+    let peers = plant.iter().chain([&controller]).map(|p| (p.name, p.pid()));
+    let cpu_window = CpuWindow::start(peers.collect::<Vec<_>>());
     commands.send(CommandKind::Start, Reason::None)?;
     let started_ns = now_ns();
 
     let period_ns = (scenario.period_s * 1e9).round() as u64;
     let mut recorder = Recorder::<N>::new(scenario, &opts.record)?;
-    let mut latency = LatencyRecorder::default();
+    let mut latency = if opts.trace_cycles {
+        // Reserved once: the loop below never allocates for it.
+        LatencyRecorder::with_trace(scenario.cycles() as usize + TRACE_SLACK)
+    } else {
+        LatencyRecorder::default()
+    };
     let mut sup = Supervision::<N>::new(scenario, RunFacts { driver: driver_name, realtime }, now_ns());
     let poll = if realtime { Duration::from_micros(1000) } else { Duration::from_micros(100) };
     let mut next_progress_ns = now_ns();
@@ -460,6 +476,7 @@ fn run_n<const N: usize>(
         use std::io::Write as _;
         let _ = writeln!(std::io::stderr());
     }
+    let cpu = cpu_window.end();
     let wall_s = (now_ns() - started_ns) as f64 / 1e9;
     let rows = recorder.rows();
     notes.push(format!(
@@ -495,5 +512,5 @@ fn run_n<const N: usize>(
         latency: Some(latency.summary()),
         run_id: Some(domain.run_id().to_string()),
     };
-    Ok(StackRun { outcome, recorded: recorder.finish(), latency, notes })
+    Ok(StackRun { outcome, recorded: recorder.finish(), latency, cpu, notes })
 }

@@ -212,6 +212,7 @@ fn stack_run(out: &Path, cycles: u64) -> Result<stack::StackRun> {
         bin_dir: None,
         driver: Driver::Sim,
         run_id: None,
+        trace_cycles: false,
     };
     let run = stack::run(&scenario, &opts)?;
     anyhow::ensure!(run.outcome.abort.is_none(), "the stack's run did not complete: {:?}", run.outcome.abort);
