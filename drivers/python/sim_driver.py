@@ -3,13 +3,21 @@
 scenario file describes and honours the driver contract (docs/driver-guide.md).
 
     python3 drivers/python/sim_driver.py --scenario scenarios/wrap.toml [--run 000000000001]
-        [--mode realtime|lockstep] [--core N] [--fifo PRIO] [--mlock]
+        [--mode realtime|lockstep] [--wait sleep|hybrid|spin] [--core N] [--fifo PRIO] [--mlock]
 
 Per cycle k, on absolute 1 ms deadlines: publish JointState{seq k} and wake the
 controller; wait for JointTorque{seq k} until the deadline; apply it over the period
 (NaN, infinite or over-limit torques never); hold the last good torque for 3 missed
 cycles, then make a safe stop (no drive torque, joints braked by damping) until a start
 command; leave on the stop command.
+
+How it waits, for cycle t_k and for the torque, is its wait strategy (SPEC section 3,
+the Rust side's in transport/src/wait.rs): `sleep` sleeps to t_k and on the driver_wake
+event; `spin` polls the clock and the torque subscriber without sleeping; `hybrid` (the
+default) sleeps to WAKE_EARLY_NS before t_k and polls the clock from there, then polls
+for the torque for TORQUE_POLL_NS (LOCKSTEP_POLL_NS in lockstep) before it sleeps on
+the event. Every wait on the event ends at its deadline to within tens of microseconds:
+see EventWait.
 
 The heartbeat rule: from the start command on, a driver that hears no new heartbeat from
 the supervisor for HEARTBEAT_TIMEOUT_NS makes a safe stop (fault bit SUPERVISOR_TIMEOUT)
@@ -26,6 +34,7 @@ import ctypes
 import gc
 import math
 import os
+import select
 import sys
 import time
 import tomllib
@@ -44,6 +53,24 @@ PERIOD_NS = w.PERIOD_NS
 STEP_BUDGET_NS = 250_000
 # In lockstep a torque may take this long before it counts as missing.
 LOCKSTEP_TIMEOUT_NS = 250_000_000
+# How long the driver waits for a start command between two ready states.
+READY_POLL_NS = 20_000_000
+
+# The wait strategies (--wait) and their constants: the Rust plant's (transport::wait),
+# measured again for CPython on this project's 2-core VM (drivers/python/README.md).
+WAITS = ("sleep", "hybrid", "spin")
+# hybrid: sleep to this long before t_k, then poll the clock to t_k. A sleep of CPython
+# wakes 40-90 us late here (p50; the timer slack is 50 us unless SCHED_FIFO), so this
+# starts nearly every cycle on time for a few per cent of a core.
+WAKE_EARLY_NS = 100_000
+# hybrid, realtime: how long to poll for the torque after publishing the state before
+# sleeping on the event. A controller that polls for the state answers within a compute
+# time (microseconds); the window also covers one that was preempted, and a sleep on the
+# event would add the wake-up of an idle core (tens of microseconds here) to each cycle.
+TORQUE_POLL_NS = 150_000
+# hybrid, lockstep: the same window. The controller polls 100 us for the next state
+# too, so the torque is usually microseconds away; a wake-up across cores costs more.
+LOCKSTEP_POLL_NS = 100_000
 
 
 class Arm:
@@ -169,7 +196,7 @@ class Ports:
         self.last_command_seq = 0
         self.reported_bad_command = False
         self.wake_controller = self.event(run, w.CONTROLLER_WAKE).notifier_builder().create()
-        self.wake = self.event(run, w.DRIVER_WAKE).listener_builder().create()
+        self.wake = EventWait(self.event(run, w.DRIVER_WAKE))
 
     def topic(self, run, name, payload):
         # The same QoS as the Rust side (ipc_types::qos), so either may create it.
@@ -229,24 +256,128 @@ class Ports:
                 return
             watch.heard(ctypes.cast(sample.payload_ptr, HEARTBEAT_PTR).contents.seq, now_ns)
 
-    def wait_torque(self, seq, until_ns):
-        """The torque computed from state `seq`, or None by `until_ns`."""
+    def take_torque(self, seq):
+        """The torque computed from state `seq` if it came (older ones are dropped)."""
+        found = None
         while True:
-            found = None
-            while True:
-                sample = self.torque_in.receive()
-                if sample is None:
-                    break
-                # A direct cast: Sample.payload() costs tens of microseconds per call.
-                t = ctypes.cast(sample.payload_ptr, TORQUE_PTR).contents
-                if t.seq == seq:
-                    found = (list(t.tau), t.links, t.published_ns - t.received_ns)
+            sample = self.torque_in.receive()
+            if sample is None:
+                return found
+            # A direct cast: Sample.payload() costs tens of microseconds per call.
+            t = ctypes.cast(sample.payload_ptr, TORQUE_PTR).contents
+            if t.seq == seq:
+                found = (list(t.tau), t.links, t.published_ns - t.received_ns)
+
+    def wait_torque(self, seq, until_ns, poll_until_ns):
+        """The torque computed from state `seq`, or None by `until_ns`. Polls for it
+        without sleeping until `poll_until_ns`, then sleeps on the event between looks."""
+        while True:
+            found = self.take_torque(seq)
             if found is not None:
                 return found
             now = time.monotonic_ns()
             if now >= until_ns:
                 return None
-            self.wake.timed_wait(iox2.Duration.from_nanos(until_ns - now))
+            if now < poll_until_ns:
+                continue
+            # Drained only before a sleep: a notification left by a sample that a poll
+            # took would end the sleep at once. Look again after draining: a torque that
+            # came between the last look and the drain lost its wake-up.
+            self.wake.drain()
+            found = self.take_torque(seq)
+            if found is not None:
+                return found
+            self.wake.sleep_until(until_ns)
+
+
+class EventWait:
+    """The driver_wake listener, slept on with a deadline below a millisecond.
+
+    iceoryx2's Python binding 0.10.0 has no Listener.file_descriptor() (the Rust side's
+    transport::wait polls that descriptor), and what it has does not end on time:
+    Listener.timed_wait rests on a socket receive timeout, which the kernel rounds up to
+    its tick (asked for 100-850 us it slept 8.0 ms), and a WaitSet's timeout to whole
+    milliseconds (1.1-1.25 ms for the same). A listener of iceoryx2 0.10 on Linux is a Unix
+    datagram socket, though: the one socket its creation opens, found here in
+    /proc/self/fd and proven by a notification to itself, and select() on it ends within
+    tens of microseconds of its timeout. Should that not work, a WaitSet stands in
+    (deadlines then overshoot by up to a millisecond), and the driver says so.
+    """
+
+    def __init__(self, service):
+        before = open_fds()
+        self.listener = service.listener_builder().create()
+        self.fd = self.own_socket(service, open_fds() - before)
+        self.waitset = None
+        if self.fd is None:
+            print("sim_driver: no file descriptor for the driver_wake listener; waiting in a WaitSet, "
+                  "whose deadlines overshoot by up to 1 ms", file=sys.stderr)
+            self.waitset = (iox2.WaitSetBuilder.new().signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+                            .create(iox2.ServiceType.Ipc))
+            self.guard = self.waitset.attach_notification(self.listener)
+
+    def own_socket(self, service, new_fds):
+        sockets = [fd for fd in new_fds if fd_target(fd).startswith("socket:")]
+        if len(sockets) != 1:
+            return None
+        fd = sockets[0]
+        # Proof: a notification makes it readable and a drain empties it again.
+        self.drain()
+        notifier = service.notifier_builder().create()
+        notifier.notify()
+        readable = bool(select.select([fd], [], [], 0.1)[0])
+        self.drain()
+        empty = not select.select([fd], [], [], 0)[0]
+        notifier.delete()
+        return fd if readable and empty else None
+
+    def drain(self):
+        """Drops the notifications already queued."""
+        self.listener.try_wait()
+
+    def sleep_until(self, until_ns):
+        """Sleeps until a notification is queued or until `until_ns` (monotonic),
+        whichever is first; drains what woke it. The caller looks again either way."""
+        left = until_ns - time.monotonic_ns()
+        if left <= 0:
+            return
+        if self.fd is not None:
+            if select.select([self.fd], [], [], left / 1e9)[0]:
+                self.drain()
+        else:
+            self.waitset.wait_and_process_with_timeout(iox2.Duration.from_nanos(left))
+            self.drain()
+
+
+def open_fds():
+    return {int(f) for f in os.listdir("/proc/self/fd")}
+
+
+def fd_target(fd):
+    try:
+        return os.readlink(f"/proc/self/fd/{fd}")
+    except OSError:  # the descriptor listdir itself had open
+        return ""
+
+
+def wake_at(due_ns, wait):
+    """Returns at `due_ns`, not before: sleep sleeps to it, spin polls the clock, hybrid
+    sleeps to WAKE_EARLY_NS before it and polls the clock from there."""
+    sleep_to = {"sleep": due_ns, "hybrid": due_ns - WAKE_EARLY_NS, "spin": 0}[wait]
+    now = time.monotonic_ns()
+    if sleep_to > now:
+        time.sleep((sleep_to - now) / 1e9)
+    while time.monotonic_ns() < due_ns:
+        pass
+
+
+def torque_poll_until(wait, lockstep, published_ns, until_ns):
+    """Until when the torque is polled for before the driver sleeps on the event."""
+    if wait == "spin":
+        return until_ns
+    if wait == "hybrid":
+        return published_ns + (LOCKSTEP_POLL_NS if lockstep else TORQUE_POLL_NS)
+    return 0
 
 
 def main():
@@ -255,6 +386,9 @@ def main():
     ap.add_argument("--run", default="000000000001", help="the run id the supervisor uses (12 hex digits)")
     ap.add_argument("--mode", choices=["realtime", "lockstep"], default="realtime",
                     help="realtime: 1 ms absolute deadlines; lockstep: each cycle as soon as its torque came")
+    ap.add_argument("--wait", choices=WAITS, default="hybrid",
+                    help="sleep: on the clock and the event; spin: poll, never sleep (a core); hybrid: sleep to "
+                         "shortly before, poll a bounded window, then the event")
     ap.add_argument("--core", type=int, help="pin to this core")
     ap.add_argument("--fifo", type=int, help="ask for SCHED_FIFO at this priority")
     ap.add_argument("--mlock", action="store_true", help="ask for mlockall: no page faults in the loop")
@@ -300,7 +434,7 @@ def main():
     watch = HeartbeatWatch()
     while True:
         ports.publish(state)
-        ports.wake.timed_wait(iox2.Duration.from_millis(20))
+        ports.wake.sleep_until(time.monotonic_ns() + READY_POLL_NS)
         c = ports.newest_command()
         now = time.monotonic_ns()
         ports.hear(watch, now)
@@ -331,14 +465,23 @@ def main():
     deadline_misses = 0
     overruns = 0  # cycles this driver itself started more than a period late
     prev_rtt = prev_compute = 0
+    realtime = args.mode == "realtime"
+    prev_start = start_ns
     k = 0
     while True:
-        realtime = args.mode == "realtime" or safe_stop
-        due = start_ns + k * PERIOD_NS if realtime else 0
-        now = time.monotonic_ns()
-        if realtime and due > now:
-            time.sleep((due - now) / 1e9)
+        if realtime:
+            due = start_ns + k * PERIOD_NS
+            wake_at(due, args.wait)
+        elif safe_stop and at_rest(qd):
+            # Lockstep, safe-stopped and at rest: idle at one cycle a period (as the Rust
+            # plant's Pacing::Idle), not at full speed, nor to a schedule lockstep never
+            # kept. Braking to rest runs at full speed and is recorded like any cycle.
+            due = 0
+            time.sleep(max(0, prev_start + PERIOD_NS - time.monotonic_ns()) / 1e9)
+        else:
+            due = 0
         woke = time.monotonic_ns()
+        prev_start = woke
         c = ports.newest_command()
         if c == w.STOP:
             state.status = w.STOPPED
@@ -386,7 +529,7 @@ def main():
             until = max(due, state.published_ns) + PERIOD_NS - STEP_BUDGET_NS
         else:
             until = time.monotonic_ns() + LOCKSTEP_TIMEOUT_NS
-        got = ports.wait_torque(k, until)
+        got = ports.wait_torque(k, until, torque_poll_until(args.wait, not realtime, state.published_ns, until))
         held = time.monotonic_ns()
         good = None
         if got is None and not safe_stop:
