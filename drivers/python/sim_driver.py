@@ -174,8 +174,7 @@ def check_torque(tau, n, limit):
 
 class Ports:
     def __init__(self, run):
-        cfg = iox2.config.default()
-        cfg.global_cfg.prefix = iox2.FileName.new(w.domain_prefix(run))
+        cfg = domain_config(run)
         self.node = (
             iox2.NodeBuilder.new()
             .name(iox2.NodeName.new("py-sim-driver"))
@@ -380,6 +379,27 @@ def torque_poll_until(wait, lockstep, published_ns, until_ns):
     return 0
 
 
+def domain_config(run):
+    cfg = iox2.config.default()
+    cfg.global_cfg.prefix = iox2.FileName.new(w.domain_prefix(run))
+    return cfg
+
+
+def remove_leftovers(run):
+    """As the Rust plant does: the last process out of a run (a driver may outlive its
+    supervisor) removes what iceoryx2 leaves of the run's domain in shared memory (its
+    management segment) once no node of the run is left, alive or dead."""
+    if iox2.Node.list(iox2.ServiceType.Ipc, domain_config(run)):
+        return
+    prefix = w.domain_prefix(run)
+    for name in os.listdir("/dev/shm"):
+        if name.startswith(prefix):
+            try:
+                os.remove(os.path.join("/dev/shm", name))
+            except OSError:
+                pass
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", required=True, help="scenario TOML file (the arm is read from it)")
@@ -393,6 +413,13 @@ def main():
     ap.add_argument("--fifo", type=int, help="ask for SCHED_FIFO at this priority")
     ap.add_argument("--mlock", action="store_true", help="ask for mlockall: no page faults in the loop")
     args = ap.parse_args()
+    code = drive(args)
+    # drive's node is gone with its frame (no reference cycles hold it).
+    remove_leftovers(args.run)
+    return code
+
+
+def drive(args):
 
     granted = 0
     if args.core is not None:

@@ -48,11 +48,12 @@ fn rust_driver(run: &str, scenario: &Path, mode: &str) -> DriverProcess {
     DriverProcess(child)
 }
 
-fn python_driver(run: &str, scenario: &Path, mode: &str) -> DriverProcess {
+/// The Python driver with wait strategy `wait` (sleep, hybrid or spin).
+fn python_driver(run: &str, scenario: &Path, mode: &str, wait: &str) -> DriverProcess {
     // The system python3 if it has the pinned packages, else a venv the tests build.
     let child = Command::new(python::interpreter())
         .arg(repo().join("drivers/python/sim_driver.py"))
-        .args(["--run", run, "--mode", mode, "--scenario"])
+        .args(["--run", run, "--mode", mode, "--wait", wait, "--scenario"])
         .arg(scenario)
         .stdin(Stdio::null())
         .spawn()
@@ -126,7 +127,7 @@ fn the_python_driver_passes_check_driver() {
     let _turn = one_driver_at_a_time();
     let run = fresh_run();
     let scenario = repo().join("scenarios/wrap.toml");
-    let mut driver = python_driver(&run, &scenario, "realtime");
+    let mut driver = python_driver(&run, &scenario, "realtime", "hybrid");
     let o = check_driver(&run);
     assert_all_duties_pass(&o, "the Python driver");
     assert!(driver.0.wait().unwrap().success(), "it shut down cleanly on the stop command");
@@ -252,7 +253,7 @@ fn the_python_driver_completes_wrap_with_the_simulators_acceptance() {
     let tmp = tempfile::tempdir().unwrap();
     let run = fresh_run();
     let scenario = repo().join("scenarios/wrap.toml");
-    let _driver = python_driver(&run, &scenario, "lockstep");
+    let _driver = python_driver(&run, &scenario, "lockstep", "hybrid");
     let (o, s) = external_run(&scenario, &run, "lockstep", &tmp.path().join("py"));
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(s["driver"], "external");
@@ -262,6 +263,53 @@ fn the_python_driver_completes_wrap_with_the_simulators_acceptance() {
     assert!(s["min_clearance_m"].as_f64().unwrap() > 0.0);
     assert!(s["max_active_constraints"].as_u64().unwrap() <= 2);
     assert!(s["tracking_error_max_m"].as_f64().unwrap() <= 0.05);
+}
+
+/// Every joint angle, rate and torque of every recorded cycle is a number.
+fn assert_trajectory_finite(dir: &Path) {
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let joint_columns: Vec<usize> =
+        (0..header.len()).filter(|&i| ["theta_", "tau_"].iter().any(|p| header[i].starts_with(p))).collect();
+    assert!(!joint_columns.is_empty(), "{header:?}");
+    for (row, line) in lines.enumerate() {
+        let cells: Vec<&str> = line.split(',').collect();
+        for &i in &joint_columns {
+            let v: f64 = cells[i].parse().unwrap_or(f64::NAN);
+            assert!(v.is_finite(), "row {row}, {}: {:?}", header[i], cells[i]);
+        }
+    }
+}
+
+/// Each wait strategy of the Python driver runs a short scenario to its end, in
+/// lockstep (the controller at its default), and one realtime run with hybrid beside
+/// the realtime check-driver test's.
+#[test]
+fn the_python_driver_completes_a_short_run_with_each_wait_strategy() {
+    let _turn = one_driver_at_a_time();
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = shortened("wrap", 0.5, tmp.path());
+    for (mode, wait) in
+        [("lockstep", "sleep"), ("lockstep", "hybrid"), ("lockstep", "spin"), ("realtime", "hybrid")]
+    {
+        let run = fresh_run();
+        let mut driver = python_driver(&run, &scenario, mode, wait);
+        let out = tmp.path().join(format!("{mode}-{wait}"));
+        let (o, s) = external_run(&scenario, &run, mode, &out);
+        assert!(o.status.success(), "{mode} --wait {wait}: {}", stderr(&o));
+        assert_eq!(
+            (s["completed"].as_bool(), s["aborted"].as_bool(), s["cycles"].as_u64()),
+            (Some(true), Some(false), Some(500)),
+            "{mode} --wait {wait}"
+        );
+        assert_trajectory_finite(&out);
+        assert!(
+            driver.0.wait().unwrap().success(),
+            "{mode} --wait {wait}: the driver left on the stop command"
+        );
+        assert!(shm_files_of(&run).is_empty(), "{mode} --wait {wait}: {:?}", shm_files_of(&run));
+    }
 }
 
 #[test]
