@@ -241,6 +241,69 @@ fn the_python_driver_validates_what_it_reads_and_leaves_when_orphaned() {
     assert!(shm_files_of(&run).is_empty(), "{:?}", shm_files_of(&run));
 }
 
+/// A lockstep Python driver whose torques stop coming makes a safe stop and stays a
+/// lockstep driver: no state carries a due time (lockstep has no schedule, and a due
+/// time that later went back to 0 would be rejected), and it leaves on the stop command.
+#[test]
+fn a_safe_stopped_lockstep_python_driver_keeps_no_schedule() {
+    let _turn = one_driver_at_a_time();
+    use ipc_types::{
+        driver_fault, service, CommandKind, DriverStatus, Heartbeat, JointState, JointTorque, Reason,
+        RunCommand,
+    };
+    use std::time::{Duration, Instant};
+    use transport::{clock::now_ns, ports};
+
+    let run = fresh_run();
+    let mut driver = python_driver(&run, &repo().join("scenarios/wrap.toml"), "lockstep", "hybrid");
+    let domain = transport::RunDomain::join(&run).unwrap();
+    let node = domain.node("test-supervisor").unwrap();
+    let states =
+        ports::subscriber::<JointState>(&node, &domain, service::JOINT_STATE, ports::RECORD_BUFFER).unwrap();
+    let commands = ports::publisher::<RunCommand>(&node, &domain, service::COMMAND).unwrap();
+    let heartbeat = ports::publisher::<Heartbeat>(&node, &domain, service::HEARTBEAT).unwrap();
+    let torque = ports::publisher::<JointTorque>(&node, &domain, service::JOINT_TORQUE).unwrap();
+    let wake = ports::notifier(&node, &domain, service::DRIVER_WAKE).unwrap();
+    let send = |seq: u64, command: CommandKind| {
+        let c = RunCommand { seq, issued_ns: now_ns(), command: command.wire(), reason: Reason::None.wire() };
+        commands.send_copy(c).unwrap();
+        let _ = wake.notify();
+    };
+    // Answers the first 20 running states with a zero torque, then none: it safe-stops
+    // after the lockstep timeout of each of 4 missed torques. Heartbeats every 5 ms.
+    let (mut beats, mut started, mut seen) = (0, false, Vec::<JointState>::new());
+    let until = Instant::now() + Duration::from_secs(10);
+    while seen.iter().filter(|s| s.driver_status() == Some(DriverStatus::SafeStop)).count() < 20 {
+        assert!(Instant::now() < until, "no safe stop within 10 s: {:?}", seen.last());
+        beats += 1;
+        heartbeat.send_copy(Heartbeat { seq: beats, issued_ns: now_ns() }).unwrap();
+        while let Some(s) = states.receive().unwrap() {
+            if s.driver_status() == Some(DriverStatus::Ready) {
+                if !started {
+                    started = true;
+                    send(1, CommandKind::Start);
+                }
+                continue;
+            }
+            if s.seq < 20 {
+                torque.send_copy(JointTorque { seq: s.seq, links: s.links, ..Default::default() }).unwrap();
+                let _ = wake.notify();
+            }
+            seen.push(*s);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    send(2, CommandKind::Stop);
+    assert!(driver.0.wait().unwrap().success(), "it left on the stop command");
+    let last = seen.last().unwrap();
+    assert_ne!(last.faults & driver_fault::CONTROLLER_TIMEOUT, 0, "{last:?}");
+    assert!(seen.iter().enumerate().all(|(k, s)| s.seq == k as u64), "seq contiguous from 0");
+    assert!(seen.iter().all(|s| s.due_ns == 0 && s.wake_lateness_ns == 0 && s.overruns == 0), "{last:?}");
+    drop((states, commands, heartbeat, torque, wake, node));
+    domain.remove_leftovers();
+    assert!(shm_files_of(&run).is_empty(), "{:?}", shm_files_of(&run));
+}
+
 /// Runs `scenario` with `--driver external` on `run`; returns the exit and summary.
 fn external_run(scenario: &Path, run: &str, mode: &str, out: &Path) -> (Output, serde_json::Value) {
     let o = start(&[scenario.to_str().unwrap(), "--driver", "external", "--run", run, "--mode", mode], out);
