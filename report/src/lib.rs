@@ -32,17 +32,30 @@ pub enum ReportError {
 }
 
 /// Draws every picture of the run in `dir` and its `index.html`; returns the files written.
+/// The pictures are independent of each other, so each is drawn on its own thread: a
+/// run's end waits for the slowest, not for their sum.
 pub fn redraw(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
     let run = RunData::load(dir)?;
-    let mut written = vec![
-        figures::configurations(&run, &dir.join("configurations.svg"))?,
-        figures::tracking(&run, &dir.join("tracking.svg"))?,
-        figures::safety(&run, &dir.join("safety.svg"))?,
-    ];
-    let latency = hgrm::load_dir(&dir.join("latency"))?;
-    if !latency.is_empty() {
-        written.push(figures::latency(&latency, "Latency of the run", &dir.join("latency.svg"))?);
+    let run = &run;
+    let drawn: Vec<Result<Option<PathBuf>, ReportError>> = std::thread::scope(|s| {
+        let jobs = [
+            s.spawn(move || figures::configurations(run, &dir.join("configurations.svg")).map(Some)),
+            s.spawn(move || figures::tracking(run, &dir.join("tracking.svg")).map(Some)),
+            s.spawn(move || figures::safety(run, &dir.join("safety.svg")).map(Some)),
+            s.spawn(move || {
+                let latency = hgrm::load_dir(&dir.join("latency"))?;
+                if latency.is_empty() {
+                    return Ok(None);
+                }
+                figures::latency(&latency, "Latency of the run", &dir.join("latency.svg")).map(Some)
+            }),
+        ];
+        jobs.map(|j| j.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))).into()
+    });
+    let mut written = Vec::new();
+    for picture in drawn {
+        written.extend(picture?);
     }
-    written.push(html::index(&run, &written, dir)?);
+    written.push(html::index(run, &written, dir)?);
     Ok(written)
 }

@@ -53,16 +53,18 @@ fn parse_trajectory(csv: &str, links: usize) -> Result<Vec<Row>, String> {
     let (t, x, y, xd, yd, active) =
         (col("t")?, col("x")?, col("y")?, col("x_d")?, col("y_d")?, col("active_constraints")?);
     let theta: Vec<usize> = (1..=links).map(|i| col(&format!("theta_{i}"))).collect::<Result<_, _>>()?;
+    // One cell buffer for every line; the error text is only made for a bad cell.
+    let mut cells: Vec<&str> = Vec::with_capacity(header.len());
     lines
         .enumerate()
         .map(|(i, line)| {
-            let cells: Vec<&str> = line.split(',').collect();
+            cells.clear();
+            cells.extend(line.split(','));
             let num = |c: usize| -> Result<f64, String> {
-                cells.get(c).and_then(|v| v.parse().ok()).ok_or(format!(
-                    "row {}: column {} is not a number",
-                    i + 2,
-                    header[c]
-                ))
+                cells
+                    .get(c)
+                    .and_then(|v| v.parse().ok())
+                    .ok_or_else(|| format!("row {}: column {} is not a number", i + 2, header[c]))
             };
             Ok(Row {
                 t: num(t)?,
