@@ -13,4 +13,5 @@ pub mod results;
 pub mod safety;
 pub mod signals;
 pub mod stack;
+pub mod start;
 pub mod supervision;

@@ -5,14 +5,11 @@ use arm_model::scenario::{builtin_names, Scenario};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
-use supervisor::record::RecordTo;
-use supervisor::results::{self, RunInfo, Summary};
+use supervisor::results::{self, Summary};
 use supervisor::signals::Interrupt;
-use supervisor::stack::{Driver, StackOptions};
-
-/// The run id an external driver uses when none is given (see docs/driver-guide.md).
-const DEFAULT_EXTERNAL_RUN: &str = "000000000001";
-use transport::args::{CycleMode, WaitMode};
+use supervisor::stack::Driver;
+use supervisor::start::{self, StartOptions, DEFAULT_EXTERNAL_RUN};
+use transport::args::WaitMode;
 
 #[derive(Parser)]
 #[command(version, about = "Configuration-control stack: run scenarios and write their results")]
@@ -139,97 +136,31 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             Ok(std::process::ExitCode::SUCCESS)
         }
         Command::Start { scenario, mode, out, cores, driver, driver_timeout, run, wait } => {
-            let (text, file) = Scenario::resolve_source(&scenario)?;
-            let s = Scenario::from_toml(&text, &file)?;
-            if driver == DriverKind::External && mode == Mode::InProcess {
-                anyhow::bail!("--driver external needs the three-process stack: --mode realtime or lockstep");
-            }
-            if let Some(id) = &run {
-                // One owner per run, in every mode: refused before anything is written.
-                transport::RunDomain::join(id)?.claim(driver == DriverKind::External)?;
-            }
-            let dir = out.unwrap_or_else(|| default_out_dir(&s.name));
-            // The run's own copy of its scenario: the processes load it, pictures use it.
-            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-            let scenario_file = dir.join("scenario.toml");
-            std::fs::write(&scenario_file, &text)
-                .with_context(|| format!("writing {}", scenario_file.display()))?;
             // Before the first cycle: a signal from here on ends the run in order.
             let interrupt = Interrupt::install().context("installing the signal handlers")?;
-            let three_process = mode != Mode::InProcess;
-            // Chosen here, not by the stack, so that run.json can name it.
-            let run_id = three_process.then(|| {
-                run.unwrap_or_else(|| match driver {
-                    DriverKind::External => DEFAULT_EXTERNAL_RUN.to_string(),
-                    DriverKind::Sim => transport::RunDomain::new_unique().run_id().to_string(),
-                })
-            });
-            let info = RunInfo {
-                scenario: s.name.clone(),
+            let opts = StartOptions {
                 mode: match mode {
-                    Mode::Realtime => CycleMode::Realtime.as_str(),
-                    Mode::Lockstep => CycleMode::Lockstep.as_str(),
-                    Mode::InProcess => "in-process",
-                }
-                .into(),
-                wait: three_process.then(|| wait.as_str().to_string()),
+                    Mode::Realtime => start::Mode::Realtime,
+                    Mode::Lockstep => start::Mode::Lockstep,
+                    Mode::InProcess => start::Mode::InProcess,
+                },
+                wait,
+                cores,
                 driver: match driver {
-                    DriverKind::Sim => "sim",
-                    DriverKind::External => "external",
-                }
-                .into(),
-                run_id: run_id.clone(),
-                redundancy: s.redundancy(),
-                planned_cycles: s.cycles(),
-                period_s: s.period_s,
-                links: s.links(),
+                    DriverKind::Sim => Driver::Sim,
+                    DriverKind::External => Driver::External {
+                        timeout: std::time::Duration::from_secs_f64(driver_timeout.max(0.0)),
+                    },
+                },
+                run,
+                out,
+                interrupt,
+                progress: std::io::stderr().is_terminal(),
+                notes_to_stderr: true,
+                bin_dir: None,
             };
-            info.write(&dir).context("writing run.json")?;
-            let record = RecordTo::Dir(dir.clone());
-            let (outcome, recorded) = match mode {
-                Mode::InProcess => supervisor::in_process::run(&s, &record, &interrupt)?,
-                Mode::Realtime | Mode::Lockstep => {
-                    let opts = StackOptions {
-                        mode: if mode == Mode::Realtime { CycleMode::Realtime } else { CycleMode::Lockstep },
-                        wait,
-                        cores,
-                        scenario_file: std::path::absolute(&scenario_file)?,
-                        interrupt,
-                        record,
-                        progress: std::io::stderr().is_terminal(),
-                        bin_dir: None,
-                        driver: match driver {
-                            DriverKind::Sim => Driver::Sim,
-                            DriverKind::External => Driver::External {
-                                timeout: std::time::Duration::from_secs_f64(driver_timeout.max(0.0)),
-                            },
-                        },
-                        run_id,
-                        trace_cycles: false,
-                    };
-                    let _cores = if mode == Mode::Realtime {
-                        Some(transport::rt::CoreLock::acquire().context("taking the realtime lock")?)
-                    } else {
-                        None
-                    };
-                    let run = supervisor::stack::run(&s, &opts)?;
-                    for note in &run.notes {
-                        eprintln!("supervisor: {note}");
-                    }
-                    run.latency
-                        .write(&dir)
-                        .with_context(|| format!("writing latency histograms to {}", dir.display()))?;
-                    (run.outcome, run.recorded)
-                }
-            };
-            // The summary first: its numbers do not depend on the file having been written.
-            let summary = Summary::new(&outcome, &recorded.stats, s.period_s);
-            summary.write(&dir).context("writing results")?;
-            if let Some(e) = recorded.error {
-                return Err(e).context("writing results");
-            }
-            report::redraw(&dir).context("drawing the pictures")?;
-            report(&summary, &dir)
+            let started = start::run(&scenario, &opts)?;
+            report(&started.summary, &started.dir)
         }
     }
 }
@@ -263,33 +194,4 @@ fn report(s: &Summary, dir: &Path) -> Result<std::process::ExitCode> {
         _ => eprintln!("supervisor: {} did not complete", s.scenario),
     }
     Ok(std::process::ExitCode::FAILURE)
-}
-
-fn default_out_dir(name: &str) -> PathBuf {
-    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
-    PathBuf::from("runs").join(format!("{}-{}", name.replace('/', "-"), utc_stamp(secs)))
-}
-
-/// `YYYYmmddTHHMMSSZ` from Unix seconds (civil-from-days, proleptic Gregorian).
-fn utc_stamp(secs: u64) -> String {
-    let (days, rem) = (secs / 86_400, secs % 86_400);
-    let z = days as i64 + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + i64::from(month <= 2);
-    format!("{year:04}{month:02}{day:02}T{:02}{:02}{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn utc_stamp_formats_known_instants() {
-        assert_eq!(super::utc_stamp(0), "19700101T000000Z");
-        assert_eq!(super::utc_stamp(1_797_033_600), "20261212T000000Z");
-    }
 }

@@ -1,0 +1,205 @@
+//! `supervisor start`: one run from its scenario to its pictures, in any mode. The
+//! binary and the lockstep benchmark (SPEC section 10: the whole run, pictures
+//! included) both go through [`run`], so the benchmark times what a user waits for.
+
+use crate::record::RecordTo;
+use crate::results::{RunInfo, Summary, WriteError};
+use crate::signals::Interrupt;
+use crate::stack::{Driver, StackError, StackOptions};
+use arm_model::scenario::{Scenario, ScenarioError};
+use std::path::{Path, PathBuf};
+use transport::args::{CycleMode, WaitMode};
+use transport::domain::DomainError;
+
+/// The run id an external driver uses when none is given (see docs/driver-guide.md).
+pub const DEFAULT_EXTERNAL_RUN: &str = "000000000001";
+
+/// How the run cycles.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    Realtime,
+    Lockstep,
+    InProcess,
+}
+
+#[derive(Debug, Clone)]
+pub struct StartOptions {
+    pub mode: Mode,
+    /// How the plant and the controller wait for their samples.
+    pub wait: WaitMode,
+    /// Cores for the plant and the controller (realtime: default 0 and 1).
+    pub cores: Option<[usize; 2]>,
+    pub driver: Driver,
+    /// The run's id (default: fresh; with an external driver, [`DEFAULT_EXTERNAL_RUN`]).
+    pub run: Option<String>,
+    /// Results directory (default `runs/<scenario>-<UTC time>/`).
+    pub out: Option<PathBuf>,
+    /// Ends the run in order when raised.
+    pub interrupt: Interrupt,
+    /// Show progress on stderr.
+    pub progress: bool,
+    /// Say on stderr what each process was granted and how fast the run cycled.
+    pub notes_to_stderr: bool,
+    /// Where to find `plant` and `controller` (default: beside this executable).
+    pub bin_dir: Option<PathBuf>,
+}
+
+/// A run whose results are all written.
+#[derive(Debug)]
+pub struct Started {
+    pub dir: PathBuf,
+    pub summary: Summary,
+    /// What each process asked for and was granted, the cycling's speed.
+    pub notes: Vec<String>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    #[error("--driver external needs the three-process stack: --mode realtime or lockstep")]
+    ExternalInProcess,
+    #[error(transparent)]
+    Domain(#[from] DomainError),
+    #[error("{what} {path}: {source}")]
+    Io { what: &'static str, path: String, source: std::io::Error },
+    #[error("writing run.json: {0}")]
+    RunInfo(WriteError),
+    #[error("taking the realtime lock: {0}")]
+    CoreLock(std::io::Error),
+    #[error(transparent)]
+    InProcess(#[from] crate::in_process::RunError),
+    #[error(transparent)]
+    Stack(#[from] StackError),
+    #[error("writing latency histograms to {dir}: {source}")]
+    Latency { dir: String, source: std::io::Error },
+    #[error("writing results: {0}")]
+    Results(WriteError),
+    #[error("drawing the pictures: {0}")]
+    Pictures(#[from] report::ReportError),
+}
+
+fn io<'a>(what: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> StartError + 'a {
+    move |source| StartError::Io { what, path: path.display().to_string(), source }
+}
+
+/// Runs `scenario` (a built-in name or a TOML file) and writes its results:
+/// `scenario.toml` and `run.json` first, `trajectory.csv` as it goes, then
+/// `summary.json`, the latency histograms, the pictures and `index.html`.
+pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
+    let (text, file) = Scenario::resolve_source(scenario)?;
+    let s = Scenario::from_toml(&text, &file)?;
+    let external = matches!(opts.driver, Driver::External { .. });
+    if external && opts.mode == Mode::InProcess {
+        return Err(StartError::ExternalInProcess);
+    }
+    if let Some(id) = &opts.run {
+        // One owner per run, in every mode: refused before anything is written.
+        transport::RunDomain::join(id)?.claim(external)?;
+    }
+    let dir = opts.out.clone().unwrap_or_else(|| default_out_dir(&s.name));
+    // The run's own copy of its scenario: the processes load it, pictures use it.
+    std::fs::create_dir_all(&dir).map_err(io("creating", &dir))?;
+    let scenario_file = dir.join("scenario.toml");
+    std::fs::write(&scenario_file, &text).map_err(io("writing", &scenario_file))?;
+    let three_process = opts.mode != Mode::InProcess;
+    // Chosen here, not by the stack, so that run.json can name it.
+    let run_id = three_process.then(|| {
+        opts.run.clone().unwrap_or_else(|| match opts.driver {
+            Driver::External { .. } => DEFAULT_EXTERNAL_RUN.to_string(),
+            Driver::Sim => transport::RunDomain::new_unique().run_id().to_string(),
+        })
+    });
+    let info = RunInfo {
+        scenario: s.name.clone(),
+        mode: match opts.mode {
+            Mode::Realtime => CycleMode::Realtime.as_str(),
+            Mode::Lockstep => CycleMode::Lockstep.as_str(),
+            Mode::InProcess => "in-process",
+        }
+        .into(),
+        wait: three_process.then(|| opts.wait.as_str().to_string()),
+        driver: if external { "external" } else { "sim" }.into(),
+        run_id: run_id.clone(),
+        redundancy: s.redundancy(),
+        planned_cycles: s.cycles(),
+        period_s: s.period_s,
+        links: s.links(),
+    };
+    info.write(&dir).map_err(StartError::RunInfo)?;
+    let record = RecordTo::Dir(dir.clone());
+    let mut notes = Vec::new();
+    let (outcome, recorded) = match opts.mode {
+        Mode::InProcess => crate::in_process::run(&s, &record, &opts.interrupt)?,
+        Mode::Realtime | Mode::Lockstep => {
+            let realtime = opts.mode == Mode::Realtime;
+            let stack = StackOptions {
+                mode: if realtime { CycleMode::Realtime } else { CycleMode::Lockstep },
+                wait: opts.wait,
+                cores: opts.cores,
+                scenario_file: std::path::absolute(&scenario_file)
+                    .map_err(io("resolving", &scenario_file))?,
+                interrupt: opts.interrupt.clone(),
+                record,
+                progress: opts.progress,
+                bin_dir: opts.bin_dir.clone(),
+                driver: opts.driver.clone(),
+                run_id,
+                trace_cycles: false,
+            };
+            let _cores = if realtime {
+                Some(transport::rt::CoreLock::acquire().map_err(StartError::CoreLock)?)
+            } else {
+                None
+            };
+            let run = crate::stack::run(&s, &stack)?;
+            if opts.notes_to_stderr {
+                for note in &run.notes {
+                    eprintln!("supervisor: {note}");
+                }
+            }
+            notes = run.notes;
+            run.latency
+                .write(&dir)
+                .map_err(|source| StartError::Latency { dir: dir.display().to_string(), source })?;
+            (run.outcome, run.recorded)
+        }
+    };
+    // The summary first: its numbers do not depend on the file having been written.
+    let summary = Summary::new(&outcome, &recorded.stats, s.period_s);
+    summary.write(&dir).map_err(StartError::Results)?;
+    if let Some(e) = recorded.error {
+        return Err(StartError::Results(e));
+    }
+    report::redraw(&dir)?;
+    Ok(Started { dir, summary, notes })
+}
+
+fn default_out_dir(name: &str) -> PathBuf {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    PathBuf::from("runs").join(format!("{}-{}", name.replace('/', "-"), utc_stamp(secs)))
+}
+
+/// `YYYYmmddTHHMMSSZ` from Unix seconds (civil-from-days, proleptic Gregorian).
+fn utc_stamp(secs: u64) -> String {
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!("{year:04}{month:02}{day:02}T{:02}{:02}{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn utc_stamp_formats_known_instants() {
+        assert_eq!(super::utc_stamp(0), "19700101T000000Z");
+        assert_eq!(super::utc_stamp(1_797_033_600), "20261212T000000Z");
+    }
+}
