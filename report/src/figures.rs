@@ -231,6 +231,9 @@ fn time_chart<'a, 'b: 'a>(
     file: &Path,
 ) -> Result<TimeChart<'a, 'b>, ReportError> {
     let e = draw_err(file);
+    // No plottable value at all (a run aborted before its first row): an empty axis,
+    // not an infinite one, which plotters' tick search never gets to the end of.
+    let y = if y.0.is_finite() && y.1.is_finite() && y.0 <= y.1 { y } else { (0.0, 1.0) };
     let pad = ((y.1 - y.0) * 0.08).max(1e-3);
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 18))
