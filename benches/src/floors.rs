@@ -11,7 +11,8 @@ use std::io::{Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::path::Path;
 use std::time::Duration;
-use supervisor::latency::Series;
+use supervisor::cpu::{CpuWindow, PeerCpu};
+use supervisor::latency::{CycleSample, Series};
 use transport::clock::{now_ns, sleep_until_ns};
 use transport::{ports, RunDomain};
 
@@ -27,6 +28,17 @@ pub struct Floor {
     pub wake_lateness: Series,
     /// Ping-pongs: answers later than the deadline. Empty loop: cycles it overran.
     pub misses: u64,
+    /// Every cycle, in order (reserved before the loop: recording never allocates).
+    pub cycles: Vec<CycleSample>,
+    /// CPU time of the leader (this process) and the follower over the cycles.
+    pub cpu: Vec<PeerCpu>,
+}
+
+/// The leader is this process; the follower, if any, the child that answers.
+fn cpu_window(follower: Option<u32>) -> CpuWindow {
+    CpuWindow::start(
+        [("leader", std::process::id())].into_iter().chain(follower.map(|pid| ("follower", pid))),
+    )
 }
 
 /// How a follower waits for the next state.
@@ -42,17 +54,25 @@ pub enum Waiting {
 pub fn empty_loop(cycles: u64) -> Floor {
     let mut wake = Series::new("wake_lateness");
     let mut overruns = 0;
+    let mut trace = Vec::with_capacity(cycles as usize);
+    let cpu = cpu_window(None);
     let start = now_ns() + PERIOD_NS;
     for k in 0..cycles {
         let due = start + k * PERIOD_NS;
         sleep_until_ns(due);
         let late = now_ns().saturating_sub(due);
-        if late >= PERIOD_NS {
-            overruns += 1;
-        }
+        let overrun = late >= PERIOD_NS;
+        overruns += u64::from(overrun);
         wake.record(late);
+        trace.push(CycleSample {
+            seq: k,
+            due_ns: due,
+            wake_lateness_ns: late,
+            overrun,
+            ..Default::default()
+        });
     }
-    Floor { rtt: None, wake_lateness: wake, misses: overruns }
+    Floor { rtt: None, wake_lateness: wake, misses: overruns, cycles: trace, cpu: cpu.end() }
 }
 
 /// The periodic leader of every ping-pong: cycle k is due at start + k ms (absolute
@@ -61,26 +81,39 @@ pub fn empty_loop(cycles: u64) -> Floor {
 /// is corrected for coordinated omission.
 fn ping_pong_leader(
     cycles: u64,
+    follower: Option<u32>,
     mut exchange: impl FnMut(u64, u64) -> anyhow::Result<Option<u64>>,
 ) -> anyhow::Result<Floor> {
     let (mut rtt, mut wake) = (Series::new("rtt"), Series::new("wake_lateness"));
     let mut misses = 0;
+    let mut trace = Vec::with_capacity(cycles as usize);
+    let cpu = cpu_window(follower);
     let start = now_ns() + PERIOD_NS;
     for k in 1..=cycles {
         let due = start + k * PERIOD_NS;
         sleep_until_ns(due);
         let published = now_ns();
-        wake.record(published.saturating_sub(due));
+        let late = published.saturating_sub(due);
+        wake.record(late);
         let deadline = published.max(due) + DEADLINE_NS;
         let answered = exchange(k, deadline)?;
-        if answered.is_none_or(|t| t > deadline) {
-            misses += 1;
+        let missed = answered.is_none_or(|t| t > deadline);
+        misses += u64::from(missed);
+        let took = answered.map(|t| t.saturating_sub(published));
+        if let Some(took) = took {
+            rtt.record_periodic(took, PERIOD_NS);
         }
-        if let Some(t) = answered {
-            rtt.record_periodic(t - published, PERIOD_NS);
-        }
+        trace.push(CycleSample {
+            seq: k,
+            due_ns: due,
+            wake_lateness_ns: late,
+            rtt_ns: took,
+            compute_ns: None,
+            missed,
+            overrun: late >= PERIOD_NS,
+        });
     }
-    Ok(Floor { rtt: Some(rtt), wake_lateness: wake, misses })
+    Ok(Floor { rtt: Some(rtt), wake_lateness: wake, misses, cycles: trace, cpu: cpu.end() })
 }
 
 /// A follower's answer: the torque for the state's cycle, computing nothing.
@@ -93,13 +126,37 @@ fn state(seq: u64) -> JointState {
     JointState { seq, links: 4, published_ns: now_ns(), ..Default::default() }
 }
 
-/// The leader of an iceoryx2 ping-pong over the stack's services and QoS.
-pub fn iceoryx2_leader(domain: &RunDomain, cycles: u64, waiting: Waiting) -> anyhow::Result<Floor> {
+/// Leader and follower open the same services at the same moment, and iceoryx2's
+/// open_or_create can then fail (`DoesNotExist` while the other side is still creating
+/// one): the ports are opened again until they are, for a while.
+fn retrying<T>(mut open: impl FnMut() -> anyhow::Result<T>) -> anyhow::Result<T> {
+    let until = now_ns() + 10_000_000_000;
+    loop {
+        match open() {
+            Ok(ports) => return Ok(ports),
+            Err(e) if now_ns() >= until => return Err(e.context("opening the ping-pong's services")),
+            Err(_) => std::thread::sleep(Duration::from_millis(5)),
+        }
+    }
+}
+
+/// The leader of an iceoryx2 ping-pong over the stack's services and QoS; `follower` is
+/// the answering process, whose CPU time is read too.
+pub fn iceoryx2_leader(
+    domain: &RunDomain,
+    cycles: u64,
+    waiting: Waiting,
+    follower: Option<u32>,
+) -> anyhow::Result<Floor> {
     let node = domain.node("floor-leader")?;
-    let out = ports::publisher::<JointState>(&node, domain, service::JOINT_STATE)?;
-    let back = ports::subscriber::<JointTorque>(&node, domain, service::JOINT_TORQUE, 4)?;
-    let wake_peer = ports::notifier(&node, domain, service::CONTROLLER_WAKE)?;
-    let woken = ports::listener(&node, domain, service::DRIVER_WAKE)?;
+    let (out, back, wake_peer, woken) = retrying(|| {
+        Ok((
+            ports::publisher::<JointState>(&node, domain, service::JOINT_STATE)?,
+            ports::subscriber::<JointTorque>(&node, domain, service::JOINT_TORQUE, 4)?,
+            ports::notifier(&node, domain, service::CONTROLLER_WAKE)?,
+            ports::listener(&node, domain, service::DRIVER_WAKE)?,
+        ))
+    })?;
     // Wait until the follower's subscriber is connected: it answers seq 0 pings.
     let until = now_ns() + 10_000_000_000;
     'ready: loop {
@@ -115,7 +172,7 @@ pub fn iceoryx2_leader(domain: &RunDomain, cycles: u64, waiting: Waiting) -> any
     }
     let _ = woken.try_wait(|_| {});
 
-    let floor = ping_pong_leader(cycles, |k, deadline| {
+    let floor = ping_pong_leader(cycles, follower, |k, deadline| {
         out.send_copy(state(k)).map_err(|e| anyhow::anyhow!("{e:?}"))?;
         let _ = wake_peer.notify();
         loop {
@@ -146,10 +203,14 @@ pub fn iceoryx2_leader(domain: &RunDomain, cycles: u64, waiting: Waiting) -> any
 /// The follower of an iceoryx2 ping-pong: answers every state with a torque.
 pub fn iceoryx2_follower(domain: &RunDomain, waiting: Waiting) -> anyhow::Result<()> {
     let node = domain.node("floor-follower")?;
-    let states = ports::subscriber::<JointState>(&node, domain, service::JOINT_STATE, 1)?;
-    let out = ports::publisher::<JointTorque>(&node, domain, service::JOINT_TORQUE)?;
-    let wake_peer = ports::notifier(&node, domain, service::DRIVER_WAKE)?;
-    let woken = ports::listener(&node, domain, service::CONTROLLER_WAKE)?;
+    let (states, out, wake_peer, woken) = retrying(|| {
+        Ok((
+            ports::subscriber::<JointState>(&node, domain, service::JOINT_STATE, 1)?,
+            ports::publisher::<JointTorque>(&node, domain, service::JOINT_TORQUE)?,
+            ports::notifier(&node, domain, service::DRIVER_WAKE)?,
+            ports::listener(&node, domain, service::CONTROLLER_WAKE)?,
+        ))
+    })?;
     let parent = std::os::unix::process::parent_id();
     loop {
         if waiting == Waiting::Event {
@@ -186,11 +247,11 @@ fn from_bytes<T: Copy + Default>(b: &[u8]) -> T {
 }
 
 /// The leader of a Unix-domain-socket ping-pong: what a user would otherwise write.
-pub fn uds_leader(listener: UnixListener, cycles: u64) -> anyhow::Result<Floor> {
+pub fn uds_leader(listener: UnixListener, cycles: u64, follower: Option<u32>) -> anyhow::Result<Floor> {
     listener.set_nonblocking(false)?;
     let (mut sock, _) = listener.accept()?;
     let mut buf = [0u8; core::mem::size_of::<JointTorque>()];
-    let floor = ping_pong_leader(cycles, |k, _deadline| {
+    let floor = ping_pong_leader(cycles, follower, |k, _deadline| {
         sock.write_all(as_bytes(&state(k)))?;
         sock.read_exact(&mut buf)?;
         let t: JointTorque = from_bytes(&buf);

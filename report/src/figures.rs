@@ -462,3 +462,125 @@ pub fn latency(series: &[Distribution], title: &str, file: &Path) -> Result<Path
     root.present().map_err(&e)?;
     Ok(file.to_path_buf())
 }
+
+/// One panel of [`timeline`]: one series' per-cycle values against time.
+#[derive(Debug, Clone, Default)]
+pub struct Timeline {
+    pub name: String,
+    /// (label, points as (time s, value us)), e.g. ("wake lateness", ...), ("rtt", ...).
+    pub metrics: Vec<(String, Vec<(f64, f64)>)>,
+    /// Times at which a new slice of the series starts (drawn as thin grey lines).
+    pub breaks: Vec<f64>,
+}
+
+/// Buckets across a panel: finer than this gains nothing on 900 pixels, and keeps the
+/// SVG small whatever the number of cycles.
+const TIMELINE_BUCKETS: usize = 600;
+
+/// Per time bucket of `points` (sorted by time, over [0, t_end]): (bucket start, max,
+/// median). Empty buckets are left out.
+fn bucketed(points: &[(f64, f64)], t_end: f64) -> Vec<(f64, f64, f64)> {
+    let width = (t_end / TIMELINE_BUCKETS as f64).max(1e-9);
+    let mut out = Vec::new();
+    let mut bucket: Vec<f64> = Vec::new();
+    let mut current = None;
+    let flush = |b: &mut Vec<f64>, at: Option<usize>, out: &mut Vec<(f64, f64, f64)>| {
+        if let (Some(i), false) = (at, b.is_empty()) {
+            b.sort_by(f64::total_cmp);
+            out.push((i as f64 * width, b[b.len() - 1], b[b.len() / 2]));
+        }
+        b.clear();
+    };
+    for &(t, v) in points.iter().filter(|(t, v)| plottable(*t) && plottable(*v)) {
+        let i = ((t / width) as usize).min(TIMELINE_BUCKETS - 1);
+        if current != Some(i) {
+            flush(&mut bucket, current, &mut out);
+            current = Some(i);
+        }
+        bucket.push(v);
+    }
+    flush(&mut bucket, current, &mut out);
+    out
+}
+
+/// Per-cycle latency against time, one panel per series, log scale: the max of each
+/// time bucket (so a single stalled cycle shows) and, lighter, its median. A metric
+/// without points is left out of its panel.
+pub fn timeline(panels: &[Timeline], title: &str, file: &Path) -> Result<PathBuf, ReportError> {
+    let e = draw_err(file);
+    let height = 60 + 220 * panels.len().max(1) as u32;
+    let root = SVGBackend::new(file, (1000, height)).into_drawing_area();
+    root.fill(&WHITE).map_err(&e)?;
+    let all = || panels.iter().flat_map(|p| p.metrics.iter().flat_map(|(_, pts)| pts.iter()));
+    let t_end = all().map(|p| p.0).filter(|t| plottable(*t)).fold(1e-3, f64::max);
+    let (lo, hi) = range(all().map(|p| p.1).filter(|v| *v > 0.0));
+    let (lo, hi) = if lo.is_finite() { ((lo * 0.8).max(0.1), hi * 1.25) } else { (0.1, 10.0) };
+    let hi = hi.max(lo * 10.0);
+    let width_ms = 1e3 * t_end / TIMELINE_BUCKETS as f64;
+    let title = format!("{title}; dark: max per {width_ms:.0} ms, light: median");
+    let body = root.titled(&title, ("sans-serif", 18)).map_err(&e)?;
+    for (area, panel) in body.split_evenly((panels.len().max(1), 1)).iter().zip(panels) {
+        let mut chart = ChartBuilder::on(area)
+            .caption(&panel.name, ("sans-serif", 16))
+            .margin(8)
+            .x_label_area_size(32)
+            .y_label_area_size(64)
+            .build_cartesian_2d(0.0..t_end, (lo..hi).log_scale())
+            .map_err(&e)?;
+        chart.configure_mesh().x_desc("time measured (s)").y_desc("us").draw().map_err(&e)?;
+        for &t in panel.breaks.iter().filter(|t| plottable(**t)) {
+            chart
+                .draw_series(LineSeries::new([(t, lo), (t, hi)], RGBColor(190, 190, 190).stroke_width(1)))
+                .map_err(&e)?;
+        }
+        for (i, (label, pts)) in panel.metrics.iter().enumerate().filter(|(_, (_, pts))| !pts.is_empty()) {
+            let c = LINK_COLORS[i % LINK_COLORS.len()];
+            let b = bucketed(pts, t_end);
+            chart
+                .draw_series(LineSeries::new(
+                    b.iter().map(|p| (p.0, p.2.max(lo))),
+                    c.mix(0.4).stroke_width(1),
+                ))
+                .map_err(&e)?;
+            chart
+                .draw_series(LineSeries::new(b.iter().map(|p| (p.0, p.1.max(lo))), c.stroke_width(1)))
+                .map_err(&e)?
+                .label(label.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        }
+        legend(&mut chart, SeriesLabelPosition::UpperRight, file)?;
+    }
+    root.present().map_err(&e)?;
+    Ok(file.to_path_buf())
+}
+
+#[cfg(test)]
+mod timeline_tests {
+    use super::*;
+
+    #[test]
+    fn buckets_keep_each_bucket_s_max_and_median() {
+        let pts: Vec<(f64, f64)> =
+            (0..1200).map(|k| (k as f64 * 1e-3, if k == 7 { 90e3 } else { 5.0 })).collect();
+        let b = bucketed(&pts, 1.2);
+        assert_eq!(b.len(), TIMELINE_BUCKETS);
+        assert_eq!(b[3].1, 90e3, "the stalled cycle is the max of its bucket");
+        assert!(b.iter().all(|p| p.2 == 5.0));
+        assert!(bucketed(&[], 1.0).is_empty());
+    }
+
+    #[test]
+    fn a_timeline_names_every_panel() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("t.svg");
+        let pts: Vec<(f64, f64)> = (0..3000).map(|k| (k as f64 * 1e-3, 20.0 + (k % 7) as f64)).collect();
+        let panels = ["stack_hybrid", "empty_loop"].map(|n| Timeline {
+            name: n.into(),
+            metrics: vec![("wake lateness".into(), pts.clone()), ("rtt".into(), pts.clone())],
+            breaks: vec![1.5],
+        });
+        timeline(&panels, "per cycle", &file).unwrap();
+        let svg = std::fs::read_to_string(&file).unwrap();
+        assert!(svg.contains("stack_hybrid") && svg.contains("empty_loop") && svg.contains("rtt"));
+    }
+}

@@ -1,27 +1,33 @@
 //! `latency`: the 1 ms loop on this machine, beside the floors it cannot beat.
 //!
-//! `cargo run --release -p benches --bin latency -- [--cycles N] [--out DIR]`
+//! `cargo run --release -p benches --bin latency -- [--cycles N] [--rounds R]
+//! [--waits sleep,hybrid,spin] [--out DIR]`
 //!
-//! In one invocation: the stack in realtime mode (plant on core 0, controller on core 1,
-//! SCHED_FIFO and mlockall asked for; the supervisor is this process, unpinned, so it
-//! disturbs least), then the floors: a bare iceoryx2 event ping-pong of the same
-//! payloads between two pinned processes, the same with busy polling, a
-//! cyclictest-style empty 1 ms loop, and a Unix-domain-socket ping-pong. Each series is
-//! measured in `--rounds` slices taken round-robin with the others and merged, so the
-//! machine's own stalls fall on all of them alike. It prints a table and writes
-//! `DIR/latency.json`, one `.hgrm` per series, and `DIR/latency.svg`.
+//! In one invocation: the stack in realtime mode once per wait strategy (plant on core
+//! 0, controller on core 1, SCHED_FIFO and mlockall asked for; the supervisor is this
+//! process, unpinned, so it disturbs least), and the floors: a bare iceoryx2 event
+//! ping-pong of the same payloads between two pinned processes, the same with busy
+//! polling, a cyclictest-style empty 1 ms loop, and a Unix-domain-socket ping-pong.
+//! Each series is measured in `--rounds` slices taken round-robin with the others and
+//! merged, so the machine's own stalls fall on all of them alike. It prints a table and
+//! writes `DIR/latency.json` (percentiles, misses, CPU share of every pinned process,
+//! the ratios and targets of SPEC section 10), one `.hgrm` per series and metric,
+//! `DIR/<series>-cycles.csv` (every cycle), `DIR/latency.svg` (distributions) and
+//! `DIR/latency-timeline.svg` (every cycle against time).
 
 use anyhow::{Context, Result};
 use arm_model::scenario::Scenario;
 use benches::conditions::Conditions;
 use benches::floors::{self, Floor, Waiting};
 use clap::Parser;
-use serde_json::{json, Value};
+use serde_json::{json, Map, Value};
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use supervisor::latency::Series;
+use supervisor::cpu::PeerCpu;
+use supervisor::latency::{CycleSample, Series};
 use supervisor::stack::{self, Driver, StackOptions};
-use transport::args::CycleMode;
+use transport::args::{CycleMode, WaitMode};
 use transport::rt::{self, CoreLock, RtRequest};
 use transport::RunDomain;
 
@@ -34,7 +40,10 @@ struct Cli {
     /// Each series is measured in this many slices, round-robin with the others.
     #[arg(long, default_value_t = 4)]
     rounds: u64,
-    /// Where to write latency.json, the .hgrm files and latency.svg.
+    /// The stack's wait strategies, each its own series (`stack_<wait>`).
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "sleep,hybrid,spin")]
+    waits: Vec<WaitMode>,
+    /// Where to write latency.json, the .hgrm and .csv files and the pictures.
     #[arg(long, default_value = "runs/latency")]
     out: PathBuf,
     /// Internal: run as the follower of a floor.
@@ -48,6 +57,7 @@ struct Cli {
 
 const LEADER: RtRequest = RtRequest { core: Some(0), fifo_priority: Some(80), lock_memory: true };
 const FOLLOWER: RtRequest = RtRequest { core: Some(1), fifo_priority: Some(79), lock_memory: true };
+const PERIOD_NS: u64 = 1_000_000;
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
@@ -57,6 +67,8 @@ fn main() -> Result<()> {
     ensure_peers()?;
     let _cores = CoreLock::acquire().context("taking the realtime lock")?;
     std::fs::create_dir_all(&cli.out).with_context(|| format!("creating {}", cli.out.display()))?;
+    let mut waits = cli.waits.clone();
+    waits.dedup();
     let mut got = Collected::default();
     let me = std::env::current_exe()?;
     // Round-robin: each series measured in `rounds` slices, so that the machine's
@@ -67,14 +79,30 @@ fn main() -> Result<()> {
         let first = round == 0;
         eprintln!("latency: round {} of {rounds}, {cycles} cycles per series", round + 1);
 
-        let run = stack_run(&cli.out, cycles)?;
-        if first {
-            got.granted.extend(run.notes.iter().filter(|n| n.contains("(pid")).cloned());
+        for &wait in &waits {
+            let name = format!("stack_{}", wait.as_str());
+            let run = stack_run(&cli.out, cycles, wait)?;
+            if first {
+                got.granted
+                    .extend(run.notes.iter().filter(|n| n.contains("(pid")).map(|n| format!("{name} {n}")));
+            }
+            if run.latency.trace.dropped > 0 {
+                eprintln!("latency: {name}: {} cycles beyond the trace's room", run.latency.trace.dropped);
+            }
+            let s = got.series(&name, "deadline_misses");
+            s.wait = Some(wait);
+            if let Some((reason, at_s)) = &run.outcome.abort {
+                eprintln!("latency: {name}: round {round}: the run ended early at {at_s:.3} s: {reason}");
+                s.aborted.push(json!({ "round": round, "at_s": at_s, "reason": reason.to_string() }));
+            }
+            s.misses += run.outcome.deadline_misses;
+            *s.overruns.get_or_insert(0) += run.outcome.overruns;
+            s.add("rtt", run.latency.rtt);
+            s.add("compute", run.latency.compute);
+            s.add("wake_lateness", run.latency.wake_lateness);
+            s.add_cpu(&run.cpu);
+            s.cycles.push((round, run.latency.trace.cycles));
         }
-        got.misses("stack", run.outcome.deadline_misses);
-        got.add("stack", "rtt", run.latency.rtt);
-        got.add("stack", "compute", run.latency.compute);
-        got.add("stack", "wake_lateness", run.latency.wake_lateness);
 
         for (name, kind, waiting) in
             [("iceoryx2_event", "event", Waiting::Event), ("iceoryx2_busy", "busy", Waiting::Busy)]
@@ -86,62 +114,116 @@ fn main() -> Result<()> {
                 if first {
                     got.granted.push(format!("{name} leader: {}", rt::describe(&LEADER, leader)));
                 }
-                let floor = floors::iceoryx2_leader(&domain, cycles, waiting);
+                let floor = floors::iceoryx2_leader(&domain, cycles, waiting, Some(child.id()));
                 let _ = child.wait();
                 floor?
             };
             domain.remove_leftovers();
-            got.floor(name, floor);
+            got.floor(name, round, floor);
         }
 
         rt::apply(&LEADER);
-        got.floor("empty_loop", floors::empty_loop(cycles));
+        got.floor("empty_loop", round, floors::empty_loop(cycles));
 
         let path = std::env::temp_dir().join(format!("ccs-latency-{}.sock", std::process::id()));
         let _ = std::fs::remove_file(&path);
         let listener = std::os::unix::net::UnixListener::bind(&path)?;
-        let mut child =
-            spawn_follower(&me, &["--follower", "uds", "--socket", path.to_str().unwrap_or_default()])?;
-        let floor = floors::uds_leader(listener, cycles);
+        let socket = path.to_str().context("the socket's path is not UTF-8")?;
+        let mut child = spawn_follower(&me, &["--follower", "uds", "--socket", socket])?;
+        let floor = floors::uds_leader(listener, cycles, Some(child.id()));
         let _ = child.wait();
         let _ = std::fs::remove_file(&path);
-        got.floor("uds", floor?);
+        got.floor("uds", round, floor?);
     }
 
     let conditions = Conditions::of_this_machine(std::mem::take(&mut got.granted));
-    let report = write_report(&cli, &got.series, got.missed, &conditions, rounds)?;
+    let report = write_report(&cli, &waits, &got.all, &conditions, rounds)?;
     print_table(&report);
     eprintln!("latency: wrote {}", cli.out.join("latency.json").display());
     Ok(())
 }
 
-/// Every series so far, merged across rounds.
+/// One series, merged across rounds.
+struct Measured {
+    name: String,
+    wait: Option<WaitMode>,
+    metrics: Vec<(&'static str, Series)>,
+    /// `deadline_misses` (ping-pongs, the stack) or `overruns` (the empty loop).
+    misses_key: &'static str,
+    misses: u64,
+    /// The stack only: cycles the plant itself started more than a period late.
+    overruns: Option<u64>,
+    /// Per process, summed over rounds.
+    cpu: Vec<PeerCpu>,
+    /// (round, every cycle of that round's slice).
+    cycles: Vec<(u64, Vec<CycleSample>)>,
+    /// The stack only: slices whose run ended before its last cycle, and why.
+    aborted: Vec<Value>,
+}
+
+impl Measured {
+    fn add(&mut self, metric: &'static str, s: Series) {
+        match self.metrics.iter_mut().find(|(m, _)| *m == metric) {
+            Some((_, have)) => have.merge(&s),
+            None => self.metrics.push((metric, s)),
+        }
+    }
+
+    fn add_cpu(&mut self, cpu: &[PeerCpu]) {
+        for c in cpu {
+            match self.cpu.iter_mut().find(|have| have.name == c.name) {
+                Some(have) => have.merge(c),
+                None => self.cpu.push(c.clone()),
+            }
+        }
+    }
+
+    fn metric(&self, metric: &str) -> Option<&Series> {
+        self.metrics.iter().find(|(m, _)| *m == metric).map(|(_, s)| s)
+    }
+
+    fn cpu_percent(&self, name: &str) -> Option<f64> {
+        self.cpu.iter().find(|c| c.name == name).and_then(PeerCpu::cpu_percent)
+    }
+}
+
 #[derive(Default)]
 struct Collected {
-    series: Vec<(String, &'static str, Series)>,
-    missed: serde_json::Map<String, Value>,
+    all: Vec<Measured>,
     granted: Vec<String>,
 }
 
 impl Collected {
-    fn add(&mut self, name: &str, metric: &'static str, s: Series) {
-        match self.series.iter_mut().find(|(n, m, _)| n == name && *m == metric) {
-            Some((_, _, have)) => have.merge(&s),
-            None => self.series.push((name.to_string(), metric, s)),
-        }
+    fn series(&mut self, name: &str, misses_key: &'static str) -> &mut Measured {
+        let i = match self.all.iter().position(|m| m.name == name) {
+            Some(i) => i,
+            None => {
+                self.all.push(Measured {
+                    name: name.to_string(),
+                    wait: None,
+                    metrics: Vec::new(),
+                    misses_key,
+                    misses: 0,
+                    overruns: None,
+                    cpu: Vec::new(),
+                    cycles: Vec::new(),
+                    aborted: Vec::new(),
+                });
+                self.all.len() - 1
+            }
+        };
+        &mut self.all[i]
     }
 
-    fn misses(&mut self, name: &str, n: u64) {
-        let total = self.missed.get(name).and_then(Value::as_u64).unwrap_or(0) + n;
-        self.missed.insert(name.to_string(), json!(total));
-    }
-
-    fn floor(&mut self, name: &str, floor: Floor) {
-        self.misses(name, floor.misses);
+    fn floor(&mut self, name: &str, round: u64, floor: Floor) {
+        let s = self.series(name, if name == "empty_loop" { "overruns" } else { "deadline_misses" });
+        s.misses += floor.misses;
         if let Some(rtt) = floor.rtt {
-            self.add(name, "rtt", rtt);
+            s.add("rtt", rtt);
         }
-        self.add(name, "wake_lateness", floor.wake_lateness);
+        s.add("wake_lateness", floor.wake_lateness);
+        s.add_cpu(&floor.cpu);
+        s.cycles.push((round, floor.cycles));
     }
 }
 
@@ -184,7 +266,7 @@ fn spawn_follower(me: &Path, args: &[&str]) -> Result<std::process::Child> {
 
 /// The stack in realtime mode on a minute-long, periodic version of `moving-obstacle`
 /// (the constraint comes and goes; the arm stays clear however long it runs).
-fn stack_run(out: &Path, cycles: u64) -> Result<stack::StackRun> {
+fn stack_run(out: &Path, cycles: u64, wait: WaitMode) -> Result<stack::StackRun> {
     let (text, file) = Scenario::resolve_source("moving-obstacle")?;
     let duration = cycles as f64 / 1000.0;
     let text =
@@ -202,7 +284,7 @@ fn stack_run(out: &Path, cycles: u64) -> Result<stack::StackRun> {
     let scenario_file = std::path::absolute(out.join("scenario.toml"))?;
     std::fs::write(&scenario_file, &text)?;
     let opts = StackOptions {
-        wait: transport::args::WaitMode::default(),
+        wait,
         mode: CycleMode::Realtime,
         cores: Some([0, 1]),
         scenario_file,
@@ -212,11 +294,11 @@ fn stack_run(out: &Path, cycles: u64) -> Result<stack::StackRun> {
         bin_dir: None,
         driver: Driver::Sim,
         run_id: None,
-        trace_cycles: false,
+        trace_cycles: true,
     };
-    let run = stack::run(&scenario, &opts)?;
-    anyhow::ensure!(run.outcome.abort.is_none(), "the stack's run did not complete: {:?}", run.outcome.abort);
-    Ok(run)
+    // A run that ended early (a peer stalled past the hold cycles, say) is a
+    // measurement too: its cycles are kept and the abort is reported.
+    Ok(stack::run(&scenario, &opts)?)
 }
 
 fn percentiles(s: &Series) -> Value {
@@ -224,58 +306,204 @@ fn percentiles(s: &Series) -> Value {
     json!({ "p50": p.p50, "p90": p.p90, "p99": p.p99, "p999": p.p999, "p9999": p.p9999, "max": p.max, "count": p.count })
 }
 
-fn get<'a>(series: &'a [(String, &'static str, Series)], name: &str, metric: &str) -> Option<&'a Series> {
-    series.iter().find(|(n, m, _)| n == name && *m == metric).map(|(_, _, s)| s)
+/// `DIR/<series>-cycles.csv`: one row per measured cycle, rounds in order.
+const CSV_HEADER: &str = "round,cycle,due_ns,wake_lateness_us,rtt_us,compute_us,missed,overrun";
+
+fn write_cycles(file: &Path, m: &Measured) -> Result<u64> {
+    let f = std::fs::File::create(file).with_context(|| format!("creating {}", file.display()))?;
+    let mut w = std::io::BufWriter::new(f);
+    let us = |v: Option<u64>| v.map_or(String::new(), |v| format!("{:.3}", v as f64 / 1e3));
+    writeln!(w, "{CSV_HEADER}")?;
+    let mut rows = 0;
+    for (round, cycles) in &m.cycles {
+        for c in cycles {
+            writeln!(
+                w,
+                "{round},{},{},{},{},{},{},{}",
+                c.seq,
+                c.due_ns,
+                us(Some(c.wake_lateness_ns)),
+                us(c.rtt_ns),
+                us(c.compute_ns),
+                u8::from(c.missed),
+                u8::from(c.overrun)
+            )?;
+            rows += 1;
+        }
+    }
+    w.flush().with_context(|| format!("writing {}", file.display()))?;
+    Ok(rows)
+}
+
+/// The cycle that woke latest, to find a stall in the CSV and in a trace.
+fn worst_wake(m: &Measured) -> Value {
+    m.cycles
+        .iter()
+        .flat_map(|(round, cs)| cs.iter().map(move |c| (*round, c)))
+        .max_by_key(|(_, c)| c.wake_lateness_ns)
+        .map_or(Value::Null, |(round, c)| {
+            json!({ "round": round, "cycle": c.seq, "due_ns": c.due_ns, "wake_lateness_us": c.wake_lateness_ns as f64 / 1e3 })
+        })
+}
+
+/// The panel of one series: time is measured time, the slices back to back.
+fn timeline(m: &Measured) -> report::figures::Timeline {
+    let (mut wake, mut rtt, mut compute, mut breaks) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut offset = 0.0;
+    for (_, cycles) in &m.cycles {
+        breaks.push(offset);
+        for (i, c) in cycles.iter().enumerate() {
+            let t = offset + i as f64 * PERIOD_NS as f64 / 1e9;
+            wake.push((t, c.wake_lateness_ns as f64 / 1e3));
+            if let Some(v) = c.rtt_ns {
+                rtt.push((t, v as f64 / 1e3));
+            }
+            if let Some(v) = c.compute_ns {
+                compute.push((t, v as f64 / 1e3));
+            }
+        }
+        offset += cycles.len() as f64 * PERIOD_NS as f64 / 1e9;
+    }
+    let mut metrics = vec![("wake lateness".to_string(), wake), ("rtt".to_string(), rtt)];
+    if !compute.is_empty() {
+        metrics.push(("compute".to_string(), compute));
+    }
+    report::figures::Timeline { name: m.name.clone(), metrics, breaks: breaks.into_iter().skip(1).collect() }
+}
+
+/// A target of SPEC section 10: `ratio` at most `limit`.
+struct Target {
+    key: &'static str,
+    ratio: &'static str,
+    limit: f64,
+}
+
+const TARGETS: [Target; 7] = [
+    Target {
+        key: "rtt_p50_stack_hybrid_within_2.5x_of_iceoryx2_busy",
+        ratio: "rtt_p50_stack_hybrid_over_iceoryx2_busy",
+        limit: 2.5,
+    },
+    Target {
+        key: "rtt_p99_stack_hybrid_at_most_0.5x_of_iceoryx2_event",
+        ratio: "rtt_p99_stack_hybrid_over_iceoryx2_event",
+        limit: 0.5,
+    },
+    Target {
+        key: "wake_lateness_p50_stack_hybrid_at_most_0.2x_of_empty_loop",
+        ratio: "wake_lateness_p50_stack_hybrid_over_empty_loop",
+        limit: 0.2,
+    },
+    Target {
+        key: "wake_lateness_p99_stack_hybrid_at_most_1.0x_of_empty_loop",
+        ratio: "wake_lateness_p99_stack_hybrid_over_empty_loop",
+        limit: 1.0,
+    },
+    Target {
+        key: "plant_cpu_stack_hybrid_at_most_20_percent_of_a_core",
+        ratio: "plant_cpu_stack_hybrid_core_share",
+        limit: 0.2,
+    },
+    Target {
+        key: "controller_cpu_stack_hybrid_at_most_20_percent_of_a_core",
+        ratio: "controller_cpu_stack_hybrid_core_share",
+        limit: 0.2,
+    },
+    Target {
+        key: "rtt_p50_stack_sleep_within_1.25x_of_iceoryx2_event",
+        ratio: "rtt_p50_stack_sleep_over_iceoryx2_event",
+        limit: 1.25,
+    },
+];
+/// The one target that compares counts, not a ratio.
+const MISSES_TARGET: &str = "deadline_misses_stack_hybrid_no_more_than_iceoryx2_event";
+
+fn ratios_and_targets(all: &[Measured]) -> (Map<String, Value>, Map<String, Value>) {
+    let find = |name: &str| all.iter().find(|m| m.name == name);
+    let metric = |name: &str, metric: &str| find(name).and_then(|m| m.metric(metric));
+    let ratio = |a: Option<&Series>, b: Option<&Series>, q: f64| match (a, b) {
+        (Some(a), Some(b)) if b.hist.value_at_quantile(q) > 0 => {
+            Some(a.hist.value_at_quantile(q) as f64 / b.hist.value_at_quantile(q) as f64)
+        }
+        _ => None,
+    };
+    let share = |who: &str| find("stack_hybrid").and_then(|m| m.cpu_percent(who)).map(|p| p / 100.0);
+    let values: [(&str, Option<f64>); 7] = [
+        (TARGETS[0].ratio, ratio(metric("stack_hybrid", "rtt"), metric("iceoryx2_busy", "rtt"), 0.5)),
+        (TARGETS[1].ratio, ratio(metric("stack_hybrid", "rtt"), metric("iceoryx2_event", "rtt"), 0.99)),
+        (
+            TARGETS[2].ratio,
+            ratio(metric("stack_hybrid", "wake_lateness"), metric("empty_loop", "wake_lateness"), 0.5),
+        ),
+        (
+            TARGETS[3].ratio,
+            ratio(metric("stack_hybrid", "wake_lateness"), metric("empty_loop", "wake_lateness"), 0.99),
+        ),
+        (TARGETS[4].ratio, share("plant")),
+        (TARGETS[5].ratio, share("controller")),
+        (TARGETS[6].ratio, ratio(metric("stack_sleep", "rtt"), metric("iceoryx2_event", "rtt"), 0.5)),
+    ];
+    let mut ratios = Map::new();
+    let mut targets = Map::new();
+    for (t, (key, v)) in TARGETS.iter().zip(values) {
+        debug_assert_eq!(t.ratio, key);
+        ratios.insert(key.to_string(), json!(v));
+        targets.insert(t.key.to_string(), json!(v.map(|v| v <= t.limit)));
+    }
+    let misses = |name: &str| find(name).map(|m| m.misses);
+    targets.insert(
+        MISSES_TARGET.to_string(),
+        json!(misses("stack_hybrid").zip(misses("iceoryx2_event")).map(|(a, b)| a <= b)),
+    );
+    (ratios, targets)
 }
 
 fn write_report(
     cli: &Cli,
-    series: &[(String, &'static str, Series)],
-    misses: serde_json::Map<String, Value>,
+    waits: &[WaitMode],
+    all: &[Measured],
     conditions: &Conditions,
     rounds: u64,
 ) -> Result<Value> {
-    let mut by_name = serde_json::Map::new();
+    let mut by_name = Map::new();
     let mut distributions = Vec::new();
-    for (name, metric, s) in series {
-        let entry = by_name.entry(name.clone()).or_insert_with(|| json!({}));
-        entry[*metric] = percentiles(s);
-        let file = cli.out.join(format!("{name}-{metric}.hgrm"));
-        let text = s.hgrm();
-        std::fs::write(&file, &text).with_context(|| format!("writing {}", file.display()))?;
-        distributions.push(report::hgrm::parse(&format!("{name} {metric}"), &text));
-    }
-    for (name, m) in &misses {
-        if let Some(e) = by_name.get_mut(name) {
-            e[if name == "empty_loop" { "overruns" } else { "deadline_misses" }] = m.clone();
+    for m in all {
+        let mut entry = Map::new();
+        if let Some(w) = m.wait {
+            entry.insert("wait".into(), json!(w.as_str()));
         }
-    }
-    let ratio = |a: Option<&Series>, b: Option<&Series>, q: f64| match (a, b) {
-        (Some(a), Some(b)) if b.hist.value_at_quantile(q) > 0 => {
-            json!(a.hist.value_at_quantile(q) as f64 / b.hist.value_at_quantile(q) as f64)
+        for (metric, s) in &m.metrics {
+            entry.insert(metric.to_string(), percentiles(s));
+            let file = cli.out.join(format!("{}-{metric}.hgrm", m.name));
+            let text = s.hgrm();
+            std::fs::write(&file, &text).with_context(|| format!("writing {}", file.display()))?;
+            distributions.push(report::hgrm::parse(&format!("{} {metric}", m.name), &text));
         }
-        _ => Value::Null,
-    };
-    let stack_rtt = get(series, "stack", "rtt");
-    let stack_wake = get(series, "stack", "wake_lateness");
-    let floor_rtt = get(series, "iceoryx2_event", "rtt");
-    let floor_wake = get(series, "empty_loop", "wake_lateness");
-    let ratios = json!({
-        "rtt_p50_stack_over_iceoryx2_event": ratio(stack_rtt, floor_rtt, 0.5),
-        "wake_lateness_p99_stack_over_empty_loop": ratio(stack_wake, floor_wake, 0.99),
-        "wake_lateness_p999_stack_over_empty_loop": ratio(stack_wake, floor_wake, 0.999),
-    });
-    let targets = json!({
-        "rtt_p50_within_1.25x_of_iceoryx2_event": ratios["rtt_p50_stack_over_iceoryx2_event"].as_f64().map(|r| r <= 1.25),
-        "wake_lateness_p99_within_1.1x_of_empty_loop": ratios["wake_lateness_p99_stack_over_empty_loop"].as_f64().map(|r| r <= 1.1),
-        "wake_lateness_p999_within_1.1x_of_empty_loop": ratios["wake_lateness_p999_stack_over_empty_loop"].as_f64().map(|r| r <= 1.1),
-        "deadline_misses_no_more_than_empty_loop_overruns": misses.get("stack").and_then(Value::as_u64).zip(misses.get("empty_loop").and_then(Value::as_u64)).map(|(a, b)| a <= b),
-    });
+        entry.insert(m.misses_key.into(), json!(m.misses));
+        if let Some(o) = m.overruns {
+            entry.insert("overruns".into(), json!(o));
+        }
+        if m.wait.is_some() {
+            entry.insert("aborted_runs".into(), Value::Array(m.aborted.clone()));
+        }
+        let cpu: Map<String, Value> =
+            m.cpu.iter().map(|c| (c.name.clone(), json!(c.cpu_percent()))).collect();
+        entry.insert("cpu_percent".into(), Value::Object(cpu));
+        let csv = format!("{}-cycles.csv", m.name);
+        let rows = write_cycles(&cli.out.join(&csv), m)?;
+        entry.insert("cycles_csv".into(), json!({ "file": csv, "rows": rows }));
+        entry.insert("worst_wake_lateness".into(), worst_wake(m));
+        by_name.insert(m.name.clone(), Value::Object(entry));
+    }
+    let (ratios, targets) = ratios_and_targets(all);
     let report = json!({
         "cycles": cli.cycles,
         "rounds": rounds,
         "period_us": 1000,
-        "recording": "rtt: coordinated-omission corrected at the 1 ms period (a late answer also counts for the cycles it delayed); wake lateness: against the absolute schedule, so each delayed cycle counts its own lateness",
+        "waits": waits.iter().map(|w| w.as_str()).collect::<Vec<_>>(),
+        // `series` is keyed by name; this is the order they were measured in.
+        "series_order": all.iter().map(|m| m.name.as_str()).collect::<Vec<_>>(),
+        "recording": "rtt: coordinated-omission corrected at the 1 ms period (a late answer also counts for the cycles it delayed); wake lateness: against the absolute schedule, so each delayed cycle counts its own lateness; cpu_percent: user + system time from /proc/<pid>/stat over the series' cycling, as % of one core of wall time, summed over rounds; per-cycle CSV columns: ".to_string() + CSV_HEADER + " (rtt raw, not corrected; missed, overrun 0/1)",
         "conditions": conditions,
         "series": by_name,
         "ratios": ratios,
@@ -289,39 +517,74 @@ fn write_report(
         "Latency of the 1 ms loop beside this machine's floors",
         &cli.out.join("latency.svg"),
     )?;
+    let panels: Vec<_> = all.iter().map(timeline).collect();
+    report::figures::timeline(
+        &panels,
+        "Every cycle against time (each series' slices back to back)",
+        &cli.out.join("latency-timeline.svg"),
+    )?;
     Ok(report)
 }
 
 fn print_table(report: &Value) {
     println!(
-        "{:<16} {:<14} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7}",
-        "series", "metric (us)", "p50", "p90", "p99", "p99.9", "p99.99", "max", "misses"
+        "{:<15} {:<14} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>8}",
+        "series", "metric (us)", "p50", "p90", "p99", "p99.9", "p99.99", "max", "misses", "overruns"
     );
-    if let Value::Object(series) = &report["series"] {
-        for (name, metrics) in series {
-            let misses =
-                metrics.get("deadline_misses").or(metrics.get("overruns")).cloned().unwrap_or(Value::Null);
-            for metric in ["rtt", "compute", "wake_lateness"] {
-                let p = &metrics[metric];
-                if p.is_null() {
-                    continue;
-                }
-                let f = |k: &str| p[k].as_f64().map_or("-".into(), |v| format!("{v:.1}"));
-                println!(
-                    "{name:<16} {metric:<14} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7}",
-                    f("p50"),
-                    f("p90"),
-                    f("p99"),
-                    f("p999"),
-                    f("p9999"),
-                    f("max"),
-                    misses
-                );
+    let count = |v: Option<&Value>| v.and_then(Value::as_u64).map_or(String::new(), |n| n.to_string());
+    let order: Vec<&str> = report["series_order"]
+        .as_array()
+        .map_or(Vec::new(), |a| a.iter().filter_map(Value::as_str).collect());
+    let series: Vec<(&str, &Value)> = order.iter().map(|n| (*n, &report["series"][*n])).collect();
+    for &(name, metrics) in &series {
+        for metric in ["rtt", "compute", "wake_lateness"] {
+            let p = &metrics[metric];
+            if p.is_null() {
+                continue;
             }
+            let f = |k: &str| p[k].as_f64().map_or("-".into(), |v| format!("{v:.1}"));
+            println!(
+                "{name:<15} {metric:<14} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>8}",
+                f("p50"),
+                f("p90"),
+                f("p99"),
+                f("p999"),
+                f("p9999"),
+                f("max"),
+                count(metrics.get("deadline_misses")),
+                count(metrics.get("overruns")),
+            );
         }
     }
-    println!("ratios: {}", report["ratios"]);
-    println!("targets met: {}", report["targets_met"]);
+    println!("cpu (% of one core, over the cycling):");
+    for &(name, metrics) in &series {
+        if let Value::Object(cpu) = &metrics["cpu_percent"] {
+            let parts: Vec<String> = cpu
+                .iter()
+                .map(|(who, p)| format!("{who} {}", p.as_f64().map_or("-".into(), |p| format!("{p:.1}%"))))
+                .collect();
+            println!("  {name:<15} {}", parts.join(", "));
+        }
+    }
+    println!("worst wake lateness (round, cycle):");
+    for &(name, metrics) in &series {
+        let w = &metrics["worst_wake_lateness"];
+        if let Some(us) = w["wake_lateness_us"].as_f64() {
+            println!("  {name:<15} {us:>10.1} us at round {}, cycle {}", w["round"], w["cycle"]);
+        }
+    }
+    for &(name, metrics) in &series {
+        for a in metrics["aborted_runs"].as_array().into_iter().flatten() {
+            println!("{name}: round {} ended early at {} s: {}", a["round"], a["at_s"], a["reason"]);
+        }
+    }
+    println!("targets (SPEC section 10):");
+    for t in &TARGETS {
+        let r = report["ratios"][t.ratio].as_f64().map_or("-".into(), |r| format!("{r:.3}"));
+        let met = verdict(&report["targets_met"][t.key]);
+        println!("  {:<60} {r:>8} (<= {}) {met}", t.ratio, t.limit);
+    }
+    println!("  {:<60} {}", MISSES_TARGET, verdict(&report["targets_met"][MISSES_TARGET]));
     let c = &report["conditions"];
     println!(
         "conditions: kernel {}, {}, {} cores, governor {}, iceoryx2 {}",
@@ -331,5 +594,13 @@ fn print_table(report: &Value) {
         for line in g {
             println!("  {}", line.as_str().unwrap_or_default());
         }
+    }
+}
+
+fn verdict(v: &Value) -> &'static str {
+    match v.as_bool() {
+        Some(true) => "met",
+        Some(false) => "MISSED",
+        None => "n/a",
     }
 }
