@@ -7,10 +7,6 @@ use transport::validate::SampleFault;
 
 /// In realtime, a state older than this many periods when taken is stale.
 pub const STALE_PERIODS: u64 = 2;
-/// In lockstep, how long the controller polls for the next state before it sleeps on
-/// its event (the plant polls 50 us for its torque the same way). A lockstep cycle is a
-/// few microseconds of work; a wake-up across cores on this VM costs about 15 us.
-pub const LOCKSTEP_POLL_NS: u64 = 100_000;
 
 /// What the controller does with the state it took.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

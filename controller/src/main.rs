@@ -8,20 +8,20 @@ use anyhow::{bail, Context, Result};
 use arm_model::scenario::Scenario;
 use arm_model::{with_links, Joints};
 use clap::Parser;
-use controller::cycle::{decide, Action, Situation, LOCKSTEP_POLL_NS, STALE_PERIODS};
+use controller::cycle::{decide, Action, Situation, STALE_PERIODS};
 use controller::obstacle_feed::{ObstacleFeed, ObstacleList};
 use controller::{braking_torque, ConfigurationController};
 use ipc_types::{
     controller_fault, service, CommandKind, ControllerStatus, DriverStatus, Heartbeat, JointState,
     JointTorque, ObstacleSet, RunCommand,
 };
-use std::time::Duration;
 use transport::args::{CycleMode, ProcessArgs};
-use transport::clock::now_ns;
+use transport::clock::{now_ns, sleep_until_ns};
 use transport::convert::{joints, set_from_wire, to_wire};
-use transport::heartbeat::HeartbeatWatch;
+use transport::heartbeat::{HeartbeatWatch, ParentWatch};
 use transport::inject::{Fault, Injection};
 use transport::validate::{CommandCheck, SampleFault, SeqRule, StateCheck};
+use transport::wait::{EventWait, Policy};
 use transport::{ports, rt, RunDomain};
 
 #[derive(Parser)]
@@ -31,8 +31,8 @@ struct Cli {
     args: ProcessArgs,
 }
 
-/// How long the controller sleeps before it looks at its parent again.
-const IDLE_POLL: Duration = Duration::from_millis(20);
+/// The longest the controller sleeps before it looks at its heartbeat and parent again.
+const IDLE_POLL_NS: u64 = 20_000_000;
 
 fn main() -> std::process::ExitCode {
     // iceoryx2's own messages: errors unless IOX2_LOG_LEVEL asks for more.
@@ -72,14 +72,17 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
     let status_out = ports::publisher::<ControllerStatus>(&node, &domain, service::CONTROLLER_STATUS)?;
     let wake_driver = ports::notifier(&node, &domain, service::DRIVER_WAKE)?;
     let wake = ports::listener(&node, &domain, service::CONTROLLER_WAKE)?;
-    let parent = std::os::unix::process::parent_id();
+    let mut parent = ParentWatch::of_this_process();
+    let wake = EventWait::new(&wake);
     let inject = Injection::from_env("controller")?;
 
     let mut ctl = ConfigurationController::<N>::from_scenario(scenario);
     let mut feed = ObstacleFeed::default();
     let mut obstacles = ObstacleList::new();
-    let stale_ns = STALE_PERIODS * (scenario.period_s * 1e9).round() as u64;
+    let period_ns = (scenario.period_s * 1e9).round() as u64;
+    let stale_ns = STALE_PERIODS * period_ns;
     let lockstep = args.mode == CycleMode::Lockstep;
+    let policy = Policy { mode: args.wait, lockstep };
     let mut status = ControllerStatus { ready: 1, rt_granted: granted, ..Default::default() };
     status_out.send_copy(status).context("announcing readiness")?;
 
@@ -87,17 +90,25 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
     let mut command_check = CommandCheck::default();
     let mut heartbeat = HeartbeatWatch::default();
     let mut pending: Option<(JointState, Option<SampleFault>)> = None;
+    // When the next state is due (realtime, from the last valid state's `due_ns`).
+    let mut next_due_ns: Option<u64> = None;
     loop {
-        // Lockstep: the next state is usually microseconds away, and waking across
-        // cores costs more; poll a bounded window, then sleep on the event. After a
-        // poll found it, drain its notification or the next wait returns at once.
-        if lockstep && poll_for_state(&state_in, LOCKSTEP_POLL_NS)? {
-            wake.try_wait(|_| {}).context("draining the wake-up")?;
-        } else {
-            wake.timed_wait(|_| {}, IDLE_POLL).context("waiting for a state")?;
+        // The wait strategy: hybrid sleeps to shortly before the state is due and polls
+        // for it. A command (stop, abort) and, while a state waits for its set, an
+        // obstacle set end the wait too.
+        let plan = policy.state(now_ns(), next_due_ns, period_ns);
+        if let Some(t) = plan.sleep_until_ns {
+            sleep_until_ns(t);
         }
+        wake.wait_for(plan.poll_until_ns, plan.yield_cpu, now_ns() + IDLE_POLL_NS, || {
+            Ok::<_, anyhow::Error>(
+                state_in.has_samples()?
+                    || commands.has_samples()?
+                    || (pending.is_some() && obstacles_in.has_samples()?),
+            )
+        })?;
         let now = now_ns();
-        if std::os::unix::process::parent_id() != parent {
+        if parent.gone(now) {
             bail!("the supervisor is gone; stopping");
         }
         while let Some(hb) = heartbeat_in.receive().context("reading heartbeats")? {
@@ -193,24 +204,12 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
         if invalid.is_none() {
             // The seq of an invalid state may be the very thing that is wrong.
             status.seq = state.seq;
+            next_due_ns = (state.due_ns != 0).then(|| state.due_ns.saturating_add(period_ns));
+        } else {
+            next_due_ns = None;
         }
         status.compute_ns = published_ns - received_ns;
         status_out.send_copy(status).context("publishing status")?;
         pending = None;
     }
-}
-
-/// Polls for up to `window_ns` until a state is there; whether one came.
-fn poll_for_state(
-    state_in: &iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, JointState, ()>,
-    window_ns: u64,
-) -> Result<bool> {
-    let until = now_ns() + window_ns;
-    while now_ns() < until {
-        if state_in.has_samples().context("polling for a state")? {
-            return Ok(true);
-        }
-        std::hint::spin_loop();
-    }
-    Ok(false)
 }

@@ -2,8 +2,8 @@
 //!
 //! Per cycle k: publish the state at t_k and wake the controller; wait for the torque
 //! of the same seq until the deadline; let the watchdog decide what to apply; integrate
-//! one period; sleep to t_(k+1) on an absolute deadline (realtime) or go on at once
-//! (lockstep). Started by the supervisor, which passes the run and the scenario. When
+//! one period; wait for t_(k+1) on an absolute deadline (realtime) or go on at once
+//! (lockstep). How it waits is the run's wait strategy (`--wait`, `transport::wait`). Started by the supervisor, which passes the run and the scenario. When
 //! the supervisor dies or hangs, the plant brakes the arm to rest and leaves.
 
 use anyhow::{bail, Context, Result};
@@ -23,9 +23,10 @@ use std::time::Duration;
 use transport::args::{CycleMode, ProcessArgs};
 use transport::clock::{now_ns, sleep_until_ns};
 use transport::convert::to_wire;
-use transport::heartbeat::HeartbeatWatch;
+use transport::heartbeat::{HeartbeatWatch, ParentWatch};
 use transport::inject::{Fault, Injection};
 use transport::validate::CommandCheck;
+use transport::wait::{self, EventWait, Plan, Policy};
 use transport::{ports, rt, RunDomain};
 
 #[derive(Parser)]
@@ -35,8 +36,6 @@ struct Cli {
     args: ProcessArgs,
 }
 
-/// In lockstep, how long the plant polls for its torque before it sleeps.
-const LOCKSTEP_SPIN_NS: u64 = 50_000;
 /// How often the plant, idle, looks for commands and for its parent.
 const IDLE_POLL: Duration = Duration::from_millis(20);
 
@@ -132,7 +131,8 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
         )?,
         wake: ports::listener(&node, &domain, service::DRIVER_WAKE)?,
     };
-    let parent = std::os::unix::process::parent_id();
+    let mut parent = ParentWatch::of_this_process();
+    let wake = EventWait::new(&ports.wake);
     let inject = Injection::from_env("plant")?;
     let mut command_check = CommandCheck::default();
     let mut reported_bad_command = false;
@@ -145,6 +145,7 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
     let period_s = scenario.period_s;
     let period_ns = (period_s * 1e9).round() as u64;
     let realtime = args.mode == CycleMode::Realtime;
+    let policy = Policy { mode: args.wait, lockstep: !realtime };
     let mut state = JointState { links: N as u32, rt_granted: granted, ..Default::default() };
 
     // Ready: announce the initial state until the start command comes.
@@ -158,7 +159,7 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
             Some(CommandKind::Stop) => return Ok(()),
             _ => {}
         }
-        if std::os::unix::process::parent_id() != parent {
+        if parent.gone(now_ns()) {
             bail!("the supervisor is gone before the start");
         }
     }
@@ -174,11 +175,17 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
     let mut overruns = 0u64;
     for k in 0u64.. {
         let due_ns = match cycle::pacing(realtime, watchdog.is_safe_stopped(), cycle::at_rest(&sim.qd)) {
-            Pacing::Schedule => start_ns + k * period_ns,
-            Pacing::Idle => prev_start_ns + period_ns,
+            Pacing::Schedule => {
+                let due_ns = start_ns + k * period_ns;
+                wait::wake_at(policy.plant_sleep_until(due_ns), due_ns);
+                due_ns
+            }
+            Pacing::Idle => {
+                sleep_until_ns(prev_start_ns + period_ns);
+                prev_start_ns + period_ns
+            }
             Pacing::AtOnce => 0,
         };
-        sleep_until_ns(due_ns);
         let woke_ns = now_ns();
         prev_start_ns = woke_ns;
         overruns += u64::from(cycle::is_overrun(realtime, woke_ns, due_ns, period_ns));
@@ -196,7 +203,7 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
         }
         ports.hear(&mut heartbeat)?;
         if orphaned.is_none() {
-            let why = if std::os::unix::process::parent_id() != parent {
+            let why = if parent.gone(woke_ns) {
                 Some(Orphaned::ParentGone)
             } else if heartbeat.timed_out(woke_ns) {
                 Some(Orphaned::Silent { silent_ms: heartbeat.silent_ns(woke_ns).unwrap_or(0) / 1_000_000 })
@@ -238,8 +245,7 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
 
         let safe_stopped = watchdog.is_safe_stopped();
         let until_ns = cycle::torque_deadline(realtime, safe_stopped, due_ns, state.published_ns, period_ns);
-        let spin_ns = if realtime { 0 } else { LOCKSTEP_SPIN_NS };
-        let torque = wait_for_torque(&ports, k, until_ns, spin_ns)?;
+        let torque = wait_for_torque(&ports, &wake, k, policy.torque(state.published_ns), until_ns)?;
         let held_ns = now_ns();
         let decision = watchdog.decide(cycle::incoming::<N>(torque.as_ref(), k, held_ns), &sim.qd);
         prev_rtt_ns = torque.map_or(0, |_| held_ns - state.published_ns);
@@ -259,34 +265,24 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
     Ok(())
 }
 
-/// Waits until `until_ns` for the torque computed from state `seq`; older torques
-/// are dropped, a newer one (a controller ahead of the driver) is returned for the
-/// watchdog to reject. For the first `spin_ns` it polls instead of sleeping: in
-/// lockstep the answer is usually microseconds away, and a wake-up across cores costs
-/// more.
-fn wait_for_torque(ports: &Ports, seq: u64, until_ns: u64, spin_ns: u64) -> Result<Option<JointTorque>> {
-    let spin_until = now_ns() + spin_ns;
-    loop {
-        let mut found = None;
+/// Waits until `until_ns` for the torque computed from state `seq`, polling as `plan`
+/// says (the wait strategy's window); older torques are dropped, a newer one
+/// (a controller ahead of the driver) is returned for the watchdog to reject.
+fn wait_for_torque(
+    ports: &Ports,
+    wake: &EventWait,
+    seq: u64,
+    plan: Plan,
+    until_ns: u64,
+) -> Result<Option<JointTorque>> {
+    let mut found = None;
+    wake.wait_for(plan.poll_until_ns, plan.yield_cpu, until_ns, || {
         while let Some(t) = ports.torque_in.receive().context("reading torques")? {
             if t.seq >= seq {
                 found = Some(*t);
             }
         }
-        if found.is_some() {
-            return Ok(found);
-        }
-        let now = now_ns();
-        if now >= until_ns {
-            return Ok(None);
-        }
-        if now < spin_until {
-            std::hint::spin_loop();
-            continue;
-        }
-        ports
-            .wake
-            .timed_wait(|_| {}, Duration::from_nanos(until_ns - now))
-            .context("waiting for the torque")?;
-    }
+        Ok::<_, anyhow::Error>(found.is_some())
+    })?;
+    Ok(found)
 }

@@ -31,7 +31,8 @@ pub enum WaitMode {
     /// bounded window, then fall back to the event.
     #[default]
     Hybrid,
-    /// Poll without sleeping: least latency, a whole core each.
+    /// Poll for samples without sleeping: least latency, a whole core (the plant still
+    /// sleeps to shortly before each cycle, as in hybrid).
     Spin,
 }
 

@@ -40,9 +40,49 @@ impl HeartbeatWatch {
     }
 }
 
+/// How often a spawned process asks whether its parent (the supervisor) still lives.
+/// `getppid` is a syscall, and in lockstep a cycle is a few microseconds: asking every
+/// cycle would cost more than the answer is worth; the heartbeat rule backs this up.
+pub const PARENT_CHECK_NS: u64 = 10_000_000;
+
+/// Whether the process that started this one has exited (this one was re-parented).
+#[derive(Debug, Clone, Copy)]
+pub struct ParentWatch {
+    parent: u32,
+    next_check_ns: u64,
+    gone: bool,
+}
+
+impl ParentWatch {
+    /// Watches the current parent.
+    pub fn of_this_process() -> Self {
+        ParentWatch { parent: std::os::unix::process::parent_id(), next_check_ns: 0, gone: false }
+    }
+
+    /// Whether the parent is gone, asked of the kernel at most every [`PARENT_CHECK_NS`].
+    pub fn gone(&mut self, now_ns: u64) -> bool {
+        if !self.gone && now_ns >= self.next_check_ns {
+            self.next_check_ns = now_ns.saturating_add(PARENT_CHECK_NS);
+            self.gone = std::os::unix::process::parent_id() != self.parent;
+        }
+        self.gone
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_living_parent_is_not_gone_and_is_asked_for_at_most_every_check_period() {
+        let mut w = ParentWatch::of_this_process();
+        assert!(!w.gone(0));
+        assert_eq!(w.next_check_ns, PARENT_CHECK_NS);
+        w.parent = u32::MAX; // as if re-parented: seen only at the next check
+        assert!(!w.gone(PARENT_CHECK_NS - 1));
+        assert!(w.gone(PARENT_CHECK_NS));
+        assert!(w.gone(0), "once gone, always gone");
+    }
 
     const MS: u64 = 1_000_000;
 

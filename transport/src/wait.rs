@@ -31,6 +31,13 @@ pub const CONTROLLER_EARLY_WAKE_NS: u64 = 150_000;
 pub const STATE_POLL_AFTER_DUE_NS: u64 = 100_000;
 /// Lockstep, hybrid: both sides poll this long for the other's sample before they sleep.
 /// A lockstep cycle is a few microseconds of work; a wake-up across cores costs more.
+///
+/// In lockstep a poller yields its core between looks. Plant, controller and supervisor
+/// share the cores (three processes on CI's two), and a poller that keeps its core while
+/// the peer it waits for sits in the run queue behind it stalls both: measured with the
+/// machine loaded by two compilers, `wrap` took 3.8 s polling and 0.16 s yielding. In
+/// realtime each side has a core of its own at SCHED_FIFO, and a yield would only add a
+/// syscall to noticing the sample.
 pub const LOCKSTEP_POLL_NS: u64 = 100_000;
 
 /// The timing of one process's waits: its strategy and whether the run is lockstep.
@@ -47,16 +54,20 @@ pub struct Plan {
     pub sleep_until_ns: Option<u64>,
     /// Then poll until this time; after it, sleep on the event between looks.
     pub poll_until_ns: u64,
+    /// Give the core away between looks while polling (lockstep).
+    pub yield_cpu: bool,
 }
 
 impl Policy {
     /// When the plant starts cycle k, due at `due_ns`: sleep on the clock to the first
-    /// time, then poll the clock to `due_ns`.
+    /// time, then poll the clock to `due_ns`. `spin` sleeps like `hybrid` here: it polls
+    /// its subscriber without sleeping, but a whole period of polling the clock would
+    /// take the one core that the supervisor has on a two-core machine (both others at
+    /// SCHED_FIFO), and its heartbeats would stop.
     pub fn plant_sleep_until(&self, due_ns: u64) -> u64 {
         match self.mode {
             WaitMode::Sleep => due_ns,
-            WaitMode::Hybrid => due_ns.saturating_sub(PLANT_EARLY_WAKE_NS),
-            WaitMode::Spin => 0,
+            WaitMode::Hybrid | WaitMode::Spin => due_ns.saturating_sub(PLANT_EARLY_WAKE_NS),
         }
     }
 
@@ -68,7 +79,11 @@ impl Policy {
             (WaitMode::Hybrid, true) => LOCKSTEP_POLL_NS,
             (WaitMode::Spin, _) => u64::MAX,
         };
-        Plan { sleep_until_ns: None, poll_until_ns: published_ns.saturating_add(window) }
+        Plan {
+            sleep_until_ns: None,
+            poll_until_ns: published_ns.saturating_add(window),
+            yield_cpu: self.lockstep,
+        }
     }
 
     /// The controller waits for the next state at `now_ns`; `next_due_ns` is when it is
@@ -76,7 +91,8 @@ impl Policy {
     /// a driver that does not stamp `due_ns`). A due time further away than a period is
     /// not believed: a state is untrusted input and must not put the controller to sleep.
     pub fn state(&self, now_ns: u64, next_due_ns: Option<u64>, period_ns: u64) -> Plan {
-        let polling = |until: u64| Plan { sleep_until_ns: None, poll_until_ns: until };
+        let polling =
+            |until: u64| Plan { sleep_until_ns: None, poll_until_ns: until, yield_cpu: self.lockstep };
         match (self.mode, self.lockstep, next_due_ns) {
             (WaitMode::Sleep, _, _) => polling(0),
             (WaitMode::Spin, _, _) => polling(u64::MAX),
@@ -87,6 +103,7 @@ impl Policy {
                 Plan {
                     sleep_until_ns: Some(due.saturating_sub(CONTROLLER_EARLY_WAKE_NS)),
                     poll_until_ns: due + STATE_POLL_AFTER_DUE_NS,
+                    yield_cpu: false,
                 }
             }
         }
@@ -160,10 +177,12 @@ impl<'a> EventWait<'a> {
     }
 
     /// Waits until `ready()` says yes or until `until_ns`; whether it did. Polls `ready`
-    /// without sleeping until `poll_until_ns`, then sleeps on the event between looks.
+    /// without sleeping until `poll_until_ns` (yielding the core between looks if
+    /// `yield_cpu`), then sleeps on the event between looks.
     pub fn wait_for<E: From<WaitError>>(
         &self,
         poll_until_ns: u64,
+        yield_cpu: bool,
         until_ns: u64,
         mut ready: impl FnMut() -> Result<bool, E>,
     ) -> Result<bool, E> {
@@ -176,7 +195,12 @@ impl<'a> EventWait<'a> {
                 return Ok(false);
             }
             if now < poll_until_ns {
-                core::hint::spin_loop();
+                if yield_cpu {
+                    // SAFETY: plain syscall, no arguments.
+                    unsafe { libc::sched_yield() };
+                } else {
+                    core::hint::spin_loop();
+                }
                 continue;
             }
             self.drain()?;
@@ -203,7 +227,7 @@ mod tests {
     fn the_plant_sleeps_to_its_deadline_early_or_not_at_all() {
         assert_eq!(policy(WaitMode::Sleep, false).plant_sleep_until(10 * P), 10 * P);
         assert_eq!(policy(WaitMode::Hybrid, false).plant_sleep_until(10 * P), 10 * P - PLANT_EARLY_WAKE_NS);
-        assert_eq!(policy(WaitMode::Spin, false).plant_sleep_until(10 * P), 0);
+        assert_eq!(policy(WaitMode::Spin, false).plant_sleep_until(10 * P), 10 * P - PLANT_EARLY_WAKE_NS);
         assert_eq!(policy(WaitMode::Hybrid, false).plant_sleep_until(5), 0, "no underflow");
     }
 
@@ -214,6 +238,8 @@ mod tests {
         assert_eq!(policy(WaitMode::Hybrid, false).torque(7).poll_until_ns, 7 + TORQUE_POLL_NS);
         assert_eq!(policy(WaitMode::Hybrid, true).torque(7).poll_until_ns, 7 + LOCKSTEP_POLL_NS);
         assert_eq!(policy(WaitMode::Spin, false).torque(7).poll_until_ns, u64::MAX);
+        assert!(policy(WaitMode::Spin, true).torque(7).yield_cpu, "lockstep pollers give way");
+        assert!(!policy(WaitMode::Hybrid, false).torque(7).yield_cpu, "realtime pollers own their core");
     }
 
     #[test]
@@ -231,11 +257,14 @@ mod tests {
         let absurd = hybrid.state(now, Some(u64::MAX / 2), P);
         assert_eq!(absurd.sleep_until_ns, Some(now + P - CONTROLLER_EARLY_WAKE_NS));
         // Nothing known: the event only.
-        assert_eq!(hybrid.state(now, None, P), Plan { sleep_until_ns: None, poll_until_ns: 0 });
+        assert_eq!(
+            hybrid.state(now, None, P),
+            Plan { sleep_until_ns: None, poll_until_ns: 0, yield_cpu: false }
+        );
         // Lockstep: a bounded window from now.
         assert_eq!(
             policy(WaitMode::Hybrid, true).state(now, None, P),
-            Plan { sleep_until_ns: None, poll_until_ns: now + LOCKSTEP_POLL_NS }
+            Plan { sleep_until_ns: None, poll_until_ns: now + LOCKSTEP_POLL_NS, yield_cpu: true }
         );
         assert_eq!(policy(WaitMode::Sleep, false).state(now, Some(11 * P), P).poll_until_ns, 0);
         assert_eq!(policy(WaitMode::Spin, false).state(now, Some(11 * P), P).poll_until_ns, u64::MAX);

@@ -4,6 +4,10 @@
 
 use ipc_types::{service, JointState};
 use std::time::Duration;
+
+#[path = "../../testing/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::allocations;
 use transport::clock::now_ns;
 use transport::wait::EventWait;
 use transport::{ports, RunDomain};
@@ -29,7 +33,8 @@ fn a_sample_and_its_notification_end_the_wait_and_a_deadline_ends_it_without() {
 
     // Nobody publishes: the wait ends at its deadline with nothing.
     let until = now_ns() + 2_000_000;
-    let got = wait.wait_for::<Box<dyn std::error::Error>>(0, until, || Ok(states.has_samples()?)).unwrap();
+    let got =
+        wait.wait_for::<Box<dyn std::error::Error>>(0, false, until, || Ok(states.has_samples()?)).unwrap();
     assert!(!got);
     assert!(now_ns() >= until);
 
@@ -46,7 +51,8 @@ fn a_sample_and_its_notification_end_the_wait_and_a_deadline_ends_it_without() {
         std::thread::sleep(Duration::from_millis(200));
     });
     let until = now_ns() + 5_000_000_000;
-    let got = wait.wait_for::<Box<dyn std::error::Error>>(0, until, || Ok(states.has_samples()?)).unwrap();
+    let got =
+        wait.wait_for::<Box<dyn std::error::Error>>(0, false, until, || Ok(states.has_samples()?)).unwrap();
     assert!(got, "the notification woke the waiter before its deadline");
     assert!(now_ns() < until);
     assert_eq!(states.receive().unwrap().unwrap().seq, 7);
@@ -72,4 +78,50 @@ fn an_undrained_notification_wakes_the_next_sleep_at_once_and_a_drain_clears_it(
     let until = now_ns() + 3_000_000;
     wait.sleep_until(until).unwrap();
     assert!(now_ns() >= until, "woke without a notification");
+}
+
+/// The waits are on the real-time path: polling, draining and sleeping on the event
+/// allocate nothing once warm (a counting allocator watches this thread; iceoryx2's
+/// subscriber allocates in its first few dozen polls). Only the waits are counted:
+/// iceoryx2 0.10 itself allocates 48 bytes in every `loan` (an `Rc` for the sample's
+/// shared state), so no publish is allocation-free.
+#[test]
+fn waiting_polling_and_draining_allocate_nothing() {
+    let pair = Pair { domain: RunDomain::new_unique() };
+    let d = &pair.domain;
+    let node = d.node("both").unwrap();
+    let states = ports::subscriber::<JointState>(&node, d, service::JOINT_STATE, 1).unwrap();
+    let out = ports::publisher::<JointState>(&node, d, service::JOINT_STATE).unwrap();
+    let listener = ports::listener(&node, d, service::CONTROLLER_WAKE).unwrap();
+    let notifier = ports::notifier(&node, d, service::CONTROLLER_WAKE).unwrap();
+    let wait = EventWait::new(&listener);
+    let policy = transport::wait::Policy { mode: transport::args::WaitMode::Hybrid, lockstep: false };
+
+    let mut in_waits = 0;
+    for seq in 0..400u64 {
+        if seq == 200 {
+            in_waits = 0; // warm from here on
+        }
+        out.send_copy(JointState { seq, ..Default::default() }).unwrap();
+        notifier.notify().unwrap();
+        let before = allocations();
+        // Polled and found (no drain) ...
+        let plan = policy.state(now_ns(), Some(now_ns()), 1_000_000);
+        let found = wait
+            .wait_for::<Box<dyn std::error::Error>>(plan.poll_until_ns, false, now_ns() + 1_000_000, || {
+                Ok(states.has_samples()?)
+            })
+            .unwrap();
+        in_waits += allocations() - before;
+        assert!(found);
+        assert_eq!(states.receive().unwrap().unwrap().seq, seq);
+        // ... then a wait that finds nothing, drains and sleeps on the event to its end.
+        let before = allocations();
+        let found = wait
+            .wait_for::<Box<dyn std::error::Error>>(0, true, now_ns() + 50_000, || Ok(states.has_samples()?))
+            .unwrap();
+        in_waits += allocations() - before;
+        assert!(!found);
+    }
+    assert_eq!(in_waits, 0, "a wait allocated");
 }
