@@ -20,8 +20,8 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
 use ipc_types::{
-    contract, service, CommandKind, ControllerStatus, DriverStatus, Heartbeat, JointState, ObstacleSet,
-    Reason, RunCommand,
+    contract, service, CommandKind, ControllerStatus, DriverStatus, Heartbeat, JointState, JointTorque,
+    ObstacleSet, Reason, RunCommand,
 };
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
@@ -170,8 +170,9 @@ impl Peer {
     /// Waits up to `timeout` for the peer to leave, then kills it.
     fn finish(&mut self, timeout: Duration) {
         let until = now_ns() + timeout.as_nanos() as u64;
+        // A peer told to stop leaves within a millisecond or two: look often.
         while self.exited().is_none() && now_ns() < until {
-            std::thread::sleep(Duration::from_millis(2));
+            std::thread::sleep(Duration::from_micros(200));
         }
         if self.exited().is_none() {
             let _ = self.child.kill();
@@ -233,16 +234,17 @@ impl Heartbeats {
 /// Publishes the obstacle set of every cycle, in order, up to a cycle.
 struct ObstacleSets {
     out: Publisher<ipc::Service, ObstacleSet, ()>,
-    wake: Notifier<ipc::Service>,
     next: u64,
 }
 
 impl ObstacleSets {
+    /// Wakes the controller with `wake` when there are new sets.
     fn publish_until(
         &mut self,
         upto: u64,
         scenario: &Scenario,
         scratch: &mut ObstacleList,
+        wake: &Notifier<ipc::Service>,
     ) -> Result<(), StackError> {
         let before = self.next;
         while self.next <= upto {
@@ -252,7 +254,7 @@ impl ObstacleSets {
             self.next += 1;
         }
         if self.next != before {
-            let _ = self.wake.notify();
+            let _ = wake.notify();
         }
         Ok(())
     }
@@ -264,6 +266,10 @@ fn run_n<const N: usize>(
     domain: &RunDomain,
 ) -> Result<StackRun, StackError> {
     let node = domain.node("supervisor")?;
+    // Every service of the run exists before a peer starts, so that the peers only
+    // open them: two processes creating one service at once cost one of them a 25 ms
+    // retry in iceoryx2. The readiness the peers announce must find these two
+    // subscribers; the other ports are made while the peers start.
     let state_in =
         ports::subscriber::<JointState>(&node, domain, service::JOINT_STATE, ports::RECORD_BUFFER)?;
     let status_in = ports::subscriber::<ControllerStatus>(
@@ -272,13 +278,12 @@ fn run_n<const N: usize>(
         service::CONTROLLER_STATUS,
         ports::RECORD_BUFFER,
     )?;
-    let obstacles_out = ports::publisher::<ObstacleSet>(&node, domain, service::OBSTACLES)?;
-    let mut commands = Commands {
-        out: ports::publisher::<RunCommand>(&node, domain, service::COMMAND)?,
-        wake_driver: ports::notifier(&node, domain, service::DRIVER_WAKE)?,
-        wake_controller: ports::notifier(&node, domain, service::CONTROLLER_WAKE)?,
-        seq: 0,
-    };
+    let obstacles_topic = ports::topic::<ObstacleSet>(&node, domain, service::OBSTACLES)?;
+    let command_topic = ports::topic::<RunCommand>(&node, domain, service::COMMAND)?;
+    let heartbeat_topic = ports::topic::<Heartbeat>(&node, domain, service::HEARTBEAT)?;
+    let _torque_topic = ports::topic::<JointTorque>(&node, domain, service::JOINT_TORQUE)?;
+    let driver_wake = ports::event(&node, domain, service::DRIVER_WAKE)?;
+    let controller_wake = ports::event(&node, domain, service::CONTROLLER_WAKE)?;
 
     let realtime = opts.mode == CycleMode::Realtime;
     let cores = opts.cores.or(realtime.then_some([0, 1]));
@@ -314,6 +319,15 @@ fn run_n<const N: usize>(
         }
     };
     let mut controller = Peer::spawn("controller", &bin_dir, &controller_args)?;
+    let mut commands = Commands {
+        out: ports::publisher_on(&command_topic, service::COMMAND)?,
+        wake_driver: ports::notifier_on(&driver_wake, service::DRIVER_WAKE)?,
+        wake_controller: ports::notifier_on(&controller_wake, service::CONTROLLER_WAKE)?,
+        seq: 0,
+    };
+    let mut sets = ObstacleSets { out: ports::publisher_on(&obstacles_topic, service::OBSTACLES)?, next: 0 };
+    let mut heartbeats =
+        Heartbeats { out: ports::publisher_on(&heartbeat_topic, service::HEARTBEAT)?, seq: 0, next_ns: 0 };
 
     // Both up: the driver announces its initial state, the controller its readiness.
     let (mut plant_rt, mut controller_rt) = (None, None);
@@ -360,7 +374,8 @@ fn run_n<const N: usize>(
                 ),
             });
         }
-        std::thread::sleep(Duration::from_millis(1));
+        // Lockstep: the run starts this much after the later of the two is up.
+        std::thread::sleep(if realtime { Duration::from_millis(1) } else { Duration::from_micros(100) });
     }
     let rt_note = |name: &str, pid: u32, req: &RtRequest, granted: u32| {
         format!("{name} (pid {pid}): {}", rt::describe(req, granted))
@@ -380,17 +395,7 @@ fn run_n<const N: usize>(
     // for the exact set of each cycle), a cycle or two in realtime (it extrapolates).
     let window: u64 = if realtime { 2 } else { 192 };
     let mut obstacles = ObstacleList::new();
-    let mut sets = ObstacleSets {
-        out: obstacles_out,
-        wake: ports::notifier(&node, domain, service::CONTROLLER_WAKE)?,
-        next: 0,
-    };
-    sets.publish_until(window, scenario, &mut obstacles)?;
-    let mut heartbeats = Heartbeats {
-        out: ports::publisher::<Heartbeat>(&node, domain, service::HEARTBEAT)?,
-        seq: 0,
-        next_ns: 0,
-    };
+    sets.publish_until(window, scenario, &mut obstacles, &commands.wake_controller)?;
     heartbeats.tick(now_ns())?;
     let peers = plant.iter().chain([&controller]).map(|p| (p.name, p.pid()));
     let cpu_window = CpuWindow::start(peers.collect::<Vec<_>>());
@@ -452,7 +457,7 @@ fn run_n<const N: usize>(
             }
         }
         if let Some(k) = sup.last_seq() {
-            sets.publish_until(k + window, scenario, &mut obstacles)?;
+            sets.publish_until(k + window, scenario, &mut obstacles, &commands.wake_controller)?;
         }
 
         if opts.progress && now >= next_progress_ns {

@@ -26,8 +26,11 @@ fn err<'a>(what: &'static str, service: &'a str) -> impl Fn(String) -> PortError
 
 type Ipc = ipc::Service;
 
-/// Latest-value topics with the QoS of [`qos::topic`]: each subscriber picks its depth.
-fn topic<T: core::fmt::Debug + ZeroCopySend + 'static>(
+/// A topic's service with the QoS of [`qos::topic`]: each subscriber picks its depth.
+/// Held by the process that starts a run, it makes the service exist before anyone
+/// else looks for it: two processes creating one service at once cost the loser a
+/// 25 ms retry in iceoryx2.
+pub fn topic<T: core::fmt::Debug + ZeroCopySend + 'static>(
     node: &Node<Ipc>,
     domain: &RunDomain,
     name: &str,
@@ -54,7 +57,14 @@ pub fn publisher<T: core::fmt::Debug + ZeroCopySend + 'static>(
     domain: &RunDomain,
     name: &str,
 ) -> Result<Publisher<Ipc, T, ()>, PortError> {
-    let factory = topic::<T>(node, domain, name)?;
+    publisher_on(&topic::<T>(node, domain, name)?, name)
+}
+
+/// A publisher on a topic already opened with [`topic`].
+pub fn publisher_on<T: core::fmt::Debug + ZeroCopySend + 'static>(
+    factory: &PortFactory<Ipc, T, ()>,
+    name: &str,
+) -> Result<Publisher<Ipc, T, ()>, PortError> {
     factory
         .publisher_builder()
         .max_loaned_samples(2)
@@ -77,7 +87,8 @@ pub fn subscriber<T: core::fmt::Debug + ZeroCopySend + 'static>(
         .map_err(|e| err("subscriber", name)(format!("{e:?}")))
 }
 
-fn event(
+/// An event service with the stack's QoS; see [`topic`] for why a run's starter holds it.
+pub fn event(
     node: &Node<Ipc>,
     domain: &RunDomain,
     name: &str,
@@ -95,10 +106,15 @@ fn event(
 }
 
 pub fn notifier(node: &Node<Ipc>, domain: &RunDomain, name: &str) -> Result<Notifier<Ipc>, PortError> {
-    event(node, domain, name)?
-        .notifier_builder()
-        .create()
-        .map_err(|e| err("notifier", name)(format!("{e:?}")))
+    notifier_on(&event(node, domain, name)?, name)
+}
+
+/// A notifier on an event service already opened with [`event`].
+pub fn notifier_on(
+    factory: &iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+    name: &str,
+) -> Result<Notifier<Ipc>, PortError> {
+    factory.notifier_builder().create().map_err(|e| err("notifier", name)(format!("{e:?}")))
 }
 
 pub fn listener(node: &Node<Ipc>, domain: &RunDomain, name: &str) -> Result<Listener<Ipc>, PortError> {
