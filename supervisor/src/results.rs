@@ -279,16 +279,21 @@ pub fn csv_header(links: usize) -> String {
 
 /// Appends one row, newline included: t, theta, theta_dot, tau, X, X_d, active
 /// constraints, min clearance and its 1-based link (empty without obstacles), and
-/// whether the task was running (1/0). Floats print in Rust's shortest round-trip
-/// form, so equal files mean bit-identical trajectories.
+/// whether the task was running (1/0). Floats print in their shortest round-trip form
+/// (zmij: a quarter of the cost of `{}`, which was a third of the supervisor's time in a
+/// lockstep run), so equal files mean bit-identical trajectories.
 pub fn csv_row(out: &mut String, r: &CycleRecord) {
-    let _ = write!(out, "{}", r.t);
-    for v in r.theta().iter().chain(r.theta_dot()).chain(r.tau()) {
-        let _ = write!(out, ",{v}");
+    let mut num = zmij::Buffer::new();
+    out.push_str(num.format(r.t));
+    for v in r.theta().iter().chain(r.theta_dot()).chain(r.tau()).chain(&r.x).chain(&r.x_d) {
+        out.push(',');
+        out.push_str(num.format(*v));
     }
-    let _ = write!(out, ",{},{},{},{},{}", r.x[0], r.x[1], r.x_d[0], r.x_d[1], r.active);
+    let _ = write!(out, ",{}", r.active);
     if r.min_clearance.is_finite() {
-        let _ = write!(out, ",{},{}", r.min_clearance, r.min_clearance_link + 1);
+        out.push(',');
+        out.push_str(num.format(r.min_clearance));
+        let _ = write!(out, ",{}", r.min_clearance_link + 1);
     } else {
         out.push_str(",,");
     }
