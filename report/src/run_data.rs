@@ -50,28 +50,33 @@ fn parse_trajectory(csv: &str, links: usize) -> Result<Vec<Row>, String> {
     let mut lines = complete.lines();
     let header: Vec<&str> = lines.next().ok_or("empty file")?.split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).ok_or(format!("no column `{name}`"));
-    let (t, x, y, xd, yd, active) =
-        (col("t")?, col("x")?, col("y")?, col("x_d")?, col("y_d")?, col("active_constraints")?);
-    let theta: Vec<usize> = (1..=links).map(|i| col(&format!("theta_{i}"))).collect::<Result<_, _>>()?;
-    // One cell buffer for every line; the error text is only made for a bad cell.
-    let mut cells: Vec<&str> = Vec::with_capacity(header.len());
+    // The drawn columns in file order, each with where its value goes: (column, slot).
+    let named = [("t", 0), ("x", 1), ("y", 2), ("x_d", 3), ("y_d", 4), ("active_constraints", 5)];
+    let mut wanted: Vec<(usize, usize)> =
+        named.iter().map(|&(n, slot)| Ok((col(n)?, slot))).collect::<Result<_, String>>()?;
+    for i in 1..=links {
+        wanted.push((col(&format!("theta_{i}"))?, 5 + i));
+    }
+    wanted.sort_unstable();
+    let mut values = vec![0.0; 6 + links];
     lines
         .enumerate()
         .map(|(i, line)| {
-            cells.clear();
-            cells.extend(line.split(','));
-            let num = |c: usize| -> Result<f64, String> {
-                cells
-                    .get(c)
+            // One pass over the line, parsing only the drawn cells: splitting and
+            // parsing are most of what drawing a run costs.
+            let mut cells = line.split(',').enumerate();
+            for &(c, slot) in &wanted {
+                let cell = cells.find(|(k, _)| *k == c).map(|(_, v)| v);
+                values[slot] = cell
                     .and_then(|v| v.parse().ok())
-                    .ok_or_else(|| format!("row {}: column {} is not a number", i + 2, header[c]))
-            };
+                    .ok_or_else(|| format!("row {}: column {} is not a number", i + 2, header[c]))?;
+            }
             Ok(Row {
-                t: num(t)?,
-                theta: theta.iter().map(|&c| num(c)).collect::<Result<_, _>>()?,
-                x: [num(x)?, num(y)?],
-                x_d: [num(xd)?, num(yd)?],
-                active: num(active)? as u32,
+                t: values[0],
+                theta: values[6..].to_vec(),
+                x: [values[1], values[2]],
+                x_d: [values[3], values[4]],
+                active: values[5] as u32,
             })
         })
         .collect()
@@ -86,6 +91,29 @@ mod tests {
         assert!(err.contains("row 3") && err.contains("theta_2"), "{err}");
         let good = "t,theta_1,theta_2,theta_3,x,y,x_d,y_d,active_constraints\n0,0,0,0,1,1,1,1,0\n";
         assert_eq!(super::parse_trajectory(good, 3).unwrap().len(), 1);
+    }
+
+    #[test]
+    fn every_row_keeps_its_place_and_a_bad_cell_is_named_by_its_line() {
+        let header = "t,theta_1,theta_2,theta_3,x,y,x_d,y_d,active_constraints\n";
+        let line = |k: usize| format!("{},{k},0,0,1,1,1,1,{}\n", k as f64 * 1e-3, k % 3);
+        let csv: String = std::iter::once(header.to_string()).chain((0..101).map(line)).collect();
+        let rows = super::parse_trajectory(&csv, 3).unwrap();
+        assert_eq!(rows.len(), 101);
+        assert!(rows.iter().enumerate().all(|(k, r)| r.theta[0] == k as f64 && r.active == (k % 3) as u32));
+        for bad in [0, 49, 50, 51, 100] {
+            let csv: String = std::iter::once(header.to_string())
+                .chain((0..101).map(|k| {
+                    if k == bad {
+                        line(k).replace(",1,1,1,1,", ",1,x,1,1,")
+                    } else {
+                        line(k)
+                    }
+                }))
+                .collect();
+            let err = super::parse_trajectory(&csv, 3).unwrap_err();
+            assert_eq!(err, format!("row {}: column y is not a number", bad + 2));
+        }
     }
 
     #[test]
