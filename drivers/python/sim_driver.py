@@ -13,11 +13,12 @@ command; leave on the stop command.
 
 How it waits, for cycle t_k and for the torque, is its wait strategy (SPEC section 3,
 the Rust side's in transport/src/wait.rs): `sleep` sleeps to t_k and on the driver_wake
-event; `spin` polls the clock and the torque subscriber without sleeping; `hybrid` (the
-default) sleeps to WAKE_EARLY_NS before t_k and polls the clock from there, then polls
-for the torque for TORQUE_POLL_NS (LOCKSTEP_POLL_NS in lockstep) before it sleeps on
-the event. Every wait on the event ends at its deadline to within tens of microseconds:
-see EventWait.
+event; `hybrid` (the default) sleeps to WAKE_EARLY_NS before t_k and polls the clock from
+there, then polls for the torque for TORQUE_POLL_NS (LOCKSTEP_POLL_NS in lockstep)
+before it sleeps on the event; `spin` wakes for t_k as hybrid does and polls for the
+torque until it comes or its deadline passes. In lockstep a poller yields its core
+between looks. Every wait on the event ends at its deadline to within tens of
+microseconds: see EventWait.
 
 The heartbeat rule: from the start command on, a driver that hears no new heartbeat from
 the supervisor for HEARTBEAT_TIMEOUT_NS makes a safe stop (fault bit SUPERVISOR_TIMEOUT)
@@ -59,9 +60,13 @@ READY_POLL_NS = 20_000_000
 # The wait strategies (--wait) and their constants: the Rust plant's (transport::wait),
 # measured again for CPython on this project's 2-core VM (drivers/python/README.md).
 WAITS = ("sleep", "hybrid", "spin")
-# hybrid: sleep to this long before t_k, then poll the clock to t_k. A sleep of CPython
-# wakes 40-90 us late here (p50; the timer slack is 50 us unless SCHED_FIFO), so this
-# starts nearly every cycle on time for a few per cent of a core.
+# hybrid and spin: sleep to this long before t_k, then poll the clock to t_k. A sleep of
+# CPython wakes 40-90 us late here (p50; the timer slack is 50 us unless SCHED_FIFO), so
+# this starts nearly every cycle on time for a few per cent of a core. spin sleeps here
+# too, as the Rust plant does: polling the clock for a whole period at SCHED_FIFO had the
+# kernel throttle the driver at 95% of its core (wake lateness p99 42 ms, 657-741 overruns
+# in 14 000 cycles, measured), and with a spinning controller on the other core the
+# supervisor got no CPU at all: its heartbeats stopped and the run ended at cycle 0.
 WAKE_EARLY_NS = 100_000
 # hybrid, realtime: how long to poll for the torque after publishing the state before
 # sleeping on the event. A controller that polls for the state answers within a compute
@@ -267,9 +272,10 @@ class Ports:
             if t.seq == seq:
                 found = (list(t.tau), t.links, t.published_ns - t.received_ns)
 
-    def wait_torque(self, seq, until_ns, poll_until_ns):
+    def wait_torque(self, seq, until_ns, poll_until_ns, yield_cpu):
         """The torque computed from state `seq`, or None by `until_ns`. Polls for it
-        without sleeping until `poll_until_ns`, then sleeps on the event between looks."""
+        without sleeping until `poll_until_ns` (giving the core away between looks if
+        `yield_cpu`), then sleeps on the event between looks."""
         while True:
             found = self.take_torque(seq)
             if found is not None:
@@ -278,6 +284,8 @@ class Ports:
             if now >= until_ns:
                 return None
             if now < poll_until_ns:
+                if yield_cpu:
+                    os.sched_yield()
                 continue
             # Drained only before a sleep: a notification left by a sample that a poll
             # took would end the sleep at once. Look again after draining: a torque that
@@ -360,9 +368,9 @@ def fd_target(fd):
 
 
 def wake_at(due_ns, wait):
-    """Returns at `due_ns`, not before: sleep sleeps to it, spin polls the clock, hybrid
-    sleeps to WAKE_EARLY_NS before it and polls the clock from there."""
-    sleep_to = {"sleep": due_ns, "hybrid": due_ns - WAKE_EARLY_NS, "spin": 0}[wait]
+    """Returns at `due_ns`, not before: sleep sleeps to it; hybrid and spin sleep to
+    WAKE_EARLY_NS before it and poll the clock from there."""
+    sleep_to = due_ns if wait == "sleep" else due_ns - WAKE_EARLY_NS
     now = time.monotonic_ns()
     if sleep_to > now:
         time.sleep((sleep_to - now) / 1e9)
@@ -407,8 +415,8 @@ def main():
     ap.add_argument("--mode", choices=["realtime", "lockstep"], default="realtime",
                     help="realtime: 1 ms absolute deadlines; lockstep: each cycle as soon as its torque came")
     ap.add_argument("--wait", choices=WAITS, default="hybrid",
-                    help="sleep: on the clock and the event; spin: poll, never sleep (a core); hybrid: sleep to "
-                         "shortly before, poll a bounded window, then the event")
+                    help="sleep: on the clock and the event; hybrid: sleep to shortly before, poll a bounded "
+                         "window, then the event; spin: poll for the torque, never sleep on it (a core)")
     ap.add_argument("--core", type=int, help="pin to this core")
     ap.add_argument("--fifo", type=int, help="ask for SCHED_FIFO at this priority")
     ap.add_argument("--mlock", action="store_true", help="ask for mlockall: no page faults in the loop")
@@ -556,7 +564,11 @@ def drive(args):
             until = max(due, state.published_ns) + PERIOD_NS - STEP_BUDGET_NS
         else:
             until = time.monotonic_ns() + LOCKSTEP_TIMEOUT_NS
-        got = ports.wait_torque(k, until, torque_poll_until(args.wait, not realtime, state.published_ns, until))
+        poll_until = torque_poll_until(args.wait, not realtime, state.published_ns, until)
+        # In lockstep a poller yields between looks: driver, controller and supervisor
+        # share the cores, and one that keeps its core while the peer it waits for sits in
+        # the run queue behind it stalls both. In realtime each has a core of its own.
+        got = ports.wait_torque(k, until, poll_until, yield_cpu=not realtime)
         held = time.monotonic_ns()
         good = None
         if got is None and not safe_stop:
