@@ -110,30 +110,38 @@ fn main() -> Result<()> {
             let domain = RunDomain::new_unique();
             let floor = {
                 let mut child = spawn_follower(&me, &["--follower", kind, "--run", domain.run_id()])?;
-                let leader = rt::apply(&LEADER);
+                let pid = child.id();
+                let (floor, leader) =
+                    as_leader(|| floors::iceoryx2_leader(&domain, cycles, waiting, Some(pid)));
                 if first {
                     got.granted.push(format!("{name} leader: {}", rt::describe(&LEADER, leader)));
                 }
-                let floor = floors::iceoryx2_leader(&domain, cycles, waiting, Some(child.id()));
                 let _ = child.wait();
-                floor?
+                floor??
             };
             domain.remove_leftovers();
             got.floor(name, round, floor);
         }
 
-        rt::apply(&LEADER);
-        got.floor("empty_loop", round, floors::empty_loop(cycles));
+        let (floor, leader) = as_leader(|| floors::empty_loop(cycles));
+        if first {
+            got.granted.push(format!("empty_loop: {}", rt::describe(&LEADER, leader)));
+        }
+        got.floor("empty_loop", round, floor?);
 
         let path = std::env::temp_dir().join(format!("ccs-latency-{}.sock", std::process::id()));
         let _ = std::fs::remove_file(&path);
         let listener = std::os::unix::net::UnixListener::bind(&path)?;
         let socket = path.to_str().context("the socket's path is not UTF-8")?;
         let mut child = spawn_follower(&me, &["--follower", "uds", "--socket", socket])?;
-        let floor = floors::uds_leader(listener, cycles, Some(child.id()));
+        let pid = child.id();
+        let (floor, leader) = as_leader(|| floors::uds_leader(listener, cycles, Some(pid)));
+        if first {
+            got.granted.push(format!("uds leader: {}", rt::describe(&LEADER, leader)));
+        }
         let _ = child.wait();
         let _ = std::fs::remove_file(&path);
-        got.floor("uds", round, floor?);
+        got.floor("uds", round, floor??);
     }
 
     let conditions = Conditions::of_this_machine(std::mem::take(&mut got.granted));
@@ -225,6 +233,26 @@ impl Collected {
         s.add_cpu(&floor.cpu);
         s.cycles.push((round, floor.cycles));
     }
+}
+
+/// Runs a floor's leader on a thread of its own, pinned at SCHED_FIFO with memory
+/// locked (returns what it was granted). The main thread, which is the stack's
+/// supervisor in the next slice, must stay unpinned and ordinary, as in `supervisor
+/// start`: pinned at the plant's priority on the plant's core it held that core for
+/// milliseconds at a time, and the plant, at the same priority, waited behind it.
+fn as_leader<T: Send>(leader: impl FnOnce() -> T + Send) -> (Result<T>, u32) {
+    let (result, granted) = std::thread::scope(|s| {
+        s.spawn(|| {
+            let granted = rt::apply(&LEADER);
+            (leader(), granted)
+        })
+        .join()
+        .map_or((None, 0), |(r, g)| (Some(r), g))
+    });
+    // mlockall is the whole process's: undo it once the floor is measured.
+    // SAFETY: plain syscall; failure leaves the locks as they were.
+    unsafe { libc::munlockall() };
+    (result.context("a floor's leader thread panicked"), granted)
 }
 
 fn follower(kind: &str, cli: &Cli) -> Result<()> {
