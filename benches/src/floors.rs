@@ -14,6 +14,7 @@ use std::time::Duration;
 use supervisor::cpu::{CpuWindow, PeerCpu};
 use supervisor::latency::{CycleSample, Series};
 use transport::clock::{now_ns, sleep_until_ns};
+use transport::wait::EventWait;
 use transport::{ports, RunDomain};
 
 pub const PERIOD_NS: u64 = 1_000_000;
@@ -171,29 +172,23 @@ pub fn iceoryx2_leader(
         anyhow::ensure!(now_ns() < until, "the ping-pong follower did not answer");
     }
     let _ = woken.try_wait(|_| {});
+    // The stack's own event wait: a nanosecond deadline (Listener::timed_wait rounds a
+    // sub-millisecond timeout up to the kernel's tick), drained only before it sleeps.
+    let event = EventWait::new(&woken);
 
     let floor = ping_pong_leader(cycles, follower, |k, deadline| {
         out.send_copy(state(k)).map_err(|e| anyhow::anyhow!("{e:?}"))?;
         let _ = wake_peer.notify();
-        loop {
-            let mut got = false;
+        let mut got = false;
+        let mut answered = || -> anyhow::Result<bool> {
             while let Some(t) = back.receive().map_err(|e| anyhow::anyhow!("{e:?}"))? {
                 got |= t.seq == k;
             }
-            let now = now_ns();
-            if got {
-                return Ok(Some(now));
-            }
-            if now >= deadline {
-                return Ok(None);
-            }
-            match waiting {
-                Waiting::Event => {
-                    let _ = woken.timed_wait(|_| {}, Duration::from_nanos(deadline - now));
-                }
-                Waiting::Busy => std::hint::spin_loop(),
-            }
-        }
+            Ok(got)
+        };
+        // Event: sleep as the stack's sleep mode does; busy: poll up to the deadline.
+        let poll_until = if waiting == Waiting::Busy { deadline } else { 0 };
+        Ok(event.wait_for(poll_until, false, deadline, &mut answered)?.then(now_ns))
     })?;
     out.send_copy(state(STOP_SEQ)).map_err(|e| anyhow::anyhow!("{e:?}"))?;
     let _ = wake_peer.notify();
@@ -212,9 +207,11 @@ pub fn iceoryx2_follower(domain: &RunDomain, waiting: Waiting) -> anyhow::Result
         ))
     })?;
     let parent = std::os::unix::process::parent_id();
+    let event = EventWait::new(&woken);
     loop {
         if waiting == Waiting::Event {
-            let _ = woken.timed_wait(|_| {}, Duration::from_millis(100));
+            let until = now_ns() + 100_000_000;
+            event.wait_for(0, false, until, || states.has_samples().map_err(|e| anyhow::anyhow!("{e:?}")))?;
         }
         while let Some(s) = states.receive().map_err(|e| anyhow::anyhow!("{e:?}"))? {
             if s.seq == STOP_SEQ {
