@@ -316,9 +316,12 @@ fn the_python_driver_completes_wrap_with_the_simulators_acceptance() {
     let tmp = tempfile::tempdir().unwrap();
     let run = fresh_run();
     let scenario = repo().join("scenarios/wrap.toml");
-    let _driver = python_driver(&run, &scenario, "lockstep", "hybrid");
+    let mut driver = python_driver(&run, &scenario, "lockstep", "hybrid");
     let (o, s) = external_run(&scenario, &run, "lockstep", &tmp.path().join("py"));
     assert!(o.status.success(), "{}", stderr(&o));
+    // Waited for, not killed while it leaves: a killed driver's node stays in /dev/shm.
+    assert!(driver.0.wait().unwrap().success(), "the driver left on the stop command");
+    assert!(shm_files_of(&run).is_empty(), "{:?}", shm_files_of(&run));
     assert_eq!(s["driver"], "external");
     assert_eq!(s["completed"], true);
     assert_eq!(s["aborted"], false);
@@ -381,9 +384,11 @@ fn the_rust_simulator_runs_a_short_scenario_as_an_external_driver() {
     let tmp = tempfile::tempdir().unwrap();
     let run = fresh_run();
     let scenario = shortened("moving-obstacle", 1.0, tmp.path());
-    let _driver = rust_driver(&run, &scenario, "lockstep");
+    let mut driver = rust_driver(&run, &scenario, "lockstep");
     let (o, s) = external_run(&scenario, &run, "lockstep", &tmp.path().join("rust"));
     assert!(o.status.success(), "{}", stderr(&o));
+    assert!(driver.0.wait().unwrap().success(), "the simulator left on the stop command");
+    assert!(shm_files_of(&run).is_empty(), "{:?}", shm_files_of(&run));
     assert_eq!(
         (s["driver"].as_str(), s["completed"].as_bool(), s["cycles"].as_u64()),
         (Some("external"), Some(true), Some(1000))
