@@ -122,6 +122,9 @@ pub fn run(scenario: &Scenario, opts: &StackOptions) -> Result<StackRun, StackEr
     };
     // One owner per run: nothing is touched, not even the leftovers, if it is taken.
     domain.claim(matches!(opts.driver, Driver::External { .. }))?;
+    // A run whose every process the supervisor starts keeps iceoryx2's files on tmpfs;
+    // an external driver looks for them where the driver guide says.
+    let domain = if opts.driver == Driver::Sim { domain.with_private_root()? } else { domain };
     let result = with_links!(scenario.links(), N => run_n::<N>(scenario, opts, &domain))
         .unwrap_or(Err(StackError::Links(scenario.links())));
     domain.remove_leftovers();
@@ -136,9 +139,20 @@ struct Peer {
 }
 
 impl Peer {
-    fn spawn(name: &'static str, dir: &Path, args: &ProcessArgs) -> Result<Peer, StackError> {
+    fn spawn(
+        name: &'static str,
+        dir: &Path,
+        args: &ProcessArgs,
+        domain: &RunDomain,
+    ) -> Result<Peer, StackError> {
         let path = dir.join(name);
-        let child = Command::new(&path)
+        let mut command = Command::new(&path);
+        // The peer joins the run in the same iceoryx2 root as this process.
+        match domain.peer_env() {
+            Some((var, value)) => command.env(var, value),
+            None => command.env_remove(transport::domain::PRIVATE_ROOT_VAR),
+        };
+        let child = command
             .args(args.to_args())
             .stdin(Stdio::null())
             // Its own process group: a terminal's Ctrl-C reaches the supervisor only,
@@ -307,7 +321,7 @@ fn run_n<const N: usize>(
     };
     let mut notes = Vec::new();
     let (mut plant, driver_name, driver_timeout) = match opts.driver {
-        Driver::Sim => (Some(Peer::spawn("plant", &bin_dir, &plant_args)?), "plant", READY_TIMEOUT),
+        Driver::Sim => (Some(Peer::spawn("plant", &bin_dir, &plant_args, domain)?), "plant", READY_TIMEOUT),
         Driver::External { timeout } => {
             eprintln!(
                 "supervisor: waiting {timeout:?} for a driver on run {} (start it with --run {} --scenario {})",
@@ -318,7 +332,7 @@ fn run_n<const N: usize>(
             (None, "driver", timeout)
         }
     };
-    let mut controller = Peer::spawn("controller", &bin_dir, &controller_args)?;
+    let mut controller = Peer::spawn("controller", &bin_dir, &controller_args, domain)?;
     let mut commands = Commands {
         out: ports::publisher_on(&command_topic, service::COMMAND)?,
         wake_driver: ports::notifier_on(&driver_wake, service::DRIVER_WAKE)?,

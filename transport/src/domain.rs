@@ -1,5 +1,13 @@
 //! One iceoryx2 domain per run: its own prefix, so runs (and tests) in parallel never
 //! see each other's services, and everything a run leaves can be found and removed.
+//!
+//! iceoryx2 keeps a file per node, per port and per service a node opens under its root
+//! path, and syncs each to disk as it writes it. The default root (`/tmp/iceoryx2/`,
+//! the one external drivers use: docs/driver-guide.md) is on disk here, where those
+//! syncs took 13-25 ms of a lockstep run's start (50-odd of them over three processes).
+//! A run whose peers the supervisor spawns keeps them in a root of its own on tmpfs
+//! instead ([`RunDomain::with_private_root`]), and tells its peers so through
+//! [`PRIVATE_ROOT_VAR`].
 
 use iceoryx2::config::Config;
 use iceoryx2::node::{Node, NodeBuilder, NodeState, NodeView};
@@ -39,11 +47,16 @@ impl std::fmt::Display for LiveNode {
 /// `plant` included, which may run as an external driver) has any other.
 pub const OWNER_NODES: &[&str] = &["supervisor", "controller", "check-driver"];
 
+/// Set to a run's id in the environment of the peers a supervisor spawns: they join
+/// that run in its private root ([`RunDomain::with_private_root`]).
+pub const PRIVATE_ROOT_VAR: &str = "CCS_PRIVATE_ROOT";
+
 /// The domain of one run.
 #[derive(Debug, Clone)]
 pub struct RunDomain {
     run: String,
     config: Config,
+    private_root: bool,
 }
 
 impl RunDomain {
@@ -58,12 +71,32 @@ impl RunDomain {
         Self::join(&run).expect("a generated run id is well formed")
     }
 
-    /// The domain of an existing run (children are told the id on their command line).
+    /// The domain of an existing run (children are told the id on their command line),
+    /// in the default root unless [`PRIVATE_ROOT_VAR`] names this run.
     pub fn join(run: &str) -> Result<RunDomain, DomainError> {
         if run.len() != RUN_ID_LEN || !run.bytes().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b)) {
             return Err(DomainError::BadRunId(run.to_string()));
         }
-        Ok(RunDomain { run: run.to_string(), config: config_for(&prefix_of(run))? })
+        let private_root = std::env::var(PRIVATE_ROOT_VAR).is_ok_and(|v| v == run);
+        Ok(RunDomain {
+            run: run.to_string(),
+            config: config_for(&prefix_of(run), private_root)?,
+            private_root,
+        })
+    }
+
+    /// The same run with iceoryx2's files in a directory of its own on tmpfs
+    /// (`/dev/shm/ccs<run>_iox2/`): no disk syncs, and removed with the run's other
+    /// files. Only for runs whose every process is told [`RunDomain::peer_env`]; an
+    /// external driver uses the default root.
+    pub fn with_private_root(self) -> Result<RunDomain, DomainError> {
+        let config = config_for(&prefix_of(&self.run), true)?;
+        Ok(RunDomain { config, private_root: true, ..self })
+    }
+
+    /// What a spawned peer's environment needs to join this domain: (variable, value).
+    pub fn peer_env(&self) -> Option<(&'static str, &str)> {
+        self.private_root.then_some((PRIVATE_ROOT_VAR, self.run.as_str()))
     }
 
     pub fn run_id(&self) -> &str {
@@ -91,23 +124,13 @@ impl RunDomain {
             .map_err(|e| err(format!("{e:?}")))
     }
 
-    /// The live nodes of this run (dead ones' resources are removed on the way).
+    /// The live nodes of this run in either root (dead ones' resources are removed on
+    /// the way).
     pub fn live_nodes(&self) -> Vec<LiveNode> {
         let mut live = Vec::new();
-        let _ = Node::<ipc::Service>::list(&self.config, |state| {
-            match state {
-                NodeState::Alive(view) => {
-                    if let Some(d) = view.details() {
-                        live.push(LiveNode { name: d.name().to_string(), pid: d.process_id().value() });
-                    }
-                }
-                NodeState::Dead(view) => {
-                    let _ = view.try_remove_stale_resources();
-                }
-                NodeState::Inaccessible(_) | NodeState::Undefined(_) => {}
-            }
-            CallbackProgression::Continue
-        });
+        for config in roots_of(&prefix_of(&self.run)) {
+            live_nodes_in(&config, &mut live);
+        }
         live
     }
 
@@ -131,24 +154,69 @@ impl RunDomain {
     /// Removes what the run left in shared memory once none of its nodes is alive: the
     /// per-domain management segment iceoryx2 keeps after the last node exits.
     pub fn remove_leftovers(&self) {
-        remove_domain_files(&prefix_of(&self.run), self.config());
+        remove_domain_files(&prefix_of(&self.run));
     }
+}
+
+fn live_nodes_in(config: &Config, live: &mut Vec<LiveNode>) {
+    let _ = Node::<ipc::Service>::list(config, |state| {
+        match state {
+            NodeState::Alive(view) => {
+                if let Some(d) = view.details() {
+                    live.push(LiveNode { name: d.name().to_string(), pid: d.process_id().value() });
+                }
+            }
+            NodeState::Dead(view) => {
+                let _ = view.try_remove_stale_resources();
+            }
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => {}
+        }
+        CallbackProgression::Continue
+    });
 }
 
 fn prefix_of(run: &str) -> String {
     format!("{PREFIX_HEAD}{run}_")
 }
 
-fn config_for(prefix: &str) -> Result<Config, DomainError> {
+/// A run's private root: in /dev/shm, named by the run's prefix like its other files.
+fn private_root_of(prefix: &str) -> String {
+    format!("/dev/shm/{prefix}iox2/")
+}
+
+fn config_for(prefix: &str, private_root: bool) -> Result<Config, DomainError> {
     // Defaults, not a config file: the stack must not depend on the working directory.
     let mut config = Config::default();
     config.global.prefix =
         FileName::new(prefix.as_bytes()).map_err(|e| DomainError::Config(format!("{e:?}")))?;
+    if private_root {
+        let root = private_root_of(prefix);
+        config.global.set_root_path(
+            &iceoryx2::prelude::Path::new(root.as_bytes())
+                .map_err(|e| DomainError::Config(format!("{e:?}")))?,
+        );
+    }
     Ok(config)
 }
 
-/// Node states of a domain: (alive, dead) counts, removing the dead nodes' resources.
-fn reap_dead_nodes(config: &Config) -> (usize, usize) {
+/// The configs of a domain in both roots, default first: whoever looks for a run's
+/// nodes looks in both, whichever the run used.
+fn roots_of(prefix: &str) -> impl Iterator<Item = Config> + '_ {
+    [false, true].into_iter().filter_map(move |private| config_for(prefix, private).ok())
+}
+
+/// Node states of a domain in both roots: (alive, dead) counts, removing the dead
+/// nodes' resources.
+fn reap_dead_nodes(prefix: &str) -> (usize, usize) {
+    let (mut alive, mut dead) = (0, 0);
+    for config in roots_of(prefix) {
+        let (a, d) = reap_dead_nodes_in(&config);
+        (alive, dead) = (alive + a, dead + d);
+    }
+    (alive, dead)
+}
+
+fn reap_dead_nodes_in(config: &Config) -> (usize, usize) {
     let (mut alive, mut dead) = (0, 0);
     let _ = Node::<ipc::Service>::list(config, |state| {
         match state {
@@ -166,10 +234,10 @@ fn reap_dead_nodes(config: &Config) -> (usize, usize) {
 }
 
 /// Removes what is left of the domain in shared memory once no node is alive (its
-/// management segment, and the files of a process killed half-way through making a
-/// service); returns how many files went.
-fn remove_domain_files(prefix: &str, config: &Config) -> usize {
-    let (alive, _) = reap_dead_nodes(config);
+/// management segment, the files of a process killed half-way through making a
+/// service, its private root); returns how many entries went.
+fn remove_domain_files(prefix: &str) -> usize {
+    let (alive, _) = reap_dead_nodes(prefix);
     if alive > 0 {
         return 0;
     }
@@ -177,10 +245,15 @@ fn remove_domain_files(prefix: &str, config: &Config) -> usize {
     if let Ok(entries) = std::fs::read_dir("/dev/shm") {
         for entry in entries.flatten() {
             let name = entry.file_name();
-            let name = name.to_string_lossy();
-            if name.starts_with(prefix) && std::fs::remove_file(entry.path()).is_ok() {
-                removed += 1;
+            if !name.to_string_lossy().starts_with(prefix) {
+                continue;
             }
+            let path = entry.path();
+            let gone = match entry.file_type() {
+                Ok(t) if t.is_dir() => std::fs::remove_dir_all(&path),
+                _ => std::fs::remove_file(&path),
+            };
+            removed += usize::from(gone.is_ok());
         }
     }
     removed
@@ -213,12 +286,11 @@ pub struct CleanupReport {
 pub fn clean_stale_runs() -> CleanupReport {
     let mut report = CleanupReport::default();
     for prefix in stale_prefix_candidates() {
-        let Ok(config) = config_for(&prefix) else { continue };
-        let (alive, dead) = reap_dead_nodes(&config);
+        let (alive, dead) = reap_dead_nodes(&prefix);
         report.dead_nodes += dead;
         // A dead run's survivors may have removed its dead nodes already (iceoryx2
         // cleans up when a node closes); what is left then is its management segment.
-        if alive == 0 && (remove_domain_files(&prefix, &config) > 0 || dead > 0) {
+        if alive == 0 && (remove_domain_files(&prefix) > 0 || dead > 0) {
             report.runs_removed.push(prefix[PREFIX_HEAD.len()..PREFIX_HEAD.len() + RUN_ID_LEN].to_string());
         }
     }
@@ -290,6 +362,34 @@ mod tests {
         assert!(d.claim(false).is_err(), "with the simulator, nobody else belongs here");
         drop(_driver);
         d.remove_leftovers();
+    }
+
+    #[test]
+    fn a_private_root_is_on_tmpfs_seen_from_either_root_and_leaves_nothing() {
+        let d = RunDomain::new_unique().with_private_root().unwrap();
+        assert_eq!(d.peer_env(), Some((PRIVATE_ROOT_VAR, d.run_id())));
+        assert_eq!(RunDomain::join(d.run_id()).unwrap().peer_env(), None, "the default root unless told");
+        let root = private_root_of(&prefix_of(d.run_id()));
+        {
+            let node = d.node("supervisor").unwrap();
+            let _svc = node
+                .service_builder(&d.service_name("x").as_str().try_into().unwrap())
+                .event()
+                .open_or_create()
+                .unwrap();
+            assert!(Path::new(&root).join("nodes").is_dir(), "{root}");
+            // One owner per run, whichever root its owner uses.
+            assert!(RunDomain::join(d.run_id()).unwrap().claim(false).is_err());
+            d.remove_leftovers();
+            assert!(Path::new(&root).is_dir(), "nothing goes while a node lives");
+        }
+        d.remove_leftovers();
+        assert!(shm_files_of(d.run_id()).is_empty(), "{:?}", shm_files_of(d.run_id()));
+        // Looking for a run's nodes makes no root.
+        let plain = RunDomain::new_unique();
+        assert!(plain.live_nodes().is_empty());
+        plain.remove_leftovers();
+        assert!(shm_files_of(plain.run_id()).is_empty());
     }
 
     #[test]
