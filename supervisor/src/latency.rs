@@ -60,19 +60,17 @@ impl Series {
             "{:>12} {:>14} {:>10} {:>14}\n",
             "Value", "Percentile", "TotalCount", "1/(1-Percentile)"
         );
+        // The count up to each line, summed as the lines go (recounting the histogram per
+        // line took milliseconds at the end of every run).
+        let mut total = 0;
         for v in h.iter_quantiles(5) {
+            total += v.count_since_last_iteration();
             let q = v.quantile_iterated_to();
             let value = v.value_iterated_to() as f64 / 1e3;
             if q < 1.0 {
-                let _ = writeln!(
-                    out,
-                    "{value:>12.3} {q:>14.12} {:>10} {:>14.2}",
-                    cumulative(h, v.value_iterated_to()),
-                    1.0 / (1.0 - q)
-                );
+                let _ = writeln!(out, "{value:>12.3} {q:>14.12} {total:>10} {:>14.2}", 1.0 / (1.0 - q));
             } else {
-                let _ =
-                    writeln!(out, "{value:>12.3} {q:>14.12} {:>10}", cumulative(h, v.value_iterated_to()));
+                let _ = writeln!(out, "{value:>12.3} {q:>14.12} {total:>10}");
             }
         }
         let _ = writeln!(
@@ -87,10 +85,6 @@ impl Series {
             writeln!(out, "#[Buckets = {:>12}, SubBuckets     = {:>12}]", h.buckets(), h.distinct_values());
         out
     }
-}
-
-fn cumulative(h: &Histogram<u64>, upto: u64) -> u64 {
-    h.iter_recorded().take_while(|v| v.value_iterated_to() <= upto).map(|v| v.count_at_value()).sum()
 }
 
 /// One cycle as the states of a run told it (the latency tool's per-cycle record, so a
@@ -291,5 +285,36 @@ mod tests {
         assert!(text.contains("#[Max     =     1000."), "{text}");
         let last_row = text.lines().rfind(|l| !l.starts_with('#') && !l.trim().is_empty()).unwrap();
         assert!(last_row.contains("1.000000000000"), "{last_row}");
+    }
+
+    #[test]
+    fn each_hgrm_line_counts_every_value_up_to_its_own() {
+        let mut s = Series::new("rtt");
+        let mut x = 12_345u64;
+        for _ in 0..20_000 {
+            // A spread like a run's: mostly tens of microseconds, now and then milliseconds.
+            x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            s.record(if x % 97 == 0 { x % 5_000_000 } else { 5_000 + x % 60_000 });
+        }
+        let h = &s.hist;
+        let counted: Vec<u64> = s
+            .hgrm()
+            .lines()
+            .skip(2)
+            .take_while(|l| !l.starts_with('#'))
+            .map(|l| l.split_whitespace().nth(2).unwrap().parse().unwrap())
+            .collect();
+        let recounted: Vec<u64> = h
+            .iter_quantiles(5)
+            .map(|v| {
+                let upto = v.value_iterated_to();
+                h.iter_recorded()
+                    .take_while(|r| r.value_iterated_to() <= upto)
+                    .map(|r| r.count_at_value())
+                    .sum()
+            })
+            .collect();
+        assert_eq!(counted, recounted);
+        assert_eq!(counted.last(), Some(&20_000));
     }
 }
