@@ -294,7 +294,7 @@ mod tests {
         for _ in 0..20_000 {
             // A spread like a run's: mostly tens of microseconds, now and then milliseconds.
             x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-            s.record(if x % 97 == 0 { x % 5_000_000 } else { 5_000 + x % 60_000 });
+            s.record(if x % 100 < 2 { x % 5_000_000 } else { 5_000 + x % 60_000 });
         }
         let h = &s.hist;
         let counted: Vec<u64> = s
