@@ -47,8 +47,8 @@ impl RunData {
 /// out, so a run's record can be drawn up to its last complete row.
 fn parse_trajectory(csv: &str, links: usize) -> Result<Vec<Row>, String> {
     let complete = csv.rfind('\n').map_or("", |end| &csv[..=end]);
-    let mut lines = complete.lines();
-    let header: Vec<&str> = lines.next().ok_or("empty file")?.split(',').collect();
+    let (header, body) = complete.split_once('\n').ok_or("empty file")?;
+    let header: Vec<&str> = header.trim_end_matches('\r').split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).ok_or(format!("no column `{name}`"));
     // The drawn columns in file order, each with where its value goes: (column, slot).
     let named = [("t", 0), ("x", 1), ("y", 2), ("x_d", 3), ("y_d", 4), ("active_constraints", 5)];
@@ -58,18 +58,34 @@ fn parse_trajectory(csv: &str, links: usize) -> Result<Vec<Row>, String> {
         wanted.push((col(&format!("theta_{i}"))?, 5 + i));
     }
     wanted.sort_unstable();
+    // Splitting and parsing are most of what drawing a run costs: the two halves of
+    // the file go on two threads (the run's own processes have left the cores by now).
+    let mid = body[body.len() / 2..].find('\n').map_or(body.len(), |i| body.len() / 2 + i + 1);
+    let (first, second) = body.split_at(mid);
+    let (first, second) = std::thread::scope(|s| {
+        let second = s.spawn(|| rows_of(second, &wanted, links));
+        let first = rows_of(first, &wanted, links);
+        (first, second.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
+    });
+    // A bad cell is named by its line in the file (the header is line 1).
+    let bad = |(line, c): (usize, usize)| format!("row {}: column {} is not a number", line + 2, header[c]);
+    let mut rows = first.map_err(bad)?;
+    let offset = rows.len();
+    rows.extend(second.map_err(|(line, c)| bad((offset + line, c)))?);
+    Ok(rows)
+}
+
+/// The rows of whole lines of `text`, reading the `wanted` (column, slot) cells of each
+/// in one pass; a bad cell as (0-based line in `text`, column).
+fn rows_of(text: &str, wanted: &[(usize, usize)], links: usize) -> Result<Vec<Row>, (usize, usize)> {
     let mut values = vec![0.0; 6 + links];
-    lines
+    text.lines()
         .enumerate()
         .map(|(i, line)| {
-            // One pass over the line, parsing only the drawn cells: splitting and
-            // parsing are most of what drawing a run costs.
             let mut cells = line.split(',').enumerate();
-            for &(c, slot) in &wanted {
+            for &(c, slot) in wanted {
                 let cell = cells.find(|(k, _)| *k == c).map(|(_, v)| v);
-                values[slot] = cell
-                    .and_then(|v| v.parse().ok())
-                    .ok_or_else(|| format!("row {}: column {} is not a number", i + 2, header[c]))?;
+                values[slot] = cell.and_then(|v| v.parse().ok()).ok_or((i, c))?;
             }
             Ok(Row {
                 t: values[0],
