@@ -14,7 +14,7 @@ use std::time::Duration;
 use supervisor::cpu::{CpuWindow, PeerCpu};
 use supervisor::latency::{CycleSample, Series};
 use transport::clock::{now_ns, sleep_until_ns};
-use transport::wait::EventWait;
+use transport::wait::{EventWait, Plan};
 use transport::{ports, RunDomain};
 
 pub const PERIOD_NS: u64 = 1_000_000;
@@ -188,7 +188,7 @@ pub fn iceoryx2_leader(
         };
         // Event: sleep as the stack's sleep mode does; busy: poll up to the deadline.
         let poll_until = if waiting == Waiting::Busy { deadline } else { 0 };
-        Ok(event.wait_for(poll_until, false, deadline, &mut answered)?.then(now_ns))
+        Ok(event.wait_for(Plan::polling(poll_until), deadline, &mut answered)?.then(now_ns))
     })?;
     out.send_copy(state(STOP_SEQ)).map_err(|e| anyhow::anyhow!("{e:?}"))?;
     let _ = wake_peer.notify();
@@ -211,7 +211,9 @@ pub fn iceoryx2_follower(domain: &RunDomain, waiting: Waiting) -> anyhow::Result
     loop {
         if waiting == Waiting::Event {
             let until = now_ns() + 100_000_000;
-            event.wait_for(0, false, until, || states.has_samples().map_err(|e| anyhow::anyhow!("{e:?}")))?;
+            event.wait_for(Plan::polling(0), until, || {
+                states.has_samples().map_err(|e| anyhow::anyhow!("{e:?}"))
+            })?;
         }
         while let Some(s) = states.receive().map_err(|e| anyhow::anyhow!("{e:?}"))? {
             if s.seq == STOP_SEQ {

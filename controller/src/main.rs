@@ -16,7 +16,7 @@ use ipc_types::{
     JointTorque, ObstacleSet, RunCommand,
 };
 use transport::args::{CycleMode, ProcessArgs};
-use transport::clock::{now_ns, sleep_until_ns};
+use transport::clock::now_ns;
 use transport::convert::{joints, set_from_wire, to_wire};
 use transport::heartbeat::{HeartbeatWatch, ParentWatch};
 use transport::inject::{Fault, Injection};
@@ -96,11 +96,8 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
         // The wait strategy: hybrid sleeps to shortly before the state is due and polls
         // for it. A command (stop, abort) and, while a state waits for its set, an
         // obstacle set end the wait too.
-        let plan = policy.state(now_ns(), next_due_ns, period_ns);
-        if let Some(t) = plan.sleep_until_ns {
-            sleep_until_ns(t);
-        }
-        wake.wait_for(plan.poll_until_ns, plan.yield_cpu, now_ns() + IDLE_POLL_NS, || {
+        let now = now_ns();
+        wake.wait_for(policy.state(now, next_due_ns, period_ns), now + IDLE_POLL_NS, || {
             Ok::<_, anyhow::Error>(
                 state_in.has_samples()?
                     || commands.has_samples()?

@@ -276,7 +276,7 @@ fn wait_for_torque(
     until_ns: u64,
 ) -> Result<Option<JointTorque>> {
     let mut found = None;
-    wake.wait_for(plan.poll_until_ns, plan.yield_cpu, until_ns, || {
+    wake.wait_for(plan, until_ns, || {
         while let Some(t) = ports.torque_in.receive().context("reading torques")? {
             if t.seq >= seq {
                 found = Some(*t);

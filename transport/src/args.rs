@@ -31,8 +31,9 @@ pub enum WaitMode {
     /// bounded window, then fall back to the event.
     #[default]
     Hybrid,
-    /// Poll for samples without sleeping: least latency, a whole core (the plant still
-    /// sleeps to shortly before each cycle, as in hybrid).
+    /// Poll for samples: least latency, nearly a whole core (the plant still sleeps to
+    /// shortly before each cycle, as in hybrid; the controller rests a tenth of each
+    /// period, or the kernel would throttle it).
     Spin,
 }
 

@@ -29,6 +29,12 @@ pub const CONTROLLER_EARLY_WAKE_NS: u64 = 150_000;
 /// Hybrid: how long after the state was due the controller goes on polling before it
 /// sleeps on the event (a plant that woke late still publishes within this, mostly).
 pub const STATE_POLL_AFTER_DUE_NS: u64 = 100_000;
+/// Spin, realtime: the controller rests this long on the event after each answer, and
+/// polls for the rest of the period. A SCHED_FIFO process that runs more than 95% of a
+/// second is throttled by the kernel for the rest of it: a controller that never slept
+/// was, at 0.94 s and 1.76 s into two runs, and missed 4 cycles in a row each time. A
+/// tenth of the period asleep keeps it under the limit; the state is due 90% later.
+pub const SPIN_REST_NS: u64 = 100_000;
 /// Lockstep, hybrid: both sides poll this long for the other's sample before they sleep.
 /// A lockstep cycle is a few microseconds of work; a wake-up across cores costs more.
 ///
@@ -50,12 +56,20 @@ pub struct Policy {
 /// How to wait for the next state (controller), or for the torque (plant).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Plan {
-    /// First sleep on the clock to this time (hybrid, realtime, controller).
+    /// First sleep to this time, on the event and the clock (hybrid, realtime,
+    /// controller): woken early by a notification, it looks and sleeps on.
     pub sleep_until_ns: Option<u64>,
     /// Then poll until this time; after it, sleep on the event between looks.
     pub poll_until_ns: u64,
     /// Give the core away between looks while polling (lockstep).
     pub yield_cpu: bool,
+}
+
+impl Plan {
+    /// Poll until `poll_until_ns`, keeping the core, then sleep on the event.
+    pub fn polling(poll_until_ns: u64) -> Plan {
+        Plan { sleep_until_ns: None, poll_until_ns, yield_cpu: false }
+    }
 }
 
 impl Policy {
@@ -95,6 +109,16 @@ impl Policy {
             |until: u64| Plan { sleep_until_ns: None, poll_until_ns: until, yield_cpu: self.lockstep };
         match (self.mode, self.lockstep, next_due_ns) {
             (WaitMode::Sleep, _, _) => polling(0),
+            (WaitMode::Spin, false, Some(due)) => {
+                let due = due.min(now_ns + period_ns);
+                Plan {
+                    sleep_until_ns: Some(
+                        (now_ns + SPIN_REST_NS).min(due.saturating_sub(CONTROLLER_EARLY_WAKE_NS)),
+                    ),
+                    poll_until_ns: u64::MAX,
+                    yield_cpu: false,
+                }
+            }
             (WaitMode::Spin, _, _) => polling(u64::MAX),
             (WaitMode::Hybrid, true, _) => polling(now_ns + LOCKSTEP_POLL_NS),
             (WaitMode::Hybrid, false, None) => polling(0),
@@ -176,13 +200,18 @@ impl<'a> EventWait<'a> {
         Ok(())
     }
 
-    /// Waits until `ready()` says yes or until `until_ns`; whether it did. Polls `ready`
-    /// without sleeping until `poll_until_ns` (yielding the core between looks if
-    /// `yield_cpu`), then sleeps on the event between looks.
+    /// Waits until `ready()` says yes or until `until_ns`; whether it did. As `plan`
+    /// says: sleeps on the event to `plan.sleep_until_ns`, polls `ready` without
+    /// sleeping until `plan.poll_until_ns` (yielding the core between looks if
+    /// `plan.yield_cpu`), then sleeps on the event between looks.
+    ///
+    /// The first sleep is on the event too, not on the clock alone: on this VM a timer
+    /// that wakes an idle core is now and then milliseconds late (traced: a controller's
+    /// 850 us sleep ended 4.3 ms after its deadline, while the plant's state had been
+    /// waiting for 4 ms), and then the peer's notification must wake it.
     pub fn wait_for<E: From<WaitError>>(
         &self,
-        poll_until_ns: u64,
-        yield_cpu: bool,
+        plan: Plan,
         until_ns: u64,
         mut ready: impl FnMut() -> Result<bool, E>,
     ) -> Result<bool, E> {
@@ -194,21 +223,25 @@ impl<'a> EventWait<'a> {
             if now >= until_ns {
                 return Ok(false);
             }
-            if now < poll_until_ns {
-                if yield_cpu {
-                    // SAFETY: plain syscall, no arguments.
-                    unsafe { libc::sched_yield() };
-                } else {
-                    core::hint::spin_loop();
+            let sleep_to = match plan.sleep_until_ns {
+                Some(t) if now < t => t.min(until_ns),
+                _ if now < plan.poll_until_ns => {
+                    if plan.yield_cpu {
+                        // SAFETY: plain syscall, no arguments.
+                        unsafe { libc::sched_yield() };
+                    } else {
+                        core::hint::spin_loop();
+                    }
+                    continue;
                 }
-                continue;
-            }
+                _ => until_ns,
+            };
             self.drain()?;
             // A sample that came between the last look and the drain lost its wake-up.
             if ready()? {
                 return Ok(true);
             }
-            self.sleep_until(until_ns)?;
+            self.sleep_until(sleep_to)?;
         }
     }
 }
@@ -267,7 +300,12 @@ mod tests {
             Plan { sleep_until_ns: None, poll_until_ns: now + LOCKSTEP_POLL_NS, yield_cpu: true }
         );
         assert_eq!(policy(WaitMode::Sleep, false).state(now, Some(11 * P), P).poll_until_ns, 0);
-        assert_eq!(policy(WaitMode::Spin, false).state(now, Some(11 * P), P).poll_until_ns, u64::MAX);
+        let spin = policy(WaitMode::Spin, false).state(now, Some(11 * P), P);
+        assert_eq!(spin.poll_until_ns, u64::MAX);
+        assert_eq!(spin.sleep_until_ns, Some(now + SPIN_REST_NS), "spin rests after its answer");
+        let late = policy(WaitMode::Spin, false).state(11 * P - 100_000, Some(11 * P), P);
+        assert_eq!(late.sleep_until_ns, Some(11 * P - CONTROLLER_EARLY_WAKE_NS), "never into the window");
+        assert_eq!(policy(WaitMode::Spin, true).state(now, None, P).sleep_until_ns, None);
     }
 
     #[test]

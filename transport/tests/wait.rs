@@ -9,7 +9,7 @@ use std::time::Duration;
 mod counting_alloc;
 use counting_alloc::allocations;
 use transport::clock::now_ns;
-use transport::wait::EventWait;
+use transport::wait::{EventWait, Plan};
 use transport::{ports, RunDomain};
 
 struct Pair {
@@ -33,8 +33,9 @@ fn a_sample_and_its_notification_end_the_wait_and_a_deadline_ends_it_without() {
 
     // Nobody publishes: the wait ends at its deadline with nothing.
     let until = now_ns() + 2_000_000;
-    let got =
-        wait.wait_for::<Box<dyn std::error::Error>>(0, false, until, || Ok(states.has_samples()?)).unwrap();
+    let got = wait
+        .wait_for::<Box<dyn std::error::Error>>(Plan::polling(0), until, || Ok(states.has_samples()?))
+        .unwrap();
     assert!(!got);
     assert!(now_ns() >= until);
 
@@ -51,11 +52,67 @@ fn a_sample_and_its_notification_end_the_wait_and_a_deadline_ends_it_without() {
         std::thread::sleep(Duration::from_millis(200));
     });
     let until = now_ns() + 5_000_000_000;
-    let got =
-        wait.wait_for::<Box<dyn std::error::Error>>(0, false, until, || Ok(states.has_samples()?)).unwrap();
+    let got = wait
+        .wait_for::<Box<dyn std::error::Error>>(Plan::polling(0), until, || Ok(states.has_samples()?))
+        .unwrap();
     assert!(got, "the notification woke the waiter before its deadline");
     assert!(now_ns() < until);
     assert_eq!(states.receive().unwrap().unwrap().seq, 7);
+    publisher.join().unwrap();
+}
+
+/// Hybrid's first sleep, to shortly before the sample is due, is on the event as well
+/// as the clock: when the sample comes early, or the timer wakes late (on this VM an
+/// idle core's timer is now and then milliseconds late), the peer's notification wakes
+/// the waiter. Here the sample comes 20 ms into a 10 s sleep, after a cycle that found
+/// its sample by polling and so left its wake-up undrained.
+#[test]
+fn a_notification_ends_the_sleep_before_the_poll_window() {
+    let pair = Pair { domain: RunDomain::new_unique() };
+    let d = &pair.domain;
+    let node = d.node("waiter").unwrap();
+    let states = ports::subscriber::<JointState>(&node, d, service::JOINT_STATE, 1).unwrap();
+    let listener = ports::listener(&node, d, service::CONTROLLER_WAKE).unwrap();
+    let wait = EventWait::new(&listener);
+    let out = ports::publisher::<JointState>(&node, d, service::JOINT_STATE).unwrap();
+    let wake = ports::notifier(&node, d, service::CONTROLLER_WAKE).unwrap();
+
+    // Cycle 1: found by polling, its notification left queued.
+    out.send_copy(JointState { seq: 1, ..Default::default() }).unwrap();
+    wake.notify().unwrap();
+    let polled = wait
+        .wait_for::<Box<dyn std::error::Error>>(Plan::polling(u64::MAX), now_ns() + 1_000_000_000, || {
+            Ok(states.has_samples()?)
+        })
+        .unwrap();
+    assert!(polled);
+    assert_eq!(states.receive().unwrap().unwrap().seq, 1);
+    drop((out, wake)); // the topic takes one publisher
+
+    // Cycle 2: the plan sleeps 10 s before it would poll; the sample comes after 20 ms.
+    let run = d.run_id().to_string();
+    let publisher = std::thread::spawn(move || {
+        let d = RunDomain::join(&run).unwrap();
+        let node = d.node("notifier").unwrap();
+        let out = ports::publisher::<JointState>(&node, &d, service::JOINT_STATE).unwrap();
+        let wake = ports::notifier(&node, &d, service::CONTROLLER_WAKE).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        out.send_copy(JointState { seq: 2, ..Default::default() }).unwrap();
+        wake.notify().unwrap();
+        std::thread::sleep(Duration::from_millis(200));
+    });
+    let start = now_ns();
+    let plan = Plan {
+        sleep_until_ns: Some(start + 10_000_000_000),
+        poll_until_ns: start + 10_100_000_000,
+        yield_cpu: false,
+    };
+    let got = wait
+        .wait_for::<Box<dyn std::error::Error>>(plan, start + 20_000_000_000, || Ok(states.has_samples()?))
+        .unwrap();
+    assert!(got);
+    assert!(now_ns() < start + 5_000_000_000, "slept past the notification");
+    assert_eq!(states.receive().unwrap().unwrap().seq, 2);
     publisher.join().unwrap();
 }
 
@@ -108,9 +165,11 @@ fn waiting_polling_and_draining_allocate_nothing() {
         // Polled and found (no drain) ...
         let plan = policy.state(now_ns(), Some(now_ns()), 1_000_000);
         let found = wait
-            .wait_for::<Box<dyn std::error::Error>>(plan.poll_until_ns, false, now_ns() + 1_000_000, || {
-                Ok(states.has_samples()?)
-            })
+            .wait_for::<Box<dyn std::error::Error>>(
+                Plan::polling(plan.poll_until_ns),
+                now_ns() + 1_000_000,
+                || Ok(states.has_samples()?),
+            )
             .unwrap();
         in_waits += allocations() - before;
         assert!(found);
@@ -118,7 +177,11 @@ fn waiting_polling_and_draining_allocate_nothing() {
         // ... then a wait that finds nothing, drains and sleeps on the event to its end.
         let before = allocations();
         let found = wait
-            .wait_for::<Box<dyn std::error::Error>>(0, true, now_ns() + 50_000, || Ok(states.has_samples()?))
+            .wait_for::<Box<dyn std::error::Error>>(
+                Plan { sleep_until_ns: None, poll_until_ns: 0, yield_cpu: true },
+                now_ns() + 50_000,
+                || Ok(states.has_samples()?),
+            )
             .unwrap();
         in_waits += allocations() - before;
         assert!(!found);
