@@ -249,10 +249,14 @@ impl Heartbeats {
 struct ObstacleSets {
     out: Publisher<ipc::Service, ObstacleSet, ()>,
     next: u64,
+    /// Lockstep: the controller may be waiting for a cycle's exact set, so new sets
+    /// wake it. In realtime it never waits for one (it brakes without), and a wake-up
+    /// each millisecond at a random phase would only cut its sleeps short.
+    wake_controller: bool,
 }
 
 impl ObstacleSets {
-    /// Wakes the controller with `wake` when there are new sets.
+    /// Wakes the controller with `wake` when there are new sets it may wait for.
     fn publish_until(
         &mut self,
         upto: u64,
@@ -267,7 +271,7 @@ impl ObstacleSets {
             self.out.send_copy(set_to_wire(self.next, t, scratch)).map_err(ipc("publishing obstacles"))?;
             self.next += 1;
         }
-        if self.next != before {
+        if self.wake_controller && self.next != before {
             let _ = wake.notify();
         }
         Ok(())
@@ -339,7 +343,11 @@ fn run_n<const N: usize>(
         wake_controller: ports::notifier_on(&controller_wake, service::CONTROLLER_WAKE)?,
         seq: 0,
     };
-    let mut sets = ObstacleSets { out: ports::publisher_on(&obstacles_topic, service::OBSTACLES)?, next: 0 };
+    let mut sets = ObstacleSets {
+        out: ports::publisher_on(&obstacles_topic, service::OBSTACLES)?,
+        next: 0,
+        wake_controller: !realtime,
+    };
     let mut heartbeats =
         Heartbeats { out: ports::publisher_on(&heartbeat_topic, service::HEARTBEAT)?, seq: 0, next_ns: 0 };
 
