@@ -15,9 +15,10 @@ pub struct HeartbeatWatch {
 
 impl HeartbeatWatch {
     /// The rule applies from `now_ns` on (the start of the run): silence is counted
-    /// from here even if no heartbeat ever comes.
+    /// from here even if no heartbeat ever comes. Only the first call counts: the
+    /// controller arms on every state it takes, and a state is no heartbeat.
     pub fn arm(&mut self, now_ns: u64) {
-        self.last_ns = Some(self.last_ns.map_or(now_ns, |t| t.max(now_ns)));
+        self.last_ns.get_or_insert(now_ns);
     }
 
     /// A heartbeat read at `now_ns`. One that does not advance (a stale or repeated
@@ -92,7 +93,8 @@ mod tests {
         assert!(!w.timed_out(u64::MAX), "not armed: no rule yet");
         w.arm(1000 * MS);
         assert!(!w.timed_out(1100 * MS));
-        assert!(w.timed_out(1101 * MS));
+        w.arm(1050 * MS);
+        assert!(w.timed_out(1101 * MS), "arming again is no sign of life");
         w.heard(&Heartbeat { seq: 1, issued_ns: 0 }, 1090 * MS);
         assert!(!w.timed_out(1190 * MS));
         // A repeated heartbeat is no sign of life.
