@@ -412,6 +412,9 @@ fn run_n<const N: usize>(
         &controller_args.rt_request(),
         controller_rt.unwrap_or(0),
     ));
+    if realtime {
+        notes.extend(rt::idle_warning());
+    }
 
     // The obstacle sets run ahead of the plant: far in lockstep (the controller waits
     // for the exact set of each cycle), a cycle or two in realtime (it extrapolates).
