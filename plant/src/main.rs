@@ -99,6 +99,12 @@ impl Ports {
         Ok(last)
     }
 
+    /// Says the driver has stopped, in one more state, and ends the run's loop.
+    fn stopped(&self, state: &mut JointState) -> Result<()> {
+        state.status = DriverStatus::Stopped.wire();
+        self.publish(state)
+    }
+
     fn hear(&self, watch: &mut HeartbeatWatch) -> Result<()> {
         while let Some(hb) = self.heartbeat.receive().context("reading heartbeats")? {
             watch.heard(&hb, now_ns());
@@ -173,6 +179,8 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
     let mut prev_compute_ns = 0;
     let mut applied = Joints::<N>::zeros();
     let mut overruns = 0u64;
+    // A command read while waiting for a torque, for the next cycle to act on.
+    let mut carried: Option<CommandKind> = None;
     for k in 0u64.. {
         let due_ns = match cycle::pacing(realtime, watchdog.is_safe_stopped(), cycle::at_rest(&sim.qd)) {
             Pacing::Schedule => {
@@ -190,12 +198,8 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
         prev_start_ns = woke_ns;
         overruns += u64::from(cycle::is_overrun(realtime, woke_ns, due_ns, period_ns));
 
-        match ports.next_command(&mut command_check, &mut reported_bad_command)? {
-            Some(CommandKind::Stop) => {
-                state.status = DriverStatus::Stopped.wire();
-                ports.publish(&mut state)?;
-                return Ok(());
-            }
+        match ports.next_command(&mut command_check, &mut reported_bad_command)?.or(carried.take()) {
+            Some(CommandKind::Stop) => return ports.stopped(&mut state),
             Some(CommandKind::Start) if watchdog.is_safe_stopped() && orphaned.is_none() => {
                 watchdog.restart()
             }
@@ -245,7 +249,16 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
 
         let safe_stopped = watchdog.is_safe_stopped();
         let until_ns = cycle::torque_deadline(realtime, safe_stopped, due_ns, state.published_ns, period_ns);
-        let torque = wait_for_torque(&ports, &wake, k, policy.torque(state.published_ns), until_ns)?;
+        let plan = policy.torque(state.published_ns);
+        let torque = wait_for_torque(&ports, &wake, k, plan, until_ns, |c| {
+            carried = ports.next_command(&mut command_check, &mut reported_bad_command)?.or(c);
+            Ok(carried)
+        })?;
+        if torque.is_none() && carried == Some(CommandKind::Stop) {
+            // The run is over; the controller, stopped too, will not answer (in
+            // lockstep this wait would have run to its 250 ms timeout).
+            return ports.stopped(&mut state);
+        }
         let held_ns = now_ns();
         let decision = watchdog.decide(cycle::incoming::<N>(torque.as_ref(), k, held_ns), &sim.qd);
         prev_rtt_ns = torque.map_or(0, |_| held_ns - state.published_ns);
@@ -267,22 +280,27 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
 
 /// Waits until `until_ns` for the torque computed from state `seq`, polling as `plan`
 /// says (the wait strategy's window); older torques are dropped, a newer one
-/// (a controller ahead of the driver) is returned for the watchdog to reject.
+/// (a controller ahead of the driver) is returned for the watchdog to reject. A stop
+/// command ends the wait too: `commands` reads the commands that came, given the last
+/// one read so far, and returns the last one now.
 fn wait_for_torque(
     ports: &Ports,
     wake: &EventWait,
     seq: u64,
     plan: Plan,
     until_ns: u64,
+    mut commands: impl FnMut(Option<CommandKind>) -> Result<Option<CommandKind>>,
 ) -> Result<Option<JointTorque>> {
     let mut found = None;
+    let mut command = None;
     wake.wait_for(plan, until_ns, || {
         while let Some(t) = ports.torque_in.receive().context("reading torques")? {
             if t.seq >= seq {
                 found = Some(*t);
             }
         }
-        Ok::<_, anyhow::Error>(found.is_some())
+        command = commands(command)?;
+        Ok::<_, anyhow::Error>(found.is_some() || command == Some(CommandKind::Stop))
     })?;
     Ok(found)
 }
