@@ -48,8 +48,12 @@ fn two_lockstep_runs_are_identical() {
 fn a_short_realtime_run_completes_with_latency_data() {
     let tmp = tempfile::tempdir().unwrap();
     let scenario = shortened("wrap", 0.5, tmp.path());
-    let out = tmp.path().join("rt");
-    let o = start(&[scenario.to_str().unwrap()], &out);
+    let mut out = tmp.path().join("rt");
+    let mut o = start(&[scenario.to_str().unwrap()], &out);
+    if halted_core_stall(&o) {
+        out = tmp.path().join("rt-again");
+        o = start(&[scenario.to_str().unwrap()], &out);
+    }
     assert!(o.status.success(), "{}", stderr(&o));
     let s = summary(&out);
     assert_eq!(s["mode"], "realtime");

@@ -180,22 +180,30 @@ fn a_killed_controller_in_lockstep_brakes_to_rest_on_record() {
 /// the cycles behind it late: each is counted as an overrun, so the stall shows.
 #[test]
 fn a_stalled_plant_counts_its_overruns() {
-    let tmp = tempfile::tempdir().unwrap();
-    let scenario = shortened("wrap", 2.0, tmp.path());
-    let dir = tmp.path().join("run");
-    let sup = spawn_start(&[scenario.to_str().unwrap()], &dir);
-    let plant = children_named(sup.id(), "plant", Duration::from_secs(20));
-    assert!(wait_for_rows(&dir, Duration::from_secs(20)));
-    std::thread::sleep(Duration::from_millis(300));
-    // SAFETY: plain kill(2) of the plant this test's supervisor spawned.
-    unsafe { libc::kill(plant[0], libc::SIGSTOP) };
-    std::thread::sleep(Duration::from_millis(100));
-    // SAFETY: as above.
-    unsafe { libc::kill(plant[0], libc::SIGCONT) };
-    let o = sup.wait_with_output().unwrap();
-    let s = summary(&dir);
-    assert!(o.status.success(), "{}", stderr(&o));
-    assert!(s["overruns"].as_u64().unwrap() >= 50, "a 100 ms stall shows as overruns: {s}");
+    for attempt in 0.. {
+        let tmp = tempfile::tempdir().unwrap();
+        let scenario = shortened("wrap", 2.0, tmp.path());
+        let dir = tmp.path().join("run");
+        let sup = spawn_start(&[scenario.to_str().unwrap()], &dir);
+        let plant = children_named(sup.id(), "plant", Duration::from_secs(20));
+        assert!(wait_for_rows(&dir, Duration::from_secs(20)));
+        std::thread::sleep(Duration::from_millis(300));
+        // SAFETY: plain kill(2) of the plant this test's supervisor spawned.
+        unsafe { libc::kill(plant[0], libc::SIGSTOP) };
+        std::thread::sleep(Duration::from_millis(100));
+        // SAFETY: as above.
+        unsafe { libc::kill(plant[0], libc::SIGCONT) };
+        let o = sup.wait_with_output().unwrap();
+        // The controller slept through the stall, and the first late state must wake
+        // its core: on this VM that is where a halted core's stall bites most.
+        if attempt == 0 && halted_core_stall(&o) {
+            continue;
+        }
+        let s = summary(&dir);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(s["overruns"].as_u64().unwrap() >= 50, "a 100 ms stall shows as overruns: {s}");
+        break;
+    }
 }
 
 // --- A supervisor that dies or hangs ------------------------------------------------

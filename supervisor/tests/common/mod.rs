@@ -46,6 +46,23 @@ pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// Whether a realtime run ended in the safe stop that this VM's halted cores cause now
+/// and then: the supervisor warned that idle cores halt at once, and the controller
+/// missed four cycles in a row (a wrap of 14 s ends so in about one run of four here;
+/// the floors of `latency` show the same stalls). A test that needs a realtime run to
+/// complete runs it once more then, and says so; a stack that really stops answering
+/// fails both.
+pub fn halted_core_stall(o: &Output) -> bool {
+    let err = stderr(o);
+    let stalled = !o.status.success()
+        && err.contains("idle cores halt at once")
+        && err.contains("controller stopped answering: no valid torque");
+    if stalled {
+        eprintln!("a halted core stalled this realtime run; running it once more:\n{err}");
+    }
+    stalled
+}
+
 /// A copy of a shipped scenario with its duration changed, in `dir`.
 pub fn shortened(name: &str, duration_s: f64, dir: &Path) -> PathBuf {
     let (text, _) = arm_model::scenario::Scenario::resolve_source(name).unwrap();
