@@ -417,16 +417,27 @@ pub fn safety(run: &RunData, file: &Path) -> Result<PathBuf, ReportError> {
 }
 
 /// Percentile distributions, log scale on both axes: x is 1/(1 - percentile).
+///
+/// A name "series metric" (the latency tool's "stack_hybrid rtt") takes its colour
+/// from the series and its dash from the metric, so that fifteen lines stay apart; the
+/// key sits beside the plot, not over it.
 pub fn latency(series: &[Distribution], title: &str, file: &Path) -> Result<PathBuf, ReportError> {
     let e = draw_err(file);
-    let root = SVGBackend::new(file, (900, 560)).into_drawing_area();
+    let root = SVGBackend::new(file, (1100, 560)).into_drawing_area();
     root.fill(&WHITE).map_err(&e)?;
-    let nines = |p: f64| -(1.0 - p).max(1e-7).log10();
-    let x_max = series.iter().flat_map(|s| s.points.iter().map(|p| nines(p.0))).fold(1.0f64, f64::max).ceil();
+    let (plot, key) = root.split_horizontally(850);
+    let nines = |p: f64| -(1.0 - p).max(1e-9).log10();
+    // A distribution's last point is its max (p = 1): drawn at the right edge, the
+    // finest percentile measured.
+    let finest = series
+        .iter()
+        .flat_map(|s| s.points.iter().filter(|p| p.0 < 1.0).map(|p| nines(p.0)))
+        .fold(1.0, f64::max);
+    let x_max = finest.ceil();
     let values = series.iter().flat_map(|s| s.points.iter().map(|p| p.1)).filter(|v| *v > 0.0);
     let (lo, hi) = range(values);
     let (lo, hi) = if lo.is_finite() { (lo * 0.8, hi * 1.25) } else { (0.1, 10.0) };
-    let mut chart = ChartBuilder::on(&root)
+    let mut chart = ChartBuilder::on(&plot)
         .caption(title, ("sans-serif", 20))
         .margin(12)
         .x_label_area_size(40)
@@ -438,29 +449,74 @@ pub fn latency(series: &[Distribution], title: &str, file: &Path) -> Result<Path
         .x_desc("percentile")
         .y_desc("latency (us)")
         .x_labels(x_max as usize + 1)
-        .x_label_formatter(&|x| {
-            let p = 100.0 * (1.0 - 10f64.powf(-x));
-            if p < 99.0 {
-                format!("{p:.0}%")
-            } else {
-                format!("{p}%")
-            }
-        })
+        .x_label_formatter(&|x| percentile_label(x.round() as usize))
         .draw()
         .map_err(&e)?;
-    for (i, s) in series.iter().enumerate() {
-        let c = LINK_COLORS[i % LINK_COLORS.len()];
+    let styles = line_styles(series);
+    for (s, (color, dash)) in series.iter().zip(&styles) {
         let pts: Vec<(f64, f64)> =
             s.points.iter().filter(|p| p.1 > 0.0).map(|p| (nines(p.0).min(x_max), p.1)).collect();
-        chart
-            .draw_series(LineSeries::new(pts, c.stroke_width(2)))
-            .map_err(&e)?
-            .label(s.name.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        let style = color.stroke_width(2);
+        match dash {
+            0 => chart.draw_series(LineSeries::new(pts, style)).map(|_| ()),
+            d => chart.draw_series(DashedLineSeries::new(pts, 3 * d, 4, style)).map(|_| ()),
+        }
+        .map_err(&e)?;
     }
-    legend(&mut chart, SeriesLabelPosition::UpperLeft, file)?;
+    for (i, (s, (color, dash))) in series.iter().zip(&styles).enumerate() {
+        let y = 60 + 20 * i as i32;
+        let style = color.stroke_width(2);
+        let sample = [(8, y), (48, y)];
+        match dash {
+            0 => key.draw(&PathElement::new(sample, style)),
+            d => DashedLineSeries::new(sample, 3 * *d as i32, 4, style)
+                .into_iter()
+                .try_for_each(|p| key.draw(&p)),
+        }
+        .map_err(&e)?;
+        key.draw(&Text::new(s.name.clone(), (56, y - 7), ("sans-serif", 14))).map_err(&e)?;
+    }
     root.present().map_err(&e)?;
     Ok(file.to_path_buf())
+}
+
+/// "90%", "99%", "99.9%", ... for x = 1/(1 - p) = 10^n.
+fn percentile_label(n: usize) -> String {
+    let p = 100.0 * (1.0 - 10f64.powi(-(n as i32)));
+    format!("{p:.*}%", n.saturating_sub(2))
+}
+
+/// (colour, dash: 0 solid, else longer dashes) per distribution: by series and metric
+/// when the names say "series metric", else a colour each.
+fn line_styles(series: &[Distribution]) -> Vec<(RGBColor, u32)> {
+    fn split(name: &str) -> (&str, String) {
+        name.split_once(' ').map_or(("", name.to_string()), |(a, b)| (a, b.to_string()))
+    }
+    let mut groups: Vec<&str> = Vec::new();
+    let mut metrics: Vec<String> = Vec::new();
+    for s in series {
+        let (g, m) = split(&s.name);
+        if !groups.contains(&g) {
+            groups.push(g);
+        }
+        if !metrics.contains(&m) {
+            metrics.push(m);
+        }
+    }
+    series
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let (g, m) = split(&s.name);
+            if groups.len() > 1 {
+                let gi = groups.iter().position(|x| *x == g).unwrap_or(0);
+                let mi = metrics.iter().position(|x| *x == m).unwrap_or(0);
+                (LINK_COLORS[gi % LINK_COLORS.len()], mi as u32)
+            } else {
+                (LINK_COLORS[i % LINK_COLORS.len()], 0)
+            }
+        })
+        .collect()
 }
 
 /// One panel of [`timeline`]: one series' per-cycle values against time.
@@ -487,7 +543,8 @@ fn bucketed(points: &[(f64, f64)], t_end: f64) -> Vec<(f64, f64, f64)> {
     let flush = |b: &mut Vec<f64>, at: Option<usize>, out: &mut Vec<(f64, f64, f64)>| {
         if let (Some(i), false) = (at, b.is_empty()) {
             b.sort_by(f64::total_cmp);
-            out.push((i as f64 * width, b[b.len() - 1], b[b.len() / 2]));
+            // The lower median: one stalled cycle of two is not the typical one.
+            out.push((i as f64 * width, b[b.len() - 1], b[(b.len() - 1) / 2]));
         }
         b.clear();
     };
