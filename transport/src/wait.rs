@@ -207,7 +207,7 @@ impl<'a> EventWait<'a> {
     ///
     /// The first sleep is on the event too, not on the clock alone: on this VM a timer
     /// that wakes an idle core is now and then milliseconds late (traced: a controller's
-    /// 850 us sleep ended 4.3 ms after its deadline, while the plant's state had been
+    /// 840 us sleep ended 4.3 ms after its deadline, while the plant's state had been
     /// waiting for 4 ms), and then the peer's notification must wake it.
     pub fn wait_for<E: From<WaitError>>(
         &self,
