@@ -10,6 +10,44 @@ use common::*;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 
+/// The ports of a supervisor and controller that a test plays by hand against a driver.
+struct PlayedSupervisor {
+    states: iceoryx2::port::subscriber::Subscriber<Ipc, ipc_types::JointState, ()>,
+    commands: iceoryx2::port::publisher::Publisher<Ipc, ipc_types::RunCommand, ()>,
+    heartbeat: iceoryx2::port::publisher::Publisher<Ipc, ipc_types::Heartbeat, ()>,
+    torque: iceoryx2::port::publisher::Publisher<Ipc, ipc_types::JointTorque, ()>,
+    wake: iceoryx2::port::notifier::Notifier<Ipc>,
+    node: iceoryx2::node::Node<Ipc>,
+    domain: transport::RunDomain,
+}
+
+type Ipc = iceoryx2::prelude::ipc::Service;
+
+impl PlayedSupervisor {
+    fn open(run: &str) -> Self {
+        use ipc_types::service;
+        use transport::ports;
+        let domain = transport::RunDomain::join(run).unwrap();
+        let node = domain.node("test-supervisor").unwrap();
+        PlayedSupervisor {
+            states: ports::subscriber(&node, &domain, service::JOINT_STATE, ports::RECORD_BUFFER).unwrap(),
+            commands: ports::publisher(&node, &domain, service::COMMAND).unwrap(),
+            heartbeat: ports::publisher(&node, &domain, service::HEARTBEAT).unwrap(),
+            torque: ports::publisher(&node, &domain, service::JOINT_TORQUE).unwrap(),
+            wake: ports::notifier(&node, &domain, service::DRIVER_WAKE).unwrap(),
+            node,
+            domain,
+        }
+    }
+
+    /// Closes the ports and the node, then removes what iceoryx2 left of the run.
+    fn close(self) {
+        let PlayedSupervisor { states, commands, heartbeat, torque, wake, node, domain } = self;
+        drop((states, commands, heartbeat, torque, wake, node));
+        domain.remove_leftovers();
+    }
+}
+
 fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
 }
@@ -142,11 +180,10 @@ fn the_python_driver_passes_check_driver() {
 fn the_python_driver_validates_what_it_reads_and_leaves_when_orphaned() {
     let _turn = one_driver_at_a_time();
     use ipc_types::{
-        contract, driver_fault, service, CommandKind, DriverStatus, Heartbeat, JointState, JointTorque,
-        Reason, RunCommand,
+        contract, driver_fault, CommandKind, DriverStatus, Heartbeat, JointTorque, Reason, RunCommand,
     };
     use std::time::{Duration, Instant};
-    use transport::{clock::now_ns, ports};
+    use transport::clock::now_ns;
 
     let run = fresh_run();
     let scenario = repo().join("scenarios/wrap.toml");
@@ -159,14 +196,8 @@ fn the_python_driver_validates_what_it_reads_and_leaves_when_orphaned() {
         .spawn()
         .unwrap();
     let mut driver = DriverProcess(child);
-    let domain = transport::RunDomain::join(&run).unwrap();
-    let node = domain.node("test-supervisor").unwrap();
-    let states =
-        ports::subscriber::<JointState>(&node, &domain, service::JOINT_STATE, ports::RECORD_BUFFER).unwrap();
-    let commands = ports::publisher::<RunCommand>(&node, &domain, service::COMMAND).unwrap();
-    let heartbeat = ports::publisher::<Heartbeat>(&node, &domain, service::HEARTBEAT).unwrap();
-    let torque = ports::publisher::<JointTorque>(&node, &domain, service::JOINT_TORQUE).unwrap();
-    let wake = ports::notifier(&node, &domain, service::DRIVER_WAKE).unwrap();
+    let played = PlayedSupervisor::open(&run);
+    let PlayedSupervisor { states, commands, heartbeat, torque, wake, .. } = &played;
     let mut beats = 0;
     // For `d`: heartbeats every 5 ms if `beating`, every state answered with a torque for
     // an arm of 99 links; returns the states seen.
@@ -236,8 +267,7 @@ fn the_python_driver_validates_what_it_reads_and_leaves_when_orphaned() {
     assert!(err.contains("ignoring a command"), "{err}");
     assert!(err.contains("the supervisor has been silent for"), "{err}");
     assert!(!err.contains("Traceback"), "{err}");
-    drop((states, commands, heartbeat, torque, wake, node));
-    domain.remove_leftovers();
+    played.close();
     assert!(shm_files_of(&run).is_empty(), "{:?}", shm_files_of(&run));
 }
 
@@ -248,22 +278,15 @@ fn the_python_driver_validates_what_it_reads_and_leaves_when_orphaned() {
 fn a_safe_stopped_lockstep_python_driver_keeps_no_schedule() {
     let _turn = one_driver_at_a_time();
     use ipc_types::{
-        driver_fault, service, CommandKind, DriverStatus, Heartbeat, JointState, JointTorque, Reason,
-        RunCommand,
+        driver_fault, CommandKind, DriverStatus, Heartbeat, JointState, JointTorque, Reason, RunCommand,
     };
     use std::time::{Duration, Instant};
-    use transport::{clock::now_ns, ports};
+    use transport::clock::now_ns;
 
     let run = fresh_run();
     let mut driver = python_driver(&run, &repo().join("scenarios/wrap.toml"), "lockstep", "hybrid");
-    let domain = transport::RunDomain::join(&run).unwrap();
-    let node = domain.node("test-supervisor").unwrap();
-    let states =
-        ports::subscriber::<JointState>(&node, &domain, service::JOINT_STATE, ports::RECORD_BUFFER).unwrap();
-    let commands = ports::publisher::<RunCommand>(&node, &domain, service::COMMAND).unwrap();
-    let heartbeat = ports::publisher::<Heartbeat>(&node, &domain, service::HEARTBEAT).unwrap();
-    let torque = ports::publisher::<JointTorque>(&node, &domain, service::JOINT_TORQUE).unwrap();
-    let wake = ports::notifier(&node, &domain, service::DRIVER_WAKE).unwrap();
+    let played = PlayedSupervisor::open(&run);
+    let PlayedSupervisor { states, commands, heartbeat, torque, wake, .. } = &played;
     let send = |seq: u64, command: CommandKind| {
         let c = RunCommand { seq, issued_ns: now_ns(), command: command.wire(), reason: Reason::None.wire() };
         commands.send_copy(c).unwrap();
@@ -299,8 +322,7 @@ fn a_safe_stopped_lockstep_python_driver_keeps_no_schedule() {
     assert_ne!(last.faults & driver_fault::CONTROLLER_TIMEOUT, 0, "{last:?}");
     assert!(seen.iter().enumerate().all(|(k, s)| s.seq == k as u64), "seq contiguous from 0");
     assert!(seen.iter().all(|s| s.due_ns == 0 && s.wake_lateness_ns == 0 && s.overruns == 0), "{last:?}");
-    drop((states, commands, heartbeat, torque, wake, node));
-    domain.remove_leftovers();
+    played.close();
     assert!(shm_files_of(&run).is_empty(), "{:?}", shm_files_of(&run));
 }
 

@@ -22,6 +22,21 @@ impl Drop for Pair {
     }
 }
 
+/// Another thread of the run publishes state `seq` and notifies 20 ms from now.
+fn publish_later(d: &RunDomain, seq: u64) -> std::thread::JoinHandle<()> {
+    let run = d.run_id().to_string();
+    std::thread::spawn(move || {
+        let d = RunDomain::join(&run).unwrap();
+        let node = d.node("notifier").unwrap();
+        let out = ports::publisher::<JointState>(&node, &d, service::JOINT_STATE).unwrap();
+        let wake = ports::notifier(&node, &d, service::CONTROLLER_WAKE).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        out.send_copy(JointState { seq, ..Default::default() }).unwrap();
+        wake.notify().unwrap();
+        std::thread::sleep(Duration::from_millis(200));
+    })
+}
+
 #[test]
 fn a_sample_and_its_notification_end_the_wait_and_a_deadline_ends_it_without() {
     let pair = Pair { domain: RunDomain::new_unique() };
@@ -40,17 +55,7 @@ fn a_sample_and_its_notification_end_the_wait_and_a_deadline_ends_it_without() {
     assert!(now_ns() >= until);
 
     // Another thread publishes and notifies while this one sleeps on the event.
-    let run = d.run_id().to_string();
-    let publisher = std::thread::spawn(move || {
-        let d = RunDomain::join(&run).unwrap();
-        let node = d.node("notifier").unwrap();
-        let out = ports::publisher::<JointState>(&node, &d, service::JOINT_STATE).unwrap();
-        let wake = ports::notifier(&node, &d, service::CONTROLLER_WAKE).unwrap();
-        std::thread::sleep(Duration::from_millis(20));
-        out.send_copy(JointState { seq: 7, ..Default::default() }).unwrap();
-        wake.notify().unwrap();
-        std::thread::sleep(Duration::from_millis(200));
-    });
+    let publisher = publish_later(d, 7);
     let until = now_ns() + 5_000_000_000;
     let got = wait
         .wait_for::<Box<dyn std::error::Error>>(Plan::polling(0), until, || Ok(states.has_samples()?))
@@ -90,17 +95,7 @@ fn a_notification_ends_the_sleep_before_the_poll_window() {
     drop((out, wake)); // the topic takes one publisher
 
     // Cycle 2: the plan sleeps 10 s before it would poll; the sample comes after 20 ms.
-    let run = d.run_id().to_string();
-    let publisher = std::thread::spawn(move || {
-        let d = RunDomain::join(&run).unwrap();
-        let node = d.node("notifier").unwrap();
-        let out = ports::publisher::<JointState>(&node, &d, service::JOINT_STATE).unwrap();
-        let wake = ports::notifier(&node, &d, service::CONTROLLER_WAKE).unwrap();
-        std::thread::sleep(Duration::from_millis(20));
-        out.send_copy(JointState { seq: 2, ..Default::default() }).unwrap();
-        wake.notify().unwrap();
-        std::thread::sleep(Duration::from_millis(200));
-    });
+    let publisher = publish_later(d, 2);
     let start = now_ns();
     let plan = Plan {
         sleep_until_ns: Some(start + 10_000_000_000),
