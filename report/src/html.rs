@@ -1,5 +1,6 @@
-//! `index.html`: every picture and the summary of the run on one page, opened
-//! straight from disk (relative links, no scripts).
+//! `index.html`, the page a person reads first: the outcome and the figures that matter,
+//! in units, then the pictures, then everything `summary.json` holds. Opened straight
+//! from disk (relative links, no scripts).
 
 use crate::{ReportError, RunData};
 use serde_json::Value;
@@ -25,25 +26,143 @@ fn cell(v: &Value) -> String {
     }
 }
 
+/// A length in metres as millimetres, "27.0 mm".
+fn mm(m: f64) -> String {
+    format!("{:.1} mm", m * 1e3)
+}
+
+/// A latency in microseconds, to three significant figures: "5.24 us", "57.2 us",
+/// "800 us", "2950 us".
+fn us(v: f64) -> String {
+    let decimals = if v < 10.0 {
+        2
+    } else if v < 100.0 {
+        1
+    } else {
+        0
+    };
+    format!("{v:.decimals$} us")
+}
+
+/// "14 000": thousands apart, as the README writes cycle counts.
+fn thousands(n: u64) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i).is_multiple_of(3) {
+            out.push(' ');
+        }
+        out.push(c);
+    }
+    out
+}
+
+/// What each picture shows, for its caption.
+fn caption(file: &str) -> &'static str {
+    match file {
+        "configurations.svg" => "The arm's configurations over the run, with the obstacles and their spaces of influence.",
+        "tracking.svg" => "End-effector tracking: the desired and actual path, and the error against time.",
+        "safety.svg" => "Clearance of each link to the nearest obstacle, and the active constraints against the redundancy r.",
+        "latency.svg" => "Latency distributions of the run: rtt, the controller's compute time, the plant's wake lateness.",
+        _ => "",
+    }
+}
+
+/// The figures that matter, as (label, value) rows of the page's first table.
+fn key_figures(s: &Value) -> Vec<(&'static str, String)> {
+    let f = |k: &str| s[k].as_f64();
+    let u = |k: &str| s[k].as_u64();
+    let mut rows = Vec::new();
+    if let (Some(max), Some(rms)) = (f("tracking_error_max_m"), f("tracking_error_rms_m")) {
+        rows.push(("tracking error", format!("max {}, rms {}", mm(max), mm(rms))));
+    }
+    if let Some(c) = f("min_clearance_m") {
+        let mut text = mm(c);
+        if let (Some(link), Some(t)) = (u("min_clearance_link"), f("min_clearance_time_s")) {
+            let _ = write!(text, " (link {link}, at t = {t:.2} s)");
+        }
+        rows.push(("min clearance", text));
+    }
+    if let (Some(c), Some(r)) = (u("max_active_constraints"), u("redundancy")) {
+        rows.push(("active constraints c / r", format!("at most {c} of r = {r}")));
+    }
+    if let Some(t) = f("peak_torque_nm") {
+        rows.push(("peak torque", format!("{t:.0} N m")));
+    }
+    if let Some(m) = u("deadline_misses") {
+        rows.push(("deadline misses / overruns", format!("{m} / {}", u("overruns").unwrap_or(0))));
+    }
+    for (series, label) in [("rtt", "rtt"), ("wake_lateness", "plant wake lateness")] {
+        let p = &s["latency_us"][series];
+        if let (Some(p50), Some(p99), Some(max)) = (p["p50"].as_f64(), p["p99"].as_f64(), p["max"].as_f64()) {
+            rows.push((label, format!("p50 {}, p99 {}, max {}", us(p50), us(p99), us(max))));
+        }
+    }
+    rows
+}
+
+/// The outcome line: completed, or aborted with when and why.
+fn outcome(s: &Value) -> (bool, String) {
+    let cycles = s["cycles"].as_u64().unwrap_or(0);
+    let sim = s["sim_time_s"].as_f64().unwrap_or(0.0);
+    if s["completed"].as_bool() == Some(true) {
+        (true, format!("Completed: {} cycles, {sim:.1} s", thousands(cycles)))
+    } else {
+        let at = s["abort_time_s"].as_f64().map_or(String::new(), |t| format!(" at t = {t:.3} s"));
+        let why = s["abort_reason"].as_str().unwrap_or("no reason recorded");
+        (false, format!("Aborted{at}: {why} ({} cycles recorded)", thousands(cycles)))
+    }
+}
+
 pub fn index(run: &RunData, pictures: &[PathBuf], dir: &Path) -> Result<PathBuf, ReportError> {
+    let s = &run.summary;
     let name = escape(&run.scenario.name);
+    let (ok, outcome) = outcome(s);
     let mut html = String::new();
     let _ = write!(
         html,
-        "<!DOCTYPE html>\n<html lang=\"en\">\n<head><meta charset=\"utf-8\"><title>{name}</title>\n<style>body{{font-family:sans-serif;margin:2em;max-width:960px}}table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:2px 8px;text-align:left}}img{{max-width:100%;border:1px solid #eee;margin:1em 0}}</style></head>\n<body>\n<h1>{name}</h1>\n<p>{}</p>\n<h2>Summary</h2>\n<table>\n",
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head><meta charset=\"utf-8\"><title>{name}</title>\n<style>\
+         body{{font-family:sans-serif;margin:2em auto;max-width:960px;padding:0 1em;color:#222}}\
+         table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:3px 10px;text-align:left}}\
+         th{{background:#f6f6f6;font-weight:normal}}\
+         .outcome{{font-size:1.25em;padding:.5em .8em;border-radius:4px;margin:1em 0}}\
+         .ok{{background:#e6f4ea;border:1px solid #8c8}}.bad{{background:#fdecea;border:1px solid #e88}}\
+         .key td{{font-size:1.1em}}.meta{{color:#555}}\
+         img{{max-width:100%;border:1px solid #eee}}figure{{margin:1.5em 0}}figcaption{{color:#555}}\
+         </style></head>\n<body>\n<h1>{name}</h1>\n<p>{}</p>\n",
         escape(&run.scenario.description)
     );
-    if let Value::Object(map) = &run.summary {
-        for (k, v) in map {
-            if k == "latency_us" {
-                continue;
-            }
+    let _ =
+        writeln!(html, "<div class=\"outcome {}\">{}</div>", if ok { "ok" } else { "bad" }, escape(&outcome));
+    let meta: Vec<String> = [("mode", "mode"), ("wait", "wait"), ("driver", "driver"), ("run_id", "run")]
+        .iter()
+        .filter_map(|(k, label)| s[*k].as_str().map(|v| format!("{label} {}", escape(v))))
+        .collect();
+    let _ = writeln!(html, "<p class=\"meta\">{}</p>", meta.join(" &middot; "));
+    html.push_str("<table class=\"key\">\n");
+    for (label, value) in key_figures(s) {
+        let _ = writeln!(html, "<tr><th>{label}</th><td>{}</td></tr>", escape(&value));
+    }
+    html.push_str("</table>\n");
+    for p in pictures {
+        if let Some(file) = p.file_name().map(|f| f.to_string_lossy().into_owned()) {
+            let _ = writeln!(
+                html,
+                "<figure><img src=\"{0}\" alt=\"{0}\"><figcaption>{1} ({0})</figcaption></figure>",
+                escape(&file),
+                caption(&file)
+            );
+        }
+    }
+    html.push_str("<details><summary>Everything in summary.json</summary>\n<table>\n");
+    if let Value::Object(map) = s {
+        for (k, v) in map.iter().filter(|(k, _)| *k != "latency_us") {
             let _ = writeln!(html, "<tr><th>{}</th><td>{}</td></tr>", escape(k), cell(v));
         }
     }
     html.push_str("</table>\n");
-    if let Value::Object(lat) = &run.summary["latency_us"] {
-        html.push_str("<h2>Latency (us)</h2>\n<table>\n<tr><th>series</th><th>p50</th><th>p90</th><th>p99</th><th>p99.9</th><th>max</th><th>count</th></tr>\n");
+    if let Value::Object(lat) = &s["latency_us"] {
+        html.push_str("<h3>Latency (us)</h3>\n<table>\n<tr><th>series</th><th>p50</th><th>p90</th><th>p99</th><th>p99.9</th><th>max</th><th>count</th></tr>\n");
         for (series, p) in lat {
             let _ = write!(html, "<tr><th>{}</th>", escape(series));
             for key in ["p50", "p90", "p99", "p999", "max", "count"] {
@@ -53,19 +172,56 @@ pub fn index(run: &RunData, pictures: &[PathBuf], dir: &Path) -> Result<PathBuf,
         }
         html.push_str("</table>\n");
     }
-    html.push_str("<h2>Pictures</h2>\n");
-    for p in pictures {
-        if let Some(file) = p.file_name().map(|f| f.to_string_lossy().into_owned()) {
-            let _ = writeln!(
-                html,
-                "<figure><img src=\"{0}\" alt=\"{0}\"><figcaption>{0}</figcaption></figure>",
-                escape(&file)
-            );
-        }
-    }
-    html.push_str("</body>\n</html>\n");
+    html.push_str("</details>\n</body>\n</html>\n");
     let file = dir.join("index.html");
     std::fs::write(&file, html)
         .map_err(|source| ReportError::Write { file: file.display().to_string(), source })?;
     Ok(file)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn figures_are_in_the_units_a_person_reads() {
+        assert_eq!(mm(0.026996874404054173), "27.0 mm");
+        assert_eq!(us(5.239), "5.24 us");
+        assert_eq!(us(57.151), "57.2 us");
+        assert_eq!(us(800.255), "800 us");
+        assert_eq!(thousands(14000), "14 000");
+        assert_eq!(thousands(999), "999");
+        assert_eq!(thousands(1234567), "1 234 567");
+        let s = json!({
+            "tracking_error_max_m": 0.027, "tracking_error_rms_m": 0.006,
+            "min_clearance_m": 0.0889, "min_clearance_link": 1, "min_clearance_time_s": 13.706,
+            "max_active_constraints": 2, "redundancy": 2, "peak_torque_nm": 221.8,
+            "deadline_misses": 3, "overruns": 12,
+            "latency_us": {"rtt": {"p50": 5.239, "p99": 57.151, "max": 800.255}},
+        });
+        let rows = key_figures(&s);
+        let get = |label: &str| rows.iter().find(|r| r.0 == label).map(|r| r.1.clone()).unwrap();
+        assert_eq!(get("tracking error"), "max 27.0 mm, rms 6.0 mm");
+        assert_eq!(get("min clearance"), "88.9 mm (link 1, at t = 13.71 s)");
+        assert_eq!(get("active constraints c / r"), "at most 2 of r = 2");
+        assert_eq!(get("deadline misses / overruns"), "3 / 12");
+        assert_eq!(get("rtt"), "p50 5.24 us, p99 57.2 us, max 800 us");
+        assert!(rows.iter().all(|r| r.0 != "plant wake lateness"), "no row for what was not measured");
+    }
+
+    #[test]
+    fn the_outcome_says_when_and_why_a_run_aborted() {
+        let done = json!({"completed": true, "cycles": 14000, "sim_time_s": 14.0});
+        assert_eq!(outcome(&done), (true, "Completed: 14 000 cycles, 14.0 s".to_string()));
+        let aborted = json!({"completed": false, "cycles": 1502, "abort_time_s": 1.502,
+            "abort_reason": "controller stopped answering"});
+        assert_eq!(
+            outcome(&aborted),
+            (
+                false,
+                "Aborted at t = 1.502 s: controller stopped answering (1 502 cycles recorded)".to_string()
+            )
+        );
+    }
 }
