@@ -494,11 +494,19 @@ fn drive_watched(
             send(pid, name, sig)?;
             let fault_at = move |_: &Watched| Some(at);
             // Lockstep has no clock to miss: a silent plant is only detectable by the
-            // no-progress rule (SPEC section 7: 2 s of wall time).
-            let detect_s = if case.mode == Mode::Lockstep && target == Target::Plant && sig == libc::SIGSTOP {
-                Duration::from_nanos(ipc_types::contract::NO_PROGRESS_NS).as_secs_f64()
-            } else {
-                0.0
+            // no-progress rule (SPEC section 7: 2 s of wall time), a silent controller
+            // once the plant has waited out its lockstep timeout for HOLD_CYCLES + 1
+            // cycles in a row (1 s).
+            let stopped_in_lockstep = case.mode == Mode::Lockstep && sig == libc::SIGSTOP;
+            let detect_s = match target {
+                Target::Plant if stopped_in_lockstep => {
+                    Duration::from_nanos(ipc_types::contract::NO_PROGRESS_NS).as_secs_f64()
+                }
+                Target::Controller if stopped_in_lockstep => {
+                    let misses = u64::from(ipc_types::contract::HOLD_CYCLES) + 1;
+                    Duration::from_nanos(misses * plant::cycle::LOCKSTEP_TIMEOUT_NS).as_secs_f64()
+                }
+                _ => 0.0,
             };
             finish_peer_fault(case, w, at + EXIT_AFTER_SIGNAL, fault_at, detect_s, "signal", out)
         }
@@ -753,6 +761,14 @@ fn check_named(case: &mut Case, summary: Option<&Value>) {
     let ok = case.fault.expected().iter().all(|group| group.iter().any(|w| lower.contains(w)));
     let want: Vec<String> = case.fault.expected().iter().map(|g| g.join("|")).collect();
     case.check("named", ok, format!("abort_reason \"{reason}\" (wanted {})", want.join(" & ")));
+    if !ok && lower.contains("controller stopped answering: no valid torque") {
+        // Not the fault's doing: README, Latency.
+        case.notes.push(
+            "the run made a safe stop of its own, most likely before the fault: four cycles without a \
+             torque, as this VM's halted cores cause now and then"
+                .into(),
+        );
+    }
 }
 
 /// Every complete line of trajectory.csv parses to the header's width, t strictly
@@ -1148,6 +1164,9 @@ fn print_table(table: &[Value], cases: &[Case]) {
         );
         for f in c.failures() {
             println!("    {f}");
+        }
+        for note in &c.notes {
+            println!("    note: {note}");
         }
     }
 }
