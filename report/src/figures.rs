@@ -416,6 +416,48 @@ pub fn safety(run: &RunData, file: &Path) -> Result<PathBuf, ReportError> {
     Ok(file.to_path_buf())
 }
 
+/// Points drawn per line of [`torques`]: more gains nothing on 900 pixels.
+const TORQUE_POINTS: usize = 3000;
+
+/// A replay: each joint's recorded torque (solid) and this build's (dashed) against
+/// time, one panel per joint. `recorded` and `replayed` are (t, torque per joint).
+pub fn torques(
+    recorded: &[(f64, Vec<f64>)],
+    replayed: &[(f64, Vec<f64>)],
+    title: &str,
+    file: &Path,
+) -> Result<PathBuf, ReportError> {
+    let e = draw_err(file);
+    let joints = recorded.first().map_or(0, |r| r.1.len()).max(1);
+    let root = SVGBackend::new(file, (900, 180 * joints as u32 + 40)).into_drawing_area();
+    root.fill(&WHITE).map_err(&e)?;
+    let (head, body) = root.split_vertically(40);
+    head.titled(title, ("sans-serif", 20)).map_err(&e)?;
+    let t_end = recorded.last().map_or(0.0, |r| r.0);
+    let stride = recorded.len().div_ceil(TORQUE_POINTS).max(1);
+    let line = |rows: &[(f64, Vec<f64>)], j: usize| -> Vec<(f64, f64)> {
+        rows.iter().step_by(stride).filter_map(|(t, tau)| tau.get(j).map(|v| (*t, *v))).collect()
+    };
+    for (j, area) in body.split_evenly((joints, 1)).iter().enumerate() {
+        let (rec, rep) = (line(recorded, j), line(replayed, j));
+        let y = range(rec.iter().chain(&rep).map(|p| p.1));
+        let mut chart = time_chart(area, &format!("joint {}", j + 1), "tau (N m)", t_end, y, file)?;
+        chart
+            .draw_series(LineSeries::new(rec, ACTUAL_STROKE.stroke_width(2)))
+            .map_err(&e)?
+            .label("recorded")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], ACTUAL_STROKE.stroke_width(2)));
+        chart
+            .draw_series(DashedLineSeries::new(rep, 6, 4, DESIRED_STROKE.stroke_width(2)))
+            .map_err(&e)?
+            .label("replayed")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], DESIRED_STROKE.stroke_width(2)));
+        legend(&mut chart, SeriesLabelPosition::UpperRight, file)?;
+    }
+    root.present().map_err(&e)?;
+    Ok(file.to_path_buf())
+}
+
 /// Percentile distributions, log scale on both axes: x is 1/(1 - percentile).
 ///
 /// A name "series metric" (the latency tool's "stack_hybrid rtt") takes its colour

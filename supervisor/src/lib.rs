@@ -9,6 +9,7 @@ pub mod cpu;
 pub mod in_process;
 pub mod latency;
 pub mod record;
+pub mod replay;
 pub mod results;
 pub mod safety;
 pub mod signals;

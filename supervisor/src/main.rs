@@ -50,6 +50,14 @@ enum Command {
     /// Redraw the pictures and index.html of a results directory; first rebuild its
     /// summary.json from run.json and trajectory.csv if the supervisor died.
     Report { dir: PathBuf },
+    /// Feed a recorded run's joint states and obstacle sets to this build's controller
+    /// and compare its torques with the recorded ones, cycle by cycle.
+    Replay {
+        dir: PathBuf,
+        /// Where replay.json and torques.svg go (default DIR/replay/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Check a running driver against every duty of the driver contract.
     CheckDriver {
         /// The run id the driver was started with.
@@ -115,6 +123,30 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             }
             println!("check-driver: {} of {} duties met", duties.len() - failed, duties.len());
             Ok(if failed == 0 { std::process::ExitCode::SUCCESS } else { std::process::ExitCode::FAILURE })
+        }
+        Command::Replay { dir, out } => {
+            let r = supervisor::replay::replay(&dir)?;
+            let out = out.unwrap_or_else(|| dir.join("replay"));
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            let json = serde_json::json!({
+                "cycles": r.cycles,
+                "identical": r.identical(),
+                "first_divergence": r.first_divergence.map(|d| serde_json::json!({
+                    "cycle": d.cycle, "t": d.t, "joint": d.joint + 1,
+                    "recorded_nm": d.recorded, "replayed_nm": d.replayed,
+                })),
+                "max_abs_diff_nm": r.max_abs_diff,
+                "truncated_tail": r.truncated_tail,
+            });
+            let file = out.join("replay.json");
+            std::fs::write(&file, serde_json::to_string_pretty(&json)? + "\n")
+                .with_context(|| format!("writing {}", file.display()))?;
+            let title = format!("{}: recorded and replayed torques", dir.display());
+            let picture =
+                report::figures::torques(&r.recorded, &r.replayed, &title, &out.join("torques.svg"))?;
+            println!("{}: {}", dir.display(), supervisor::replay::describe(&r));
+            println!("{}\n{}", file.display(), picture.display());
+            Ok(std::process::ExitCode::SUCCESS)
         }
         Command::Report { dir } => {
             if dir.join(results::SUMMARY_JSON).exists() {

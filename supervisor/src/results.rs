@@ -14,6 +14,8 @@ use std::path::Path;
 pub const RUN_JSON: &str = "run.json";
 pub const SUMMARY_JSON: &str = "summary.json";
 pub const TRAJECTORY_CSV: &str = "trajectory.csv";
+/// The run's own copy of its scenario: what its processes loaded.
+pub const SCENARIO_TOML: &str = "scenario.toml";
 
 /// Percentiles of one latency series, microseconds.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

@@ -100,7 +100,7 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
     let dir = opts.out.clone().unwrap_or_else(|| default_out_dir(&s.name));
     // The run's own copy of its scenario: the processes load it, pictures use it.
     std::fs::create_dir_all(&dir).map_err(io("creating", &dir))?;
-    let scenario_file = dir.join("scenario.toml");
+    let scenario_file = dir.join(crate::results::SCENARIO_TOML);
     std::fs::write(&scenario_file, &text).map_err(io("writing", &scenario_file))?;
     let three_process = opts.mode != Mode::InProcess;
     // Chosen here, not by the stack, so that run.json can name it.

@@ -1,0 +1,150 @@
+//! `supervisor replay DIR`: a recorded run's joint states, with the obstacle sets of its
+//! scenario, fed to this build's controller in process, and its torques compared with
+//! the recorded ones cycle by cycle. A lockstep or in-process run of the same build
+//! replays bit-identically; a realtime or hardware run, or a changed controller, shows
+//! where and by how much they part. This is how a run on a robot is replayed through a
+//! changed controller.
+//!
+//! Each row is taken as the controller took it: tracking rows through the adaptive law
+//! (its gains adapt row after row, so every row is fed, in order), the rows after an
+//! abort through the brake, both through the plant's torque guard, as the recorded
+//! torques were.
+
+use crate::record::CycleRecord;
+use crate::results::{read_trajectory, SCENARIO_TOML, TRAJECTORY_CSV};
+use arm_model::obstacle::ObstacleList;
+use arm_model::scenario::Scenario;
+use arm_model::{with_links, Joints};
+use controller::{braking_torque, ConfigurationController};
+use plant::watchdog::{Incoming, Watchdog};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    #[error("{file}: {message}")]
+    Read { file: PathBuf, message: String },
+    #[error("{file}: {links} links are not supported")]
+    Links { file: PathBuf, links: usize },
+    #[error("{file}: line {line}: a {got}-link row in a {want}-link run")]
+    RowLinks { file: PathBuf, line: u64, got: usize, want: usize },
+}
+
+/// The first cycle whose replayed torque differs from the recorded one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Divergence {
+    /// The row, from 0.
+    pub cycle: u64,
+    pub t: f64,
+    /// The first differing joint, from 0.
+    pub joint: usize,
+    pub recorded: f64,
+    pub replayed: f64,
+}
+
+/// What replaying a run found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Replay {
+    pub cycles: u64,
+    /// `None`: every torque bit for bit as recorded.
+    pub first_divergence: Option<Divergence>,
+    /// Per joint, the largest |replayed - recorded|, N m.
+    pub max_abs_diff: Vec<f64>,
+    /// (t, torques) per cycle, recorded and replayed, for the picture.
+    pub recorded: Vec<(f64, Vec<f64>)>,
+    pub replayed: Vec<(f64, Vec<f64>)>,
+    /// A last line the writer had not finished was left out.
+    pub truncated_tail: bool,
+}
+
+impl Replay {
+    pub fn identical(&self) -> bool {
+        self.first_divergence.is_none()
+    }
+}
+
+/// Replays the run recorded in `dir` (its `scenario.toml` and `trajectory.csv`).
+pub fn replay(dir: &Path) -> Result<Replay, ReplayError> {
+    let file = dir.join(SCENARIO_TOML);
+    let scenario = Scenario::load(&file)
+        .map_err(|e| ReplayError::Read { file: file.clone(), message: e.to_string() })?;
+    with_links!(scenario.links(), N => replay_n::<N>(&scenario, dir))
+        .unwrap_or_else(|| Err(ReplayError::Links { file, links: scenario.links() }))
+}
+
+fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path) -> Result<Replay, ReplayError> {
+    let file = dir.join(TRAJECTORY_CSV);
+    let read_err = |message: String| ReplayError::Read { file: file.clone(), message };
+    let input = std::fs::File::open(&file).map_err(|e| read_err(e.to_string()))?;
+    let mut ctl = ConfigurationController::<N>::from_scenario(scenario);
+    let mut guard = Watchdog::<N>::new(scenario.arm.torque_limit_nm, scenario.arm.brake_damping_nms);
+    let mut obstacles = ObstacleList::new();
+    let mut out = Replay {
+        cycles: 0,
+        first_divergence: None,
+        max_abs_diff: vec![0.0; N],
+        recorded: Vec::new(),
+        replayed: Vec::new(),
+        truncated_tail: false,
+    };
+    let mut wrong_links = None;
+    let scan = read_trajectory(std::io::BufReader::new(input), |r: &CycleRecord| {
+        if r.links != N {
+            wrong_links.get_or_insert((out.cycles + 2, r.links));
+            return;
+        }
+        let q = Joints::<N>::from_column_slice(r.theta());
+        let qd = Joints::<N>::from_column_slice(r.theta_dot());
+        let command = if r.tracking {
+            scenario.obstacles_at(r.t, &mut obstacles);
+            ctl.step(r.t, &q, &qd, &obstacles).tau
+        } else {
+            braking_torque(&qd, scenario.arm.brake_damping_nms)
+        };
+        let tau = guard.decide(Incoming::Torque(command.as_slice()), &qd).tau;
+        for (j, (&a, &b)) in r.tau().iter().zip(tau.iter()).enumerate() {
+            out.max_abs_diff[j] = out.max_abs_diff[j].max((b - a).abs());
+            if out.first_divergence.is_none() && a.to_bits() != b.to_bits() {
+                out.first_divergence =
+                    Some(Divergence { cycle: out.cycles, t: r.t, joint: j, recorded: a, replayed: b });
+            }
+        }
+        out.recorded.push((r.t, r.tau().to_vec()));
+        out.replayed.push((r.t, tau.iter().copied().collect()));
+        out.cycles += 1;
+    })
+    .map_err(read_err)?;
+    if let Some((line, got)) = wrong_links {
+        return Err(ReplayError::RowLinks { file, line, got, want: N });
+    }
+    out.truncated_tail = scan.truncated_tail;
+    Ok(out)
+}
+
+/// A torque difference as a person reads it: 0, 0.746, 3.2e-13.
+fn newton_metres(d: f64) -> String {
+    if d == 0.0 {
+        "0".into()
+    } else if d >= 0.001 {
+        format!("{d:.3}")
+    } else {
+        format!("{d:.1e}")
+    }
+}
+
+/// What a person reads of a replay: one line, and the largest difference per joint.
+pub fn describe(r: &Replay) -> String {
+    let diffs: Vec<String> = r.max_abs_diff.iter().map(|&d| newton_metres(d)).collect();
+    match &r.first_divergence {
+        None => format!("{} cycles through this build's controller: every torque bit for bit as recorded", r.cycles),
+        Some(d) => format!(
+            "{} cycles through this build's controller: the torques part first at cycle {} (t = {:.3} s), joint {}: recorded {} N m, replayed {} N m; the largest difference per joint: [{}] N m",
+            r.cycles,
+            d.cycle,
+            d.t,
+            d.joint + 1,
+            d.recorded,
+            d.replayed,
+            diffs.join(", ")
+        ),
+    }
+}

@@ -1,0 +1,95 @@
+//! `supervisor replay DIR` on real runs: a run of this build replays bit for bit, and a
+//! torque that differs is found at its cycle and joint.
+
+mod common;
+
+use common::*;
+use serde_json::Value;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn replay(dir: &Path) -> (Output, Value) {
+    let o = Command::new(SUPERVISOR).arg("replay").arg(dir).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(dir.join("replay").join("replay.json")).unwrap();
+    assert!(dir.join("replay").join("torques.svg").exists());
+    (o, serde_json::from_str(&text).unwrap())
+}
+
+fn assert_identical(dir: &Path) {
+    let (o, r) = replay(dir);
+    assert_eq!(r["identical"], true, "{r}");
+    assert_eq!(r["cycles"], summary(dir)["cycles"], "every recorded cycle replayed");
+    assert!(r["max_abs_diff_nm"].as_array().unwrap().iter().all(|d| d.as_f64() == Some(0.0)));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("every torque bit for bit as recorded"));
+}
+
+#[test]
+fn in_process_runs_of_every_shipped_scenario_replay_bit_for_bit() {
+    let tmp = tempfile::tempdir().unwrap();
+    for name in ["wrap", "rectangle", "two-obstacles", "moving-obstacle"] {
+        let dir = tmp.path().join(name);
+        let o = start(&[name, "--mode", "in-process"], &dir);
+        assert!(o.status.success(), "{name}: {}", stderr(&o));
+        assert_identical(&dir);
+    }
+}
+
+#[test]
+fn a_lockstep_run_replays_bit_for_bit() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = shortened("moving-obstacle", 3.0, tmp.path());
+    let dir = tmp.path().join("run");
+    let o = start(&[scenario.to_str().unwrap(), "--mode", "lockstep"], &dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_identical(&dir);
+}
+
+/// One recorded torque changed by 1 N m: the replay names its cycle and joint, and the
+/// largest difference is that 1 N m on that joint alone. A row the writer had not
+/// finished is left out, and said.
+#[test]
+fn a_torque_that_differs_is_found_at_its_cycle_and_joint() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = shortened("wrap", 1.0, tmp.path());
+    let dir = tmp.path().join("run");
+    let o = start(&[scenario.to_str().unwrap(), "--mode", "in-process"], &dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let mut lines: Vec<String> = csv.lines().map(str::to_string).collect();
+    let tau_2 = lines[0].split(',').position(|c| c == "tau_2").unwrap();
+    let row = 1 + 300; // cycle 300
+    let mut cells: Vec<String> = lines[row].split(',').map(str::to_string).collect();
+    let was: f64 = cells[tau_2].parse().unwrap();
+    cells[tau_2] = (was + 1.0).to_string();
+    lines[row] = cells.join(",");
+    let cycles = lines.len() - 1;
+    // The last row cut short, as a killed writer leaves it.
+    let last = lines.pop().unwrap();
+    let mut text = lines.join("\n") + "\n";
+    text.push_str(&last[..last.len() / 2]);
+    std::fs::write(dir.join("trajectory.csv"), text).unwrap();
+
+    let (o, r) = replay(&dir);
+    assert_eq!(r["identical"], false);
+    assert_eq!(r["cycles"].as_u64(), Some(cycles as u64 - 1), "the cut row is left out");
+    assert_eq!(r["truncated_tail"], true);
+    let d = &r["first_divergence"];
+    assert_eq!((d["cycle"].as_u64(), d["joint"].as_u64()), (Some(300), Some(2)), "{r}");
+    assert_eq!(d["recorded_nm"].as_f64(), Some(was + 1.0));
+    assert_eq!(d["replayed_nm"].as_f64(), Some(was));
+    let diffs: Vec<f64> =
+        r["max_abs_diff_nm"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert!((diffs[1] - 1.0).abs() < 1e-9 && [diffs[0], diffs[2], diffs[3]] == [0.0; 3], "{diffs:?}");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("part first at cycle 300") && out.contains("joint 2"), "{out}");
+}
+
+#[test]
+fn a_directory_without_a_run_is_an_error_naming_the_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = Command::new(SUPERVISOR).arg("replay").arg(tmp.path()).output().unwrap();
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("scenario.toml"), "{}", stderr(&o));
+}
