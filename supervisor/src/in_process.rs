@@ -42,8 +42,7 @@ fn run_n<const N: usize>(
         ArmDynamics::<N>::from_scenario(scenario),
         Joints::<N>::from_column_slice(&scenario.arm.theta0),
     );
-    let mut ctl = ConfigurationController::<N>::from_scenario(scenario);
-    let mut watchdog = Watchdog::<N>::new(scenario.arm.torque_limit_nm, scenario.arm.brake_damping_nms);
+    let mut control = CycleControl::<N>::new(scenario);
     let mut recorder = Recorder::<N>::new(scenario, to)?;
     let mut obstacles = ObstacleList::new();
     let mut abort: Option<(AbortReason, f64)> = None;
@@ -66,12 +65,7 @@ fn run_n<const N: usize>(
             ));
         }
         let tracking = abort.is_none();
-        let command = if tracking {
-            ctl.step(t, &sim.q, &sim.qd, &obstacles).tau
-        } else {
-            braking_torque(&sim.qd, scenario.arm.brake_damping_nms)
-        };
-        let tau = watchdog.decide(Incoming::Torque(command.as_slice()), &sim.qd).tau;
+        let tau = control.torque(tracking, t, &sim.q, &sim.qd, &obstacles);
         recorder.push(t, &sim.q, &sim.qd, &tau, &seen, tracking);
         if sim.try_step(&tau, period).is_err() {
             // The arm cannot be simulated on: the run ends here, named.
@@ -97,4 +91,40 @@ fn run_n<const N: usize>(
         run_id: None,
     };
     Ok((outcome, recorder.finish()))
+}
+
+/// The torque of a cycle as the in-process loop takes it: the adaptive law while the
+/// task runs, the brake after an abort, both through the plant's torque guard. Shared
+/// with `supervisor replay`, which must take each recorded state the same way.
+pub struct CycleControl<const N: usize> {
+    ctl: ConfigurationController<N>,
+    guard: Watchdog<N>,
+    brake_damping_nms: f64,
+}
+
+impl<const N: usize> CycleControl<N> {
+    pub fn new(scenario: &Scenario) -> Self {
+        CycleControl {
+            ctl: ConfigurationController::<N>::from_scenario(scenario),
+            guard: Watchdog::<N>::new(scenario.arm.torque_limit_nm, scenario.arm.brake_damping_nms),
+            brake_damping_nms: scenario.arm.brake_damping_nms,
+        }
+    }
+
+    /// The cycles must come in order: the adaptive law's gains build up over them.
+    pub fn torque(
+        &mut self,
+        tracking: bool,
+        t: f64,
+        q: &Joints<N>,
+        qd: &Joints<N>,
+        obstacles: &ObstacleList,
+    ) -> Joints<N> {
+        let command = if tracking {
+            self.ctl.step(t, q, qd, obstacles).tau
+        } else {
+            braking_torque(qd, self.brake_damping_nms)
+        };
+        self.guard.decide(Incoming::Torque(command.as_slice()), qd).tau
+    }
 }

@@ -5,18 +5,17 @@
 //! where and by how much they part. This is how a run on a robot is replayed through a
 //! changed controller.
 //!
-//! Each row is taken as the controller took it: tracking rows through the adaptive law
-//! (its gains adapt row after row, so every row is fed, in order), the rows after an
-//! abort through the brake, both through the plant's torque guard, as the recorded
-//! torques were.
+//! Each row is taken as the in-process loop takes a cycle ([`CycleControl`]): tracking
+//! rows through the adaptive law (its gains adapt row after row, so every row is fed, in
+//! order), the rows after an abort through the brake, both through the plant's torque
+//! guard, as the recorded torques were.
 
+use crate::in_process::CycleControl;
 use crate::record::CycleRecord;
 use crate::results::{read_trajectory, SCENARIO_TOML, TRAJECTORY_CSV};
 use arm_model::obstacle::ObstacleList;
 use arm_model::scenario::Scenario;
 use arm_model::{with_links, Joints};
-use controller::{braking_torque, ConfigurationController};
-use plant::watchdog::{Incoming, Watchdog};
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
@@ -75,8 +74,7 @@ fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path) -> Result<Replay, R
     let file = dir.join(TRAJECTORY_CSV);
     let read_err = |message: String| ReplayError::Read { file: file.clone(), message };
     let input = std::fs::File::open(&file).map_err(|e| read_err(e.to_string()))?;
-    let mut ctl = ConfigurationController::<N>::from_scenario(scenario);
-    let mut guard = Watchdog::<N>::new(scenario.arm.torque_limit_nm, scenario.arm.brake_damping_nms);
+    let mut control = CycleControl::<N>::new(scenario);
     let mut obstacles = ObstacleList::new();
     let mut out = Replay {
         cycles: 0,
@@ -94,13 +92,8 @@ fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path) -> Result<Replay, R
         }
         let q = Joints::<N>::from_column_slice(r.theta());
         let qd = Joints::<N>::from_column_slice(r.theta_dot());
-        let command = if r.tracking {
-            scenario.obstacles_at(r.t, &mut obstacles);
-            ctl.step(r.t, &q, &qd, &obstacles).tau
-        } else {
-            braking_torque(&qd, scenario.arm.brake_damping_nms)
-        };
-        let tau = guard.decide(Incoming::Torque(command.as_slice()), &qd).tau;
+        scenario.obstacles_at(r.t, &mut obstacles);
+        let tau = control.torque(r.tracking, r.t, &q, &qd, &obstacles);
         for (j, (&a, &b)) in r.tau().iter().zip(tau.iter()).enumerate() {
             out.max_abs_diff[j] = out.max_abs_diff[j].max((b - a).abs());
             if out.first_divergence.is_none() && a.to_bits() != b.to_bits() {
