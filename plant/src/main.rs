@@ -250,9 +250,11 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
         let safe_stopped = watchdog.is_safe_stopped();
         let until_ns = cycle::torque_deadline(realtime, safe_stopped, due_ns, state.published_ns, period_ns);
         let plan = policy.torque(state.published_ns);
-        let torque = wait_for_torque(&ports, &wake, k, plan, until_ns, |c| {
-            carried = ports.next_command(&mut command_check, &mut reported_bad_command)?.or(c);
-            Ok(carried)
+        let torque = wait_for_torque(&ports, &wake, k, plan, until_ns, || {
+            if let Some(c) = ports.next_command(&mut command_check, &mut reported_bad_command)? {
+                carried = Some(c);
+            }
+            Ok(carried == Some(CommandKind::Stop))
         })?;
         if torque.is_none() && carried == Some(CommandKind::Stop) {
             // The run is over; the controller, stopped too, will not answer (in
@@ -281,26 +283,24 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
 /// Waits until `until_ns` for the torque computed from state `seq`, polling as `plan`
 /// says (the wait strategy's window); older torques are dropped, a newer one
 /// (a controller ahead of the driver) is returned for the watchdog to reject. A stop
-/// command ends the wait too: `commands` reads the commands that came, given the last
-/// one read so far, and returns the last one now.
+/// command ends the wait too: `stopped` reads the commands that came and says whether
+/// one was a stop.
 fn wait_for_torque(
     ports: &Ports,
     wake: &EventWait,
     seq: u64,
     plan: Plan,
     until_ns: u64,
-    mut commands: impl FnMut(Option<CommandKind>) -> Result<Option<CommandKind>>,
+    mut stopped: impl FnMut() -> Result<bool>,
 ) -> Result<Option<JointTorque>> {
     let mut found = None;
-    let mut command = None;
     wake.wait_for(plan, until_ns, || {
         while let Some(t) = ports.torque_in.receive().context("reading torques")? {
             if t.seq >= seq {
                 found = Some(*t);
             }
         }
-        command = commands(command)?;
-        Ok::<_, anyhow::Error>(found.is_some() || command == Some(CommandKind::Stop))
+        Ok::<_, anyhow::Error>(stopped()? || found.is_some())
     })?;
     Ok(found)
 }
