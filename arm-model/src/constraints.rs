@@ -153,6 +153,16 @@ pub fn min_clearance<const N: usize>(pairs: &Pairs<N>) -> Option<(f64, usize)> {
     })
 }
 
+/// The smallest distance from each link to any obstacle's true surface, by 0-based link;
+/// infinite for a link with no obstacle (or when there are none).
+pub fn link_clearances<const N: usize>(pairs: &Pairs<N>) -> [f64; N] {
+    let mut out = [f64::INFINITY; N];
+    for p in pairs {
+        out[p.link] = out[p.link].min(p.clearance);
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

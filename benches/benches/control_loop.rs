@@ -40,6 +40,7 @@ fn wrap_in_process(c: &mut Criterion) {
                 black_box(&s),
                 &supervisor::record::RecordTo::Nowhere,
                 &supervisor::signals::Interrupt::manual(),
+                None,
             )
             .expect("runs")
         })

@@ -42,6 +42,7 @@ fn lockstep_wrap(c: &mut Criterion) {
         progress: false,
         notes_to_stderr: false,
         bin_dir: Some(release_dir()),
+        live: None,
     };
     let mut last_notes = Vec::new();
     let mut group = c.benchmark_group("lockstep_three_processes");

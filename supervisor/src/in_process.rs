@@ -1,6 +1,8 @@
 //! `--mode in-process`: plant, controller and supervisor logic in one loop, no IPC.
 //! The reference the three-process modes are checked against.
 
+use crate::channels::Level;
+use crate::live::LiveFeed;
 use crate::record::{run_is_over, RecordTo, Recorded, Recorder};
 use crate::results::{Outcome, WriteError};
 use crate::safety::AbortReason;
@@ -26,8 +28,9 @@ pub fn run(
     scenario: &Scenario,
     to: &RecordTo,
     interrupt: &Interrupt,
+    live: Option<LiveFeed>,
 ) -> Result<(Outcome, Recorded), RunError> {
-    with_links!(scenario.links(), N => run_n::<N>(scenario, to, interrupt))
+    with_links!(scenario.links(), N => run_n::<N>(scenario, to, interrupt, live))
         .unwrap_or(Err(RunError::Links(scenario.links())))
 }
 
@@ -35,6 +38,7 @@ fn run_n<const N: usize>(
     scenario: &Scenario,
     to: &RecordTo,
     interrupt: &Interrupt,
+    live: Option<LiveFeed>,
 ) -> Result<(Outcome, Recorded), RunError> {
     let period = scenario.period_s;
     let planned = scenario.cycles();
@@ -43,10 +47,12 @@ fn run_n<const N: usize>(
         Joints::<N>::from_column_slice(&scenario.arm.theta0),
     );
     let mut control = CycleControl::<N>::new(scenario);
-    let mut recorder = Recorder::<N>::new(scenario, to)?;
+    let mut recorder = Recorder::<N>::new(scenario, to, live)?;
+    recorder.command(0.0, Level::Info, &format!("start {} (in-process)", scenario.name));
     let mut obstacles = ObstacleList::new();
     let mut abort: Option<(AbortReason, f64)> = None;
 
+    let mut tracking_was = true;
     let mut k: u64 = 0;
     loop {
         let t = k as f64 * period;
@@ -65,8 +71,12 @@ fn run_n<const N: usize>(
             ));
         }
         let tracking = abort.is_none();
+        if let (Some((why, at)), true) = (&abort, tracking_was) {
+            recorder.command(*at, Level::Warning, &format!("abort: {why}"));
+        }
+        tracking_was = tracking;
         let tau = control.torque(tracking, t, &sim.q, &sim.qd, &obstacles);
-        recorder.push(t, &sim.q, &sim.qd, &tau, &seen, tracking);
+        recorder.push(t, &sim.q, &sim.qd, &tau, &seen, tracking, None);
         if sim.try_step(&tau, period).is_err() {
             // The arm cannot be simulated on: the run ends here, named.
             abort.get_or_insert((

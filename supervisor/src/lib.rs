@@ -4,13 +4,16 @@
 //! in-process mode that runs plant, controller and supervisor
 //! in one loop ([`in_process`]).
 
+pub mod channels;
 pub mod conformance;
 pub mod cpu;
 pub mod in_process;
 pub mod latency;
+pub mod live;
 pub mod record;
 pub mod replay;
 pub mod results;
+pub mod run_mcap;
 pub mod safety;
 pub mod signals;
 pub mod stack;

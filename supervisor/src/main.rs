@@ -44,6 +44,10 @@ enum Command {
         /// How the plant and the controller wait for their samples (SPEC section 3).
         #[arg(long, value_enum, default_value_t = WaitMode::Hybrid)]
         wait: WaitMode,
+        /// Serve the run's channels to Foxglove over its WebSocket protocol while it goes
+        /// (open "ws://ADDR" in Foxglove or Lichtblick).
+        #[arg(long, num_args = 0..=1, default_missing_value = supervisor::live::DEFAULT_ADDR, value_name = "ADDR")]
+        live: Option<std::net::SocketAddr>,
     },
     /// List the built-in scenarios.
     List,
@@ -167,7 +171,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             }
             Ok(std::process::ExitCode::SUCCESS)
         }
-        Command::Start { scenario, mode, out, cores, driver, driver_timeout, run, wait } => {
+        Command::Start { scenario, mode, out, cores, driver, driver_timeout, run, wait, live } => {
             // Before the first cycle: a signal from here on ends the run in order.
             let interrupt = Interrupt::install().context("installing the signal handlers")?;
             let opts = StartOptions {
@@ -190,6 +194,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                 progress: std::io::stderr().is_terminal(),
                 notes_to_stderr: true,
                 bin_dir: None,
+                live,
             };
             let started = start::run(&scenario, &opts)?;
             report(&started.summary, &started.dir)

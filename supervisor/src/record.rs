@@ -8,7 +8,10 @@
 //! [`FLUSH_ROWS`] rows and every [`FLUSH_INTERVAL`] of wall time, so a killed
 //! supervisor leaves every row up to its last flush (SPEC section 7).
 
+use crate::channels::{Cycle, CycleLatency, Encoder, Level};
+use crate::live::LiveFeed;
 use crate::results::{csv_header, csv_row, RunStats, WriteError, TRAJECTORY_CSV};
+use crate::run_mcap::RunMcap;
 use crate::safety::{Observation, SafetyMonitor};
 use arm_model::kinematics::Pose;
 use arm_model::obstacle::Obstacle;
@@ -121,29 +124,33 @@ impl TrajectoryWriter {
         Ok(w)
     }
 
-    fn row(&mut self, r: &CycleRecord, now: Instant) {
+    /// Whether the rows were flushed to the file.
+    fn row(&mut self, r: &CycleRecord, now: Instant) -> bool {
         if self.error.is_some() {
-            return;
+            return false;
         }
         self.line.clear();
         csv_row(&mut self.line, r);
         // One write per row: the buffer is only ever written out on a row boundary.
         if let Err(e) = self.out.write_all(self.line.as_bytes()) {
             self.error = Some(WriteError::new(&self.path, e));
-            return;
+            return false;
         }
         self.unflushed += 1;
         if self.unflushed >= FLUSH_ROWS {
             self.flush(now);
+            true
         } else {
-            self.flush_if_due(now);
+            self.flush_if_due(now)
         }
     }
 
-    fn flush_if_due(&mut self, now: Instant) {
-        if self.unflushed > 0 && now.saturating_duration_since(self.last_flush) >= FLUSH_INTERVAL {
+    fn flush_if_due(&mut self, now: Instant) -> bool {
+        let due = self.unflushed > 0 && now.saturating_duration_since(self.last_flush) >= FLUSH_INTERVAL;
+        if due {
             self.flush(now);
         }
+        due
     }
 
     fn flush(&mut self, now: Instant) {
@@ -170,16 +177,46 @@ pub struct Recorded {
     pub stats: RunStats,
     /// The first error writing `trajectory.csv`, if there was one.
     pub error: Option<WriteError>,
+    /// `run.mcap`, still open for the run's outcome and summary.
+    pub mcap: Option<OpenMcap>,
+}
+
+/// `run.mcap` after the last cycle, waiting for the summary.
+pub struct OpenMcap {
+    file: RunMcap,
+    encoder: Encoder,
+    /// Sim time of the last cycle.
+    t_s: f64,
+    live: Option<LiveFeed>,
+}
+
+impl std::fmt::Debug for OpenMcap {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("OpenMcap").field("t_s", &self.t_s).finish_non_exhaustive()
+    }
+}
+
+impl OpenMcap {
+    /// Writes the outcome (a sentence) and `summary.json`'s text, then closes the file.
+    pub fn finish(mut self, outcome: &str, summary_json: &str) -> Option<WriteError> {
+        if let Some(live) = &self.live {
+            live.summary(self.t_s, outcome, summary_json);
+        }
+        self.file.finish(&mut self.encoder, self.t_s, outcome, summary_json)
+    }
 }
 
 /// Observes each cycle with the supervisor's own safety monitor and records its row:
-/// appended to `trajectory.csv` and folded into the summary's [`RunStats`]. Holds no
-/// row after it is written.
+/// appended to `trajectory.csv` and `run.mcap`, offered to the live view, and folded
+/// into the summary's [`RunStats`]. Holds no row after it is written.
 pub struct Recorder<const N: usize> {
     lengths: [f64; N],
     desired: SinePath,
     monitor: SafetyMonitor<N>,
     out: TrajectoryWriter,
+    mcap: Option<(RunMcap, Encoder)>,
+    live: Option<LiveFeed>,
+    last_t: f64,
     stats: RunStats,
 }
 
@@ -190,9 +227,23 @@ impl<const N: usize> std::fmt::Debug for Recorder<N> {
 }
 
 impl<const N: usize> Recorder<N> {
-    /// Creates `trajectory.csv` (in `to`'s directory, which must exist) and writes its
-    /// header.
-    pub fn new(scenario: &Scenario, to: &RecordTo) -> Result<Self, WriteError> {
+    /// Creates `trajectory.csv` and `run.mcap` (in `to`'s directory, which must exist)
+    /// and writes their headers. Each cycle is also offered to `live`, if given.
+    pub fn new(scenario: &Scenario, to: &RecordTo, live: Option<LiveFeed>) -> Result<Self, WriteError> {
+        let mcap = match to {
+            RecordTo::Dir(dir) => {
+                let mut encoder = Encoder::new(scenario);
+                let info = [
+                    ("scenario", scenario.name.clone()),
+                    ("description", scenario.description.clone()),
+                    ("links", scenario.links().to_string()),
+                    ("redundancy", scenario.redundancy().to_string()),
+                    ("period_s", scenario.period_s.to_string()),
+                ];
+                Some((RunMcap::create(dir, &mut encoder, &info)?, encoder))
+            }
+            RecordTo::Nowhere => None,
+        };
         Ok(Recorder {
             lengths: scenario.lengths(),
             desired: scenario.desired,
@@ -202,6 +253,9 @@ impl<const N: usize> Recorder<N> {
                 scenario.redundancy(),
             ),
             out: TrajectoryWriter::new(to, N)?,
+            mcap,
+            live,
+            last_t: 0.0,
             stats: RunStats::default(),
         })
     }
@@ -211,8 +265,10 @@ impl<const N: usize> Recorder<N> {
         self.monitor.observe(q, qd, obstacles)
     }
 
-    /// Records the row of cycle k: the state at t_k and the torque applied after it.
-    /// Flushes the file when [`FLUSH_ROWS`] rows or [`FLUSH_INTERVAL`] have passed.
+    /// Records the row of cycle k: the state at t_k and the torque applied after it,
+    /// with the latency its driver reported (three-process modes). Flushes the files
+    /// when [`FLUSH_ROWS`] rows or [`FLUSH_INTERVAL`] have passed.
+    #[allow(clippy::too_many_arguments)]
     pub fn push(
         &mut self,
         t: f64,
@@ -221,15 +277,17 @@ impl<const N: usize> Recorder<N> {
         tau: &Joints<N>,
         seen: &Observation,
         tracking: bool,
+        latency: Option<CycleLatency>,
     ) {
         let (clearance, link) = seen.min_clearance.unwrap_or((f64::INFINITY, 0));
+        let pose = Pose::new(&self.lengths, q);
         let row = CycleRecord {
             t,
             links: N,
             theta: padded(q),
             theta_dot: padded(qd),
             tau: padded(tau),
-            x: Pose::new(&self.lengths, q).tip.into(),
+            x: pose.tip.into(),
             x_d: self.desired.sample(t).p.into(),
             active: seen.active,
             min_clearance: clearance,
@@ -237,13 +295,45 @@ impl<const N: usize> Recorder<N> {
             tracking,
         };
         self.stats.add(&row);
-        self.out.row(&row, Instant::now());
+        self.last_t = t;
+        let flushed = self.out.row(&row, Instant::now());
+        if self.mcap.is_none() && self.live.is_none() {
+            return;
+        }
+        let mut points = [[0.0; 2]; MAX_LINKS + 1];
+        for (p, j) in points.iter_mut().zip(pose.joint.iter().chain([&pose.tip])) {
+            *p = [j.x, j.y];
+        }
+        let cycle = Cycle { record: row, link_clearance: seen.link_clearance, points, latency };
+        if let Some((file, encoder)) = self.mcap.as_mut() {
+            encoder.cycle(&cycle, &mut |topic, ns, bytes| file.write(topic, ns, bytes));
+            if flushed {
+                file.flush();
+            }
+        }
+        if let Some(live) = &self.live {
+            live.cycle(&cycle);
+        }
+    }
+
+    /// Records a command or decision of the supervisor (`run.mcap`'s `/commands`).
+    pub fn command(&mut self, t: f64, level: Level, text: &str) {
+        if let Some((file, encoder)) = self.mcap.as_mut() {
+            encoder.command(t, level, text, &mut |topic, ns, bytes| file.write(topic, ns, bytes));
+        }
+        if let Some(live) = &self.live {
+            live.command(t, level, text);
+        }
     }
 
     /// Flushes the rows written so far if [`FLUSH_INTERVAL`] has passed since the last
     /// flush: for a loop to call when no rows arrive.
     pub fn flush_if_due(&mut self, now: Instant) {
-        self.out.flush_if_due(now);
+        if self.out.flush_if_due(now) {
+            if let Some((file, _)) = self.mcap.as_mut() {
+                file.flush();
+            }
+        }
     }
 
     /// Rows recorded so far.
@@ -256,9 +346,15 @@ impl<const N: usize> Recorder<N> {
         &self.stats
     }
 
-    /// Flushes the file and hands over the numbers.
-    pub fn finish(self) -> Recorded {
-        Recorded { stats: self.stats, error: self.out.finish() }
+    /// Flushes the files and hands over the numbers; `run.mcap` stays open for the
+    /// summary.
+    pub fn finish(mut self) -> Recorded {
+        if let Some((file, _)) = self.mcap.as_mut() {
+            file.flush();
+        }
+        let mcap =
+            self.mcap.map(|(file, encoder)| OpenMcap { file, encoder, t_s: self.last_t, live: self.live });
+        Recorded { stats: self.stats, error: self.out.finish(), mcap }
     }
 }
 

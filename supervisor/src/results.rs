@@ -167,6 +167,16 @@ impl Summary {
     pub fn write(&self, dir: &Path) -> Result<(), WriteError> {
         write_json(&dir.join(SUMMARY_JSON), self)
     }
+
+    /// The outcome in a sentence: `completed: ...` or `aborted at ...: why`.
+    pub fn outcome_sentence(&self) -> String {
+        match (&self.abort_reason, self.abort_time_s) {
+            (Some(why), Some(at)) => format!("aborted at {at:.3} s: {why}; {} cycles", self.cycles),
+            (Some(why), None) => format!("aborted: {why}; {} cycles", self.cycles),
+            _ if self.completed => format!("completed: {} cycles, {:.3} s", self.cycles, self.sim_time_s),
+            _ => format!("ended after {} cycles", self.cycles),
+        }
+    }
 }
 
 /// The abort reason of a summary rebuilt after the supervisor was killed.

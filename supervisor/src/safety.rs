@@ -4,10 +4,12 @@
 //! It computes the active set from the state it sees with the same function the
 //! controller uses, so the two can never disagree about what "active" means.
 
-use arm_model::constraints::{active_count, link_obstacle_pairs, min_clearance, Pairs, SoiGrowth};
+use arm_model::constraints::{
+    active_count, link_clearances, link_obstacle_pairs, min_clearance, Pairs, SoiGrowth,
+};
 use arm_model::kinematics::Pose;
 use arm_model::obstacle::Obstacle;
-use arm_model::Joints;
+use arm_model::{Joints, MAX_LINKS};
 
 /// What the monitor saw in one cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -16,6 +18,9 @@ pub struct Observation {
     pub active: usize,
     /// Smallest link-to-surface distance and its 0-based link, if there are obstacles.
     pub min_clearance: Option<(f64, usize)>,
+    /// Each link's smallest distance to an obstacle's surface (0-based; infinite
+    /// without obstacles, and past the arm's links).
+    pub link_clearance: [f64; MAX_LINKS],
     /// c > r: the run must abort.
     pub over_redundancy: bool,
 }
@@ -36,7 +41,10 @@ impl<const N: usize> SafetyMonitor<N> {
     pub fn observe(&mut self, q: &Joints<N>, qd: &Joints<N>, obstacles: &[Obstacle]) -> Observation {
         link_obstacle_pairs(&Pose::new(&self.lengths, q), qd, obstacles, self.growth, &mut self.pairs);
         let active = active_count(&self.pairs);
+        let mut link_clearance = [f64::INFINITY; MAX_LINKS];
+        link_clearance[..N].copy_from_slice(&link_clearances(&self.pairs));
         Observation {
+            link_clearance,
             active,
             min_clearance: min_clearance(&self.pairs),
             over_redundancy: active > self.redundancy,

@@ -6,8 +6,10 @@
 //! it records every cycle, enforces c <= r on its own, watches its peers, and ends the
 //! run safely when the scenario is done, aborted, interrupted, or a peer fails.
 
+use crate::channels::Level;
 use crate::cpu::{CpuWindow, PeerCpu};
 use crate::latency::LatencyRecorder;
+use crate::live::LiveFeed;
 use crate::record::{RecordTo, Recorded, Recorder};
 use crate::results::{Outcome, WriteError};
 use crate::safety::AbortReason;
@@ -71,6 +73,8 @@ pub struct StackOptions {
     pub driver: Driver,
     /// The run's id; a fresh one when `None`. An external driver must be told it.
     pub run_id: Option<String>,
+    /// Offer every cycle to the live view.
+    pub live: Option<LiveFeed>,
     /// Keep every cycle's latency figures in [`LatencyRecorder::trace`] (the latency
     /// tool); off for normal runs.
     pub trace_cycles: bool,
@@ -424,11 +428,13 @@ fn run_n<const N: usize>(
     heartbeats.tick(now_ns())?;
     let peers = plant.iter().chain([&controller]).map(|p| (p.name, p.pid()));
     let cpu_window = CpuWindow::start(peers.collect::<Vec<_>>());
+    let mut recorder = Recorder::<N>::new(scenario, &opts.record, opts.live.clone())?;
     commands.send(CommandKind::Start, Reason::None)?;
+    recorder.command(0.0, Level::Info, &format!("start {} ({})", scenario.name, opts.mode.as_str()));
+    let mut abort_recorded = false;
     let started_ns = now_ns();
 
     let period_ns = (scenario.period_s * 1e9).round() as u64;
-    let mut recorder = Recorder::<N>::new(scenario, &opts.record)?;
     let mut latency = if opts.trace_cycles {
         // Reserved once: the loop below never allocates for it.
         LatencyRecorder::with_trace(scenario.cycles() as usize + TRACE_SLACK)
@@ -469,7 +475,7 @@ fn run_n<const N: usize>(
                 latency.record(&s, realtime, period_ns);
             }
             if let Some(row) = d.row {
-                recorder.push(row.t, &row.q, &row.qd, &row.tau, &row.seen, row.tracking);
+                recorder.push(row.t, &row.q, &row.qd, &row.tau, &row.seen, row.tracking, Some(row.latency));
             }
             if let Some(reason) = d.abort {
                 commands.send(CommandKind::Abort, reason)?;
@@ -480,6 +486,10 @@ fn run_n<const N: usize>(
             if controller.exited().is_none() {
                 let _ = commands.send(CommandKind::Abort, reason);
             }
+        }
+        if let (Some((why, at)), false) = (sup.abort(), abort_recorded) {
+            recorder.command(*at, Level::Warning, &format!("abort: {why}"));
+            abort_recorded = true;
         }
         if let Some(k) = sup.last_seq() {
             sets.publish_until(k + window, scenario, &mut obstacles, &commands.wake_controller)?;

@@ -2,6 +2,7 @@
 //! binary and the lockstep benchmark (SPEC section 10: the whole run, pictures
 //! included) both go through [`run`], so the benchmark times what a user waits for.
 
+use crate::live::{LiveError, LiveServer};
 use crate::record::RecordTo;
 use crate::results::{RunInfo, Summary, WriteError};
 use crate::signals::Interrupt;
@@ -42,6 +43,8 @@ pub struct StartOptions {
     pub notes_to_stderr: bool,
     /// Where to find `plant` and `controller` (default: beside this executable).
     pub bin_dir: Option<PathBuf>,
+    /// Serve the run's channels to Foxglove on this address while it goes.
+    pub live: Option<std::net::SocketAddr>,
 }
 
 /// A run whose results are all written.
@@ -77,6 +80,8 @@ pub enum StartError {
     Results(WriteError),
     #[error("drawing the pictures: {0}")]
     Pictures(#[from] report::ReportError),
+    #[error(transparent)]
+    Live(#[from] LiveError),
 }
 
 fn io<'a>(what: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> StartError + 'a {
@@ -129,8 +134,18 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
     info.write(&dir).map_err(StartError::RunInfo)?;
     let record = RecordTo::Dir(dir.clone());
     let mut notes = Vec::new();
-    let (outcome, recorded) = match opts.mode {
-        Mode::InProcess => crate::in_process::run(&s, &record, &opts.interrupt)?,
+    let live = match opts.live {
+        Some(addr) => {
+            let server = LiveServer::start(addr, &s)?;
+            // Said at once: a viewer (or a test) connects while the run goes.
+            eprintln!("supervisor: live view on ws://{}", server.addr());
+            Some(server)
+        }
+        None => None,
+    };
+    let feed = live.as_ref().and_then(LiveServer::feed);
+    let (outcome, mut recorded) = match opts.mode {
+        Mode::InProcess => crate::in_process::run(&s, &record, &opts.interrupt, feed)?,
         Mode::Realtime | Mode::Lockstep => {
             let realtime = opts.mode == Mode::Realtime;
             let stack = StackOptions {
@@ -145,6 +160,7 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
                 bin_dir: opts.bin_dir.clone(),
                 driver: opts.driver.clone(),
                 run_id,
+                live: feed,
                 trace_cycles: false,
             };
             let _cores = if realtime {
@@ -168,7 +184,22 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
     // The summary first: its numbers do not depend on the file having been written.
     let summary = Summary::new(&outcome, &recorded.stats, s.period_s);
     summary.write(&dir).map_err(StartError::Results)?;
-    if let Some(e) = recorded.error {
+    let mcap_error = recorded.mcap.take().and_then(|m| {
+        let json = serde_json::to_string(&summary).unwrap_or_default();
+        m.finish(&summary.outcome_sentence(), &json)
+    });
+    if let Some(live) = live {
+        let r = live.finish();
+        let note = format!(
+            "live view on ws://{}: {} messages sent, {} cycles dropped (queue full)",
+            r.addr, r.sent, r.dropped
+        );
+        if opts.notes_to_stderr {
+            eprintln!("supervisor: {note}");
+        }
+        notes.push(note);
+    }
+    if let Some(e) = recorded.error.or(mcap_error) {
         return Err(StartError::Results(e));
     }
     report::redraw(&dir)?;

@@ -8,6 +8,7 @@
 //! is bad (every sample from another process is validated), when a silent peer counts
 //! as hung, and when the run is over.
 
+use crate::channels::CycleLatency;
 use crate::record::run_is_over;
 use crate::safety::{AbortReason, Observation, SafetyMonitor};
 use crate::signals::Signal;
@@ -35,6 +36,7 @@ pub struct Row<const N: usize> {
     pub seen: Observation,
     /// The task was running (false while braking after an abort or a fault).
     pub tracking: bool,
+    pub latency: CycleLatency,
 }
 
 /// What the supervisor must do after an event.
@@ -184,8 +186,16 @@ impl<const N: usize> Supervision<N> {
                 }
             }
             let tracking = self.abort.is_none();
-            decision.row =
-                Some(Row { t: p.sim_time_s, q, qd, tau: joints::<N>(&s.tau_applied), seen, tracking });
+            let latency = CycleLatency::of_cycle(&p, s);
+            decision.row = Some(Row {
+                t: p.sim_time_s,
+                q,
+                qd,
+                tau: joints::<N>(&s.tau_applied),
+                seen,
+                tracking,
+                latency,
+            });
             self.rows += 1;
         }
         self.prev = Some(*s);

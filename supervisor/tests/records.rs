@@ -208,25 +208,25 @@ fn the_recorder_flushes_by_rows_and_by_time_and_keeps_no_rows() {
     let scenario = Scenario::resolve("wrap").unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let file = tmp.path().join("trajectory.csv");
-    let mut rec = Recorder::<4>::new(&scenario, &RecordTo::Dir(tmp.path().into())).unwrap();
+    let mut rec = Recorder::<4>::new(&scenario, &RecordTo::Dir(tmp.path().into()), None).unwrap();
     assert_eq!(data_lines(&file), 0, "the header is on disk at once");
     let q = Joints::<4>::from_column_slice(&scenario.arm.theta0);
     let qd = Joints::<4>::zeros();
     let seen = rec.observe(&q, &qd, &[]);
     let started = Instant::now();
     for k in 0..FLUSH_ROWS {
-        rec.push(f64::from(k) * 1e-3, &q, &qd, &qd, &seen, true);
+        rec.push(f64::from(k) * 1e-3, &q, &qd, &qd, &seen, true, None);
     }
     if started.elapsed() < FLUSH_INTERVAL {
         assert_eq!(data_lines(&file), FLUSH_ROWS as usize, "flushed at {FLUSH_ROWS} rows");
     }
     // One more row, then nothing arrives: the loop's tick flushes it once it is due.
-    rec.push(1.0, &q, &qd, &qd, &seen, true);
+    rec.push(1.0, &q, &qd, &qd, &seen, true, None);
     rec.flush_if_due(Instant::now() + FLUSH_INTERVAL);
     assert_eq!(data_lines(&file), FLUSH_ROWS as usize + 1);
     assert_eq!(rec.rows(), u64::from(FLUSH_ROWS) + 1);
     for k in 0..10 * FLUSH_ROWS {
-        rec.push(2.0 + f64::from(k) * 1e-3, &q, &qd, &qd, &seen, false);
+        rec.push(2.0 + f64::from(k) * 1e-3, &q, &qd, &qd, &seen, false, None);
     }
     let recorded = rec.finish();
     assert!(recorded.error.is_none());

@@ -322,6 +322,7 @@ fn stack_run(out: &Path, cycles: u64, wait: WaitMode) -> Result<stack::StackRun>
         bin_dir: None,
         driver: Driver::Sim,
         run_id: None,
+        live: None,
         trace_cycles: true,
     };
     // A run that ended early (a peer stalled past the hold cycles, say) is a

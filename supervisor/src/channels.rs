@@ -1,0 +1,390 @@
+//! The channels of a run as Foxglove sees them (SPEC section 11): the one place that
+//! turns a recorded cycle into messages, for `run.mcap` and the live server alike.
+//!
+//! Protobuf with Foxglove's well-known schemas where one fits (`foxglove.JointStates`,
+//! `foxglove.SceneUpdate`, `foxglove.Log`), and small protobuf messages of this project
+//! for the rest, their descriptors derived from the structs below; Foxglove and
+//! Lichtblick decode both with no plug-in. Every message is stamped with its sim time.
+
+use crate::record::CycleRecord;
+use arm_model::obstacle::{Core, Obstacle, ObstacleList};
+use arm_model::scenario::Scenario;
+use arm_model::MAX_LINKS;
+use foxglove::schemas::{
+    line_primitive, log, Color, CubePrimitive, CylinderPrimitive, JointState, JointStates, LinePrimitive,
+    Log, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, Vector3,
+};
+use foxglove::{Encode, Schema};
+
+/// Every channel a run has.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Topic {
+    /// Joint angles, rates and applied torques, every cycle.
+    JointStates,
+    /// End-effector and desired position, tracking error, every cycle.
+    EndEffector,
+    /// Active constraints c of r, clearance per link, every cycle.
+    Safety,
+    /// Round trip, controller compute, wake lateness, every cycle (three-process modes).
+    Latency,
+    /// The arm, obstacles, SOIs and the target at [`SCENE_PERIOD_NS`]; the desired path
+    /// once, at the start.
+    Scene,
+    /// The supervisor's commands and decisions: start, abort and why, stop.
+    Commands,
+    /// `summary.json`, once, at the end.
+    Summary,
+}
+
+impl Topic {
+    pub const ALL: [Topic; 7] = [
+        Topic::JointStates,
+        Topic::EndEffector,
+        Topic::Safety,
+        Topic::Latency,
+        Topic::Scene,
+        Topic::Commands,
+        Topic::Summary,
+    ];
+
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Topic::JointStates => "/joint_states",
+            Topic::EndEffector => "/end_effector",
+            Topic::Safety => "/safety",
+            Topic::Latency => "/latency",
+            Topic::Scene => "/scene",
+            Topic::Commands => "/commands",
+            Topic::Summary => "/summary",
+        }
+    }
+
+    pub fn message_encoding(self) -> String {
+        match self {
+            Topic::Summary => "json".into(),
+            _ => "protobuf".into(),
+        }
+    }
+
+    pub fn schema(self) -> Option<Schema> {
+        match self {
+            Topic::JointStates => JointStates::get_schema(),
+            Topic::EndEffector => EndEffector::get_schema(),
+            Topic::Safety => Safety::get_schema(),
+            Topic::Latency => CycleLatency::get_schema(),
+            Topic::Scene => SceneUpdate::get_schema(),
+            Topic::Commands => Log::get_schema(),
+            Topic::Summary => Some(Schema::new("ccs.Summary", "jsonschema", SUMMARY_SCHEMA.as_bytes())),
+        }
+    }
+}
+
+/// `summary.json` is documented in the README; the schema only says it is an object.
+const SUMMARY_SCHEMA: &str = r#"{"type":"object","title":"summary.json of the run"}"#;
+
+/// The scene is drawn at 100 Hz of sim time: a viewer renders at 60 Hz, and a scene per
+/// cycle would be most of the file.
+pub const SCENE_PERIOD_NS: u64 = 10_000_000;
+
+/// `/end_effector`: where the tip is and where it should be.
+#[derive(Debug, Default, Clone, foxglove::Encode)]
+pub struct EndEffector {
+    pub t_s: f64,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub x_desired_m: f64,
+    pub y_desired_m: f64,
+    pub error_mm: f64,
+}
+
+/// `/safety`: the abort policy's view of the cycle.
+#[derive(Debug, Default, Clone, foxglove::Encode)]
+pub struct Safety {
+    pub t_s: f64,
+    /// c, active constraints.
+    pub active: u32,
+    /// r = n - m; c > r aborts.
+    pub redundancy: u32,
+    /// Distance of each link to the nearest obstacle's surface (inf without obstacles).
+    pub clearance_m: Vec<f64>,
+    pub min_clearance_m: f64,
+    /// 1-based link of the smallest clearance (0 without obstacles).
+    pub min_clearance_link: u32,
+    /// The task was running (false while braking after an abort).
+    pub tracking: bool,
+}
+
+/// `/latency`: cycle k's timing as its driver reported it.
+#[derive(Debug, Default, Clone, Copy, PartialEq, foxglove::Encode)]
+pub struct CycleLatency {
+    /// State k published -> its torque held (0: the torque never came).
+    pub rtt_us: f64,
+    /// The controller's compute time for torque k, as it reported.
+    pub compute_us: f64,
+    /// The driver's wake-up for cycle k: actual wake - t_k (0 in lockstep).
+    pub wake_lateness_us: f64,
+}
+
+impl CycleLatency {
+    /// From state k and state k+1, which carries cycle k's round trip.
+    pub fn of_cycle(k: &ipc_types::JointState, next: &ipc_types::JointState) -> Self {
+        CycleLatency {
+            rtt_us: next.prev_rtt_ns as f64 / 1e3,
+            compute_us: next.prev_compute_ns as f64 / 1e3,
+            wake_lateness_us: k.wake_lateness_ns as f64 / 1e3,
+        }
+    }
+}
+
+/// One cycle with what the channels show beyond its CSV row.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cycle {
+    pub record: CycleRecord,
+    /// Clearance of each link (0-based), infinite without obstacles.
+    pub link_clearance: [f64; MAX_LINKS],
+    /// Joint origins from the base, then the tip: `links + 1` points.
+    pub points: [[f64; 2]; MAX_LINKS + 1],
+    pub latency: Option<CycleLatency>,
+}
+
+/// How a command is logged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Level {
+    Info,
+    Warning,
+}
+
+pub fn time_ns(t_s: f64) -> u64 {
+    (t_s * 1e9).round().max(0.0) as u64
+}
+
+fn stamp(ns: u64) -> Option<Timestamp> {
+    Some(Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32))
+}
+
+/// Turns cycles into messages. Its messages are kept and refilled, so a cycle costs
+/// encoding only.
+pub struct Encoder {
+    scenario: Scenario,
+    joints: JointStates,
+    safety: Safety,
+    obstacles: ObstacleList,
+    next_scene_ns: u64,
+    buf: Vec<u8>,
+}
+
+const FRAME: &str = "world";
+
+fn rgba(r: f64, g: f64, b: f64, a: f64) -> Option<Color> {
+    Some(Color { r, g, b, a })
+}
+
+fn at(x: f64, y: f64, z: f64) -> Option<Pose> {
+    Some(Pose {
+        position: Some(Vector3 { x, y, z }),
+        orientation: Some(Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 }),
+    })
+}
+
+/// An infinite side (a quadrant) is drawn this long.
+const DRAWN_INFINITY_M: f64 = 20.0;
+
+impl Encoder {
+    pub fn new(scenario: &Scenario) -> Self {
+        let joints = (1..=scenario.links())
+            .map(|i| JointState { name: format!("joint{i}"), ..Default::default() })
+            .collect();
+        Encoder {
+            scenario: scenario.clone(),
+            joints: JointStates { timestamp: None, joints },
+            safety: Safety {
+                redundancy: scenario.redundancy() as u32,
+                clearance_m: vec![0.0; scenario.links()],
+                ..Default::default()
+            },
+            obstacles: ObstacleList::new(),
+            next_scene_ns: 0,
+            buf: Vec::with_capacity(4096),
+        }
+    }
+
+    fn emit<M: Encode>(&mut self, topic: Topic, ns: u64, m: &M, out: &mut impl FnMut(Topic, u64, &[u8])) {
+        self.buf.clear();
+        // Encoding into a Vec cannot run out of room.
+        if m.encode(&mut self.buf).is_ok() {
+            out(topic, ns, &self.buf);
+        }
+    }
+
+    /// What comes before the first cycle: the desired path, drawn once for the run.
+    pub fn start(&mut self, out: &mut impl FnMut(Topic, u64, &[u8])) {
+        let steps = 400;
+        let points = (0..=steps)
+            .map(|i| {
+                let p = self.scenario.desired.sample(self.scenario.duration_s * i as f64 / steps as f64).p;
+                Point3 { x: p.x, y: p.y, z: 0.0 }
+            })
+            .collect();
+        let path = SceneEntity {
+            timestamp: stamp(0),
+            frame_id: FRAME.into(),
+            id: "desired_path".into(),
+            lines: vec![LinePrimitive {
+                r#type: line_primitive::Type::LineStrip as i32,
+                pose: at(0.0, 0.0, 0.0),
+                thickness: 2.0,
+                scale_invariant: true,
+                points,
+                color: rgba(0.5, 0.5, 0.5, 1.0),
+                ..Default::default()
+            }],
+            ..Default::default()
+        };
+        self.emit(Topic::Scene, 0, &SceneUpdate { deletions: vec![], entities: vec![path] }, out);
+    }
+
+    pub fn cycle(&mut self, c: &Cycle, out: &mut impl FnMut(Topic, u64, &[u8])) {
+        let r = &c.record;
+        let ns = time_ns(r.t);
+        let mut joints = std::mem::take(&mut self.joints);
+        joints.timestamp = stamp(ns);
+        for (i, j) in joints.joints.iter_mut().enumerate() {
+            j.position = Some(r.theta[i]);
+            j.velocity = Some(r.theta_dot[i]);
+            j.effort = Some(r.tau[i]);
+        }
+        self.emit(Topic::JointStates, ns, &joints, out);
+        self.joints = joints;
+
+        let e = EndEffector {
+            t_s: r.t,
+            x_m: r.x[0],
+            y_m: r.x[1],
+            x_desired_m: r.x_d[0],
+            y_desired_m: r.x_d[1],
+            error_mm: r.tracking_error() * 1e3,
+        };
+        self.emit(Topic::EndEffector, ns, &e, out);
+
+        let mut s = std::mem::take(&mut self.safety);
+        s.t_s = r.t;
+        s.active = r.active as u32;
+        s.clearance_m.copy_from_slice(&c.link_clearance[..r.links]);
+        s.min_clearance_m = r.min_clearance;
+        s.min_clearance_link = if r.min_clearance.is_finite() { r.min_clearance_link as u32 + 1 } else { 0 };
+        s.tracking = r.tracking;
+        self.emit(Topic::Safety, ns, &s, out);
+        self.safety = s;
+
+        if let Some(l) = c.latency {
+            self.emit(Topic::Latency, ns, &l, out);
+        }
+        if ns >= self.next_scene_ns {
+            self.next_scene_ns = ns + SCENE_PERIOD_NS;
+            let scene = self.scene(c, ns);
+            self.emit(Topic::Scene, ns, &scene, out);
+        }
+    }
+
+    /// The arm as a line strip with its joints, the obstacles, their SOIs and the target.
+    fn scene(&mut self, c: &Cycle, ns: u64) -> SceneUpdate {
+        let r = &c.record;
+        // The obstacles of this instant, as the supervisor's monitor saw them.
+        self.scenario.obstacles_at(r.t, &mut self.obstacles);
+        let entity = |id: &str| SceneEntity {
+            timestamp: stamp(ns),
+            frame_id: FRAME.into(),
+            id: id.into(),
+            ..Default::default()
+        };
+        let points = &c.points[..=r.links];
+        let mut arm = entity("arm");
+        arm.lines.push(LinePrimitive {
+            r#type: line_primitive::Type::LineStrip as i32,
+            pose: at(0.0, 0.0, 0.0),
+            thickness: 6.0,
+            scale_invariant: true,
+            points: points.iter().map(|p| Point3 { x: p[0], y: p[1], z: 0.0 }).collect(),
+            color: if r.tracking { rgba(0.2, 0.4, 0.9, 1.0) } else { rgba(0.9, 0.2, 0.2, 1.0) },
+            ..Default::default()
+        });
+        arm.spheres = points
+            .iter()
+            .map(|p| SpherePrimitive {
+                pose: at(p[0], p[1], 0.0),
+                size: Some(Vector3 { x: 0.06, y: 0.06, z: 0.06 }),
+                color: rgba(0.1, 0.1, 0.1, 1.0),
+            })
+            .collect();
+        let mut target = entity("target");
+        target.spheres.push(SpherePrimitive {
+            pose: at(r.x_d[0], r.x_d[1], 0.0),
+            size: Some(Vector3 { x: 0.08, y: 0.08, z: 0.08 }),
+            color: rgba(0.1, 0.7, 0.2, 1.0),
+        });
+        let mut obstacles = entity("obstacles");
+        let mut soi = entity("soi");
+        for o in &self.obstacles {
+            let (solid, zone) = (rgba(0.8, 0.2, 0.1, 0.9), rgba(1.0, 0.6, 0.1, 0.25));
+            match o.core {
+                Core::Point => {
+                    obstacles.cylinders.push(disk(o, o.radius, -0.01, solid));
+                    soi.cylinders.push(disk(o, o.soi, -0.02, zone));
+                }
+                Core::Box { size } => {
+                    obstacles.cubes.push(rectangle(o, [size.x, size.y], 0.0, solid));
+                    soi.cubes.push(rectangle(o, [size.x, size.y], o.soi, zone));
+                }
+            }
+        }
+        SceneUpdate { deletions: vec![], entities: vec![arm, target, obstacles, soi] }
+    }
+
+    /// A command or decision of the supervisor at sim time `t_s`.
+    pub fn command(&mut self, t_s: f64, level: Level, text: &str, out: &mut impl FnMut(Topic, u64, &[u8])) {
+        let ns = time_ns(t_s);
+        let m = Log {
+            timestamp: stamp(ns),
+            level: match level {
+                Level::Info => log::Level::Info,
+                Level::Warning => log::Level::Warning,
+            } as i32,
+            message: text.into(),
+            name: "supervisor".into(),
+            ..Default::default()
+        };
+        self.emit(Topic::Commands, ns, &m, out);
+    }
+
+    /// `summary.json`'s text, stamped at the end of the run.
+    pub fn summary(&mut self, t_s: f64, json: &str, out: &mut impl FnMut(Topic, u64, &[u8])) {
+        out(Topic::Summary, time_ns(t_s), json.as_bytes());
+    }
+}
+
+/// A disk as a flat cylinder, below the arm's plane so the arm stays visible.
+fn disk(o: &Obstacle, radius: f64, z: f64, color: Option<Color>) -> CylinderPrimitive {
+    let d = 2.0 * radius;
+    CylinderPrimitive {
+        pose: at(o.position.x, o.position.y, z),
+        size: Some(Vector3 { x: d, y: d, z: 0.005 }),
+        bottom_scale: 1.0,
+        top_scale: 1.0,
+        color,
+    }
+}
+
+/// A rectangle (grown by `by` on every side) as a flat box; infinite sides drawn long.
+fn rectangle(o: &Obstacle, size: [f64; 2], by: f64, color: Option<Color>) -> CubePrimitive {
+    let side = |s: f64| if s.is_finite() { s } else { DRAWN_INFINITY_M } + 2.0 * by;
+    let (w, h) = (side(size[0]), side(size[1]));
+    CubePrimitive {
+        pose: at(o.position.x - by + w / 2.0, o.position.y - by + h / 2.0, -0.01 - by.min(0.01)),
+        size: Some(Vector3 { x: w, y: h, z: 0.005 }),
+        color,
+    }
+}

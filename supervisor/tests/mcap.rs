@@ -1,0 +1,152 @@
+//! `run.mcap` read back with the `mcap` crate: its channels and schemas, one message
+//! per cycle on each per-cycle channel, the first and last joint states equal to
+//! `trajectory.csv`'s, and a file cut short (a killed supervisor) readable up to its
+//! last complete chunk. `mcap_python.rs` reads it with an independent reader.
+
+mod common;
+
+use common::*;
+use foxglove::schemas::JointStates;
+use foxglove::Decode;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Topic, schema name, message encoding: what a viewer is promised.
+const CHANNELS: [(&str, &str, &str); 7] = [
+    ("/joint_states", "foxglove.JointStates", "protobuf"),
+    ("/end_effector", "endeffector.EndEffector", "protobuf"),
+    ("/safety", "safety.Safety", "protobuf"),
+    ("/latency", "cyclelatency.CycleLatency", "protobuf"),
+    ("/scene", "foxglove.SceneUpdate", "protobuf"),
+    ("/commands", "foxglove.Log", "protobuf"),
+    ("/summary", "ccs.Summary", "json"),
+];
+
+/// topic -> (log time, payload) of the readable part of `bytes`, in file order.
+fn messages(bytes: &[u8], whole: bool) -> BTreeMap<String, Vec<(u64, Vec<u8>)>> {
+    let options = if whole { Default::default() } else { mcap::read::Options::IgnoreEndMagic.into() };
+    let mut out: BTreeMap<String, Vec<(u64, Vec<u8>)>> = BTreeMap::new();
+    for m in mcap::MessageStream::new_with_options(bytes, options).unwrap() {
+        let Ok(m) = m else {
+            assert!(!whole, "a complete run.mcap reads to its end: {m:?}");
+            break;
+        };
+        let schema = m.channel.schema.as_ref().expect("every channel has its schema");
+        let want = CHANNELS.iter().find(|c| c.0 == m.channel.topic).expect("a known topic");
+        assert_eq!(schema.name, want.1, "{}", want.0);
+        assert_eq!(m.channel.message_encoding, want.2, "{}", want.0);
+        assert_eq!(schema.encoding, if want.2 == "json" { "jsonschema" } else { "protobuf" });
+        assert_eq!(m.log_time, m.publish_time);
+        out.entry(m.channel.topic.clone()).or_default().push((m.log_time, m.data.to_vec()));
+    }
+    out
+}
+
+/// theta of each row of trajectory.csv.
+fn csv_thetas(dir: &Path) -> Vec<Vec<f64>> {
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let cols: Vec<usize> = (0..header.len())
+        .filter(|&i| header[i].starts_with("theta_") && !header[i].starts_with("theta_dot"))
+        .collect();
+    lines
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .map(|c| cols.iter().map(|&i| c[i].parse().unwrap()).collect())
+        .collect()
+}
+
+fn positions(payload: &[u8]) -> Vec<f64> {
+    let js = JointStates::decode(payload).expect("a foxglove.JointStates");
+    js.joints.iter().map(|j| j.position.expect("a position")).collect()
+}
+
+fn assert_recorded(dir: &Path, three_process: bool) {
+    let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
+    let by_topic = messages(&bytes, true);
+    let cycles = summary(dir)["cycles"].as_u64().unwrap() as usize;
+    let mut per_cycle = vec!["/joint_states", "/end_effector", "/safety"];
+    if three_process {
+        per_cycle.push("/latency");
+    } else {
+        assert!(!by_topic.contains_key("/latency"), "an in-process run has no latency");
+    }
+    for topic in per_cycle {
+        let m = &by_topic[topic];
+        assert_eq!(m.len(), cycles, "{topic}: one message per cycle");
+        assert!(m.windows(2).all(|w| w[1].0 == w[0].0 + 1_000_000), "{topic}: stamped 1 ms apart");
+    }
+    let thetas = csv_thetas(dir);
+    let states = &by_topic["/joint_states"];
+    assert_eq!(positions(&states[0].1), thetas[0], "first joint state");
+    assert_eq!(positions(&states.last().unwrap().1), *thetas.last().unwrap(), "last joint state");
+    // 100 Hz of sim time, and the desired path once before the first cycle.
+    assert_eq!(by_topic["/scene"].len(), 1 + cycles.div_ceil(10));
+    let commands: Vec<String> = by_topic["/commands"]
+        .iter()
+        .map(|(_, p)| foxglove::schemas::Log::decode(p.as_slice()).unwrap().message)
+        .collect();
+    assert!(commands[0].starts_with("start "), "{commands:?}");
+    assert!(commands.last().unwrap().starts_with("completed: "), "{commands:?}");
+    let recorded: serde_json::Value = serde_json::from_slice(&by_topic["/summary"][0].1).unwrap();
+    assert_eq!(recorded, summary(dir), "/summary is summary.json");
+}
+
+#[test]
+fn every_cycle_of_an_in_process_and_a_lockstep_run_is_in_run_mcap() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = shortened("two-obstacles", 2.0, tmp.path());
+    for mode in ["in-process", "lockstep"] {
+        let dir = tmp.path().join(mode);
+        let o = start(&[scenario.to_str().unwrap(), "--mode", mode], &dir);
+        assert!(o.status.success(), "{mode}: {}", stderr(&o));
+        assert_recorded(&dir, mode == "lockstep");
+    }
+}
+
+/// An abort is a command, with its reason, and the outcome says it.
+#[test]
+fn an_abort_and_its_reason_are_in_run_mcap() {
+    let tmp = tempfile::tempdir().unwrap();
+    // Three disks close on three links at once: c = 3 > r = 2.
+    let fixture = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/three-at-once.toml");
+    let dir = tmp.path().join("run");
+    let o = start(&[fixture, "--mode", "in-process"], &dir);
+    assert_eq!(summary(&dir)["aborted"], true, "{}", stderr(&o));
+    let by_topic = messages(&std::fs::read(dir.join("run.mcap")).unwrap(), true);
+    let logs: Vec<_> = by_topic["/commands"]
+        .iter()
+        .map(|(_, p)| foxglove::schemas::Log::decode(p.as_slice()).unwrap())
+        .collect();
+    assert!(logs[1].message.starts_with("abort: "), "{:?}", logs[1].message);
+    assert!(logs[1].message.contains("active constraints"), "{:?}", logs[1].message);
+    assert_eq!(logs[1].level, foxglove::schemas::log::Level::Warning as i32);
+    assert!(logs.last().unwrap().message.starts_with("aborted at "), "{:?}", logs.last());
+}
+
+/// A file cut at any byte, as kill -9 of the supervisor leaves it, reads back as the
+/// first cycles in order, up to its last complete chunk.
+#[test]
+fn a_run_mcap_cut_short_reads_back_up_to_its_last_complete_chunk() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = shortened("wrap", 3.0, tmp.path());
+    let dir = tmp.path().join("run");
+    let o = start(&[scenario.to_str().unwrap(), "--mode", "in-process"], &dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
+    let thetas = csv_thetas(&dir);
+    // Cut inside the data (a third, two thirds in), and inside the summary at the end,
+    // after the last chunk: every cycle is there then.
+    for (cut, all) in [(bytes.len() / 3, false), (bytes.len() * 2 / 3, false), (bytes.len() - 10, true)] {
+        let states = messages(&bytes[..cut], false).remove("/joint_states").unwrap_or_default();
+        let ok = if all {
+            states.len() == thetas.len()
+        } else {
+            !states.is_empty() && states.len() < thetas.len()
+        };
+        assert!(ok, "cut at {cut} of {}: {} states of {}", bytes.len(), states.len(), thetas.len());
+        for (k, (_, s)) in states.iter().enumerate() {
+            assert_eq!(positions(s), thetas[k], "cut at {cut}: cycle {k}");
+        }
+    }
+}
