@@ -86,9 +86,9 @@ impl Topic {
 /// `summary.json` is documented in the README; the schema only says it is an object.
 const SUMMARY_SCHEMA: &str = r#"{"type":"object","title":"summary.json of the run"}"#;
 
-/// The scene is drawn at 100 Hz of sim time: a viewer renders at 60 Hz, and a scene per
-/// cycle would be most of the file.
-pub const SCENE_PERIOD_NS: u64 = 10_000_000;
+/// The scene is drawn at 50 Hz of sim time, smooth enough to watch: encoding one costs
+/// about as much as all the other messages of three cycles (nested protobuf).
+pub const SCENE_PERIOD_NS: u64 = 20_000_000;
 
 /// `/end_effector`: where the tip is and where it should be.
 #[derive(Debug, Default, Clone, foxglove::Encode)]
@@ -173,6 +173,7 @@ pub struct Encoder {
     joints: JointStates,
     safety: Safety,
     obstacles: ObstacleList,
+    scene: SceneUpdate,
     next_scene_ns: u64,
     buf: Vec<u8>,
 }
@@ -207,6 +208,7 @@ impl Encoder {
                 ..Default::default()
             },
             obstacles: ObstacleList::new(),
+            scene: SceneUpdate::default(),
             next_scene_ns: 0,
             buf: Vec::with_capacity(4096),
         }
@@ -285,63 +287,67 @@ impl Encoder {
         }
         if ns >= self.next_scene_ns {
             self.next_scene_ns = ns + SCENE_PERIOD_NS;
-            let scene = self.scene(c, ns);
-            self.emit(Topic::Scene, ns, &scene, out);
+            self.scene(c, ns, out);
         }
     }
 
-    /// The arm as a line strip with its joints, the obstacles, their SOIs and the target.
-    fn scene(&mut self, c: &Cycle, ns: u64) -> SceneUpdate {
+    /// The arm as a line strip with its joints, the obstacles, their SOIs and the target:
+    /// refilled in place, so a scene allocates nothing once the first is built.
+    fn scene(&mut self, c: &Cycle, ns: u64, out: &mut impl FnMut(Topic, u64, &[u8])) {
         let r = &c.record;
         // The obstacles of this instant, as the supervisor's monitor saw them.
         self.scenario.obstacles_at(r.t, &mut self.obstacles);
-        let entity = |id: &str| SceneEntity {
-            timestamp: stamp(ns),
-            frame_id: FRAME.into(),
-            id: id.into(),
-            ..Default::default()
-        };
-        let points = &c.points[..=r.links];
-        let mut arm = entity("arm");
-        arm.lines.push(LinePrimitive {
-            r#type: line_primitive::Type::LineStrip as i32,
-            pose: at(0.0, 0.0, 0.0),
-            thickness: 6.0,
-            scale_invariant: true,
-            points: points.iter().map(|p| Point3 { x: p[0], y: p[1], z: 0.0 }).collect(),
-            color: if r.tracking { rgba(0.2, 0.4, 0.9, 1.0) } else { rgba(0.9, 0.2, 0.2, 1.0) },
-            ..Default::default()
-        });
-        arm.spheres = points
-            .iter()
-            .map(|p| SpherePrimitive {
+        let mut scene = std::mem::take(&mut self.scene);
+        if scene.entities.is_empty() {
+            scene.entities = ["arm", "target", "obstacles", "soi"]
+                .map(|id| SceneEntity { frame_id: FRAME.into(), id: id.into(), ..Default::default() })
+                .into();
+            scene.entities[0].lines.push(LinePrimitive {
+                r#type: line_primitive::Type::LineStrip as i32,
+                pose: at(0.0, 0.0, 0.0),
+                thickness: 6.0,
+                scale_invariant: true,
+                ..Default::default()
+            });
+        }
+        for e in &mut scene.entities {
+            e.timestamp = stamp(ns);
+            e.spheres.clear();
+            e.cylinders.clear();
+            e.cubes.clear();
+        }
+        if let [arm, target, obstacles, soi] = scene.entities.as_mut_slice() {
+            let points = &c.points[..=r.links];
+            let line = &mut arm.lines[0];
+            line.points.clear();
+            line.points.extend(points.iter().map(|p| Point3 { x: p[0], y: p[1], z: 0.0 }));
+            line.color = if r.tracking { rgba(0.2, 0.4, 0.9, 1.0) } else { rgba(0.9, 0.2, 0.2, 1.0) };
+            arm.spheres.extend(points.iter().map(|p| SpherePrimitive {
                 pose: at(p[0], p[1], 0.0),
                 size: Some(Vector3 { x: 0.06, y: 0.06, z: 0.06 }),
                 color: rgba(0.1, 0.1, 0.1, 1.0),
-            })
-            .collect();
-        let mut target = entity("target");
-        target.spheres.push(SpherePrimitive {
-            pose: at(r.x_d[0], r.x_d[1], 0.0),
-            size: Some(Vector3 { x: 0.08, y: 0.08, z: 0.08 }),
-            color: rgba(0.1, 0.7, 0.2, 1.0),
-        });
-        let mut obstacles = entity("obstacles");
-        let mut soi = entity("soi");
-        for o in &self.obstacles {
+            }));
+            target.spheres.push(SpherePrimitive {
+                pose: at(r.x_d[0], r.x_d[1], 0.0),
+                size: Some(Vector3 { x: 0.08, y: 0.08, z: 0.08 }),
+                color: rgba(0.1, 0.7, 0.2, 1.0),
+            });
             let (solid, zone) = (rgba(0.8, 0.2, 0.1, 0.9), rgba(1.0, 0.6, 0.1, 0.25));
-            match o.core {
-                Core::Point => {
-                    obstacles.cylinders.push(disk(o, o.radius, -0.01, solid));
-                    soi.cylinders.push(disk(o, o.soi, -0.02, zone));
-                }
-                Core::Box { size } => {
-                    obstacles.cubes.push(rectangle(o, [size.x, size.y], 0.0, solid));
-                    soi.cubes.push(rectangle(o, [size.x, size.y], o.soi, zone));
+            for o in &self.obstacles {
+                match o.core {
+                    Core::Point => {
+                        obstacles.cylinders.push(disk(o, o.radius, -0.01, solid));
+                        soi.cylinders.push(disk(o, o.soi, -0.02, zone));
+                    }
+                    Core::Box { size } => {
+                        obstacles.cubes.push(rectangle(o, [size.x, size.y], 0.0, solid));
+                        soi.cubes.push(rectangle(o, [size.x, size.y], o.soi, zone));
+                    }
                 }
             }
         }
-        SceneUpdate { deletions: vec![], entities: vec![arm, target, obstacles, soi] }
+        self.emit(Topic::Scene, ns, &scene, out);
+        self.scene = scene;
     }
 
     /// A command or decision of the supervisor at sim time `t_s`.

@@ -38,6 +38,10 @@ impl RunMcap {
         let err = |e| mcap_error(&path, e);
         let mut out = mcap::WriteOptions::new()
             .compression(None)
+            // CRCs of many small writes were a third of the cost of a message; a reader
+            // takes 0 as "not computed".
+            .calculate_chunk_crcs(false)
+            .calculate_data_section_crc(false)
             .profile("")
             .library(concat!("ccs-supervisor ", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::with_capacity(1 << 20, file))

@@ -1,9 +1,11 @@
 //! `run.mcap` read back with the `mcap` crate: its channels and schemas, one message
 //! per cycle on each per-cycle channel, the first and last joint states equal to
 //! `trajectory.csv`'s, and a file cut short (a killed supervisor) readable up to its
-//! last complete chunk. `mcap_python.rs` reads it with an independent reader.
+//! last complete chunk; and read again by Python's `mcap` package, an independent reader.
 
 mod common;
+#[path = "common/python.rs"]
+mod python;
 
 use common::*;
 use foxglove::schemas::JointStates;
@@ -80,8 +82,8 @@ fn assert_recorded(dir: &Path, three_process: bool) {
     let states = &by_topic["/joint_states"];
     assert_eq!(positions(&states[0].1), thetas[0], "first joint state");
     assert_eq!(positions(&states.last().unwrap().1), *thetas.last().unwrap(), "last joint state");
-    // 100 Hz of sim time, and the desired path once before the first cycle.
-    assert_eq!(by_topic["/scene"].len(), 1 + cycles.div_ceil(10));
+    // 50 Hz of sim time, and the desired path once before the first cycle.
+    assert_eq!(by_topic["/scene"].len(), 1 + cycles.div_ceil(20));
     let commands: Vec<String> = by_topic["/commands"]
         .iter()
         .map(|(_, p)| foxglove::schemas::Log::decode(p.as_slice()).unwrap().message)
@@ -149,4 +151,42 @@ fn a_run_mcap_cut_short_reads_back_up_to_its_last_complete_chunk() {
             assert_eq!(positions(s), thetas[k], "cut at {cut}: cycle {k}");
         }
     }
+}
+
+/// The same file through Python's `mcap` package and its protobuf decoder, which build
+/// each message from the schema in the file, as Foxglove does: a reader that shares no
+/// code with the writer.
+#[test]
+fn python_mcap_reads_the_channels_cycles_and_joint_states() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = shortened("moving-obstacle", 1.5, tmp.path());
+    let dir = tmp.path().join("run");
+    let o = start(&[scenario.to_str().unwrap(), "--mode", "lockstep"], &dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../scripts/read_mcap.py");
+    let o = std::process::Command::new(python::interpreter())
+        .arg(script)
+        .arg(dir.join("run.mcap"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let read: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let cycles = summary(&dir)["cycles"].as_u64().unwrap();
+    for (topic, schema, encoding) in CHANNELS {
+        let c = &read["channels"][topic];
+        assert_eq!(c["schema"], schema, "{topic}");
+        assert_eq!(c["message_encoding"], encoding, "{topic}");
+    }
+    for topic in ["/joint_states", "/end_effector", "/safety", "/latency"] {
+        assert_eq!(read["channels"][topic]["messages"], cycles, "{topic}: one message per cycle");
+    }
+    let thetas = csv_thetas(&dir);
+    let position = |which: &str| -> Vec<f64> {
+        read[which]["position"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect()
+    };
+    assert_eq!(position("first_joint_state"), thetas[0]);
+    assert_eq!(position("last_joint_state"), *thetas.last().unwrap());
+    assert_eq!(read["last_joint_state"]["log_time_ns"], (cycles - 1) * 1_000_000);
+    assert_eq!(read["summary"], summary(&dir));
+    assert_eq!(read["metadata"]["run"]["scenario"], "moving-obstacle");
 }

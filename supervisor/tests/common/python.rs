@@ -1,8 +1,9 @@
-//! A Python interpreter with the Python driver's packages, provisioned by the tests
-//! themselves, so `cargo test --workspace` needs only the Rust toolchain and python3.
+//! A Python interpreter with the packages the tests use (the Python driver's, and the
+//! independent MCAP reader's), provisioned by the tests themselves, so
+//! `cargo test --workspace` needs only the Rust toolchain and python3.
 //!
 //! The system `python3` is taken when it already has exactly the versions pinned in
-//! `drivers/python/requirements.txt`. Otherwise a venv under the cargo target dir
+//! [`REQUIREMENTS`]. Otherwise a venv under the cargo target dir
 //! (`<target>/py-venv`) is built from that file, once: under a file lock, so test
 //! binaries running in parallel wait for one build instead of racing, and stamped with
 //! the requirements it was built from, so a changed pin rebuilds it. A python3 whose
@@ -27,13 +28,16 @@ pub fn interpreter() -> &'static Path {
     match PYTHON.get_or_init(provision) {
         Ok(p) => p,
         Err(e) => {
-            panic!("could not provide a Python with the packages of drivers/python/requirements.txt:\n{e}")
+            panic!("could not provide a Python with the packages of {}:\n{e}", REQUIREMENTS.join(" and "))
         }
     }
 }
 
-fn requirements() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../drivers/python/requirements.txt")
+/// The requirements files, from the repository's root: one venv serves them all.
+pub const REQUIREMENTS: [&str; 2] = ["drivers/python/requirements.txt", "scripts/requirements.txt"];
+
+fn requirements() -> Vec<PathBuf> {
+    REQUIREMENTS.iter().map(|r| Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(r)).collect()
 }
 
 /// `name==version` of every requirement; anything unpinned is an error.
@@ -50,13 +54,12 @@ fn pins(text: &str) -> Result<Vec<(String, String)>, String> {
     Ok(pins)
 }
 
-/// Prints `name version` for each argument, `name -` when it is missing or does not
-/// import; then the interpreter's path.
+/// Prints `name version` for each argument (a distribution's name), `name -` when it is
+/// not installed; then the interpreter's path.
 const PROBE: &str = r#"
-import importlib, importlib.metadata as m, sys
+import importlib.metadata as m, sys
 for n in sys.argv[1:]:
     try:
-        importlib.import_module(n)
         print(n, m.version(n))
     except Exception:
         print(n, "-")
@@ -79,8 +82,12 @@ fn has_pins(python: &Path, pins: &[(String, String)]) -> Option<PathBuf> {
 
 fn provision() -> Result<PathBuf, String> {
     let req = requirements();
-    let text = std::fs::read_to_string(&req).map_err(|e| format!("reading {}: {e}", req.display()))?;
+    let mut text = String::new();
+    for r in &req {
+        text += &std::fs::read_to_string(r).map_err(|e| format!("reading {}: {e}", r.display()))?;
+    }
     let pins = pins(&text)?;
+    let with_r: Vec<&std::ffi::OsStr> = req.iter().flat_map(|r| ["-r".as_ref(), r.as_os_str()]).collect();
     let system = Path::new("python3");
     if let Some(exe) = has_pins(system, &pins) {
         return Ok(exe);
@@ -105,7 +112,7 @@ fn provision() -> Result<PathBuf, String> {
         }
     }
 
-    eprintln!("provisioning {} from {} (once)", venv.display(), req.display());
+    eprintln!("provisioning {} from {} (once)", venv.display(), REQUIREMENTS.join(" and "));
     match std::fs::remove_dir_all(&venv) {
         Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
             return Err(format!("removing the old {}: {e}", venv.display()))
@@ -114,7 +121,7 @@ fn provision() -> Result<PathBuf, String> {
     }
     let with_pip = run(Command::new(system).args(["-m", "venv"]).arg(&venv));
     let install = if with_pip.is_ok() {
-        run(Command::new(&python).args(["-m", "pip", "install", "--no-input", "-r"]).arg(&req))
+        run(Command::new(&python).args(["-m", "pip", "install", "--no-input"]).args(&with_r))
     } else {
         // No ensurepip: a bare venv, and pip from its wheel (a wheel runs as a zip).
         let _ = std::fs::remove_dir_all(&venv);
@@ -127,8 +134,7 @@ fn provision() -> Result<PathBuf, String> {
             .arg(wheel.join("pip"))
             .args(["install", "--no-input"])
             .arg(&wheel)
-            .arg("-r")
-            .arg(&req))
+            .args(&with_r))
     };
     install.map_err(|e| format!("installing the requirements into {}:\n{e}", venv.display()))?;
     let exe = has_pins(&python, &pins).ok_or_else(|| {
