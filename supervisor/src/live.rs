@@ -88,6 +88,8 @@ pub struct LiveReport {
 }
 
 pub struct LiveServer {
+    /// The channels and the server hang off it: dropped, they would be orphans.
+    _context: Arc<Context>,
     server: Option<WebSocketServerHandle>,
     feed: Option<LiveFeed>,
     thread: Option<std::thread::JoinHandle<u64>>,
@@ -125,6 +127,7 @@ impl LiveServer {
             .map_err(LiveError::Thread)?;
         let dropped = Arc::new(AtomicU64::new(0));
         Ok(LiveServer {
+            _context: ctx,
             server: Some(server),
             feed: Some(LiveFeed { to, dropped: dropped.clone() }),
             thread: Some(thread),

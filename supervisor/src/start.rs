@@ -102,6 +102,16 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
         // One owner per run, in every mode: refused before anything is written.
         transport::RunDomain::join(id)?.claim(external)?;
     }
+    // Before anything is written: an address in use is refused with nothing left behind.
+    let live = match opts.live {
+        Some(addr) => {
+            let server = LiveServer::start(addr, &s)?;
+            // Said at once: a viewer (or a test) connects while the run goes.
+            eprintln!("supervisor: live view on ws://{}", server.addr());
+            Some(server)
+        }
+        None => None,
+    };
     let dir = opts.out.clone().unwrap_or_else(|| default_out_dir(&s.name));
     // The run's own copy of its scenario: the processes load it, pictures use it.
     std::fs::create_dir_all(&dir).map_err(io("creating", &dir))?;
@@ -134,15 +144,6 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
     info.write(&dir).map_err(StartError::RunInfo)?;
     let record = RecordTo::Dir(dir.clone());
     let mut notes = Vec::new();
-    let live = match opts.live {
-        Some(addr) => {
-            let server = LiveServer::start(addr, &s)?;
-            // Said at once: a viewer (or a test) connects while the run goes.
-            eprintln!("supervisor: live view on ws://{}", server.addr());
-            Some(server)
-        }
-        None => None,
-    };
     let feed = live.as_ref().and_then(LiveServer::feed);
     let (outcome, mut recorded) = match opts.mode {
         Mode::InProcess => crate::in_process::run(&s, &record, &opts.interrupt, feed)?,
