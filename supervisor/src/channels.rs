@@ -394,3 +394,72 @@ fn rectangle(o: &Obstacle, size: [f64; 2], by: f64, color: Option<Color>) -> Cub
         color,
     }
 }
+
+/// Reads back what replay needs of a `/safety` message: (t_s, tracking). Protobuf
+/// leaves out fields at their defaults (0, false), so a missing field is that default.
+pub fn safety_time_and_tracking(payload: &[u8]) -> Option<(f64, bool)> {
+    let (mut t_s, mut tracking) = (0.0, false);
+    let mut b = payload;
+    while !b.is_empty() {
+        let key = varint(&mut b)?;
+        match (key >> 3, key & 7) {
+            (SAFETY_T_S, 1) => t_s = f64::from_le_bytes(b.get(..8)?.try_into().ok()?),
+            (SAFETY_TRACKING, 0) => tracking = varint(&mut { b })? != 0,
+            _ => {}
+        }
+        // Skip the value, whatever it is.
+        match key & 7 {
+            0 => {
+                varint(&mut b)?;
+            }
+            1 => b = b.get(8..)?,
+            2 => {
+                let len = usize::try_from(varint(&mut b)?).ok()?;
+                b = b.get(len..)?;
+            }
+            5 => b = b.get(4..)?,
+            _ => return None,
+        }
+    }
+    Some((t_s, tracking))
+}
+
+/// Field numbers of [`Safety`], in declaration order as the derive numbers them.
+const SAFETY_T_S: u64 = 1;
+const SAFETY_TRACKING: u64 = 7;
+
+fn varint(b: &mut &[u8]) -> Option<u64> {
+    let mut v = 0u64;
+    for shift in (0..64).step_by(7) {
+        let (&byte, rest) = b.split_first()?;
+        *b = rest;
+        v |= u64::from(byte & 0x7f) << shift;
+        if byte & 0x80 == 0 {
+            return Some(v);
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn safety_reads_back_its_time_and_tracking() {
+        for (t_s, tracking) in [(0.0, false), (0.0, true), (1.234, true), (13.999, false)] {
+            let s = Safety {
+                t_s,
+                active: 3,
+                redundancy: 2,
+                clearance_m: vec![0.5, f64::INFINITY, 1e-3],
+                min_clearance_m: 1e-3,
+                min_clearance_link: 3,
+                tracking,
+            };
+            let mut buf = Vec::new();
+            s.encode(&mut buf).unwrap();
+            assert_eq!(safety_time_and_tracking(&buf), Some((t_s, tracking)));
+        }
+    }
+}

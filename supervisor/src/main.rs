@@ -61,6 +61,10 @@ enum Command {
         /// Where replay.json and torques.svg go (default DIR/replay/).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// The record to replay (default: run.mcap if the run has one, else
+        /// trajectory.csv).
+        #[arg(long, value_enum)]
+        from: Option<ReplaySource>,
     },
     /// Check a running driver against every duty of the driver contract.
     CheckDriver {
@@ -71,6 +75,12 @@ enum Command {
         #[arg(long, default_value_t = 30.0)]
         timeout: f64,
     },
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ReplaySource {
+    Mcap,
+    Csv,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -128,11 +138,18 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             println!("check-driver: {} of {} duties met", duties.len() - failed, duties.len());
             Ok(if failed == 0 { std::process::ExitCode::SUCCESS } else { std::process::ExitCode::FAILURE })
         }
-        Command::Replay { dir, out } => {
-            let r = supervisor::replay::replay(&dir)?;
+        Command::Replay { dir, out, from } => {
+            use supervisor::replay::Source;
+            let source = match from {
+                None => Source::Auto,
+                Some(ReplaySource::Mcap) => Source::Mcap,
+                Some(ReplaySource::Csv) => Source::Csv,
+            };
+            let r = supervisor::replay::replay(&dir, source)?;
             let out = out.unwrap_or_else(|| dir.join("replay"));
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
             let json = serde_json::json!({
+                "source": r.source,
                 "cycles": r.cycles,
                 "identical": r.identical(),
                 "first_divergence": r.first_divergence.map(|d| serde_json::json!({

@@ -13,6 +13,7 @@
 use crate::in_process::CycleControl;
 use crate::record::CycleRecord;
 use crate::results::{read_trajectory, SCENARIO_TOML, TRAJECTORY_CSV};
+use crate::run_mcap::{read_cycles, RUN_MCAP};
 use arm_model::obstacle::ObstacleList;
 use arm_model::scenario::Scenario;
 use arm_model::{with_links, Joints};
@@ -40,9 +41,20 @@ pub struct Divergence {
     pub replayed: f64,
 }
 
+/// Which record of the run is replayed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Source {
+    /// `run.mcap` if the run has one, else `trajectory.csv`.
+    Auto,
+    Mcap,
+    Csv,
+}
+
 /// What replaying a run found.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Replay {
+    /// The file the states came from.
+    pub source: &'static str,
     pub cycles: u64,
     /// `None`: every torque bit for bit as recorded.
     pub first_divergence: Option<Divergence>,
@@ -61,22 +73,29 @@ impl Replay {
     }
 }
 
-/// Replays the run recorded in `dir` (its `scenario.toml` and `trajectory.csv`).
-pub fn replay(dir: &Path) -> Result<Replay, ReplayError> {
+/// Replays the run recorded in `dir`: its `scenario.toml`, and its `run.mcap` or
+/// `trajectory.csv` as `source` says.
+pub fn replay(dir: &Path, source: Source) -> Result<Replay, ReplayError> {
     let file = dir.join(SCENARIO_TOML);
     let scenario = Scenario::load(&file)
         .map_err(|e| ReplayError::Read { file: file.clone(), message: e.to_string() })?;
-    with_links!(scenario.links(), N => replay_n::<N>(&scenario, dir))
+    let mcap = match source {
+        Source::Auto => dir.join(RUN_MCAP).exists(),
+        Source::Mcap => true,
+        Source::Csv => false,
+    };
+    with_links!(scenario.links(), N => replay_n::<N>(&scenario, dir, mcap))
         .unwrap_or_else(|| Err(ReplayError::Links { file, links: scenario.links() }))
 }
 
-fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path) -> Result<Replay, ReplayError> {
-    let file = dir.join(TRAJECTORY_CSV);
+fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path, mcap: bool) -> Result<Replay, ReplayError> {
+    let name = if mcap { RUN_MCAP } else { TRAJECTORY_CSV };
+    let file = dir.join(name);
     let read_err = |message: String| ReplayError::Read { file: file.clone(), message };
-    let input = std::fs::File::open(&file).map_err(|e| read_err(e.to_string()))?;
     let mut control = CycleControl::<N>::new(scenario);
     let mut obstacles = ObstacleList::new();
     let mut out = Replay {
+        source: name,
         cycles: 0,
         first_divergence: None,
         max_abs_diff: vec![0.0; N],
@@ -85,7 +104,7 @@ fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path) -> Result<Replay, R
         truncated_tail: false,
     };
     let mut wrong_links = None;
-    let scan = read_trajectory(std::io::BufReader::new(input), |r: &CycleRecord| {
+    let each = |r: &CycleRecord| {
         if r.links != N {
             wrong_links.get_or_insert((out.cycles + 2, r.links));
             return;
@@ -104,12 +123,18 @@ fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path) -> Result<Replay, R
         out.recorded.push((r.t, r.tau().to_vec()));
         out.replayed.push((r.t, tau.iter().copied().collect()));
         out.cycles += 1;
-    })
-    .map_err(read_err)?;
+    };
+    let truncated = if mcap {
+        let bytes = std::fs::read(&file).map_err(|e| read_err(e.to_string()))?;
+        read_cycles(&bytes, N, each).map_err(read_err)?
+    } else {
+        let input = std::fs::File::open(&file).map_err(|e| read_err(e.to_string()))?;
+        read_trajectory(std::io::BufReader::new(input), each).map_err(read_err)?.truncated_tail
+    };
     if let Some((line, got)) = wrong_links {
         return Err(ReplayError::RowLinks { file, line, got, want: N });
     }
-    out.truncated_tail = scan.truncated_tail;
+    out.truncated_tail = truncated;
     Ok(out)
 }
 

@@ -6,8 +6,12 @@
 //! It is written on the supervisor's own thread: encoding and writing a cycle costs
 //! about half a microsecond, less than handing it to another thread on two cores.
 
-use crate::channels::{Encoder, Level, Topic};
+use crate::channels::{safety_time_and_tracking, time_ns, Encoder, Level, Topic};
+use crate::record::CycleRecord;
 use crate::results::WriteError;
+use arm_model::MAX_LINKS;
+use foxglove::schemas::JointStates;
+use foxglove::Decode;
 use std::collections::BTreeMap;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -111,4 +115,78 @@ impl RunMcap {
         }
         self.error
     }
+}
+
+/// Reads the cycles of a `run.mcap`, in order, for replay: each `/joint_states`
+/// message with the `/safety` message of its cycle, which carries the exact sim time
+/// and whether the task was tracking. The rest of each [`CycleRecord`] (end-effector,
+/// clearance) is left at zero. A file cut short, as a killed supervisor leaves it,
+/// reads up to its last complete chunk: `Ok(true)` says the end was missing.
+///
+/// The file is untrusted input. The mcap crate's reader (0.26) can panic on a damaged
+/// chunk (a record longer than its chunk overflows a subtraction; found by the bounded
+/// fuzz test in `tests/mcap.rs`): such a panic is caught and is an error like any other.
+pub fn read_cycles(bytes: &[u8], links: usize, mut each: impl FnMut(&CycleRecord)) -> Result<bool, String> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| read_cycles_unguarded(bytes, links, &mut each)))
+        .unwrap_or_else(|_| Err("damaged: the MCAP reader gave up on it".into()))
+}
+
+fn read_cycles_unguarded(
+    bytes: &[u8],
+    links: usize,
+    each: &mut impl FnMut(&CycleRecord),
+) -> Result<bool, String> {
+    let stream = mcap::MessageStream::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
+        .map_err(|e| e.to_string())?;
+    let mut pending: Option<(u64, CycleRecord)> = None;
+    let mut cycles = 0u64;
+    for m in stream {
+        let Ok(m) = m else { return Ok(true) };
+        match m.channel.topic.as_str() {
+            "/joint_states" => {
+                let js = JointStates::decode(&m.data[..])
+                    .map_err(|e| format!("cycle {cycles}: /joint_states does not decode: {e}"))?;
+                if js.joints.len() != links {
+                    return Err(format!("cycle {cycles}: {} joints in a {links}-link run", js.joints.len()));
+                }
+                let mut r = CycleRecord {
+                    t: 0.0,
+                    links,
+                    theta: [0.0; MAX_LINKS],
+                    theta_dot: [0.0; MAX_LINKS],
+                    tau: [0.0; MAX_LINKS],
+                    x: [0.0; 2],
+                    x_d: [0.0; 2],
+                    active: 0,
+                    min_clearance: f64::INFINITY,
+                    min_clearance_link: 0,
+                    tracking: false,
+                };
+                for (i, j) in js.joints.iter().enumerate() {
+                    let missing =
+                        || format!("cycle {cycles}: joint {} has no position, velocity or effort", i + 1);
+                    r.theta[i] = j.position.ok_or_else(missing)?;
+                    r.theta_dot[i] = j.velocity.ok_or_else(missing)?;
+                    r.tau[i] = j.effort.ok_or_else(missing)?;
+                }
+                pending = Some((m.log_time, r));
+            }
+            "/safety" => {
+                let Some((at, mut r)) = pending.take().filter(|(at, _)| *at == m.log_time) else {
+                    return Err(format!("cycle {cycles}: a /safety message without its joint state"));
+                };
+                let (t, tracking) = safety_time_and_tracking(&m.data)
+                    .ok_or_else(|| format!("cycle {cycles}: /safety does not decode"))?;
+                if time_ns(t) != at {
+                    return Err(format!("cycle {cycles}: /safety says t = {t} s, stamped {at} ns"));
+                }
+                r.t = t;
+                r.tracking = tracking;
+                each(&r);
+                cycles += 1;
+            }
+            _ => {}
+        }
+    }
+    Ok(false)
 }

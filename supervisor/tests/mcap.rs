@@ -6,6 +6,8 @@
 mod common;
 #[path = "common/python.rs"]
 mod python;
+#[path = "../../testing/rng.rs"]
+mod rng;
 
 use common::*;
 use foxglove::schemas::JointStates;
@@ -189,4 +191,46 @@ fn python_mcap_reads_the_channels_cycles_and_joint_states() {
     assert_eq!(read["last_joint_state"]["log_time_ns"], (cycles - 1) * 1_000_000);
     assert_eq!(read["summary"], summary(&dir));
     assert_eq!(read["metadata"]["run"]["scenario"], "moving-obstacle");
+}
+
+/// A run.mcap is input like any other: bytes flipped, cut or made up never crash or hang
+/// replay's reader (the mcap crate's own panics on such bytes are caught there), and
+/// whatever it reads is the run's arm.
+#[test]
+fn random_damage_to_a_run_mcap_is_refused_or_read_never_a_crash() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = shortened("rectangle", 0.2, tmp.path());
+    let dir = tmp.path().join("run");
+    let o = start(&[scenario.to_str().unwrap(), "--mode", "in-process"], &dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let good = std::fs::read(dir.join("run.mcap")).unwrap();
+    let mut rng = rng::Rng::new(2029);
+    let started = std::time::Instant::now();
+    let (mut accepted, mut refused) = (0, 0);
+    for case in 0..3000 {
+        let mut bytes = good.clone();
+        match case % 3 {
+            0 => {
+                for _ in 0..1 + rng.below(8) {
+                    let at = rng.below(bytes.len());
+                    bytes[at] = rng.next() as u8;
+                }
+            }
+            1 => bytes.truncate(rng.below(bytes.len())),
+            _ => {
+                // A valid head, then noise.
+                let at = rng.below(bytes.len());
+                rng.bytes(&mut bytes[at..]);
+            }
+        }
+        let mut links = Vec::new();
+        match supervisor::run_mcap::read_cycles(&bytes, 4, |r| links.push(r.links)) {
+            Ok(_) => accepted += 1,
+            Err(_) => refused += 1,
+        }
+        assert!(links.len() <= 200, "case {case}: {} cycles from a 200-cycle run", links.len());
+        assert!(links.iter().all(|&n| n == 4), "case {case}");
+    }
+    assert!(accepted > 0 && refused > 0, "{accepted} accepted, {refused} refused");
+    assert!(started.elapsed() < std::time::Duration::from_secs(60), "bounded time");
 }
