@@ -40,8 +40,18 @@ pub enum LiveError {
 #[allow(clippy::large_enum_variant)]
 enum Event {
     Cycle(Cycle),
-    Command { t_s: f64, level: Level, text: String },
-    Summary { t_s: f64, outcome: String, json: String },
+    Command {
+        t_s: f64,
+        level: Level,
+        text: String,
+    },
+    Summary {
+        t_s: f64,
+        outcome: String,
+        json: String,
+    },
+    /// The live view is finishing: what came before is sent, nothing after.
+    End,
 }
 
 /// What the recorder holds: offers never block.
@@ -146,9 +156,13 @@ impl LiveServer {
         self.feed.clone()
     }
 
-    /// Sends what is queued, then stops serving.
+    /// Sends what is queued, then stops serving. A feed still held somewhere is turned
+    /// away from then on, not waited for.
     pub fn finish(mut self) -> LiveReport {
-        drop(self.feed.take());
+        if let Some(feed) = self.feed.take() {
+            // Blocks only while the live thread drains the queue ahead of it.
+            let _ = feed.to.send(Event::End);
+        }
         let sent = self.thread.take().and_then(|t| t.join().ok()).unwrap_or(0);
         // Let the clients' backlogs go out before the connections close.
         std::thread::sleep(Duration::from_millis(200));
@@ -168,6 +182,9 @@ fn serve(from: Receiver<Event>, mut encoder: Encoder, channels: Vec<Arc<RawChann
     };
     let mut path_sent = None::<Instant>;
     for e in from {
+        if matches!(e, Event::End) {
+            break;
+        }
         if path_sent.is_none_or(|at| at.elapsed() >= PATH_EVERY) {
             encoder.start(&mut log);
             path_sent = Some(Instant::now());
@@ -180,6 +197,7 @@ fn serve(from: Receiver<Event>, mut encoder: Encoder, channels: Vec<Arc<RawChann
                 encoder.command(t_s, level, &outcome, &mut log);
                 encoder.summary(t_s, &json, &mut log);
             }
+            Event::End => {}
         }
     }
     sent

@@ -46,6 +46,9 @@ impl RunMcap {
             // takes 0 as "not computed".
             .calculate_chunk_crcs(false)
             .calculate_data_section_crc(false)
+            // Chunk indexes (in the summary) are what a viewer seeks by; an index entry
+            // per message per channel would add 16 bytes to each 60-150 byte message.
+            .emit_message_indexes(false)
             .profile("")
             .library(concat!("ccs-supervisor ", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::with_capacity(1 << 20, file))

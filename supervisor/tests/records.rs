@@ -318,6 +318,7 @@ fn a_killed_lockstep_supervisor_leaves_its_rows_and_report_rebuilds_the_summary(
 
     let ts = check_rows(&dir);
     assert!(ts.len() > 5_000, "only {} rows in a second of lockstep", ts.len());
+    mcap_keeps_the_rows(&dir, &ts, FLUSH_ROWS as usize);
     assert!(dir.join("run.json").exists());
     report_rebuilds(&dir, "rectangle", "lockstep", ts.len(), *ts.last().unwrap());
 }
@@ -342,7 +343,25 @@ fn a_killed_realtime_supervisor_leaves_its_rows_up_to_its_last_flush() {
     let last = *ts.last().unwrap();
     // At 1 kHz sim time keeps pace with wall time; flushes come every 100 ms.
     assert!(last >= ran_s - 0.3, "rows end at t = {last} s, {ran_s:.3} s after the first ones were on disk");
+    // Flushed with the CSV, every 100 ms: at most a flush's rows behind it.
+    mcap_keeps_the_rows(&dir, &ts, 200);
     report_rebuilds(&dir, "wrap", "realtime", ts.len(), last);
+}
+
+/// The run.mcap a killed supervisor left reads back up to its last flush: the CSV's
+/// cycles, at most `behind` fewer, each at the CSV's time, and its end said missing.
+fn mcap_keeps_the_rows(dir: &Path, ts: &[f64], behind: usize) {
+    let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
+    let mut times = Vec::new();
+    let truncated = supervisor::run_mcap::read_cycles(&bytes, 4, |r| times.push(r.t)).unwrap();
+    assert!(truncated, "a killed supervisor wrote no MCAP footer");
+    assert!(
+        times.len() <= ts.len() && times.len() + behind >= ts.len(),
+        "{} MCAP cycles, {} rows",
+        times.len(),
+        ts.len()
+    );
+    assert_eq!(times[..], ts[..times.len()], "the same cycles");
 }
 
 /// A signalled run ended in order: non-zero exit, summary naming the signal, pictures,
