@@ -21,10 +21,10 @@ use foxglove::{Encode, Schema};
 pub enum Topic {
     /// Joint angles, rates and applied torques, every cycle.
     JointStates,
-    /// End-effector and desired position, tracking error, every cycle.
-    EndEffector,
-    /// Active constraints c of r, clearance per link, every cycle.
-    Safety,
+    /// End-effector and desired position, tracking error, active constraints c of r,
+    /// clearance per link, every cycle: the controller's state, as ros2_control's
+    /// controller-state messages carry reference, feedback and error together.
+    ControlState,
     /// Round trip, controller compute, wake lateness, every cycle (three-process modes).
     Latency,
     /// The arm, obstacles, SOIs and the target at [`SCENE_PERIOD_NS`]; the desired path
@@ -37,10 +37,9 @@ pub enum Topic {
 }
 
 impl Topic {
-    pub const ALL: [Topic; 7] = [
+    pub const ALL: [Topic; 6] = [
         Topic::JointStates,
-        Topic::EndEffector,
-        Topic::Safety,
+        Topic::ControlState,
         Topic::Latency,
         Topic::Scene,
         Topic::Commands,
@@ -54,8 +53,7 @@ impl Topic {
     pub fn name(self) -> &'static str {
         match self {
             Topic::JointStates => "/joint_states",
-            Topic::EndEffector => "/end_effector",
-            Topic::Safety => "/safety",
+            Topic::ControlState => "/control_state",
             Topic::Latency => "/latency",
             Topic::Scene => "/scene",
             Topic::Commands => "/commands",
@@ -73,8 +71,7 @@ impl Topic {
     pub fn schema(self) -> Option<Schema> {
         match self {
             Topic::JointStates => JointStates::get_schema(),
-            Topic::EndEffector => EndEffector::get_schema(),
-            Topic::Safety => Safety::get_schema(),
+            Topic::ControlState => ControlState::get_schema(),
             Topic::Latency => CycleLatency::get_schema(),
             Topic::Scene => SceneUpdate::get_schema(),
             Topic::Commands => Log::get_schema(),
@@ -90,21 +87,17 @@ const SUMMARY_SCHEMA: &str = r#"{"type":"object","title":"summary.json of the ru
 /// about as much as all the other messages of three cycles (nested protobuf).
 pub const SCENE_PERIOD_NS: u64 = 20_000_000;
 
-/// `/end_effector`: where the tip is and where it should be.
+/// `/control_state`: where the tip is and should be, and the abort policy's view of the
+/// cycle. One message rather than two: each message costs about 0.1 us to write, and the
+/// lockstep run has 10% to spend on its record (SPEC section 10).
 #[derive(Debug, Default, Clone, foxglove::Encode)]
-pub struct EndEffector {
+pub struct ControlState {
     pub t_s: f64,
     pub x_m: f64,
     pub y_m: f64,
     pub x_desired_m: f64,
     pub y_desired_m: f64,
     pub error_mm: f64,
-}
-
-/// `/safety`: the abort policy's view of the cycle.
-#[derive(Debug, Default, Clone, foxglove::Encode)]
-pub struct Safety {
-    pub t_s: f64,
     /// c, active constraints.
     pub active: u32,
     /// r = n - m; c > r aborts.
@@ -171,7 +164,7 @@ fn stamp(ns: u64) -> Option<Timestamp> {
 pub struct Encoder {
     scenario: Scenario,
     joints: JointStates,
-    safety: Safety,
+    state: ControlState,
     obstacles: ObstacleList,
     scene: SceneUpdate,
     next_scene_ns: u64,
@@ -202,7 +195,7 @@ impl Encoder {
         Encoder {
             scenario: scenario.clone(),
             joints: JointStates { timestamp: None, joints },
-            safety: Safety {
+            state: ControlState {
                 redundancy: scenario.redundancy() as u32,
                 clearance_m: vec![0.0; scenario.links()],
                 ..Default::default()
@@ -262,25 +255,18 @@ impl Encoder {
         self.emit(Topic::JointStates, ns, &joints, out);
         self.joints = joints;
 
-        let e = EndEffector {
-            t_s: r.t,
-            x_m: r.x[0],
-            y_m: r.x[1],
-            x_desired_m: r.x_d[0],
-            y_desired_m: r.x_d[1],
-            error_mm: r.tracking_error() * 1e3,
-        };
-        self.emit(Topic::EndEffector, ns, &e, out);
-
-        let mut s = std::mem::take(&mut self.safety);
+        let mut s = std::mem::take(&mut self.state);
         s.t_s = r.t;
+        (s.x_m, s.y_m) = (r.x[0], r.x[1]);
+        (s.x_desired_m, s.y_desired_m) = (r.x_d[0], r.x_d[1]);
+        s.error_mm = r.tracking_error() * 1e3;
         s.active = r.active as u32;
         s.clearance_m.copy_from_slice(&c.link_clearance[..r.links]);
         s.min_clearance_m = r.min_clearance;
         s.min_clearance_link = if r.min_clearance.is_finite() { r.min_clearance_link as u32 + 1 } else { 0 };
         s.tracking = r.tracking;
-        self.emit(Topic::Safety, ns, &s, out);
-        self.safety = s;
+        self.emit(Topic::ControlState, ns, &s, out);
+        self.state = s;
 
         if let Some(l) = c.latency {
             self.emit(Topic::Latency, ns, &l, out);
@@ -395,16 +381,17 @@ fn rectangle(o: &Obstacle, size: [f64; 2], by: f64, color: Option<Color>) -> Cub
     }
 }
 
-/// Reads back what replay needs of a `/safety` message: (t_s, tracking). Protobuf
-/// leaves out fields at their defaults (0, false), so a missing field is that default.
-pub fn safety_time_and_tracking(payload: &[u8]) -> Option<(f64, bool)> {
+/// Reads back what replay needs of a `/control_state` message: (t_s, tracking).
+/// Protobuf leaves out fields at their defaults (0, false), so a missing field is that
+/// default.
+pub fn control_state_time_and_tracking(payload: &[u8]) -> Option<(f64, bool)> {
     let (mut t_s, mut tracking) = (0.0, false);
     let mut b = payload;
     while !b.is_empty() {
         let key = varint(&mut b)?;
         match (key >> 3, key & 7) {
-            (SAFETY_T_S, 1) => t_s = f64::from_le_bytes(b.get(..8)?.try_into().ok()?),
-            (SAFETY_TRACKING, 0) => tracking = varint(&mut { b })? != 0,
+            (STATE_T_S, 1) => t_s = f64::from_le_bytes(b.get(..8)?.try_into().ok()?),
+            (STATE_TRACKING, 0) => tracking = varint(&mut { b })? != 0,
             _ => {}
         }
         // Skip the value, whatever it is.
@@ -424,9 +411,9 @@ pub fn safety_time_and_tracking(payload: &[u8]) -> Option<(f64, bool)> {
     Some((t_s, tracking))
 }
 
-/// Field numbers of [`Safety`], in declaration order as the derive numbers them.
-const SAFETY_T_S: u64 = 1;
-const SAFETY_TRACKING: u64 = 7;
+/// Field numbers of [`ControlState`], in declaration order as the derive numbers them.
+const STATE_T_S: u64 = 1;
+const STATE_TRACKING: u64 = 12;
 
 fn varint(b: &mut &[u8]) -> Option<u64> {
     let mut v = 0u64;
@@ -446,10 +433,15 @@ mod tests {
     use super::*;
 
     #[test]
-    fn safety_reads_back_its_time_and_tracking() {
+    fn control_state_reads_back_its_time_and_tracking() {
         for (t_s, tracking) in [(0.0, false), (0.0, true), (1.234, true), (13.999, false)] {
-            let s = Safety {
+            let s = ControlState {
                 t_s,
+                x_m: 1.0,
+                y_m: -2.0,
+                x_desired_m: 1.5,
+                y_desired_m: f64::NAN,
+                error_mm: 3.0,
                 active: 3,
                 redundancy: 2,
                 clearance_m: vec![0.5, f64::INFINITY, 1e-3],
@@ -459,7 +451,7 @@ mod tests {
             };
             let mut buf = Vec::new();
             s.encode(&mut buf).unwrap();
-            assert_eq!(safety_time_and_tracking(&buf), Some((t_s, tracking)));
+            assert_eq!(control_state_time_and_tracking(&buf), Some((t_s, tracking)));
         }
     }
 }

@@ -6,7 +6,7 @@
 //! It is written on the supervisor's own thread: encoding and writing a cycle costs
 //! about half a microsecond, less than handing it to another thread on two cores.
 
-use crate::channels::{safety_time_and_tracking, time_ns, Encoder, Level, Topic};
+use crate::channels::{control_state_time_and_tracking, time_ns, Encoder, Level, Topic};
 use crate::record::CycleRecord;
 use crate::results::WriteError;
 use arm_model::MAX_LINKS;
@@ -121,7 +121,7 @@ impl RunMcap {
 }
 
 /// Reads the cycles of a `run.mcap`, in order, for replay: each `/joint_states`
-/// message with the `/safety` message of its cycle, which carries the exact sim time
+/// message with the `/control_state` message of its cycle, which carries the exact sim time
 /// and whether the task was tracking. The rest of each [`CycleRecord`] (end-effector,
 /// clearance) is left at zero. A file cut short, as a killed supervisor leaves it,
 /// reads up to its last complete chunk: `Ok(true)` says the end was missing.
@@ -174,14 +174,14 @@ fn read_cycles_unguarded(
                 }
                 pending = Some((m.log_time, r));
             }
-            "/safety" => {
+            "/control_state" => {
                 let Some((at, mut r)) = pending.take().filter(|(at, _)| *at == m.log_time) else {
-                    return Err(format!("cycle {cycles}: a /safety message without its joint state"));
+                    return Err(format!("cycle {cycles}: a /control_state message without its joint state"));
                 };
-                let (t, tracking) = safety_time_and_tracking(&m.data)
-                    .ok_or_else(|| format!("cycle {cycles}: /safety does not decode"))?;
+                let (t, tracking) = control_state_time_and_tracking(&m.data)
+                    .ok_or_else(|| format!("cycle {cycles}: /control_state does not decode"))?;
                 if time_ns(t) != at {
-                    return Err(format!("cycle {cycles}: /safety says t = {t} s, stamped {at} ns"));
+                    return Err(format!("cycle {cycles}: /control_state says t = {t} s, stamped {at} ns"));
                 }
                 r.t = t;
                 r.tracking = tracking;

@@ -82,7 +82,7 @@ fn watch_a_live_run() -> Watched {
     let mut server_info = None;
     let started = Instant::now();
     // serverInfo first, then the advertisements.
-    while channels.len() < 7 {
+    while channels.len() < 6 {
         assert!(started.elapsed() < Duration::from_secs(10), "advertised only {channels:?}");
         let Message::Text(text) = ws.read().unwrap() else { continue };
         let m: Value = serde_json::from_str(&text).unwrap();
@@ -105,7 +105,7 @@ fn watch_a_live_run() -> Watched {
     for want in [
         ("/joint_states", "foxglove.JointStates"),
         ("/scene", "foxglove.SceneUpdate"),
-        ("/safety", "safety.Safety"),
+        ("/control_state", "controlstate.ControlState"),
     ] {
         assert!(topics.contains(&want), "{want:?} not in {topics:?}");
     }

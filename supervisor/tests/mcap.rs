@@ -16,10 +16,9 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Topic, schema name, message encoding: what a viewer is promised.
-const CHANNELS: [(&str, &str, &str); 7] = [
+const CHANNELS: [(&str, &str, &str); 6] = [
     ("/joint_states", "foxglove.JointStates", "protobuf"),
-    ("/end_effector", "endeffector.EndEffector", "protobuf"),
-    ("/safety", "safety.Safety", "protobuf"),
+    ("/control_state", "controlstate.ControlState", "protobuf"),
     ("/latency", "cyclelatency.CycleLatency", "protobuf"),
     ("/scene", "foxglove.SceneUpdate", "protobuf"),
     ("/commands", "foxglove.Log", "protobuf"),
@@ -69,7 +68,7 @@ fn assert_recorded(dir: &Path, three_process: bool) {
     let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
     let by_topic = messages(&bytes, true);
     let cycles = summary(dir)["cycles"].as_u64().unwrap() as usize;
-    let mut per_cycle = vec!["/joint_states", "/end_effector", "/safety"];
+    let mut per_cycle = vec!["/joint_states", "/control_state"];
     if three_process {
         per_cycle.push("/latency");
     } else {
@@ -179,7 +178,7 @@ fn python_mcap_reads_the_channels_cycles_and_joint_states() {
         assert_eq!(c["schema"], schema, "{topic}");
         assert_eq!(c["message_encoding"], encoding, "{topic}");
     }
-    for topic in ["/joint_states", "/end_effector", "/safety", "/latency"] {
+    for topic in ["/joint_states", "/control_state", "/latency"] {
         assert_eq!(read["channels"][topic]["messages"], cycles, "{topic}: one message per cycle");
     }
     let thetas = csv_thetas(&dir);
