@@ -51,6 +51,24 @@ pub fn padded<const N: usize>(v: &Joints<N>) -> [f64; MAX_LINKS] {
 }
 
 impl CycleRecord {
+    /// A row of `links` links with every value at zero (no clearance: infinite), for a
+    /// reader to fill.
+    pub fn empty(links: usize) -> CycleRecord {
+        CycleRecord {
+            t: 0.0,
+            links,
+            theta: [0.0; MAX_LINKS],
+            theta_dot: [0.0; MAX_LINKS],
+            tau: [0.0; MAX_LINKS],
+            x: [0.0; 2],
+            x_d: [0.0; 2],
+            active: 0,
+            min_clearance: f64::INFINITY,
+            min_clearance_link: 0,
+            tracking: false,
+        }
+    }
+
     pub fn theta(&self) -> &[f64] {
         &self.theta[..self.links]
     }

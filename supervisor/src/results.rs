@@ -363,19 +363,7 @@ impl Columns {
         let int = |i: usize| -> Result<usize, String> {
             cells[i].parse().map_err(|_| format!("cell {} is not a count: `{}`", i + 1, cells[i]))
         };
-        let mut r = CycleRecord {
-            t: num(0)?,
-            links: n,
-            theta: [0.0; MAX_LINKS],
-            theta_dot: [0.0; MAX_LINKS],
-            tau: [0.0; MAX_LINKS],
-            x: [0.0; 2],
-            x_d: [0.0; 2],
-            active: 0,
-            min_clearance: f64::INFINITY,
-            min_clearance_link: 0,
-            tracking: false,
-        };
+        let mut r = CycleRecord { t: num(0)?, ..CycleRecord::empty(n) };
         for j in 0..n {
             r.theta[j] = num(1 + j)?;
             r.theta_dot[j] = num(1 + n + j)?;

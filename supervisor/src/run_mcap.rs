@@ -9,7 +9,6 @@
 use crate::channels::{control_state_time_and_tracking, time_ns, Encoder, Level, Topic};
 use crate::record::CycleRecord;
 use crate::results::WriteError;
-use arm_model::MAX_LINKS;
 use foxglove::schemas::JointStates;
 use foxglove::Decode;
 use std::collections::BTreeMap;
@@ -152,19 +151,7 @@ fn read_cycles_unguarded(
                 if js.joints.len() != links {
                     return Err(format!("cycle {cycles}: {} joints in a {links}-link run", js.joints.len()));
                 }
-                let mut r = CycleRecord {
-                    t: 0.0,
-                    links,
-                    theta: [0.0; MAX_LINKS],
-                    theta_dot: [0.0; MAX_LINKS],
-                    tau: [0.0; MAX_LINKS],
-                    x: [0.0; 2],
-                    x_d: [0.0; 2],
-                    active: 0,
-                    min_clearance: f64::INFINITY,
-                    min_clearance_link: 0,
-                    tracking: false,
-                };
+                let mut r = CycleRecord::empty(links);
                 for (i, j) in js.joints.iter().enumerate() {
                     let missing =
                         || format!("cycle {cycles}: joint {} has no position, velocity or effort", i + 1);

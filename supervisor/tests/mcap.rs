@@ -132,10 +132,7 @@ fn an_abort_and_its_reason_are_in_run_mcap() {
 #[test]
 fn a_run_mcap_cut_short_reads_back_up_to_its_last_complete_chunk() {
     let tmp = tempfile::tempdir().unwrap();
-    let scenario = shortened("wrap", 3.0, tmp.path());
-    let dir = tmp.path().join("run");
-    let o = start(&[scenario.to_str().unwrap(), "--mode", "in-process"], &dir);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let dir = completed_run("wrap", 3.0, "in-process", tmp.path());
     let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
     let thetas = csv_thetas(&dir);
     // Cut inside the data (a third, two thirds in), and inside the summary at the end,
@@ -160,10 +157,7 @@ fn a_run_mcap_cut_short_reads_back_up_to_its_last_complete_chunk() {
 #[test]
 fn python_mcap_reads_the_channels_cycles_and_joint_states() {
     let tmp = tempfile::tempdir().unwrap();
-    let scenario = shortened("moving-obstacle", 1.5, tmp.path());
-    let dir = tmp.path().join("run");
-    let o = start(&[scenario.to_str().unwrap(), "--mode", "lockstep"], &dir);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let dir = completed_run("moving-obstacle", 1.5, "lockstep", tmp.path());
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../scripts/read_mcap.py");
     let o = std::process::Command::new(python::interpreter())
         .arg(script)
@@ -198,10 +192,7 @@ fn python_mcap_reads_the_channels_cycles_and_joint_states() {
 #[test]
 fn random_damage_to_a_run_mcap_is_refused_or_read_never_a_crash() {
     let tmp = tempfile::tempdir().unwrap();
-    let scenario = shortened("rectangle", 0.2, tmp.path());
-    let dir = tmp.path().join("run");
-    let o = start(&[scenario.to_str().unwrap(), "--mode", "in-process"], &dir);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let dir = completed_run("rectangle", 0.2, "in-process", tmp.path());
     let good = std::fs::read(dir.join("run.mcap")).unwrap();
     let mut rng = rng::Rng::new(2029);
     let started = std::time::Instant::now();

@@ -68,10 +68,7 @@ fn an_aborted_run_replays_bit_for_bit_through_its_braking() {
 #[test]
 fn a_lockstep_run_replays_bit_for_bit() {
     let tmp = tempfile::tempdir().unwrap();
-    let scenario = shortened("moving-obstacle", 3.0, tmp.path());
-    let dir = tmp.path().join("run");
-    let o = start(&[scenario.to_str().unwrap(), "--mode", "lockstep"], &dir);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let dir = completed_run("moving-obstacle", 3.0, "lockstep", tmp.path());
     assert_identical(&dir);
 }
 
@@ -81,10 +78,7 @@ fn a_lockstep_run_replays_bit_for_bit() {
 #[test]
 fn a_torque_that_differs_is_found_at_its_cycle_and_joint() {
     let tmp = tempfile::tempdir().unwrap();
-    let scenario = shortened("wrap", 1.0, tmp.path());
-    let dir = tmp.path().join("run");
-    let o = start(&[scenario.to_str().unwrap(), "--mode", "in-process"], &dir);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let dir = completed_run("wrap", 1.0, "in-process", tmp.path());
 
     let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
     let mut lines: Vec<String> = csv.lines().map(str::to_string).collect();
@@ -121,10 +115,7 @@ fn a_torque_that_differs_is_found_at_its_cycle_and_joint() {
 #[test]
 fn a_run_mcap_cut_short_replays_up_to_its_last_chunk() {
     let tmp = tempfile::tempdir().unwrap();
-    let scenario = shortened("two-obstacles", 3.0, tmp.path());
-    let dir = tmp.path().join("run");
-    let o = start(&[scenario.to_str().unwrap(), "--mode", "in-process"], &dir);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let dir = completed_run("two-obstacles", 3.0, "in-process", tmp.path());
     let mcap = dir.join("run.mcap");
     let bytes = std::fs::read(&mcap).unwrap();
     std::fs::write(&mcap, &bytes[..bytes.len() * 2 / 3]).unwrap();

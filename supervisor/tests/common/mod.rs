@@ -74,6 +74,16 @@ pub fn shortened(name: &str, duration_s: f64, dir: &Path) -> PathBuf {
     path
 }
 
+/// A shipped scenario shortened to `duration_s` and run in `mode` into `tmp/run`; it
+/// must succeed. Returns the results directory.
+pub fn completed_run(name: &str, duration_s: f64, mode: &str, tmp: &Path) -> PathBuf {
+    let scenario = shortened(name, duration_s, tmp);
+    let dir = tmp.join("run");
+    let o = start(&[scenario.to_str().unwrap(), "--mode", mode], &dir);
+    assert!(o.status.success(), "{name} ({mode}): {}", stderr(&o));
+    dir
+}
+
 /// Files in /dev/shm that belong to run `run_id`.
 #[allow(unused_imports)]
 pub use transport::domain::shm_files_of;
