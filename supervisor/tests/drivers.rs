@@ -381,10 +381,20 @@ fn the_python_driver_completes_a_short_run_with_each_wait_strategy() {
     for (mode, wait) in
         [("lockstep", "sleep"), ("lockstep", "hybrid"), ("lockstep", "spin"), ("realtime", "hybrid")]
     {
-        let run = fresh_run();
-        let mut driver = python_driver(&run, &scenario, mode, wait);
-        let out = tmp.path().join(format!("{mode}-{wait}"));
-        let (o, s) = external_run(&scenario, &run, mode, &out);
+        // A realtime run that meets this VM's halted-core stall runs once more (and says so).
+        let mut attempt = 0;
+        let (run, mut driver, out, o, s) = loop {
+            let run = fresh_run();
+            let mut driver = python_driver(&run, &scenario, mode, wait);
+            let out = tmp.path().join(format!("{mode}-{wait}-{attempt}"));
+            let (o, s) = external_run(&scenario, &run, mode, &out);
+            if mode == "realtime" && attempt == 0 && halted_core_stall(&o) {
+                let _ = driver.0.wait();
+                attempt += 1;
+                continue;
+            }
+            break (run, driver, out, o, s);
+        };
         assert!(o.status.success(), "{mode} --wait {wait}: {}", stderr(&o));
         assert_eq!(
             (s["completed"].as_bool(), s["aborted"].as_bool(), s["cycles"].as_u64()),
