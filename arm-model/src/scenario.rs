@@ -2,7 +2,7 @@
 //! TOML. A bad file is an error that names the file, the field and what is wrong.
 
 use crate::obstacle::{Obstacle, ObstacleList};
-use crate::path::SinePath;
+use crate::path::Trajectory;
 use crate::{Vec2, MAX_LINKS, MAX_OBSTACLES, MIN_LINKS};
 use serde::Deserialize;
 use std::path::Path;
@@ -44,6 +44,8 @@ pub const MAX_SOI_GROWTH_M: f64 = 10.0;
 pub const MAX_POSITION_M: f64 = 1000.0;
 /// Angular rate of a path; 100 rad/s is well under the Nyquist rate of the slowest period.
 pub const MAX_OMEGA_RAD_S: f64 = 100.0;
+/// A constant-velocity path's speed per axis, m/s.
+pub const MAX_SPEED_M_S: f64 = 100.0;
 /// Disk radius and SOI radius.
 pub const MAX_OBSTACLE_RADIUS_M: f64 = 100.0;
 /// A finite rectangle side (`inf` is allowed as well).
@@ -107,7 +109,7 @@ pub struct Avoidance {
 #[serde(deny_unknown_fields)]
 pub struct Disk {
     /// The centre's path (a fixed disk gives only `offset`).
-    pub centre: SinePath,
+    pub centre: Trajectory,
     pub radius_m: f64,
     /// The SOI radius r_0, from the centre.
     pub soi_radius_m: f64,
@@ -118,7 +120,7 @@ pub struct Disk {
 #[serde(deny_unknown_fields)]
 pub struct Rectangle {
     /// The lower-left corner's path.
-    pub corner: SinePath,
+    pub corner: Trajectory,
     /// Width and height; `inf` allowed.
     pub size_m: [f64; 2],
     /// Thickness of the boundary-layer SOI.
@@ -141,7 +143,7 @@ pub struct Scenario {
     pub period_s: f64,
     pub arm: Arm,
     /// The desired end-effector path X_d(t).
-    pub desired: SinePath,
+    pub desired: Trajectory,
     pub controller: ControllerGains,
     #[serde(default)]
     pub avoidance: Avoidance,
@@ -189,6 +191,7 @@ const BUILTIN: &[(&str, &str)] = &[
     ("two-obstacles", include_str!("../../scenarios/two-obstacles.toml")),
     ("moving-obstacle", include_str!("../../scenarios/moving-obstacle.toml")),
     ("rectangle", include_str!("../../scenarios/rectangle.toml")),
+    ("closing-disks", include_str!("../../scenarios/closing-disks.toml")),
     ("paper-exact/wrap", include_str!("../../scenarios/paper-exact/wrap.toml")),
     ("paper-exact/two-obstacles", include_str!("../../scenarios/paper-exact/two-obstacles.toml")),
     ("paper-exact/moving-obstacle", include_str!("../../scenarios/paper-exact/moving-obstacle.toml")),
@@ -318,11 +321,44 @@ impl Scenario {
             }
             None => Ok(()),
         };
-        let path = |field: &str, p: &SinePath| {
-            symmetric(format!("{field}.offset"), &p.offset, MAX_POSITION_M, " m")?;
-            symmetric(format!("{field}.sin_amp"), &p.sin_amp, MAX_POSITION_M, " m")?;
-            symmetric(format!("{field}.cos_amp"), &p.cos_amp, MAX_POSITION_M, " m")?;
-            symmetric(format!("{field}.omega"), &[p.omega], MAX_OMEGA_RAD_S, " rad/s")
+        let duration = self.duration_s;
+        let path = |field: &str, p: &Trajectory| match p {
+            Trajectory::Sine(p) => {
+                symmetric(format!("{field}.offset"), &p.offset, MAX_POSITION_M, " m")?;
+                symmetric(format!("{field}.sin_amp"), &p.sin_amp, MAX_POSITION_M, " m")?;
+                symmetric(format!("{field}.cos_amp"), &p.cos_amp, MAX_POSITION_M, " m")?;
+                symmetric(format!("{field}.omega"), &[p.omega], MAX_OMEGA_RAD_S, " rad/s")
+            }
+            Trajectory::Linear { start, velocity } => {
+                symmetric(format!("{field}.start"), start, MAX_POSITION_M, " m")?;
+                symmetric(format!("{field}.velocity"), velocity, MAX_SPEED_M_S, " m/s")?;
+                // Both bounded: so is the end, and it must stay in the bounds too.
+                let end = [start[0] + velocity[0] * duration, start[1] + velocity[1] * duration];
+                if end.iter().any(|x| x.abs() > MAX_POSITION_M) {
+                    return bad(
+                        format!("{field}.velocity"),
+                        &format!(
+                            "takes the path to [{}, {}] by the end of the run (duration_s = {duration}), beyond {MAX_POSITION_M} m",
+                            Num(end[0]),
+                            Num(end[1])
+                        ),
+                    );
+                }
+                Ok(())
+            }
+            Trajectory::Waypoints { .. } => {
+                let mut last_t = None::<f64>;
+                for (i, w) in p.waypoints().iter().enumerate() {
+                    let at = format!("{field}.waypoints[{i}]");
+                    nonneg(format!("{at}[0]"), w[0], MAX_DURATION_S, " s")?;
+                    symmetric(at.clone(), &w[1..], MAX_POSITION_M, " m")?;
+                    if let Some(before) = last_t.filter(|&before| w[0] <= before) {
+                        return bad(at, &format!("times must increase: t = {} s after t = {before} s", w[0]));
+                    }
+                    last_t = Some(w[0]);
+                }
+                Ok(())
+            }
         };
 
         positive("duration_s".into(), self.duration_s, MAX_DURATION_S, " s")?;
@@ -465,8 +501,12 @@ impl Scenario {
         // Slack for rounding: a path that just touches the boundary is fine.
         let tol = 1e-9 * reach;
         let p = &self.desired;
-        let offset = Vec2::from(p.offset).norm();
-        let field = if p.is_fixed() { "desired.offset" } else { "desired" };
+        let field = match p {
+            _ if !p.is_fixed() => "desired",
+            Trajectory::Sine(_) => "desired.offset",
+            Trajectory::Linear { .. } => "desired.start",
+            Trajectory::Waypoints { .. } => "desired.waypoints",
+        };
         let outside = |r: f64| r > reach + tol || r < inner - tol;
         let describe = |t: f64, at: Vec2| {
             let where_ = if at.norm() > reach + tol {
@@ -485,9 +525,12 @@ impl Scenario {
         }
         // |a sin + b cos| <= sqrt(|a|^2 + |b|^2): when the whole band around the offset
         // lies in the annulus, no instant can leave it.
-        let swing = (Vec2::from(p.sin_amp).norm_squared() + Vec2::from(p.cos_amp).norm_squared()).sqrt();
-        if offset + swing <= reach && offset - swing >= inner {
-            return Ok(());
+        if let Trajectory::Sine(p) = p {
+            let offset = Vec2::from(p.offset).norm();
+            let swing = (Vec2::from(p.sin_amp).norm_squared() + Vec2::from(p.cos_amp).norm_squared()).sqrt();
+            if offset + swing <= reach && offset - swing >= inner {
+                return Ok(());
+            }
         }
         // Otherwise check every instant the controller will sample: the cycle count is
         // bounded by MAX_CYCLES, so this loop is too.

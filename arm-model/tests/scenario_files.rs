@@ -8,7 +8,7 @@ const WRAP: &str = include_str!("../../scenarios/wrap.toml");
 
 #[test]
 fn every_shipped_scenario_loads_and_describes_four_links() {
-    assert_eq!(builtin_names().len(), 8);
+    assert_eq!(builtin_names().len(), 9);
     for name in builtin_names() {
         let s = Scenario::resolve(name).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!(s.name, name);

@@ -178,3 +178,57 @@ fn a_link_of_1e308_m_is_named_with_its_value_in_short() {
     assert!(problem.ends_with("is 1e308"), "{problem}");
     assert!(problem.contains("[0.001, 10] m"), "{problem}");
 }
+
+const CLOSING: &str = include_str!("../../scenarios/closing-disks.toml");
+
+/// Bad paths of every kind name their field (SPEC section 12).
+#[test]
+fn bad_paths_name_their_field() {
+    let first = "centre = { start = [0.5, 1.3], velocity = [0.0, -0.25] }";
+    let p = assert_names(
+        &with(CLOSING, first, "centre = { waypoints = [[0.0, 0.5, 1.3], [2.0, 0.5, 0.8], [1.5, 0.5, 0.5]] }"),
+        "disk[0].centre.waypoints[2]",
+    );
+    assert!(p.contains("times must increase"), "{p}");
+    assert_names(
+        &with(CLOSING, first, "centre = { waypoints = [[0.0, 0.5, 1.3], [1.0, nan, 0.8]] }"),
+        "disk[0].centre.waypoints[1]",
+    );
+    assert_names(
+        &with(CLOSING, first, "centre = { waypoints = [[-1.0, 0.5, 1.3]] }"),
+        "disk[0].centre.waypoints[0][0]",
+    );
+    assert_names(
+        &with(CLOSING, first, "centre = { start = [0.5, inf], velocity = [0.0, -0.25] }"),
+        "disk[0].centre.start",
+    );
+    assert_names(
+        &with(CLOSING, first, "centre = { start = [0.5, 1.3], velocity = [0.0, nan] }"),
+        "disk[0].centre.velocity",
+    );
+    // Inside the speed bound, but it would leave the position bounds within the run.
+    let p = assert_names(
+        &with(CLOSING, first, "centre = { start = [999.0, 1.3], velocity = [90.0, 0.0] }"),
+        "disk[0].centre.velocity",
+    );
+    assert!(p.contains("by the end of the run"), "{p}");
+    // Keys of two kinds, or of none: refused by the parser, with the kinds spelled out.
+    for bad in ["centre = { start = [0.5, 1.3], omega = 1.0 }", "centre = { }"] {
+        let e = Scenario::from_toml(&with(CLOSING, first, bad), "limits.toml").unwrap_err().to_string();
+        assert!(e.contains("a path is one of"), "{bad}: {e}");
+    }
+}
+
+/// Waypoints and constant velocity load for the desired path too, and its reach is
+/// checked at every instant: a waypoint outside the workspace is caught.
+#[test]
+fn a_desired_path_of_any_kind_must_stay_in_reach() {
+    let desired = "offset = [3.910672978251212, 0.5910404133226791]";
+    let near = "waypoints = [[0.0, 3.910672978251212, 0.5910404133226791], [2.0, 3.5, 0.5]]";
+    Scenario::from_toml(&with(CLOSING, desired, near), "limits.toml").unwrap();
+    let far = "waypoints = [[0.0, 3.910672978251212, 0.5910404133226791], [2.0, 4.5, 0.5]]";
+    let p = assert_names(&with(CLOSING, desired, far), "desired");
+    assert!(p.contains("beyond the arm's reach"), "{p}");
+    let gone = "start = [3.910672978251212, 0.5910404133226791]\nvelocity = [0.2, 0.0]";
+    assert_names(&with(CLOSING, desired, gone), "desired");
+}

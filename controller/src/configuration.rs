@@ -11,7 +11,7 @@ use crate::adaptive::{AdaptiveLaw, Sample};
 use arm_model::constraints::{link_obstacle_pairs, Pairs, SoiGrowth};
 use arm_model::kinematics::Pose;
 use arm_model::obstacle::Obstacle;
-use arm_model::path::SinePath;
+use arm_model::path::Trajectory;
 use arm_model::scenario::{AdaptiveGains, Scenario};
 use arm_model::{Joints, MAX_OBSTACLES};
 use nalgebra::{Vector1, Vector2};
@@ -33,7 +33,7 @@ pub struct ControlOutput<const N: usize> {
 pub struct ConfigurationController<const N: usize> {
     lengths: [f64; N],
     period: f64,
-    desired: SinePath,
+    desired: Trajectory,
     end_effector_gains: AdaptiveGains,
     constraint_gains: AdaptiveGains,
     growth: SoiGrowth,

@@ -209,7 +209,7 @@ pub fn configurations(run: &RunData, file: &Path) -> Result<PathBuf, ReportError
 
 /// The centre and radius of the desired path, when it is a circle.
 fn circular(run: &RunData) -> Option<(Vec2, f64)> {
-    let d = &run.scenario.desired;
+    let arm_model::path::Trajectory::Sine(d) = &run.scenario.desired else { return None };
     let (a, b) = (Vec2::from(d.sin_amp), Vec2::from(d.cos_amp));
     let r = a.norm();
     (r > 0.0 && (b.norm() - r).abs() < 1e-9 * r && a.dot(&b).abs() < 1e-9 * r * r)

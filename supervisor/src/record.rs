@@ -15,7 +15,7 @@ use crate::run_mcap::RunMcap;
 use crate::safety::{Observation, SafetyMonitor};
 use arm_model::kinematics::Pose;
 use arm_model::obstacle::Obstacle;
-use arm_model::path::SinePath;
+use arm_model::path::Trajectory;
 use arm_model::scenario::Scenario;
 use arm_model::{Joints, MAX_LINKS};
 use std::io::Write;
@@ -229,7 +229,7 @@ impl OpenMcap {
 /// into the summary's [`RunStats`]. Holds no row after it is written.
 pub struct Recorder<const N: usize> {
     lengths: [f64; N],
-    desired: SinePath,
+    desired: Trajectory,
     monitor: SafetyMonitor<N>,
     out: TrajectoryWriter,
     mcap: Option<(RunMcap, Encoder)>,

@@ -125,19 +125,28 @@ fn signal_mid_run(
     out: &std::path::Path,
 ) -> (std::process::ExitStatus, String, serde_json::Value) {
     require_peers();
-    let sup = Command::new(SUPERVISOR)
-        .args(["start", "wrap", "--out"])
-        .arg(out)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let pid = child_pid(sup.id(), victim, Duration::from_secs(10)).expect("the supervisor spawned it");
-    std::thread::sleep(Duration::from_millis(700));
-    // SAFETY: plain kill(2) of a process this test's supervisor spawned.
-    assert_eq!(unsafe { libc::kill(pid, signal) }, 0);
-    let o = sup.wait_with_output().unwrap();
-    (o.status, stderr(&o), summary(out))
+    for attempt in 0..2 {
+        let sup = Command::new(SUPERVISOR)
+            .args(["start", "wrap", "--out"])
+            .arg(out)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let pid = child_pid(sup.id(), victim, Duration::from_secs(10)).expect("the supervisor spawned it");
+        std::thread::sleep(Duration::from_millis(700));
+        // SAFETY: plain kill(2) of a process this test's supervisor spawned (if it has
+        // left already, kill fails and the run's own ending is what the test sees).
+        unsafe { libc::kill(pid, signal) };
+        let o = sup.wait_with_output().unwrap();
+        // This VM's halted-core stall ended the run before the signal: once more.
+        if attempt == 0 && halted_core_stall(&o) {
+            std::fs::remove_dir_all(out).unwrap();
+            continue;
+        }
+        return (o.status, stderr(&o), summary(out));
+    }
+    unreachable!("the second attempt returns")
 }
 
 #[test]

@@ -1,0 +1,50 @@
+//! Obstacles on constant-velocity paths, end to end (SPEC section 12): `closing-disks`
+//! drives three small disks onto links 1-3 until c = 3 > r = 2, and every mode aborts
+//! at the very cycle of its trajectory where that first holds, the arm then braking.
+
+mod common;
+
+use common::*;
+use std::path::Path;
+
+/// (t, active constraints) of every row of trajectory.csv.
+fn active_by_row(dir: &Path) -> Vec<(f64, u64)> {
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = header.iter().position(|&h| h == "active_constraints").unwrap();
+    lines
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            (cells[0].parse().unwrap(), cells[col].parse().unwrap())
+        })
+        .collect()
+}
+
+#[test]
+fn closing_disks_abort_at_the_cycle_c_exceeds_r_in_every_mode() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut abort_at = Vec::new();
+    for mode in ["in-process", "lockstep", "realtime"] {
+        let mut dir = tmp.path().join(mode);
+        let mut o = start(&["closing-disks", "--mode", mode], &dir);
+        if mode == "realtime" && halted_core_stall(&o) {
+            dir = tmp.path().join("realtime-again");
+            o = start(&["closing-disks", "--mode", mode], &dir);
+        }
+        let err = stderr(&o);
+        assert!(!o.status.success(), "{mode}: an abort exits non-zero");
+        assert!(err.contains("c > r: 3 active constraints exceed the redundancy r = 2"), "{mode}: {err}");
+        let s = summary(&dir);
+        assert_eq!(s["max_active_constraints"], 3, "{mode}");
+        let t_abort = s["abort_time_s"].as_f64().unwrap();
+        let rows = active_by_row(&dir);
+        let first = rows.iter().find(|(_, c)| *c >= 3).expect("a row with c = 3");
+        assert_eq!(first.0, t_abort, "{mode}: the abort is at the first cycle with c = 3");
+        assert!(rows.iter().take_while(|(t, _)| *t < t_abort).all(|(_, c)| *c <= 2), "{mode}");
+        assert!(t_abort > 0.5 && t_abort < 6.0, "{mode}: {t_abort} s");
+        abort_at.push(t_abort);
+    }
+    // Lockstep is in-process, bit for bit, so the cycle is the same one.
+    assert_eq!(abort_at[0], abort_at[1], "{abort_at:?}");
+}
