@@ -381,14 +381,14 @@ fn the_python_driver_completes_a_short_run_with_each_wait_strategy() {
     for (mode, wait) in
         [("lockstep", "sleep"), ("lockstep", "hybrid"), ("lockstep", "spin"), ("realtime", "hybrid")]
     {
-        // A realtime run that meets this VM's halted-core stall runs once more (and says so).
+        // A realtime run that meets this VM's halted-core stall runs again (and says so).
         let mut attempt = 0;
         let (run, mut driver, out, o, s) = loop {
             let run = fresh_run();
             let mut driver = python_driver(&run, &scenario, mode, wait);
             let out = tmp.path().join(format!("{mode}-{wait}-{attempt}"));
             let (o, s) = external_run(&scenario, &run, mode, &out);
-            if mode == "realtime" && attempt == 0 && halted_core_stall(&o) {
+            if mode == "realtime" && attempt + 1 < HALTED_CORE_ATTEMPTS && halted_core_stall(&o) {
                 let _ = driver.0.wait();
                 attempt += 1;
                 continue;

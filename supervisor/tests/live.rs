@@ -49,10 +49,7 @@ struct Watched {
 
 #[test]
 fn a_foxglove_client_receives_the_advertised_channels_of_a_live_run() {
-    let mut w = watch_a_live_run();
-    if halted_core_stall(&w.output) {
-        w = watch_a_live_run();
-    }
+    let w = unless_halted_core_stall(|_| watch_a_live_run(), |w| &w.output);
     let err = stderr(&w.output);
     assert!(w.output.status.success(), "{err}");
     let states = &w.by_topic["/joint_states"];

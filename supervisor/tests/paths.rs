@@ -27,11 +27,13 @@ fn closing_disks_abort_at_the_cycle_c_exceeds_r_in_every_mode() {
     let mut abort_at = Vec::new();
     for mode in ["in-process", "lockstep", "realtime"] {
         let mut dir = tmp.path().join(mode);
-        let mut o = start(&["closing-disks", "--mode", mode], &dir);
-        if mode == "realtime" && halted_core_stall(&o) {
-            dir = tmp.path().join("realtime-again");
-            o = start(&["closing-disks", "--mode", mode], &dir);
-        }
+        let o = unless_halted_core_stall(
+            |attempt| {
+                dir = tmp.path().join(format!("{mode}-{attempt}"));
+                start(&["closing-disks", "--mode", mode], &dir)
+            },
+            |o| o,
+        );
         let err = stderr(&o);
         assert!(!o.status.success(), "{mode}: an abort exits non-zero");
         assert!(err.contains("c > r: 3 active constraints exceed the redundancy r = 2"), "{mode}: {err}");

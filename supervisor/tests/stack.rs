@@ -49,11 +49,13 @@ fn a_short_realtime_run_completes_with_latency_data() {
     let tmp = tempfile::tempdir().unwrap();
     let scenario = shortened("wrap", 0.5, tmp.path());
     let mut out = tmp.path().join("rt");
-    let mut o = start(&[scenario.to_str().unwrap()], &out);
-    if halted_core_stall(&o) {
-        out = tmp.path().join("rt-again");
-        o = start(&[scenario.to_str().unwrap()], &out);
-    }
+    let o = unless_halted_core_stall(
+        |attempt| {
+            out = tmp.path().join(format!("rt-{attempt}"));
+            start(&[scenario.to_str().unwrap()], &out)
+        },
+        |o| o,
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let s = summary(&out);
     assert_eq!(s["mode"], "realtime");
@@ -125,7 +127,7 @@ fn signal_mid_run(
     out: &std::path::Path,
 ) -> (std::process::ExitStatus, String, serde_json::Value) {
     require_peers();
-    for attempt in 0..2 {
+    for attempt in 0..HALTED_CORE_ATTEMPTS {
         let sup = Command::new(SUPERVISOR)
             .args(["start", "wrap", "--out"])
             .arg(out)
@@ -139,14 +141,14 @@ fn signal_mid_run(
         // left already, kill fails and the run's own ending is what the test sees).
         unsafe { libc::kill(pid, signal) };
         let o = sup.wait_with_output().unwrap();
-        // This VM's halted-core stall ended the run before the signal: once more.
-        if attempt == 0 && halted_core_stall(&o) {
+        // This VM's halted-core stall ended the run before the signal: run it again.
+        if attempt + 1 < HALTED_CORE_ATTEMPTS && halted_core_stall(&o) {
             std::fs::remove_dir_all(out).unwrap();
             continue;
         }
         return (o.status, stderr(&o), summary(out));
     }
-    unreachable!("the second attempt returns")
+    unreachable!("the last attempt returns")
 }
 
 #[test]

@@ -196,7 +196,7 @@ fn a_stalled_plant_counts_its_overruns() {
         let o = sup.wait_with_output().unwrap();
         // The controller slept through the stall, and the first late state must wake
         // its core: on this VM that is where a halted core's stall bites most.
-        if attempt == 0 && halted_core_stall(&o) {
+        if attempt + 1 < HALTED_CORE_ATTEMPTS && halted_core_stall(&o) {
             continue;
         }
         let s = summary(&dir);

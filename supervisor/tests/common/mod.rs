@@ -50,17 +50,34 @@ pub fn stderr(o: &Output) -> String {
 /// and then: the supervisor warned that idle cores halt at once, and the controller
 /// missed four cycles in a row (a wrap of 14 s ends so in about one run of four here;
 /// the floors of `latency` show the same stalls). A test that needs a realtime run to
-/// complete runs it once more then, and says so; a stack that really stops answering
-/// fails both.
+/// complete runs it again then, up to [`HALTED_CORE_ATTEMPTS`] in all, and says so; a
+/// stack that really stops answering fails every attempt.
 pub fn halted_core_stall(o: &Output) -> bool {
     let err = stderr(o);
     let stalled = !o.status.success()
         && err.contains("idle cores halt at once")
         && err.contains("controller stopped answering: no valid torque");
     if stalled {
-        eprintln!("a halted core stalled this realtime run; running it once more:\n{err}");
+        eprintln!("a halted core stalled this realtime run:\n{err}");
     }
     stalled
+}
+
+/// How often a realtime test runs when [`halted_core_stall`] ends its run: some days this
+/// VM stalls one realtime run in three.
+pub const HALTED_CORE_ATTEMPTS: u32 = 3;
+
+/// Runs `run(attempt)` until the supervisor's output (`output` of what it returns) does
+/// not show [`halted_core_stall`], at most [`HALTED_CORE_ATTEMPTS`] times.
+pub fn unless_halted_core_stall<T>(mut run: impl FnMut(u32) -> T, output: impl Fn(&T) -> &Output) -> T {
+    let mut attempt = 0;
+    loop {
+        let got = run(attempt);
+        attempt += 1;
+        if attempt == HALTED_CORE_ATTEMPTS || !halted_core_stall(output(&got)) {
+            return got;
+        }
+    }
 }
 
 /// A copy of a shipped scenario with its duration changed, in `dir`.
