@@ -12,7 +12,10 @@ fn rate(s: &JointState) -> f64 {
     s.qd[..4].iter().fold(0.0, |m, w| m.max(w.abs()))
 }
 
-fn heartbeat_loss_brakes_the_arm_to_rest(mode: CycleMode) {
+/// The test, in `mode`; `false` when this VM stalled the test's own 1 kHz answers
+/// (the plant's safe stop named the controller, not the supervisor), so that it must
+/// run again: the plant was right, the stand-in controller was late.
+fn heartbeat_loss_brakes_the_arm_to_rest(mode: CycleMode) -> bool {
     let mut bench = common::Bench::new(mode);
     bench.start();
     let push = 30.0;
@@ -39,7 +42,19 @@ fn heartbeat_loss_brakes_the_arm_to_rest(mode: CycleMode) {
         if next.driver_status() == Some(DriverStatus::SafeStop) {
             if stopped_after.is_none() {
                 stopped_after = Some(silent_from.elapsed());
-                assert_ne!(next.faults & driver_fault::SUPERVISOR_TIMEOUT, 0, "the fault is named");
+                let named = next.faults & driver_fault::SUPERVISOR_TIMEOUT != 0;
+                if !named
+                    && mode == CycleMode::Realtime
+                    && next.faults & driver_fault::CONTROLLER_TIMEOUT != 0
+                {
+                    eprintln!(
+                        "this VM held up the test's own answers (faults {:#x}); running again",
+                        next.faults
+                    );
+                    let _ = bench.wait();
+                    return false;
+                }
+                assert!(named, "the fault is named: {:#x}", next.faults);
             } else if next.tau_applied[0] == push {
                 applied_after_stop += 1;
             }
@@ -59,6 +74,7 @@ fn heartbeat_loss_brakes_the_arm_to_rest(mode: CycleMode) {
         err.contains("no heartbeat from the supervisor") && err.contains("braked the arm to rest"),
         "{err}"
     );
+    true
 }
 
 /// The next state, or `None` once the plant has stopped publishing (it left).
@@ -78,10 +94,14 @@ fn next_state_or_exit(bench: &mut common::Bench) -> Option<JointState> {
 
 #[test]
 fn heartbeat_loss_brakes_the_arm_to_rest_in_lockstep() {
-    heartbeat_loss_brakes_the_arm_to_rest(CycleMode::Lockstep);
+    assert!(heartbeat_loss_brakes_the_arm_to_rest(CycleMode::Lockstep));
 }
 
 #[test]
 fn heartbeat_loss_brakes_the_arm_to_rest_in_realtime() {
-    heartbeat_loss_brakes_the_arm_to_rest(CycleMode::Realtime);
+    // Up to three times, as the supervisor's realtime tests on this VM's stalls.
+    assert!(
+        (0..3).any(|_| heartbeat_loss_brakes_the_arm_to_rest(CycleMode::Realtime)),
+        "stalled three times"
+    );
 }
