@@ -4,6 +4,25 @@
 //! in-process mode that runs plant, controller and supervisor
 //! in one loop ([`in_process`]).
 
+/// `println!` that a closed stdout (`supervisor list | head -1`) cannot turn into a
+/// panic: the results are on disk, and only the printing is lost.
+#[macro_export]
+macro_rules! say {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
+/// `eprintln!` likewise, for a closed stderr.
+#[macro_export]
+macro_rules! note {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($t)*);
+    }};
+}
+
 pub mod channels;
 pub mod conformance;
 pub mod cpu;

@@ -9,6 +9,7 @@ use supervisor::results::{self, Summary};
 use supervisor::signals::Interrupt;
 use supervisor::stack::Driver;
 use supervisor::start::{self, StartOptions, DEFAULT_EXTERNAL_RUN};
+use supervisor::{note, say};
 use transport::args::WaitMode;
 
 #[derive(Parser)]
@@ -102,7 +103,7 @@ fn main() -> std::process::ExitCode {
     match run(Cli::parse()) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("supervisor: {e:#}");
+            note!("supervisor: {e:#}");
             std::process::ExitCode::from(2)
         }
     }
@@ -113,7 +114,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
         Command::List => {
             for name in builtin_names() {
                 let s = Scenario::resolve(name)?;
-                println!("{name:<28} {:>6.2} s  {}", s.duration_s, s.description);
+                say!("{name:<28} {:>6.2} s  {}", s.duration_s, s.description);
             }
             Ok(std::process::ExitCode::SUCCESS)
         }
@@ -123,7 +124,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             let _cores = transport::rt::CoreLock::acquire().context("taking the realtime lock")?;
             let req = transport::rt::RtRequest { core: None, fifo_priority: Some(70), lock_memory: true };
             let granted = transport::rt::apply(&req);
-            eprintln!("check-driver: {}", transport::rt::describe(&req, granted));
+            note!("check-driver: {}", transport::rt::describe(&req, granted));
             let result =
                 supervisor::conformance::check(&domain, std::time::Duration::from_secs_f64(timeout.max(0.0)));
             domain.remove_leftovers();
@@ -131,11 +132,11 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             let failed = duties.iter().filter(|d| d.outcome.is_err()).count();
             for d in &duties {
                 match &d.outcome {
-                    Ok(detail) => println!("PASS  {}: {detail}", d.name),
-                    Err(why) => println!("FAIL  {}: {why}", d.name),
+                    Ok(detail) => say!("PASS  {}: {detail}", d.name),
+                    Err(why) => say!("FAIL  {}: {why}", d.name),
                 }
             }
-            println!("check-driver: {} of {} duties met", duties.len() - failed, duties.len());
+            say!("check-driver: {} of {} duties met", duties.len() - failed, duties.len());
             Ok(if failed == 0 { std::process::ExitCode::SUCCESS } else { std::process::ExitCode::FAILURE })
         }
         Command::Replay { dir, out, from } => {
@@ -165,17 +166,17 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             let title = format!("{}: recorded and replayed torques", dir.display());
             let picture =
                 report::figures::torques(&r.recorded, &r.replayed, &title, &out.join("torques.svg"))?;
-            println!("{}: {}", dir.display(), supervisor::replay::describe(&r));
-            println!("{}\n{}", file.display(), picture.display());
+            say!("{}: {}", dir.display(), supervisor::replay::describe(&r));
+            say!("{}\n{}", file.display(), picture.display());
             Ok(std::process::ExitCode::SUCCESS)
         }
         Command::Report { dir } => {
             if dir.join(results::SUMMARY_JSON).exists() {
-                println!("{}: summary.json is there; redrawing the pictures", dir.display());
+                say!("{}: summary.json is there; redrawing the pictures", dir.display());
             } else {
                 let rebuilt = results::rebuild_summary(&dir).context("rebuilding summary.json")?;
                 let s = &rebuilt.summary;
-                println!(
+                say!(
                     "{}: no summary.json (the supervisor died): rebuilt it from run.json and {} rows of trajectory.csv{}, last row at t = {}",
                     dir.display(),
                     rebuilt.csv.rows,
@@ -184,7 +185,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                 );
             }
             for file in report::redraw(&dir)? {
-                println!("{}", file.display());
+                say!("{}", file.display());
             }
             Ok(std::process::ExitCode::SUCCESS)
         }
@@ -236,7 +237,7 @@ fn report(s: &Summary, dir: &Path) -> Result<std::process::ExitCode> {
     let clearance = s
         .min_clearance_m
         .map_or("n/a".to_string(), |c| format!("{c:.4} m (link {})", s.min_clearance_link.unwrap_or(0)));
-    println!(
+    say!(
         "{}: {} cycles, tracking error max {:.4} m rms {:.4} m, min clearance {clearance}, max active {}/{}, peak torque {:.0} N m -> {}/index.html",
         s.scenario, s.cycles, s.tracking_error_max_m, s.tracking_error_rms_m, s.max_active_constraints, s.redundancy, s.peak_torque_nm, dir.display()
     );
@@ -244,8 +245,8 @@ fn report(s: &Summary, dir: &Path) -> Result<std::process::ExitCode> {
         return Ok(std::process::ExitCode::SUCCESS);
     }
     match (&s.abort_reason, s.abort_time_s) {
-        (Some(reason), Some(t)) => eprintln!("supervisor: {} aborted at t = {t:.3} s: {reason}", s.scenario),
-        _ => eprintln!("supervisor: {} did not complete", s.scenario),
+        (Some(reason), Some(t)) => note!("supervisor: {} aborted at t = {t:.3} s: {reason}", s.scenario),
+        _ => note!("supervisor: {} did not complete", s.scenario),
     }
     Ok(std::process::ExitCode::FAILURE)
 }

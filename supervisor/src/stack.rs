@@ -118,7 +118,7 @@ fn ipc<E: core::fmt::Debug>(what: &str) -> impl Fn(E) -> StackError + '_ {
 pub fn run(scenario: &Scenario, opts: &StackOptions) -> Result<StackRun, StackError> {
     // Whatever earlier runs left behind (killed processes, a killed supervisor) goes first.
     for run in transport::domain::clean_stale_runs().runs_removed {
-        eprintln!("supervisor: removed the shared memory of dead run {run}");
+        note!("supervisor: removed the shared memory of dead run {run}");
     }
     let domain = match &opts.run_id {
         Some(id) => RunDomain::join(id)?,
@@ -331,7 +331,7 @@ fn run_n<const N: usize>(
     let (mut plant, driver_name, driver_timeout) = match opts.driver {
         Driver::Sim => (Some(Peer::spawn("plant", &bin_dir, &plant_args, domain)?), "plant", READY_TIMEOUT),
         Driver::External { timeout } => {
-            eprintln!(
+            note!(
                 "supervisor: waiting {timeout:?} for a driver on run {} (start it with --run {} --scenario {})",
                 domain.run_id(),
                 domain.run_id(),

@@ -107,7 +107,7 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
         Some(addr) => {
             let server = LiveServer::start(addr, &s)?;
             // Said at once: a viewer (or a test) connects while the run goes.
-            eprintln!("supervisor: live view on ws://{}", server.addr());
+            note!("supervisor: live view on ws://{}", server.addr());
             Some(server)
         }
         None => None,
@@ -172,7 +172,7 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
             let run = crate::stack::run(&s, &stack)?;
             if opts.notes_to_stderr {
                 for note in &run.notes {
-                    eprintln!("supervisor: {note}");
+                    note!("supervisor: {note}");
                 }
             }
             notes = run.notes;
@@ -196,7 +196,7 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
             r.addr, r.sent, r.dropped
         );
         if opts.notes_to_stderr {
-            eprintln!("supervisor: {note}");
+            note!("supervisor: {note}");
         }
         notes.push(note);
     }

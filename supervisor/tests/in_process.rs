@@ -122,3 +122,20 @@ fn list_names_the_built_in_scenarios() {
         assert!(text.lines().any(|l| l.starts_with(name)), "{name} missing from:\n{text}");
     }
 }
+
+/// A reader that goes away (`supervisor list | head -1`) ends the printing, not in a
+/// panic: the exit is clean and nothing is said of a broken pipe.
+#[test]
+fn a_closed_stdout_is_no_panic() {
+    let mut child = Command::new(SUPERVISOR)
+        .arg("list")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(o.status.code(), Some(0), "{err}");
+}
