@@ -352,8 +352,11 @@ impl Encoder {
         self.emit(Topic::Commands, ns, &m, out);
     }
 
-    /// `summary.json`'s text, stamped at the end of the run.
-    pub fn summary(&mut self, t_s: f64, json: &str, out: &mut impl FnMut(Topic, u64, &[u8])) {
+    /// The end of the run at `t_s`: its outcome (a sentence, `completed: ...` or why it
+    /// ended) on `/commands`, then `summary.json`'s text on `/summary`.
+    pub fn end(&mut self, t_s: f64, outcome: &str, json: &str, out: &mut impl FnMut(Topic, u64, &[u8])) {
+        let level = if outcome.starts_with("completed") { Level::Info } else { Level::Warning };
+        self.command(t_s, level, outcome, out);
         out(Topic::Summary, time_ns(t_s), json.as_bytes());
     }
 }

@@ -192,11 +192,7 @@ fn serve(from: Receiver<Event>, mut encoder: Encoder, channels: Vec<Arc<RawChann
         match e {
             Event::Cycle(c) => encoder.cycle(&c, &mut log),
             Event::Command { t_s, level, text } => encoder.command(t_s, level, &text, &mut log),
-            Event::Summary { t_s, outcome, json } => {
-                let level = if outcome.starts_with("completed") { Level::Info } else { Level::Warning };
-                encoder.command(t_s, level, &outcome, &mut log);
-                encoder.summary(t_s, &json, &mut log);
-            }
+            Event::Summary { t_s, outcome, json } => encoder.end(t_s, &outcome, &json, &mut log),
             Event::End => {}
         }
     }

@@ -6,7 +6,7 @@
 //! It is written on the supervisor's own thread: encoding and writing a cycle costs
 //! about half a microsecond, less than handing it to another thread on two cores.
 
-use crate::channels::{control_state_time_and_tracking, time_ns, Encoder, Level, Topic};
+use crate::channels::{control_state_time_and_tracking, time_ns, Encoder, Topic};
 use crate::record::CycleRecord;
 use crate::results::WriteError;
 use foxglove::schemas::JointStates;
@@ -109,9 +109,7 @@ impl RunMcap {
         outcome: &str,
         summary_json: &str,
     ) -> Option<WriteError> {
-        let level = if outcome.starts_with("completed") { Level::Info } else { Level::Warning };
-        encoder.command(t_s, level, outcome, &mut |topic, ns, bytes| self.write(topic, ns, bytes));
-        encoder.summary(t_s, summary_json, &mut |topic, ns, bytes| self.write(topic, ns, bytes));
+        encoder.end(t_s, outcome, summary_json, &mut |topic, ns, bytes| self.write(topic, ns, bytes));
         if let Some(Err(e)) = self.out.as_mut().map(|o| o.finish()) {
             self.error.get_or_insert(mcap_error(&self.path, e));
         }
