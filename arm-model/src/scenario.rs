@@ -51,6 +51,8 @@ pub const MAX_OBSTACLE_RADIUS_M: f64 = 100.0;
 /// A finite rectangle side (`inf` is allowed as well).
 pub const MAX_RECTANGLE_SIDE_M: f64 = 1000.0;
 pub const MAX_BOUNDARY_LAYER_M: f64 = 10.0;
+/// Longest lifetime an outside sighting may be given: a minute.
+pub const MAX_INPUT_LIFETIME_S: f64 = 60.0;
 
 /// One link: a thin uniform rod driven by a joint with viscous friction.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -131,6 +133,34 @@ pub struct Rectangle {
     pub tip_exempt_m: f64,
 }
 
+/// What happens when an outside obstacle is not refreshed within its lifetime.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OnExpiry {
+    /// Abort the run, the arm braked, naming the obstacle: nobody knows where it is.
+    #[default]
+    Abort,
+    /// Take the obstacle out of the sets and go on (it may come back).
+    Remove,
+}
+
+/// Obstacles from outside the run, on the obstacle input service (SPEC section 12).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleInputSpec {
+    /// The ids outside processes may publish; a set with any other id is rejected.
+    pub ids: Vec<u32>,
+    #[serde(default)]
+    pub on_expiry: OnExpiry,
+    /// Longest lifetime a sighting may ask for, s; a longer one is rejected.
+    #[serde(default = "default_max_lifetime")]
+    pub max_lifetime_s: f64,
+}
+
+fn default_max_lifetime() -> f64 {
+    1.0
+}
+
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
@@ -151,6 +181,9 @@ pub struct Scenario {
     pub disk: Vec<Disk>,
     #[serde(default)]
     pub rectangle: Vec<Rectangle>,
+    /// Obstacles that outside processes publish while the run goes.
+    #[serde(default)]
+    pub obstacle_input: Option<ObstacleInputSpec>,
 }
 
 fn default_period() -> f64 {
@@ -192,6 +225,7 @@ const BUILTIN: &[(&str, &str)] = &[
     ("moving-obstacle", include_str!("../../scenarios/moving-obstacle.toml")),
     ("rectangle", include_str!("../../scenarios/rectangle.toml")),
     ("closing-disks", include_str!("../../scenarios/closing-disks.toml")),
+    ("outside-obstacles", include_str!("../../scenarios/outside-obstacles.toml")),
     ("paper-exact/wrap", include_str!("../../scenarios/paper-exact/wrap.toml")),
     ("paper-exact/two-obstacles", include_str!("../../scenarios/paper-exact/two-obstacles.toml")),
     ("paper-exact/moving-obstacle", include_str!("../../scenarios/paper-exact/moving-obstacle.toml")),
@@ -271,8 +305,14 @@ impl Scenario {
         }
     }
 
+    /// The scenario's own obstacles (disks and rectangles).
     pub fn obstacle_count(&self) -> usize {
         self.disk.len() + self.rectangle.len()
+    }
+
+    /// The ids outside processes may publish (none without `[obstacle_input]`).
+    pub fn input_ids(&self) -> &[u32] {
+        self.obstacle_input.as_ref().map_or(&[], |i| &i.ids)
     }
 
     /// Every obstacle at time `t`, disks first, then rectangles, in file order.
@@ -446,6 +486,31 @@ impl Scenario {
                 "disk".into(),
                 &format!("{} obstacles in all; at most {MAX_OBSTACLES}", self.obstacle_count()),
             );
+        }
+        if let Some(input) = &self.obstacle_input {
+            let room = MAX_OBSTACLES - self.obstacle_count();
+            if input.ids.is_empty() || input.ids.len() > room {
+                return bad(
+                    "obstacle_input.ids".into(),
+                    &format!(
+                        "must name 1 to {room} ids ({MAX_OBSTACLES} obstacles in all, {} of them the file's), names {}",
+                        self.obstacle_count(),
+                        input.ids.len()
+                    ),
+                );
+            }
+            if let Some(i) = (1..input.ids.len()).find(|&i| input.ids[..i].contains(&input.ids[i])) {
+                return bad(
+                    format!("obstacle_input.ids[{i}]"),
+                    &format!("id {} is named twice", input.ids[i]),
+                );
+            }
+            positive(
+                "obstacle_input.max_lifetime_s".into(),
+                input.max_lifetime_s,
+                MAX_INPUT_LIFETIME_S,
+                " s",
+            )?;
         }
         for (i, d) in self.disk.iter().enumerate() {
             path(&format!("disk[{i}].centre"), &d.centre)?;

@@ -232,3 +232,27 @@ fn a_desired_path_of_any_kind_must_stay_in_reach() {
     let gone = "start = [3.910672978251212, 0.5910404133226791]\nvelocity = [0.2, 0.0]";
     assert_names(&with(CLOSING, desired, gone), "desired");
 }
+
+const OUTSIDE: &str = include_str!("../../scenarios/outside-obstacles.toml");
+
+#[test]
+fn bad_obstacle_input_declarations_name_their_field() {
+    let ids = "ids = [1, 2, 3]";
+    assert!(assert_names(&with(OUTSIDE, ids, "ids = [1, 2, 1]"), "obstacle_input.ids[2]").contains("twice"));
+    assert_names(&with(OUTSIDE, ids, "ids = []"), "obstacle_input.ids");
+    // Eight obstacles in all: wrap has one of its own, so seven ids at most.
+    let wrap_with = |ids: &str| format!("{WRAP}\n[obstacle_input]\n{ids}\n");
+    Scenario::from_toml(&wrap_with("ids = [1, 2, 3, 4, 5, 6, 7]"), "ok.toml").expect("seven ids fit");
+    let problem = assert_names(&wrap_with("ids = [1, 2, 3, 4, 5, 6, 7, 8]"), "obstacle_input.ids");
+    assert!(problem.contains("1 of them the file's"), "{problem}");
+    let life = "max_lifetime_s = 1.0";
+    assert_names(&with(OUTSIDE, life, "max_lifetime_s = 0.0"), "obstacle_input.max_lifetime_s");
+    assert_names(&with(OUTSIDE, life, "max_lifetime_s = 1e9"), "obstacle_input.max_lifetime_s");
+    let expiry = r#"on_expiry = "abort""#;
+    let Err(ScenarioError::Parse { message, .. }) =
+        Scenario::from_toml(&with(OUTSIDE, expiry, r#"on_expiry = "ignore""#), "x.toml")
+    else {
+        panic!("an unknown on_expiry must not load")
+    };
+    assert!(message.contains("abort") && message.contains("remove"), "{message}");
+}

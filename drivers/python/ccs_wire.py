@@ -24,6 +24,7 @@ CONTROLLER_STATUS = "controller_status"
 CONTROLLER_WAKE = "controller_wake"
 DRIVER_WAKE = "driver_wake"
 HEARTBEAT = "heartbeat"
+OBSTACLE_INPUT = "obstacle_input"
 SERVICES = {
     "JOINT_STATE": JOINT_STATE,
     "JOINT_TORQUE": JOINT_TORQUE,
@@ -33,10 +34,11 @@ SERVICES = {
     "CONTROLLER_WAKE": CONTROLLER_WAKE,
     "DRIVER_WAKE": DRIVER_WAKE,
     "HEARTBEAT": HEARTBEAT,
+    "OBSTACLE_INPUT": OBSTACLE_INPUT,
 }
 # The publish-subscribe services (the others, and joint_state and joint_torque too, are
 # also event services of the same name).
-TOPICS = [JOINT_STATE, JOINT_TORQUE, OBSTACLES, COMMAND, CONTROLLER_STATUS, HEARTBEAT]
+TOPICS = [JOINT_STATE, JOINT_TORQUE, OBSTACLES, COMMAND, CONTROLLER_STATUS, HEARTBEAT, OBSTACLE_INPUT]
 
 # The contract's timing (ipc_types::contract).
 PERIOD_NS = 1_000_000
@@ -63,6 +65,9 @@ RECORD_BUFFER = 4096
 OBSTACLE_BUFFER = 256
 COMMAND_BUFFER = 8
 HEARTBEAT_BUFFER = 4
+# Obstacle input: what the supervisor may find waiting, and how many may publish.
+INPUT_BUFFER = 64
+INPUT_PUBLISHERS = 4
 EVENT_MAX_NOTIFIERS = 8
 EVENT_MAX_LISTENERS = 4
 EVENT_MAX_NODES = 16
@@ -75,6 +80,9 @@ def topic_qos(name: str) -> dict:
               HEARTBEAT: HEARTBEAT_BUFFER}
     if name in single:
         return {"max_buffer": single[name], "max_publishers": 1, "max_subscribers": 8, "max_nodes": 16}
+    if name == OBSTACLE_INPUT:
+        return {"max_buffer": INPUT_BUFFER, "max_publishers": INPUT_PUBLISHERS, "max_subscribers": 8,
+                "max_nodes": 16}
     return {"max_buffer": RECORD_BUFFER, "max_publishers": 2, "max_subscribers": 8, "max_nodes": 16}
 
 
@@ -150,6 +158,10 @@ CONTROLLER_FAULT = {
     "SUPERVISOR_TIMEOUT": 1 << 3,
     "STATE_INVALID": 1 << 4,
 }
+# ObstacleSample.kind and InputObstacle.kind (ipc_types::obstacle_kind).
+DISK = 0
+BOX = 1
+OBSTACLE_KIND = {"DISK": DISK, "BOX": BOX}
 # *_granted bits (ipc_types::rt_granted).
 RT_GRANTED = {"PINNED": 1 << 0, "SCHED_FIFO": 1 << 1, "MLOCKALL": 1 << 2}
 BITS = {"driver_fault": DRIVER_FAULT, "controller_fault": CONTROLLER_FAULT, "rt_granted": RT_GRANTED}
@@ -237,6 +249,40 @@ class ObstacleSet(ctypes.Structure):
         return "ccs::ObstacleSet"
 
 
+class InputObstacle(ctypes.Structure):
+    """One obstacle seen from outside: id (declared by the scenario's [obstacle_input]),
+    kind (DISK or BOX), position at the stamp, velocity, shape, SOI and lifetime."""
+    _fields_ = [
+        ("id", ctypes.c_uint32),
+        ("kind", ctypes.c_uint32),
+        ("position", ctypes.c_double * 2),
+        ("velocity", ctypes.c_double * 2),
+        ("size", ctypes.c_double * 2),
+        ("radius", ctypes.c_double),
+        ("soi", ctypes.c_double),
+        ("lifetime_s", ctypes.c_double),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "ccs::InputObstacle"
+
+
+class ObstacleInput(ctypes.Structure):
+    """A stamped set of obstacles (stamp: CLOCK_MONOTONIC ns of this machine)."""
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("stamp_ns", ctypes.c_uint64),
+        ("count", ctypes.c_uint32),
+        ("_pad", ctypes.c_uint32),
+        ("obstacles", InputObstacle * MAX_OBSTACLES),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "ccs::ObstacleInput"
+
+
 class RunCommand(ctypes.Structure):
     _fields_ = [
         ("seq", ctypes.c_uint64),
@@ -279,7 +325,8 @@ class Heartbeat(ctypes.Structure):
         return "ccs::Heartbeat"
 
 
-ALL = [JointState, JointTorque, ObstacleSample, ObstacleSet, RunCommand, ControllerStatus, Heartbeat]
+ALL = [JointState, JointTorque, ObstacleSample, ObstacleSet, RunCommand, ControllerStatus, Heartbeat,
+       InputObstacle, ObstacleInput]
 
 
 def layout() -> dict:
@@ -297,6 +344,7 @@ def layout() -> dict:
         "codes": {c.__name__: {code_name(m): int(m) for m in c} for c in CODES},
         "bits": BITS,
         "contract": CONTRACT,
+        "obstacle_kind": OBSTACLE_KIND,
         "limits": {"MAX_JOINTS": MAX_JOINTS, "MAX_OBSTACLES": MAX_OBSTACLES},
         "services": SERVICES,
         "qos": {
@@ -305,6 +353,8 @@ def layout() -> dict:
             "OBSTACLE_BUFFER": OBSTACLE_BUFFER,
             "COMMAND_BUFFER": COMMAND_BUFFER,
             "HEARTBEAT_BUFFER": HEARTBEAT_BUFFER,
+            "INPUT_BUFFER": INPUT_BUFFER,
+            "INPUT_PUBLISHERS": INPUT_PUBLISHERS,
             "EVENT_MAX_NOTIFIERS": EVENT_MAX_NOTIFIERS,
             "EVENT_MAX_LISTENERS": EVENT_MAX_LISTENERS,
             "EVENT_MAX_NODES": EVENT_MAX_NODES,

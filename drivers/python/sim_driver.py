@@ -43,6 +43,7 @@ import tomllib
 import iceoryx2 as iox2
 import numpy as np
 
+import ccs_ports
 import ccs_wire as w
 
 HOLD_CYCLES = w.HOLD_CYCLES
@@ -179,14 +180,7 @@ def check_torque(tau, n, limit):
 
 class Ports:
     def __init__(self, run):
-        cfg = domain_config(run)
-        self.node = (
-            iox2.NodeBuilder.new()
-            .name(iox2.NodeName.new("py-sim-driver"))
-            .config(cfg)
-            .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
-            .create(iox2.ServiceType.Ipc)
-        )
+        self.node = ccs_ports.node(run, "py-sim-driver")
         try:
             self.state_out = self.topic(run, w.JOINT_STATE, w.JointState).publisher_builder().max_loaned_samples(2).create()
         except Exception as e:
@@ -203,30 +197,10 @@ class Ports:
         self.wake = EventWait(self.event(run, w.DRIVER_WAKE))
 
     def topic(self, run, name, payload):
-        # The same QoS as the Rust side (ipc_types::qos), so either may create it.
-        qos = w.topic_qos(name)
-        return (
-            self.node.service_builder(iox2.ServiceName.new(w.service_name(run, name)))
-            .publish_subscribe(payload)
-            .history_size(0)
-            .subscriber_max_buffer_size(qos["max_buffer"])
-            .subscriber_max_borrowed_samples(2)
-            .enable_safe_overflow(True)
-            .max_publishers(qos["max_publishers"])
-            .max_subscribers(qos["max_subscribers"])
-            .max_nodes(qos["max_nodes"])
-            .open_or_create()
-        )
+        return ccs_ports.topic(self.node, run, name, payload)
 
     def event(self, run, name):
-        return (
-            self.node.service_builder(iox2.ServiceName.new(w.service_name(run, name)))
-            .event()
-            .max_notifiers(w.EVENT_MAX_NOTIFIERS)
-            .max_listeners(w.EVENT_MAX_LISTENERS)
-            .max_nodes(w.EVENT_MAX_NODES)
-            .open_or_create()
-        )
+        return ccs_ports.event(self.node, run, name)
 
     def publish(self, state):
         state.published_ns = time.monotonic_ns()
@@ -387,27 +361,6 @@ def torque_poll_until(wait, lockstep, published_ns, until_ns):
     return 0
 
 
-def domain_config(run):
-    cfg = iox2.config.default()
-    cfg.global_cfg.prefix = iox2.FileName.new(w.domain_prefix(run))
-    return cfg
-
-
-def remove_leftovers(run):
-    """As the Rust plant does: the last process out of a run (a driver may outlive its
-    supervisor) removes what iceoryx2 leaves of the run's domain in shared memory (its
-    management segment) once no node of the run is left, alive or dead."""
-    if iox2.Node.list(iox2.ServiceType.Ipc, domain_config(run)):
-        return
-    prefix = w.domain_prefix(run)
-    for name in os.listdir("/dev/shm"):
-        if name.startswith(prefix):
-            try:
-                os.remove(os.path.join("/dev/shm", name))
-            except OSError:
-                pass
-
-
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", required=True, help="scenario TOML file (the arm is read from it)")
@@ -423,7 +376,7 @@ def main():
     args = ap.parse_args()
     code = drive(args)
     # drive's node is gone with its frame (no reference cycles hold it).
-    remove_leftovers(args.run)
+    ccs_ports.remove_leftovers(args.run)
     return code
 
 

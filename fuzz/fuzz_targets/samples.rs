@@ -1,12 +1,14 @@
 //! Arbitrary bytes as every wire sample, checked as the stack checks what another
-//! process publishes (`transport::validate`, `transport::convert::set_from_wire`):
+//! process publishes (`transport::validate`, `transport::convert::set_from_wire`, `input_from_wire`):
 //! never a panic, and a state that passes is one the stack can use (finite, bounded,
 //! the arm's joint count, a known status).
 #![no_main]
 
-use ipc_types::{contract, ControllerStatus, Heartbeat, JointState, JointTorque, ObstacleSet, RunCommand};
+use ipc_types::{
+    contract, ControllerStatus, Heartbeat, JointState, JointTorque, ObstacleInput, ObstacleSet, RunCommand,
+};
 use libfuzzer_sys::fuzz_target;
-use transport::convert::set_from_wire;
+use transport::convert::{input_from_wire, set_from_wire};
 use transport::heartbeat::HeartbeatWatch;
 use transport::validate::{check_torque, from_bytes, CommandCheck, SeqRule, StateCheck, StatusCheck};
 
@@ -34,6 +36,13 @@ fuzz_target!(|data: &[u8]| {
     let mut obstacles = arrayvec::ArrayVec::new();
     if set_from_wire(&from_bytes::<ObstacleSet>(data), &mut obstacles).is_ok() {
         assert!(obstacles.iter().all(|o| o.position.iter().all(|x| x.is_finite()) && o.soi > 0.0));
+    }
+    let mut sightings = arrayvec::ArrayVec::new();
+    if input_from_wire(&from_bytes::<ObstacleInput>(data), &[1, 2, 3], 1.0, &mut sightings).is_ok() {
+        assert!(sightings.iter().all(|s| s.obstacle.position.iter().all(|x| x.is_finite())
+            && s.obstacle.soi > s.obstacle.radius
+            && s.lifetime_s > 0.0
+            && s.lifetime_s <= 1.0));
     }
     let mut watch = HeartbeatWatch::default();
     watch.heard(&from_bytes::<Heartbeat>(data), NOW);

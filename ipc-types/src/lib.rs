@@ -35,6 +35,9 @@ pub mod service {
     /// `Heartbeat`, supervisor -> driver and controller, every
     /// [`crate::contract::HEARTBEAT_PERIOD_NS`] for the whole run.
     pub const HEARTBEAT: &str = "heartbeat";
+    /// `ObstacleInput`, any process (perception, a script, the Zenoh bridge) ->
+    /// supervisor: obstacles seen from outside, merged into the run's sets.
+    pub const OBSTACLE_INPUT: &str = "obstacle_input";
 }
 
 /// The contract's timing: every driver, controller and supervisor uses these numbers.
@@ -74,6 +77,11 @@ pub mod qos {
     pub const OBSTACLE_BUFFER: usize = 256;
     pub const COMMAND_BUFFER: usize = 8;
     pub const HEARTBEAT_BUFFER: usize = 4;
+    /// Obstacle inputs the supervisor may find waiting: it reads them every
+    /// millisecond, and a perception process publishes at tens of hertz.
+    pub const INPUT_BUFFER: usize = 64;
+    /// Processes that may feed one run's obstacle input at once.
+    pub const INPUT_PUBLISHERS: usize = 4;
 
     /// The QoS of one topic.
     #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -94,6 +102,7 @@ pub mod qos {
             service::OBSTACLES => (OBSTACLE_BUFFER, 1),
             service::COMMAND => (COMMAND_BUFFER, 1),
             service::HEARTBEAT => (HEARTBEAT_BUFFER, 1),
+            service::OBSTACLE_INPUT => (INPUT_BUFFER, INPUT_PUBLISHERS),
             // A restarted controller may overlap its predecessor for a moment.
             _ => (RECORD_BUFFER, 2),
         };
@@ -297,6 +306,46 @@ pub struct ObstacleSet {
     pub obstacles: [ObstacleSample; MAX_OBSTACLES],
 }
 
+/// One obstacle as an outside process saw it: `kind` and the shape fields as in
+/// [`ObstacleSample`] (disks and finite boxes only), where it was at the input's stamp
+/// and how fast it moves, and how long this sighting stays good.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("ccs::InputObstacle")]
+#[repr(C)]
+pub struct InputObstacle {
+    /// One of the ids the scenario's `[obstacle_input]` declares.
+    pub id: u32,
+    /// One of [`obstacle_kind`].
+    pub kind: u32,
+    /// Disk centre or box lower-left corner at the stamp, m.
+    pub position: [f64; 2],
+    /// m/s; the supervisor moves the obstacle on at this velocity until it expires.
+    pub velocity: [f64; 2],
+    /// Box sides, m (0 for a disk).
+    pub size: [f64; 2],
+    /// Disk radius, m (0 for a box).
+    pub radius: f64,
+    /// Disk SOI radius, or the box's boundary-layer thickness, m.
+    pub soi: f64,
+    /// The sighting is good until stamp + lifetime; not refreshed by then, the scenario's
+    /// `on_expiry` decides (default: abort, the arm braked).
+    pub lifetime_s: f64,
+}
+
+/// A stamped set of obstacles from outside the run, on [`service::OBSTACLE_INPUT`].
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("ccs::ObstacleInput")]
+#[repr(C)]
+pub struct ObstacleInput {
+    /// The publisher's own count; for its logs and for the record.
+    pub seq: u64,
+    /// When the obstacles were where the set says (`CLOCK_MONOTONIC` ns of this machine).
+    pub stamp_ns: u64,
+    pub count: u32,
+    pub _pad: u32,
+    pub obstacles: [InputObstacle; MAX_OBSTACLES],
+}
+
 wire_code! {
     /// `RunCommand::command`.
     CommandKind {
@@ -411,7 +460,9 @@ zeroed_default!(
     ObstacleSet,
     RunCommand,
     ControllerStatus,
-    Heartbeat
+    Heartbeat,
+    InputObstacle,
+    ObstacleInput
 );
 
 #[cfg(test)]
@@ -430,12 +481,15 @@ mod tests {
         assert_eq!(size_of::<RunCommand>(), 8 * 2 + 4 * 2);
         assert_eq!(size_of::<ControllerStatus>(), 8 * 2 + 4 * 6);
         assert_eq!(size_of::<Heartbeat>(), 8 * 2);
+        assert_eq!(size_of::<InputObstacle>(), 4 * 2 + 8 * 9);
+        assert_eq!(size_of::<ObstacleInput>(), 8 * 2 + 4 * 2 + MAX_OBSTACLES * size_of::<InputObstacle>());
         for a in [
             align_of::<JointState>(),
             align_of::<JointTorque>(),
             align_of::<ObstacleSet>(),
             align_of::<RunCommand>(),
             align_of::<ControllerStatus>(),
+            align_of::<ObstacleInput>(),
         ] {
             assert_eq!(a, 8);
         }

@@ -51,6 +51,11 @@ fn rust_layouts() -> BTreeMap<&'static str, Layout> {
             layout!(ControllerStatus { seq, compute_ns, active, faults, ready, aborting, rt_granted, _pad }),
         ),
         ("ccs::Heartbeat", layout!(Heartbeat { seq, issued_ns })),
+        (
+            "ccs::InputObstacle",
+            layout!(InputObstacle { id, kind, position, velocity, size, radius, soi, lifetime_s }),
+        ),
+        ("ccs::ObstacleInput", layout!(ObstacleInput { seq, stamp_ns, count, _pad, obstacles })),
     ])
 }
 
@@ -181,6 +186,8 @@ fn the_contract_timing_and_limits_equal_the_rust_ones() {
         ("MAX_OBSTACLES".to_string(), MAX_OBSTACLES as u64),
     ]);
     assert_eq!(numbers(&py["limits"], "limits"), limits);
+    let kinds = named!(obstacle_kind { DISK, BOX });
+    assert_eq!(numbers(&py["obstacle_kind"], "obstacle_kind"), kinds);
 }
 
 #[test]
@@ -196,6 +203,7 @@ fn every_service_and_its_qos_equal_the_rust_ones() {
             ("CONTROLLER_WAKE", service::CONTROLLER_WAKE),
             ("DRIVER_WAKE", service::DRIVER_WAKE),
             ("HEARTBEAT", service::HEARTBEAT),
+            ("OBSTACLE_INPUT", service::OBSTACLE_INPUT),
         ]
         .map(|(k, v)| (k.to_string(), serde_json::Value::from(v))),
     );
@@ -210,6 +218,7 @@ fn every_service_and_its_qos_equal_the_rust_ones() {
         service::COMMAND,
         service::CONTROLLER_STATUS,
         service::HEARTBEAT,
+        service::OBSTACLE_INPUT,
     ];
     assert_eq!(py["qos"]["topics"].as_object().map(|o| o.len()), Some(topics.len()), "the same topics");
     for name in topics {
@@ -227,6 +236,8 @@ fn every_service_and_its_qos_equal_the_rust_ones() {
         OBSTACLE_BUFFER,
         COMMAND_BUFFER,
         HEARTBEAT_BUFFER,
+        INPUT_BUFFER,
+        INPUT_PUBLISHERS,
         EVENT_MAX_NOTIFIERS,
         EVENT_MAX_LISTENERS,
         EVENT_MAX_NODES

@@ -6,10 +6,12 @@
 //! for the rest, their descriptors derived from the structs below; Foxglove and
 //! Lichtblick decode both with no plug-in. Every message is stamped with its sim time.
 
+use crate::obstacle_input::AppliedInput;
 use crate::record::CycleRecord;
-use arm_model::obstacle::{Core, Obstacle, ObstacleList};
+use arm_model::obstacle::{Core, Obstacle};
 use arm_model::scenario::Scenario;
 use arm_model::MAX_LINKS;
+use arm_model::MAX_OBSTACLES;
 use foxglove::schemas::{
     line_primitive, log, Color, CubePrimitive, CylinderPrimitive, JointState, JointStates, LinePrimitive,
     Log, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, Vector3,
@@ -34,16 +36,19 @@ pub enum Topic {
     Commands,
     /// `summary.json`, once, at the end.
     Summary,
+    /// Each accepted outside obstacle input, as it was merged (JSON: replay reads it).
+    ObstacleInput,
 }
 
 impl Topic {
-    pub const ALL: [Topic; 6] = [
+    pub const ALL: [Topic; 7] = [
         Topic::JointStates,
         Topic::ControlState,
         Topic::Latency,
         Topic::Scene,
         Topic::Commands,
         Topic::Summary,
+        Topic::ObstacleInput,
     ];
 
     pub fn index(self) -> usize {
@@ -58,12 +63,13 @@ impl Topic {
             Topic::Scene => "/scene",
             Topic::Commands => "/commands",
             Topic::Summary => "/summary",
+            Topic::ObstacleInput => "/obstacle_input",
         }
     }
 
     pub fn message_encoding(self) -> String {
         match self {
-            Topic::Summary => "json".into(),
+            Topic::Summary | Topic::ObstacleInput => "json".into(),
             _ => "protobuf".into(),
         }
     }
@@ -76,12 +82,17 @@ impl Topic {
             Topic::Scene => SceneUpdate::get_schema(),
             Topic::Commands => Log::get_schema(),
             Topic::Summary => Some(Schema::new("ccs.Summary", "jsonschema", SUMMARY_SCHEMA.as_bytes())),
+            Topic::ObstacleInput => {
+                Some(Schema::new("ccs.ObstacleInput", "jsonschema", INPUT_SCHEMA.as_bytes()))
+            }
         }
     }
 }
 
 /// `summary.json` is documented in the README; the schema only says it is an object.
 const SUMMARY_SCHEMA: &str = r#"{"type":"object","title":"summary.json of the run"}"#;
+/// An accepted outside input (`obstacle_input::AppliedInput`); docs/obstacle-input.md.
+const INPUT_SCHEMA: &str = r#"{"type":"object","title":"an accepted obstacle input, as merged"}"#;
 
 /// The scene is drawn at 50 Hz of sim time, smooth enough to watch: encoding one costs
 /// about as much as all the other messages of three cycles (nested protobuf).
@@ -142,6 +153,23 @@ pub struct Cycle {
     /// Joint origins from the base, then the tip: `links + 1` points.
     pub points: [[f64; 2]; MAX_LINKS + 1],
     pub latency: Option<CycleLatency>,
+    /// The cycle's obstacle set: the first `obstacle_count`.
+    pub obstacles: [Obstacle; MAX_OBSTACLES],
+    pub obstacle_count: usize,
+}
+
+impl Cycle {
+    /// A copy of `obstacles` (at most [`MAX_OBSTACLES`]) for a cycle.
+    pub fn obstacle_array(obstacles: &[Obstacle]) -> ([Obstacle; MAX_OBSTACLES], usize) {
+        let mut out = [Obstacle::disk(Default::default(), 0.0, 0.0); MAX_OBSTACLES];
+        let n = obstacles.len().min(MAX_OBSTACLES);
+        out[..n].copy_from_slice(&obstacles[..n]);
+        (out, n)
+    }
+
+    pub fn obstacles(&self) -> &[Obstacle] {
+        &self.obstacles[..self.obstacle_count]
+    }
 }
 
 /// How a command is logged.
@@ -165,7 +193,6 @@ pub struct Encoder {
     scenario: Scenario,
     joints: JointStates,
     state: ControlState,
-    obstacles: ObstacleList,
     scene: SceneUpdate,
     next_scene_ns: u64,
     buf: Vec<u8>,
@@ -200,7 +227,6 @@ impl Encoder {
                 clearance_m: vec![0.0; scenario.links()],
                 ..Default::default()
             },
-            obstacles: ObstacleList::new(),
             scene: SceneUpdate::default(),
             next_scene_ns: 0,
             buf: Vec::with_capacity(4096),
@@ -281,8 +307,6 @@ impl Encoder {
     /// refilled in place, so a scene allocates nothing once the first is built.
     fn scene(&mut self, c: &Cycle, ns: u64, out: &mut impl FnMut(Topic, u64, &[u8])) {
         let r = &c.record;
-        // The obstacles of this instant, as the supervisor's monitor saw them.
-        self.scenario.obstacles_at(r.t, &mut self.obstacles);
         let mut scene = std::mem::take(&mut self.scene);
         if scene.entities.is_empty() {
             scene.entities = ["arm", "target", "obstacles", "soi"]
@@ -319,7 +343,8 @@ impl Encoder {
                 color: rgba(0.1, 0.7, 0.2, 1.0),
             });
             let (solid, zone) = (rgba(0.8, 0.2, 0.1, 0.9), rgba(1.0, 0.6, 0.1, 0.25));
-            for o in &self.obstacles {
+            // The obstacles of this instant, as the controller was given them.
+            for o in c.obstacles() {
                 match o.core {
                     Core::Point => {
                         obstacles.cylinders.push(disk(o, o.radius, -0.01, solid));
@@ -334,6 +359,14 @@ impl Encoder {
         }
         self.emit(Topic::Scene, ns, &scene, out);
         self.scene = scene;
+    }
+
+    /// An accepted outside input, merged at sim time `t_s`.
+    pub fn input(&mut self, t_s: f64, input: &AppliedInput, out: &mut impl FnMut(Topic, u64, &[u8])) {
+        self.buf.clear();
+        if serde_json::to_writer(&mut self.buf, input).is_ok() {
+            out(Topic::ObstacleInput, time_ns(t_s), &self.buf);
+        }
     }
 
     /// A command or decision of the supervisor at sim time `t_s`.

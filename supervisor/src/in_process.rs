@@ -76,7 +76,7 @@ fn run_n<const N: usize>(
         }
         tracking_was = tracking;
         let tau = control.torque(tracking, t, &sim.q, &sim.qd, &obstacles);
-        recorder.push(t, &sim.q, &sim.qd, &tau, &seen, tracking, None);
+        recorder.push(t, &sim.q, &sim.qd, &tau, &seen, tracking, None, &obstacles);
         if sim.try_step(&tau, period).is_err() {
             // The arm cannot be simulated on: the run ends here, named.
             abort.get_or_insert((
@@ -99,6 +99,7 @@ fn run_n<const N: usize>(
         overruns: 0,
         latency: None,
         run_id: None,
+        obstacle_input: None,
     };
     Ok((outcome, recorder.finish()))
 }

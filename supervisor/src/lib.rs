@@ -29,6 +29,7 @@ pub mod cpu;
 pub mod in_process;
 pub mod latency;
 pub mod live;
+pub mod obstacle_input;
 pub mod record;
 pub mod replay;
 pub mod results;

@@ -8,6 +8,7 @@
 //! backlog per client ([`CLIENT_BACKLOG`]; the SDK drops a slow client's oldest).
 
 use crate::channels::{Cycle, Encoder, Level, Topic};
+use crate::obstacle_input::AppliedInput;
 use arm_model::scenario::Scenario;
 use foxglove::{Context, PartialMetadata, RawChannel, WebSocketServer, WebSocketServerHandle};
 use std::net::SocketAddr;
@@ -50,6 +51,10 @@ enum Event {
         outcome: String,
         json: String,
     },
+    Input {
+        t_s: f64,
+        input: Box<AppliedInput>,
+    },
     /// The live view is finishing: what came before is sent, nothing after.
     End,
 }
@@ -80,6 +85,10 @@ impl LiveFeed {
 
     pub fn command(&self, t_s: f64, level: Level, text: &str) {
         self.offer(Event::Command { t_s, level, text: text.into() });
+    }
+
+    pub fn input(&self, t_s: f64, input: &AppliedInput) {
+        self.offer(Event::Input { t_s, input: Box::new(input.clone()) });
     }
 
     pub fn summary(&self, t_s: f64, outcome: &str, json: &str) {
@@ -193,6 +202,7 @@ fn serve(from: Receiver<Event>, mut encoder: Encoder, channels: Vec<Arc<RawChann
             Event::Cycle(c) => encoder.cycle(&c, &mut log),
             Event::Command { t_s, level, text } => encoder.command(t_s, level, &text, &mut log),
             Event::Summary { t_s, outcome, json } => encoder.end(t_s, &outcome, &json, &mut log),
+            Event::Input { t_s, input } => encoder.input(t_s, &input, &mut log),
             Event::End => {}
         }
     }

@@ -10,6 +10,7 @@
 
 use crate::channels::{Cycle, CycleLatency, Encoder, Level};
 use crate::live::LiveFeed;
+use crate::obstacle_input::{AppliedInput, Rejection};
 use crate::results::{csv_header, csv_row, RunStats, WriteError, TRAJECTORY_CSV};
 use crate::run_mcap::RunMcap;
 use crate::safety::{Observation, SafetyMonitor};
@@ -296,6 +297,7 @@ impl<const N: usize> Recorder<N> {
         seen: &Observation,
         tracking: bool,
         latency: Option<CycleLatency>,
+        obstacles: &[Obstacle],
     ) {
         let (clearance, link) = seen.min_clearance.unwrap_or((f64::INFINITY, 0));
         let pose = Pose::new(&self.lengths, q);
@@ -322,7 +324,15 @@ impl<const N: usize> Recorder<N> {
         for (p, j) in points.iter_mut().zip(pose.joint.iter().chain([&pose.tip])) {
             *p = [j.x, j.y];
         }
-        let cycle = Cycle { record: row, link_clearance: seen.link_clearance, points, latency };
+        let (obstacles, obstacle_count) = Cycle::obstacle_array(obstacles);
+        let cycle = Cycle {
+            record: row,
+            link_clearance: seen.link_clearance,
+            points,
+            latency,
+            obstacles,
+            obstacle_count,
+        };
         if let Some((file, encoder)) = self.mcap.as_mut() {
             encoder.cycle(&cycle, &mut |topic, ns, bytes| file.write(topic, ns, bytes));
             if flushed {
@@ -341,6 +351,26 @@ impl<const N: usize> Recorder<N> {
         }
         if let Some(live) = &self.live {
             live.command(t, level, text);
+        }
+    }
+
+    /// Records an accepted outside obstacle input (`run.mcap`'s `/obstacle_input`).
+    pub fn input(&mut self, input: &AppliedInput) {
+        let t = self.last_t;
+        if let Some((file, encoder)) = self.mcap.as_mut() {
+            encoder.input(t, input, &mut |topic, ns, bytes| file.write(topic, ns, bytes));
+        }
+        if let Some(live) = &self.live {
+            live.input(t, input);
+        }
+    }
+
+    /// Logs a refused outside input on `/commands`: the first ten, then every tenfold
+    /// count, so a publisher gone wrong cannot flood the record.
+    pub fn input_rejected(&mut self, t: f64, why: &Rejection, count: u64) {
+        let ten_fold = count.checked_ilog10().is_some_and(|e| 10u64.pow(e) == count);
+        if count <= 10 || ten_fold {
+            self.command(t, Level::Warning, &format!("obstacle input rejected ({count} so far): {why}"));
         }
     }
 

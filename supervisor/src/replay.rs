@@ -11,12 +11,14 @@
 //! guard, as the recorded torques were.
 
 use crate::in_process::CycleControl;
+use crate::obstacle_input::{AppliedInput, Merge};
 use crate::record::CycleRecord;
 use crate::results::{read_trajectory, SCENARIO_TOML, TRAJECTORY_CSV};
-use crate::run_mcap::{read_cycles, RUN_MCAP};
+use crate::run_mcap::{read_run, Recorded, RUN_MCAP};
 use arm_model::obstacle::ObstacleList;
 use arm_model::scenario::Scenario;
 use arm_model::{with_links, Joints};
+use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
@@ -27,6 +29,10 @@ pub enum ReplayError {
     Links { file: PathBuf, links: usize },
     #[error("{file}: line {line}: a {got}-link row in a {want}-link run")]
     RowLinks { file: PathBuf, line: u64, got: usize, want: usize },
+    #[error("{dir}: the run took obstacles from its input service, which only run.mcap records: replay it --from mcap")]
+    InputNeedsMcap { dir: PathBuf },
+    #[error("{file}: an obstacle input of kind `{kind}`, which this build does not know")]
+    InputKind { file: PathBuf, kind: String },
 }
 
 /// The first cycle whose replayed torque differs from the recorded one.
@@ -84,6 +90,9 @@ pub fn replay(dir: &Path, source: Source) -> Result<Replay, ReplayError> {
         Source::Mcap => true,
         Source::Csv => false,
     };
+    if !mcap && scenario.obstacle_input.is_some() {
+        return Err(ReplayError::InputNeedsMcap { dir: dir.to_path_buf() });
+    }
     with_links!(scenario.links(), N => replay_n::<N>(&scenario, dir, mcap))
         .unwrap_or_else(|| Err(ReplayError::Links { file, links: scenario.links() }))
 }
@@ -93,6 +102,9 @@ fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path, mcap: bool) -> Resu
     let file = dir.join(name);
     let read_err = |message: String| ReplayError::Read { file: file.clone(), message };
     let mut control = CycleControl::<N>::new(scenario);
+    // The sets are built as the supervisor built them: each input merged from its cycle on.
+    let mut merge = Merge::new(scenario);
+    let mut bad_kind = None;
     let mut obstacles = ObstacleList::new();
     let mut out = Replay {
         source: name,
@@ -104,14 +116,29 @@ fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path, mcap: bool) -> Resu
         truncated_tail: false,
     };
     let mut wrong_links = None;
-    let each = |r: &CycleRecord| {
+    // `inputs`: the recorded inputs read but not yet merged.
+    let mut each = |r: &CycleRecord, inputs: &mut VecDeque<AppliedInput>| {
         if r.links != N {
             wrong_links.get_or_insert((out.cycles + 2, r.links));
             return;
         }
         let q = Joints::<N>::from_column_slice(r.theta());
         let qd = Joints::<N>::from_column_slice(r.theta_dot());
-        scenario.obstacles_at(r.t, &mut obstacles);
+        while inputs.front().is_some_and(|i| i.from_cycle <= out.cycles) {
+            let Some(input) = inputs.pop_front() else { break };
+            let sightings: Option<Vec<_>> = input.obstacles.iter().map(|o| o.sighting()).collect();
+            match sightings {
+                Some(s) => merge.apply(input.t_s, &s),
+                None => {
+                    let kind =
+                        input.obstacles.iter().find(|o| o.sighting().is_none()).map(|o| o.kind.clone());
+                    if bad_kind.is_none() {
+                        bad_kind = kind;
+                    }
+                }
+            }
+        }
+        merge.set_at(r.t, &mut obstacles, |_| {});
         let tau = control.torque(r.tracking, r.t, &q, &qd, &obstacles);
         for (j, (&a, &b)) in r.tau().iter().zip(tau.iter()).enumerate() {
             out.max_abs_diff[j] = out.max_abs_diff[j].max((b - a).abs());
@@ -126,11 +153,22 @@ fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path, mcap: bool) -> Resu
     };
     let truncated = if mcap {
         let bytes = std::fs::read(&file).map_err(|e| read_err(e.to_string()))?;
-        read_cycles(&bytes, N, each).map_err(read_err)?
+        let mut inputs = VecDeque::new();
+        read_run(&bytes, N, |item| match item {
+            Recorded::Cycle(r) => each(r, &mut inputs),
+            Recorded::Input(i) => inputs.push_back(i),
+        })
+        .map_err(read_err)?
     } else {
         let input = std::fs::File::open(&file).map_err(|e| read_err(e.to_string()))?;
-        read_trajectory(std::io::BufReader::new(input), each).map_err(read_err)?.truncated_tail
+        let mut none = VecDeque::new();
+        read_trajectory(std::io::BufReader::new(input), |r| each(r, &mut none))
+            .map_err(read_err)?
+            .truncated_tail
     };
+    if let Some(kind) = bad_kind {
+        return Err(ReplayError::InputKind { file, kind });
+    }
     if let Some((line, got)) = wrong_links {
         return Err(ReplayError::RowLinks { file, line, got, want: N });
     }

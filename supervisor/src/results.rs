@@ -3,6 +3,7 @@
 //! (from a [`RunStats`] accumulated row by row, so it can be rebuilt from the CSV
 //! alone when the supervisor died).
 
+use crate::obstacle_input::InputStats;
 use crate::record::CycleRecord;
 use crate::safety::AbortReason;
 use arm_model::MAX_LINKS;
@@ -54,6 +55,8 @@ pub struct Outcome {
     pub latency: Option<Latency>,
     /// The iceoryx2 domain of a three-process run.
     pub run_id: Option<String>,
+    /// What the obstacle input service brought, if the scenario declares one.
+    pub obstacle_input: Option<InputStats>,
 }
 
 /// `summary.json`: the keys of SPEC section 6, with these names.
@@ -86,6 +89,10 @@ pub struct Summary {
     pub latency_us: Option<Latency>,
     /// The run's iceoryx2 domain (`ccs<run_id>_`), three-process modes only.
     pub run_id: Option<String>,
+    /// Outside obstacle sets accepted, rejected (and the first reason), and outside
+    /// obstacles expired: only for a scenario with `[obstacle_input]`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub obstacle_input: Option<InputStats>,
 }
 
 impl Summary {
@@ -108,6 +115,7 @@ impl Summary {
             overruns: Some(outcome.overruns),
             latency_us: outcome.latency,
             run_id: outcome.run_id.clone(),
+            obstacle_input: outcome.obstacle_input.clone(),
             ..Summary::of_rows(stats, outcome.redundancy)
         }
     }
@@ -160,6 +168,7 @@ impl Summary {
             overruns: None,
             latency_us: None,
             run_id: None,
+            obstacle_input: None,
         }
     }
 

@@ -7,6 +7,7 @@
 //! about half a microsecond, less than handing it to another thread on two cores.
 
 use crate::channels::{control_state_time_and_tracking, time_ns, Encoder, Topic};
+use crate::obstacle_input::AppliedInput;
 use crate::record::CycleRecord;
 use crate::results::WriteError;
 use foxglove::schemas::JointStates;
@@ -127,14 +128,32 @@ impl RunMcap {
 /// chunk (a record longer than its chunk overflows a subtraction; found by the bounded
 /// fuzz test in `tests/mcap.rs`): such a panic is caught and is an error like any other.
 pub fn read_cycles(bytes: &[u8], links: usize, mut each: impl FnMut(&CycleRecord)) -> Result<bool, String> {
-    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| read_cycles_unguarded(bytes, links, &mut each)))
+    read_run(bytes, links, |item| {
+        if let Recorded::Cycle(r) = item {
+            each(r);
+        }
+    })
+}
+
+/// What [`read_run`] hands over, in the file's order.
+#[derive(Debug)]
+pub enum Recorded<'a> {
+    Cycle(&'a CycleRecord),
+    /// An accepted outside obstacle input (`/obstacle_input`): it comes before the row
+    /// of the first cycle whose set holds it.
+    Input(AppliedInput),
+}
+
+/// [`read_cycles`], with the outside obstacle inputs between the cycles.
+pub fn read_run(bytes: &[u8], links: usize, mut each: impl FnMut(Recorded<'_>)) -> Result<bool, String> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| read_run_unguarded(bytes, links, &mut each)))
         .unwrap_or_else(|_| Err("damaged: the MCAP reader gave up on it".into()))
 }
 
-fn read_cycles_unguarded(
+fn read_run_unguarded(
     bytes: &[u8],
     links: usize,
-    each: &mut impl FnMut(&CycleRecord),
+    each: &mut impl FnMut(Recorded<'_>),
 ) -> Result<bool, String> {
     let stream = mcap::MessageStream::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
         .map_err(|e| e.to_string())?;
@@ -170,8 +189,13 @@ fn read_cycles_unguarded(
                 }
                 r.t = t;
                 r.tracking = tracking;
-                each(&r);
+                each(Recorded::Cycle(&r));
                 cycles += 1;
+            }
+            "/obstacle_input" => {
+                let input = serde_json::from_slice(&m.data)
+                    .map_err(|e| format!("after cycle {cycles}: /obstacle_input does not decode: {e}"))?;
+                each(Recorded::Input(input));
             }
             _ => {}
         }

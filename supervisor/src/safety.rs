@@ -72,6 +72,9 @@ pub enum AbortReason {
     SupervisorStalled { ms: u64 },
     /// The driver made a safe stop of its own, for this cause.
     DriverSafeStop { peer: &'static str, cause: &'static str },
+    /// An outside obstacle was not refreshed within its lifetime, and the scenario says
+    /// to abort for that (the default).
+    ObstacleExpired(crate::obstacle_input::Expired),
 }
 
 impl std::fmt::Display for AbortReason {
@@ -95,6 +98,11 @@ impl std::fmt::Display for AbortReason {
             }
             AbortReason::DriverSafeStop { peer, cause } => write!(f, "{peer} made a safe stop: {cause}"),
             AbortReason::Misbehaved { peer, detail } => write!(f, "{peer} misbehaved: {detail}"),
+            AbortReason::ObstacleExpired(e) => write!(
+                f,
+                "obstacle input {} was not refreshed within its lifetime of {} s (last seen at t = {:.3} s)",
+                e.id, e.lifetime_s, e.seen_at_s
+            ),
             AbortReason::SupervisorStalled { ms } => {
                 write!(f, "the supervisor stalled for {ms} ms (stopped or starved of CPU); its peers braked and left")
             }

@@ -22,8 +22,8 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
 use ipc_types::{
-    contract, service, CommandKind, ControllerStatus, DriverStatus, Heartbeat, JointState, JointTorque,
-    ObstacleSet, Reason, RunCommand,
+    contract, qos, service, CommandKind, ControllerStatus, DriverStatus, Heartbeat, JointState, JointTorque,
+    ObstacleInput, ObstacleSet, Reason, RunCommand,
 };
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
@@ -127,8 +127,10 @@ pub fn run(scenario: &Scenario, opts: &StackOptions) -> Result<StackRun, StackEr
     // One owner per run: nothing is touched, not even the leftovers, if it is taken.
     domain.claim(matches!(opts.driver, Driver::External { .. }))?;
     // A run whose every process the supervisor starts keeps iceoryx2's files on tmpfs;
-    // an external driver looks for them where the driver guide says.
-    let domain = if opts.driver == Driver::Sim { domain.with_private_root()? } else { domain };
+    // an external driver, and an outside obstacle publisher, look for them where the
+    // driver guide says.
+    let outsiders = opts.driver != Driver::Sim || scenario.obstacle_input.is_some();
+    let domain = if outsiders { domain } else { domain.with_private_root()? };
     let result = with_links!(scenario.links(), N => run_n::<N>(scenario, opts, &domain))
         .unwrap_or(Err(StackError::Links(scenario.links())));
     domain.remove_leftovers();
@@ -249,10 +251,10 @@ impl Heartbeats {
     }
 }
 
-/// Publishes the obstacle set of every cycle, in order, up to a cycle.
+/// Publishes the obstacle set of every cycle, in order, up to a cycle: the sets
+/// [`Supervision`] builds, outside input merged in.
 struct ObstacleSets {
     out: Publisher<ipc::Service, ObstacleSet, ()>,
-    next: u64,
     /// Lockstep: the controller may be waiting for a cycle's exact set, so new sets
     /// wake it. In realtime it never waits for one (it brakes without), and a wake-up
     /// each millisecond at a random phase would only cut its sleeps short.
@@ -261,24 +263,22 @@ struct ObstacleSets {
 
 impl ObstacleSets {
     /// Wakes the controller with `wake` when there are new sets it may wait for.
-    fn publish_until(
+    /// Returns the abort an expired outside obstacle calls for.
+    fn publish_until<const N: usize>(
         &mut self,
         upto: u64,
-        scenario: &Scenario,
-        scratch: &mut ObstacleList,
+        sup: &mut Supervision<N>,
         wake: &Notifier<ipc::Service>,
-    ) -> Result<(), StackError> {
-        let before = self.next;
-        while self.next <= upto {
-            let t = self.next as f64 * scenario.period_s;
-            scenario.obstacles_at(t, scratch);
-            self.out.send_copy(set_to_wire(self.next, t, scratch)).map_err(ipc("publishing obstacles"))?;
-            self.next += 1;
-        }
-        if self.wake_controller && self.next != before {
+    ) -> Result<Option<Reason>, StackError> {
+        let mut sent = false;
+        let abort = sup.publish_sets(upto, |k, t, set: &ObstacleList| {
+            sent = true;
+            self.out.send_copy(set_to_wire(k, t, set)).map(|_| ()).map_err(ipc("publishing obstacles"))
+        })?;
+        if self.wake_controller && sent {
             let _ = wake.notify();
         }
-        Ok(())
+        Ok(abort)
     }
 }
 
@@ -301,6 +301,17 @@ fn run_n<const N: usize>(
         ports::RECORD_BUFFER,
     )?;
     let obstacles_topic = ports::topic::<ObstacleSet>(&node, domain, service::OBSTACLES)?;
+    let input_in =
+        ports::subscriber::<ObstacleInput>(&node, domain, service::OBSTACLE_INPUT, qos::INPUT_BUFFER)?;
+    if let Some(input) = &scenario.obstacle_input {
+        let ids: Vec<String> = input.ids.iter().map(u32::to_string).collect();
+        note!(
+            "supervisor: obstacle input on {} (ids {}); publish with: python3 drivers/python/publish_obstacles.py --run {}",
+            domain.service_name(service::OBSTACLE_INPUT),
+            ids.join(", "),
+            domain.run_id()
+        );
+    }
     let command_topic = ports::topic::<RunCommand>(&node, domain, service::COMMAND)?;
     let heartbeat_topic = ports::topic::<Heartbeat>(&node, domain, service::HEARTBEAT)?;
     let _torque_topic = ports::topic::<JointTorque>(&node, domain, service::JOINT_TORQUE)?;
@@ -349,7 +360,6 @@ fn run_n<const N: usize>(
     };
     let mut sets = ObstacleSets {
         out: ports::publisher_on(&obstacles_topic, service::OBSTACLES)?,
-        next: 0,
         wake_controller: !realtime,
     };
     let mut heartbeats =
@@ -423,8 +433,8 @@ fn run_n<const N: usize>(
     // The obstacle sets run ahead of the plant: far in lockstep (the controller waits
     // for the exact set of each cycle), a cycle or two in realtime (it extrapolates).
     let window: u64 = if realtime { 2 } else { 192 };
-    let mut obstacles = ObstacleList::new();
-    sets.publish_until(window, scenario, &mut obstacles, &commands.wake_controller)?;
+    let mut sup = Supervision::<N>::new(scenario, RunFacts { driver: driver_name, realtime }, now_ns());
+    sets.publish_until(window, &mut sup, &commands.wake_controller)?;
     heartbeats.tick(now_ns())?;
     let peers = plant.iter().chain([&controller]).map(|p| (p.name, p.pid()));
     let cpu_window = CpuWindow::start(peers.collect::<Vec<_>>());
@@ -441,7 +451,6 @@ fn run_n<const N: usize>(
     } else {
         LatencyRecorder::default()
     };
-    let mut sup = Supervision::<N>::new(scenario, RunFacts { driver: driver_name, realtime }, now_ns());
     let poll = if realtime { Duration::from_micros(1000) } else { Duration::from_micros(100) };
     let mut next_progress_ns = now_ns();
 
@@ -452,7 +461,7 @@ fn run_n<const N: usize>(
         let now = now_ns();
         heartbeats.tick(now)?;
         recorder.flush_if_due(std::time::Instant::now());
-        let mut aborts: [Option<Reason>; 5] = [None; 5];
+        let mut aborts: [Option<Reason>; 6] = [None; 6];
         // First: had this process itself stopped running (SIGSTOP, starved)?
         aborts[4] = sup.on_loop_gap(now.saturating_sub(last_loop_ns));
         last_loop_ns = now;
@@ -475,11 +484,29 @@ fn run_n<const N: usize>(
                 latency.record(&s, realtime, period_ns);
             }
             if let Some(row) = d.row {
-                recorder.push(row.t, &row.q, &row.qd, &row.tau, &row.seen, row.tracking, Some(row.latency));
+                recorder.push(
+                    row.t,
+                    &row.q,
+                    &row.qd,
+                    &row.tau,
+                    &row.seen,
+                    row.tracking,
+                    Some(row.latency),
+                    &row.obstacles,
+                );
             }
             if let Some(reason) = d.abort {
                 commands.send(CommandKind::Abort, reason)?;
             }
+        }
+        while let Some(input) = input_in.receive().map_err(ipc("reading obstacle input"))? {
+            match sup.on_input(&input, now_ns()) {
+                Ok(applied) => recorder.input(&applied),
+                Err(why) => recorder.input_rejected(sup.sim_time_s(), &why, sup.input_stats().rejected),
+            }
+        }
+        if let Some(k) = sup.last_seq() {
+            aborts[5] = sets.publish_until(k + window, &mut sup, &commands.wake_controller)?;
         }
         for reason in aborts.into_iter().flatten().chain(sup.on_tick(now)) {
             // Make sure the controller brakes, if it still can.
@@ -491,10 +518,6 @@ fn run_n<const N: usize>(
             recorder.command(*at, Level::Warning, &format!("abort: {why}"));
             abort_recorded = true;
         }
-        if let Some(k) = sup.last_seq() {
-            sets.publish_until(k + window, scenario, &mut obstacles, &commands.wake_controller)?;
-        }
-
         if opts.progress && now >= next_progress_ns {
             next_progress_ns = now + 250_000_000;
             // A closed terminal (SIGHUP) must not end the run: progress is best effort.
@@ -539,6 +562,7 @@ fn run_n<const N: usize>(
     }
     controller.finish(grace(controller.name));
     let (deadline_misses, overruns) = (sup.deadline_misses(), sup.overruns());
+    let obstacle_input = scenario.obstacle_input.is_some().then(|| sup.input_stats().clone());
     let outcome = Outcome {
         scenario: scenario.name.clone(),
         mode: opts.mode.as_str().into(),
@@ -551,6 +575,7 @@ fn run_n<const N: usize>(
         overruns,
         latency: Some(latency.summary()),
         run_id: Some(domain.run_id().to_string()),
+        obstacle_input,
     };
     Ok(StackRun { outcome, recorded: recorder.finish(), latency, cpu, notes })
 }

@@ -62,6 +62,10 @@ pub enum StartError {
     Scenario(#[from] ScenarioError),
     #[error("--driver external needs the three-process stack: --mode realtime or lockstep")]
     ExternalInProcess,
+    #[error(
+        "{0}: [obstacle_input] needs --mode realtime: outside obstacles are stamped by the wall clock, which only a realtime run keeps to"
+    )]
+    InputNeedsRealtime(String),
     #[error(transparent)]
     Domain(#[from] DomainError),
     #[error("{what} {path}: {source}")]
@@ -97,6 +101,9 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
     let external = matches!(opts.driver, Driver::External { .. });
     if external && opts.mode == Mode::InProcess {
         return Err(StartError::ExternalInProcess);
+    }
+    if s.obstacle_input.is_some() && opts.mode != Mode::Realtime {
+        return Err(StartError::InputNeedsRealtime(file));
     }
     if let Some(id) = &opts.run {
         // One owner per run, in every mode: refused before anything is written.

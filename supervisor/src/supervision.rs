@@ -9,13 +9,16 @@
 //! as hung, and when the run is over.
 
 use crate::channels::CycleLatency;
+use crate::obstacle_input::{AppliedInput, InputStats, ObstacleFeed, Rejection};
 use crate::record::run_is_over;
 use crate::safety::{AbortReason, Observation, SafetyMonitor};
 use crate::signals::Signal;
 use arm_model::obstacle::ObstacleList;
 use arm_model::scenario::Scenario;
 use arm_model::Joints;
-use ipc_types::{contract, driver_fault, ControllerStatus, DriverStatus, JointState, Reason, MAX_OBSTACLES};
+use ipc_types::{
+    contract, driver_fault, ControllerStatus, DriverStatus, JointState, ObstacleInput, Reason, MAX_OBSTACLES,
+};
 use transport::convert::joints;
 use transport::validate::{SeqRule, StateCheck, StatusCheck};
 
@@ -27,7 +30,7 @@ pub const BAD_SAMPLE_GRACE_NS: u64 = 250_000_000;
 pub const REALTIME_HANG_NS: u64 = 200_000_000;
 
 /// A complete row: the state at t_k and the torque applied over [t_k, t_k+1).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Row<const N: usize> {
     pub t: f64,
     pub q: Joints<N>,
@@ -37,10 +40,12 @@ pub struct Row<const N: usize> {
     /// The task was running (false while braking after an abort or a fault).
     pub tracking: bool,
     pub latency: CycleLatency,
+    /// The obstacle set of cycle k, as the controller was given it.
+    pub obstacles: ObstacleList,
 }
 
 /// What the supervisor must do after an event.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Decision<const N: usize> {
     /// A row to record.
     pub row: Option<Row<N>>,
@@ -71,7 +76,7 @@ pub struct Supervision<const N: usize> {
     states: StateCheck,
     statuses: StatusCheck,
     monitor: SafetyMonitor<N>,
-    obstacles: ObstacleList,
+    feed: ObstacleFeed,
     abort: Option<(AbortReason, f64)>,
     /// The last valid cycling state: its row completes with the next one.
     prev: Option<JointState>,
@@ -98,7 +103,7 @@ impl<const N: usize> Supervision<N> {
                 scenario.avoidance_growth(),
                 scenario.redundancy(),
             ),
-            obstacles: ObstacleList::new(),
+            feed: ObstacleFeed::new(scenario, now_ns),
             scenario: scenario.clone(),
             facts,
             abort: None,
@@ -165,6 +170,7 @@ impl<const N: usize> Supervision<N> {
             return Decision::default();
         }
         self.last_state_ns = now_ns;
+        self.feed.on_cycle(s.due_ns, s.sim_time_s);
         self.deadline_misses = s.deadline_misses;
         self.overruns = s.overruns;
         let mut decision = Decision { accepted: true, ..Default::default() };
@@ -177,8 +183,12 @@ impl<const N: usize> Supervision<N> {
         // seq rule guarantees s is p's successor).
         if let Some(p) = self.prev {
             let (q, qd) = (joints::<N>(&p.q), joints::<N>(&p.qd));
-            self.scenario.obstacles_at(p.sim_time_s, &mut self.obstacles);
-            let seen = self.monitor.observe(&q, &qd, &self.obstacles);
+            // Built already, unless the plant ran ahead of the published sets.
+            if let Some(reason) = self.build_sets(p.seq) {
+                decision.abort = decision.abort.or(Some(reason));
+            }
+            let obstacles = self.feed.set(p.seq).cloned().unwrap_or_default();
+            let seen = self.monitor.observe(&q, &qd, &obstacles);
             if seen.over_redundancy {
                 let redundancy = self.scenario.redundancy();
                 if self.fault(AbortReason::TooManyConstraints { active: seen.active, redundancy }) {
@@ -195,6 +205,7 @@ impl<const N: usize> Supervision<N> {
                 seen,
                 tracking,
                 latency,
+                obstacles,
             });
             self.rows += 1;
         }
@@ -240,6 +251,35 @@ impl<const N: usize> Supervision<N> {
             let detail = format!("no valid torque for {missed} cycles; the driver made a safe stop");
             AbortReason::PeerHung { peer: "controller", detail }
         })
+    }
+
+    /// An obstacle input read at `now_ns`: merged into the sets from the next one
+    /// built, or refused and counted (never forwarded).
+    pub fn on_input(&mut self, input: &ObstacleInput, now_ns: u64) -> Result<AppliedInput, Rejection> {
+        self.feed.offer(input, now_ns)
+    }
+
+    /// Builds the obstacle sets up to cycle `upto`; an outside obstacle left unrefreshed
+    /// past its lifetime aborts the run here, if the scenario says so.
+    fn build_sets(&mut self, upto: u64) -> Option<Reason> {
+        let expired = self.feed.build_until(upto)?;
+        self.fault(AbortReason::ObstacleExpired(expired)).then_some(Reason::PeerFault)
+    }
+
+    /// Builds the sets up to cycle `upto` and hands every set not yet published to
+    /// `publish`, in order. Returns the abort an expired outside obstacle calls for.
+    pub fn publish_sets<E>(
+        &mut self,
+        upto: u64,
+        publish: impl FnMut(u64, f64, &ObstacleList) -> Result<(), E>,
+    ) -> Result<Option<Reason>, E> {
+        let abort = self.build_sets(upto);
+        self.feed.publish(publish)?;
+        Ok(abort)
+    }
+
+    pub fn input_stats(&self) -> &InputStats {
+        self.feed.stats()
     }
 
     /// A controller status.

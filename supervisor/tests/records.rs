@@ -215,18 +215,18 @@ fn the_recorder_flushes_by_rows_and_by_time_and_keeps_no_rows() {
     let seen = rec.observe(&q, &qd, &[]);
     let started = Instant::now();
     for k in 0..FLUSH_ROWS {
-        rec.push(f64::from(k) * 1e-3, &q, &qd, &qd, &seen, true, None);
+        rec.push(f64::from(k) * 1e-3, &q, &qd, &qd, &seen, true, None, &[]);
     }
     if started.elapsed() < FLUSH_INTERVAL {
         assert_eq!(data_lines(&file), FLUSH_ROWS as usize, "flushed at {FLUSH_ROWS} rows");
     }
     // One more row, then nothing arrives: the loop's tick flushes it once it is due.
-    rec.push(1.0, &q, &qd, &qd, &seen, true, None);
+    rec.push(1.0, &q, &qd, &qd, &seen, true, None, &[]);
     rec.flush_if_due(Instant::now() + FLUSH_INTERVAL);
     assert_eq!(data_lines(&file), FLUSH_ROWS as usize + 1);
     assert_eq!(rec.rows(), u64::from(FLUSH_ROWS) + 1);
     for k in 0..10 * FLUSH_ROWS {
-        rec.push(2.0 + f64::from(k) * 1e-3, &q, &qd, &qd, &seen, false, None);
+        rec.push(2.0 + f64::from(k) * 1e-3, &q, &qd, &qd, &seen, false, None, &[]);
     }
     let recorded = rec.finish();
     assert!(recorded.error.is_none());

@@ -2,9 +2,12 @@
 //! and joint vectors. Exact: values cross bit for bit.
 
 use arm_model::obstacle::{Core, Obstacle};
+use arm_model::scenario::{
+    MAX_BOUNDARY_LAYER_M, MAX_OBSTACLE_RADIUS_M, MAX_POSITION_M, MAX_RECTANGLE_SIDE_M, MAX_SPEED_M_S,
+};
 use arm_model::{Joints, Vec2, MAX_OBSTACLES};
 use arrayvec::ArrayVec;
-use ipc_types::{obstacle_kind, ObstacleSample, ObstacleSet, MAX_JOINTS};
+use ipc_types::{obstacle_kind, InputObstacle, ObstacleInput, ObstacleSample, ObstacleSet, MAX_JOINTS};
 
 pub fn obstacle_to_wire(o: &Obstacle) -> ObstacleSample {
     let (kind, size) = match o.core {
@@ -99,6 +102,117 @@ pub fn set_from_wire(
         return Err(ObstacleSetError::Value(0, "the set's sim time is not finite"));
     }
     Ok(())
+}
+
+/// One obstacle of an outside input, checked: where it was at the input's stamp, and
+/// how long that stays good.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sighting {
+    pub id: u32,
+    pub obstacle: Obstacle,
+    pub lifetime_s: f64,
+}
+
+/// Why an obstacle input was rejected, naming the field as `docs/obstacle-input.md` does.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum InputError {
+    #[error("count = {0}; at most {MAX_OBSTACLES}")]
+    Count(u32),
+    #[error("obstacles[{0}].id = {1} is not one of the scenario's obstacle_input.ids")]
+    UnknownId(usize, u32),
+    #[error("obstacles[{0}].id = {1} is given twice")]
+    DuplicateId(usize, u32),
+    #[error("obstacles[{0}].kind = {1}, neither DISK (0) nor BOX (1)")]
+    Kind(usize, u32),
+    #[error("obstacles[{0}].{1} = {2}: {3}")]
+    Value(usize, &'static str, f64, &'static str),
+}
+
+/// Checks every field of an outside input and hands over its obstacles. Positions,
+/// speeds and sizes are held to the bounds a scenario file's are; a disk's SOI must be
+/// larger than the disk, as in the file; boxes are finite; the lifetime is positive and
+/// at most `max_lifetime_s`; ids are declared (`known`) and not repeated. The stamp is
+/// the caller's to judge: only it knows the clock.
+pub fn input_from_wire(
+    input: &ObstacleInput,
+    known: &[u32],
+    max_lifetime_s: f64,
+    out: &mut ArrayVec<Sighting, MAX_OBSTACLES>,
+) -> Result<(), InputError> {
+    out.clear();
+    if input.count as usize > MAX_OBSTACLES {
+        return Err(InputError::Count(input.count));
+    }
+    let result = input.obstacles[..input.count as usize].iter().enumerate().try_for_each(|(i, o)| {
+        if !known.contains(&o.id) {
+            return Err(InputError::UnknownId(i, o.id));
+        }
+        if out.iter().any(|s| s.id == o.id) {
+            return Err(InputError::DuplicateId(i, o.id));
+        }
+        let obstacle = input_obstacle(i, o)?;
+        if !(o.lifetime_s > 0.0 && o.lifetime_s <= max_lifetime_s) {
+            let why = "must be positive and at most the scenario's obstacle_input.max_lifetime_s";
+            return Err(InputError::Value(i, "lifetime_s", o.lifetime_s, why));
+        }
+        out.push(Sighting { id: o.id, obstacle, lifetime_s: o.lifetime_s });
+        Ok(())
+    });
+    if result.is_err() {
+        out.clear();
+    }
+    result
+}
+
+// The messages below spell these bounds out.
+const _: () = assert!(
+    MAX_POSITION_M == 1000.0
+        && MAX_SPEED_M_S == 100.0
+        && MAX_OBSTACLE_RADIUS_M == 100.0
+        && MAX_RECTANGLE_SIDE_M == 1000.0
+        && MAX_BOUNDARY_LAYER_M == 10.0
+);
+
+fn input_obstacle(i: usize, o: &InputObstacle) -> Result<Obstacle, InputError> {
+    let check = |field: &'static str, v: f64, ok: bool, why: &'static str| {
+        if ok && v.is_finite() {
+            Ok(())
+        } else {
+            Err(InputError::Value(i, field, v, why))
+        }
+    };
+    const POSITION: [&str; 2] = ["position[0]", "position[1]"];
+    const VELOCITY: [&str; 2] = ["velocity[0]", "velocity[1]"];
+    const SIZE: [&str; 2] = ["size[0]", "size[1]"];
+    for k in 0..2 {
+        let (p, v) = (o.position[k], o.velocity[k]);
+        check(POSITION[k], p, p.abs() <= MAX_POSITION_M, "must be finite and within 1000 m")?;
+        check(VELOCITY[k], v, v.abs() <= MAX_SPEED_M_S, "must be finite and within 100 m/s")?;
+    }
+    let mut obstacle = match o.kind {
+        obstacle_kind::DISK => {
+            let (r, soi) = (o.radius, o.soi);
+            check("radius", r, r > 0.0 && r <= MAX_OBSTACLE_RADIUS_M, "must be in (0, 100] m")?;
+            check(
+                "soi",
+                soi,
+                soi > r && soi <= MAX_OBSTACLE_RADIUS_M,
+                "must be larger than the radius, at most 100 m",
+            )?;
+            Obstacle::disk(Vec2::from(o.position), r, soi)
+        }
+        obstacle_kind::BOX => {
+            for (field, &s) in SIZE.iter().zip(&o.size) {
+                check(field, s, s > 0.0 && s <= MAX_RECTANGLE_SIDE_M, "must be in (0, 1000] m")?;
+            }
+            let soi = o.soi;
+            check("soi", soi, soi > 0.0 && soi <= MAX_BOUNDARY_LAYER_M, "must be in (0, 10] m")?;
+            Obstacle::rectangle(Vec2::from(o.position), Vec2::from(o.size), soi)
+        }
+        kind => return Err(InputError::Kind(i, kind)),
+    };
+    obstacle.velocity = Vec2::from(o.velocity);
+    Ok(obstacle)
 }
 
 /// The first `N` joints of a wire vector.

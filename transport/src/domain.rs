@@ -47,6 +47,10 @@ impl std::fmt::Display for LiveNode {
 /// `plant` included, which may run as an external driver) has any other.
 pub const OWNER_NODES: &[&str] = &["supervisor", "controller", "check-driver"];
 
+/// Nodes whose name starts with this only feed a run's obstacle input: they never own
+/// a run, and may be up before its supervisor.
+pub const INPUT_NODE_PREFIX: &str = "obstacle-input";
+
 /// Set to a run's id in the environment of the peers a supervisor spawns: they join
 /// that run in its private root ([`RunDomain::with_private_root`]).
 pub const PRIVATE_ROOT_VAR: &str = "CCS_PRIVATE_ROOT";
@@ -136,13 +140,15 @@ impl RunDomain {
 
     /// One owner per run: refuses a run that a live process already takes part in,
     /// naming it. With `driver_expected` (an external driver), a node that is not one
-    /// of the stack's own ([`OWNER_NODES`]) is the driver the run waits for.
+    /// of the stack's own ([`OWNER_NODES`]) is the driver the run waits for. An obstacle
+    /// publisher ([`INPUT_NODE_PREFIX`]) holds no run.
     pub fn claim(&self, driver_expected: bool) -> Result<(), DomainError> {
         // Name the most telling holder: a supervisor before its controller.
         let rank = |n: &LiveNode| OWNER_NODES.iter().position(|o| *o == n.name).unwrap_or(OWNER_NODES.len());
         let holder = self
             .live_nodes()
             .into_iter()
+            .filter(|n| !n.name.starts_with(INPUT_NODE_PREFIX))
             .filter(|n| !driver_expected || OWNER_NODES.contains(&n.name.as_str()))
             .min_by_key(rank);
         match holder {

@@ -288,7 +288,15 @@ macro_rules! plain {
         impl Plain for $t {}
     )*};
 }
-plain!(JointState, JointTorque, RunCommand, ControllerStatus, ipc_types::ObstacleSet, ipc_types::Heartbeat);
+plain!(
+    JointState,
+    JointTorque,
+    RunCommand,
+    ControllerStatus,
+    ipc_types::ObstacleSet,
+    ipc_types::Heartbeat,
+    ipc_types::ObstacleInput
+);
 
 /// `bytes` read as a `T`: as many bytes as `T` has, zeros after a short input.
 pub fn from_bytes<T: Plain>(bytes: &[u8]) -> T {

@@ -7,11 +7,12 @@
 mod rng;
 
 use ipc_types::{
-    ControllerStatus, DriverStatus, Heartbeat, JointState, JointTorque, ObstacleSet, RunCommand,
+    ControllerStatus, DriverStatus, Heartbeat, JointState, JointTorque, ObstacleInput, ObstacleSet,
+    RunCommand,
 };
 use rng::Rng;
 use std::time::{Duration, Instant};
-use transport::convert::set_from_wire;
+use transport::convert::{input_from_wire, set_from_wire};
 use transport::heartbeat::HeartbeatWatch;
 use transport::validate::{
     check_torque, from_bytes, CommandCheck, SampleFault, SeqRule, StateCheck, StatusCheck,
@@ -39,6 +40,7 @@ fn random_bytes_as_any_sample_never_panic() {
     let mut rng = Rng::new(0x5eed);
     let mut buf = [0u8; 1024];
     let mut obstacles = arrayvec::ArrayVec::new();
+    let (mut sightings, mut accepted_inputs) = (arrayvec::ArrayVec::new(), 0);
     let (mut accepted_states, mut watch) = (0, HeartbeatWatch::default());
     watch.arm(0);
     for _ in 0..CASES {
@@ -53,11 +55,20 @@ fn random_bytes_as_any_sample_never_panic() {
         let _ = CommandCheck::default().check(&from_bytes::<RunCommand>(bytes));
         let _ = StatusCheck::new(32).check(&from_bytes::<ControllerStatus>(bytes));
         let _ = set_from_wire(&from_bytes::<ObstacleSet>(bytes), &mut obstacles);
+        if input_from_wire(&from_bytes::<ObstacleInput>(bytes), &[0, 1, 2], 1.0, &mut sightings).is_ok() {
+            accepted_inputs += 1;
+            assert!(sightings.iter().all(|s| s.obstacle.position.iter().all(|x| x.is_finite())
+                && s.obstacle.soi > s.obstacle.radius
+                && s.lifetime_s > 0.0
+                && s.lifetime_s <= 1.0));
+        }
         watch.heard(&from_bytes::<Heartbeat>(bytes), NOW);
     }
     // Random bytes almost never make a state the contract allows (status, links,
     // stamps all have to fit): the checks are not waving things through.
     assert!(accepted_states < CASES / 100, "{accepted_states} random states accepted");
+    // Short inputs read as zeros: count 0, an empty set, is valid; little else is.
+    assert!(accepted_inputs < CASES / 10, "{accepted_inputs} random obstacle inputs accepted");
     assert!(started.elapsed() < Duration::from_secs(20), "took {:?}", started.elapsed());
 }
 

@@ -189,3 +189,17 @@ pub fn wait_for_rows(dir: &Path, within: std::time::Duration) -> bool {
     }
     false
 }
+
+/// (t, active constraints) of every row of trajectory.csv.
+pub fn active_by_row(dir: &Path) -> Vec<(f64, u64)> {
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = header.iter().position(|&h| h == "active_constraints").unwrap();
+    lines
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            (cells[0].parse().unwrap(), cells[col].parse().unwrap())
+        })
+        .collect()
+}
