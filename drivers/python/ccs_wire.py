@@ -14,6 +14,8 @@ import sys
 
 MAX_JOINTS = 8
 MAX_OBSTACLES = 8
+# Room for summary.json in a RunSummary.
+SUMMARY_BYTES = 16 * 1024
 
 # Service names, relative to a run: "ccs/<run>/<name>" (ipc_types::service).
 JOINT_STATE = "joint_state"
@@ -25,6 +27,7 @@ CONTROLLER_WAKE = "controller_wake"
 DRIVER_WAKE = "driver_wake"
 HEARTBEAT = "heartbeat"
 OBSTACLE_INPUT = "obstacle_input"
+SUMMARY = "summary"
 SERVICES = {
     "JOINT_STATE": JOINT_STATE,
     "JOINT_TORQUE": JOINT_TORQUE,
@@ -35,10 +38,11 @@ SERVICES = {
     "DRIVER_WAKE": DRIVER_WAKE,
     "HEARTBEAT": HEARTBEAT,
     "OBSTACLE_INPUT": OBSTACLE_INPUT,
+    "SUMMARY": SUMMARY,
 }
 # The publish-subscribe services (the others, and joint_state and joint_torque too, are
 # also event services of the same name).
-TOPICS = [JOINT_STATE, JOINT_TORQUE, OBSTACLES, COMMAND, CONTROLLER_STATUS, HEARTBEAT, OBSTACLE_INPUT]
+TOPICS = [JOINT_STATE, JOINT_TORQUE, OBSTACLES, COMMAND, CONTROLLER_STATUS, HEARTBEAT, OBSTACLE_INPUT, SUMMARY]
 
 # The contract's timing (ipc_types::contract).
 PERIOD_NS = 1_000_000
@@ -68,6 +72,8 @@ HEARTBEAT_BUFFER = 4
 # Obstacle input: what the supervisor may find waiting, and how many may publish.
 INPUT_BUFFER = 64
 INPUT_PUBLISHERS = 4
+# A run publishes one summary.
+SUMMARY_BUFFER = 2
 EVENT_MAX_NOTIFIERS = 8
 EVENT_MAX_LISTENERS = 4
 EVENT_MAX_NODES = 16
@@ -77,7 +83,7 @@ def topic_qos(name: str) -> dict:
     """The QoS of a topic, as ipc_types::qos::topic gives it. One publisher on what a
     single owner writes: a second driver on a run is refused by iceoryx2 itself."""
     single = {JOINT_STATE: RECORD_BUFFER, OBSTACLES: OBSTACLE_BUFFER, COMMAND: COMMAND_BUFFER,
-              HEARTBEAT: HEARTBEAT_BUFFER}
+              HEARTBEAT: HEARTBEAT_BUFFER, SUMMARY: SUMMARY_BUFFER}
     if name in single:
         return {"max_buffer": single[name], "max_publishers": 1, "max_subscribers": 8, "max_nodes": 16}
     if name == OBSTACLE_INPUT:
@@ -283,6 +289,19 @@ class ObstacleInput(ctypes.Structure):
         return "ccs::ObstacleInput"
 
 
+class RunSummary(ctypes.Structure):
+    """summary.json of a run that is over: the first `len` bytes of `json`, UTF-8."""
+    _fields_ = [
+        ("len", ctypes.c_uint32),
+        ("_pad", ctypes.c_uint32),
+        ("json", ctypes.c_uint8 * SUMMARY_BYTES),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "ccs::RunSummary"
+
+
 class RunCommand(ctypes.Structure):
     _fields_ = [
         ("seq", ctypes.c_uint64),
@@ -326,7 +345,7 @@ class Heartbeat(ctypes.Structure):
 
 
 ALL = [JointState, JointTorque, ObstacleSample, ObstacleSet, RunCommand, ControllerStatus, Heartbeat,
-       InputObstacle, ObstacleInput]
+       InputObstacle, ObstacleInput, RunSummary]
 
 
 def layout() -> dict:
@@ -345,7 +364,7 @@ def layout() -> dict:
         "bits": BITS,
         "contract": CONTRACT,
         "obstacle_kind": OBSTACLE_KIND,
-        "limits": {"MAX_JOINTS": MAX_JOINTS, "MAX_OBSTACLES": MAX_OBSTACLES},
+        "limits": {"MAX_JOINTS": MAX_JOINTS, "MAX_OBSTACLES": MAX_OBSTACLES, "SUMMARY_BYTES": SUMMARY_BYTES},
         "services": SERVICES,
         "qos": {
             "topics": {name: topic_qos(name) for name in TOPICS},
@@ -355,6 +374,7 @@ def layout() -> dict:
             "HEARTBEAT_BUFFER": HEARTBEAT_BUFFER,
             "INPUT_BUFFER": INPUT_BUFFER,
             "INPUT_PUBLISHERS": INPUT_PUBLISHERS,
+            "SUMMARY_BUFFER": SUMMARY_BUFFER,
             "EVENT_MAX_NOTIFIERS": EVENT_MAX_NOTIFIERS,
             "EVENT_MAX_LISTENERS": EVENT_MAX_LISTENERS,
             "EVENT_MAX_NODES": EVENT_MAX_NODES,

@@ -38,6 +38,9 @@ pub mod service {
     /// `ObstacleInput`, any process (perception, a script, the Zenoh bridge) ->
     /// supervisor: obstacles seen from outside, merged into the run's sets.
     pub const OBSTACLE_INPUT: &str = "obstacle_input";
+    /// `RunSummary`, supervisor -> anyone (the Zenoh bridge): `summary.json` once the
+    /// run is over.
+    pub const SUMMARY: &str = "summary";
 }
 
 /// The contract's timing: every driver, controller and supervisor uses these numbers.
@@ -82,6 +85,8 @@ pub mod qos {
     pub const INPUT_BUFFER: usize = 64;
     /// Processes that may feed one run's obstacle input at once.
     pub const INPUT_PUBLISHERS: usize = 4;
+    /// A run publishes one summary.
+    pub const SUMMARY_BUFFER: usize = 2;
 
     /// The QoS of one topic.
     #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -103,6 +108,7 @@ pub mod qos {
             service::COMMAND => (COMMAND_BUFFER, 1),
             service::HEARTBEAT => (HEARTBEAT_BUFFER, 1),
             service::OBSTACLE_INPUT => (INPUT_BUFFER, INPUT_PUBLISHERS),
+            service::SUMMARY => (SUMMARY_BUFFER, 1),
             // A restarted controller may overlap its predecessor for a moment.
             _ => (RECORD_BUFFER, 2),
         };
@@ -346,6 +352,36 @@ pub struct ObstacleInput {
     pub obstacles: [InputObstacle; MAX_OBSTACLES],
 }
 
+/// Room for `summary.json` in a [`RunSummary`]; a summary is about 1.5 kB.
+pub const SUMMARY_BYTES: usize = 16 * 1024;
+
+/// `summary.json` of a run that is over, as UTF-8 JSON.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("ccs::RunSummary")]
+#[repr(C)]
+pub struct RunSummary {
+    /// Bytes of `json` used.
+    pub len: u32,
+    pub _pad: u32,
+    pub json: [u8; SUMMARY_BYTES],
+}
+
+impl RunSummary {
+    /// The summary of `json`; `None` if it does not fit.
+    pub fn of(json: &str) -> Option<RunSummary> {
+        let bytes = json.as_bytes();
+        let mut s = RunSummary::default();
+        s.json.get_mut(..bytes.len())?.copy_from_slice(bytes);
+        s.len = bytes.len() as u32;
+        Some(s)
+    }
+
+    /// The JSON text; `None` for a length or bytes that are not a summary's.
+    pub fn text(&self) -> Option<&str> {
+        core::str::from_utf8(self.json.get(..self.len as usize)?).ok()
+    }
+}
+
 wire_code! {
     /// `RunCommand::command`.
     CommandKind {
@@ -462,7 +498,8 @@ zeroed_default!(
     ControllerStatus,
     Heartbeat,
     InputObstacle,
-    ObstacleInput
+    ObstacleInput,
+    RunSummary
 );
 
 #[cfg(test)]
@@ -483,6 +520,7 @@ mod tests {
         assert_eq!(size_of::<Heartbeat>(), 8 * 2);
         assert_eq!(size_of::<InputObstacle>(), 4 * 2 + 8 * 9);
         assert_eq!(size_of::<ObstacleInput>(), 8 * 2 + 4 * 2 + MAX_OBSTACLES * size_of::<InputObstacle>());
+        assert_eq!(size_of::<RunSummary>(), 4 * 2 + SUMMARY_BYTES);
         for a in [
             align_of::<JointState>(),
             align_of::<JointTorque>(),
@@ -504,6 +542,14 @@ mod tests {
         assert_eq!(CommandKind::from_wire(0), None);
         assert_eq!(Reason::from_wire(99), None);
         assert_eq!(DriverStatus::SafeStop.name(), "SafeStop");
+    }
+
+    #[test]
+    fn a_summary_round_trips_and_a_bad_length_is_refused() {
+        let s = RunSummary::of(r#"{"completed":true}"#).unwrap();
+        assert_eq!(s.text(), Some(r#"{"completed":true}"#));
+        assert!(RunSummary::of(&"x".repeat(SUMMARY_BYTES + 1)).is_none());
+        assert_eq!(RunSummary { len: u32::MAX, ..s }.text(), None);
     }
 
     #[test]

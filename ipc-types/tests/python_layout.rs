@@ -56,6 +56,7 @@ fn rust_layouts() -> BTreeMap<&'static str, Layout> {
             layout!(InputObstacle { id, kind, position, velocity, size, radius, soi, lifetime_s }),
         ),
         ("ccs::ObstacleInput", layout!(ObstacleInput { seq, stamp_ns, count, _pad, obstacles })),
+        ("ccs::RunSummary", layout!(RunSummary { len, _pad, json })),
     ])
 }
 
@@ -184,6 +185,7 @@ fn the_contract_timing_and_limits_equal_the_rust_ones() {
     let limits = BTreeMap::from([
         ("MAX_JOINTS".to_string(), MAX_JOINTS as u64),
         ("MAX_OBSTACLES".to_string(), MAX_OBSTACLES as u64),
+        ("SUMMARY_BYTES".to_string(), SUMMARY_BYTES as u64),
     ]);
     assert_eq!(numbers(&py["limits"], "limits"), limits);
     let kinds = named!(obstacle_kind { DISK, BOX });
@@ -204,6 +206,7 @@ fn every_service_and_its_qos_equal_the_rust_ones() {
             ("DRIVER_WAKE", service::DRIVER_WAKE),
             ("HEARTBEAT", service::HEARTBEAT),
             ("OBSTACLE_INPUT", service::OBSTACLE_INPUT),
+            ("SUMMARY", service::SUMMARY),
         ]
         .map(|(k, v)| (k.to_string(), serde_json::Value::from(v))),
     );
@@ -219,6 +222,7 @@ fn every_service_and_its_qos_equal_the_rust_ones() {
         service::CONTROLLER_STATUS,
         service::HEARTBEAT,
         service::OBSTACLE_INPUT,
+        service::SUMMARY,
     ];
     assert_eq!(py["qos"]["topics"].as_object().map(|o| o.len()), Some(topics.len()), "the same topics");
     for name in topics {
@@ -238,6 +242,7 @@ fn every_service_and_its_qos_equal_the_rust_ones() {
         HEARTBEAT_BUFFER,
         INPUT_BUFFER,
         INPUT_PUBLISHERS,
+        SUMMARY_BUFFER,
         EVENT_MAX_NOTIFIERS,
         EVENT_MAX_LISTENERS,
         EVENT_MAX_NODES

@@ -11,7 +11,7 @@ use crate::cpu::{CpuWindow, PeerCpu};
 use crate::latency::LatencyRecorder;
 use crate::live::LiveFeed;
 use crate::record::{RecordTo, Recorded, Recorder};
-use crate::results::{Outcome, WriteError};
+use crate::results::{Outcome, Summary, WriteError};
 use crate::safety::AbortReason;
 use crate::signals::Interrupt;
 use crate::supervision::{RunFacts, Supervision};
@@ -23,7 +23,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
 use ipc_types::{
     contract, qos, service, CommandKind, ControllerStatus, DriverStatus, Heartbeat, JointState, JointTorque,
-    ObstacleInput, ObstacleSet, Reason, RunCommand,
+    ObstacleInput, ObstacleSet, Reason, RunCommand, RunSummary,
 };
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
@@ -75,6 +75,9 @@ pub struct StackOptions {
     pub run_id: Option<String>,
     /// Offer every cycle to the live view.
     pub live: Option<LiveFeed>,
+    /// Keep the run's iceoryx2 files where outside processes look (the default root), as
+    /// a run with an external driver or an obstacle input does: for the Zenoh bridge.
+    pub findable: bool,
     /// Keep every cycle's latency figures in [`LatencyRecorder::trace`] (the latency
     /// tool); off for normal runs.
     pub trace_cycles: bool,
@@ -129,7 +132,7 @@ pub fn run(scenario: &Scenario, opts: &StackOptions) -> Result<StackRun, StackEr
     // A run whose every process the supervisor starts keeps iceoryx2's files on tmpfs;
     // an external driver, and an outside obstacle publisher, look for them where the
     // driver guide says.
-    let outsiders = opts.driver != Driver::Sim || scenario.obstacle_input.is_some();
+    let outsiders = opts.findable || opts.driver != Driver::Sim || scenario.obstacle_input.is_some();
     let domain = if outsiders { domain } else { domain.with_private_root()? };
     let result = with_links!(scenario.links(), N => run_n::<N>(scenario, opts, &domain))
         .unwrap_or(Err(StackError::Links(scenario.links())));
@@ -314,6 +317,7 @@ fn run_n<const N: usize>(
     }
     let command_topic = ports::topic::<RunCommand>(&node, domain, service::COMMAND)?;
     let heartbeat_topic = ports::topic::<Heartbeat>(&node, domain, service::HEARTBEAT)?;
+    let summary_out = ports::publisher::<RunSummary>(&node, domain, service::SUMMARY)?;
     let _torque_topic = ports::topic::<JointTorque>(&node, domain, service::JOINT_TORQUE)?;
     let driver_wake = ports::event(&node, domain, service::DRIVER_WAKE)?;
     let controller_wake = ports::event(&node, domain, service::CONTROLLER_WAKE)?;
@@ -557,10 +561,6 @@ fn run_n<const N: usize>(
         _ => None,
     };
     let grace = |name: &str| if hung == Some(name) { Duration::ZERO } else { Duration::from_secs(2) };
-    if let Some(p) = plant.as_mut() {
-        p.finish(grace(p.name));
-    }
-    controller.finish(grace(controller.name));
     let (deadline_misses, overruns) = (sup.deadline_misses(), sup.overruns());
     let obstacle_input = scenario.obstacle_input.is_some().then(|| sup.input_stats().clone());
     let outcome = Outcome {
@@ -577,5 +577,16 @@ fn run_n<const N: usize>(
         run_id: Some(domain.run_id().to_string()),
         obstacle_input,
     };
+    // The summary goes out while the peers leave, so a subscriber (the Zenoh bridge)
+    // has the time they take to read it.
+    let summary = Summary::new(&outcome, recorder.stats(), scenario.period_s);
+    match serde_json::to_string(&summary).ok().and_then(|json| RunSummary::of(&json)) {
+        Some(s) => summary_out.send_copy(s).map(|_| ()).map_err(ipc("publishing the summary"))?,
+        None => notes.push("the summary did not fit a RunSummary sample: not published".into()),
+    }
+    if let Some(p) = plant.as_mut() {
+        p.finish(grace(p.name));
+    }
+    controller.finish(grace(controller.name));
     Ok(StackRun { outcome, recorded: recorder.finish(), latency, cpu, notes })
 }

@@ -170,6 +170,8 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
                 run_id,
                 live: feed,
                 trace_cycles: false,
+                // A run the user named is one others may look for (a bridge, a publisher).
+                findable: opts.run.is_some(),
             };
             let _cores = if realtime {
                 Some(transport::rt::CoreLock::acquire().map_err(StartError::CoreLock)?)

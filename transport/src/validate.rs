@@ -295,7 +295,8 @@ plain!(
     ControllerStatus,
     ipc_types::ObstacleSet,
     ipc_types::Heartbeat,
-    ipc_types::ObstacleInput
+    ipc_types::ObstacleInput,
+    ipc_types::RunSummary
 );
 
 /// `bytes` read as a `T`: as many bytes as `T` has, zeros after a short input.
@@ -306,6 +307,15 @@ pub fn from_bytes<T: Plain>(bytes: &[u8]) -> T {
     // integers and floats): any bit pattern is a valid `T`; `n` bytes fit in it.
     unsafe { core::ptr::copy_nonoverlapping(bytes.as_ptr(), (&mut value as *mut T).cast::<u8>(), n) };
     value
+}
+
+/// The bytes of a `T` as the wire carries it (the iceoryx2 payload; the Zenoh bridge's
+/// messages): little-endian, in field order, no hidden padding.
+pub fn as_bytes<T: Plain>(value: &T) -> &[u8] {
+    // SAFETY: `T` is `Plain`: repr(C), made of integers, floats and arrays of them with
+    // every gap an explicit `_pad` field (ipc-types' layout test), so each of its bytes
+    // is initialised; the slice lives as long as the borrow of `value`.
+    unsafe { core::slice::from_raw_parts((value as *const T).cast::<u8>(), core::mem::size_of::<T>()) }
 }
 
 #[cfg(test)]
@@ -327,6 +337,14 @@ mod tests {
     }
 
     const NOW: u64 = u64::MAX / 2;
+
+    #[test]
+    fn bytes_round_trip_exactly() {
+        let s = state(7);
+        let b = as_bytes(&s);
+        assert_eq!(b.len(), core::mem::size_of::<JointState>());
+        assert_eq!(from_bytes::<JointState>(b), s);
+    }
 
     #[test]
     fn a_contiguous_stream_passes() {

@@ -324,6 +324,7 @@ fn stack_run(out: &Path, cycles: u64, wait: WaitMode) -> Result<stack::StackRun>
         run_id: None,
         live: None,
         trace_cycles: true,
+        findable: false,
     };
     // A run that ended early (a peer stalled past the hold cycles, say) is a
     // measurement too: its cycles are kept and the abort is reported.

@@ -172,6 +172,7 @@ fn one_run(
         run_id: None,
         live: live.as_ref().and_then(LiveServer::feed),
         trace_cycles: false,
+        findable: false,
     };
     let run = stack::run(scenario, &opts)?;
     if let Some(m) = run.recorded.mcap {

@@ -1,0 +1,192 @@
+//! `bridge --run RUN [--listen ENDPOINT]... [--connect ENDPOINT]...`: one run's link to
+//! other machines over Zenoh. In: obstacle inputs that remote processes put on
+//! `ccs/<run>/obstacle_input`, restamped on arrival (a remote clock is not this
+//! machine's) and published on the run's iceoryx2 obstacle input, where the supervisor
+//! checks them like any other. Out: every joint state, controller status and command of
+//! the run, as their wire bytes, and its summary as JSON. It leaves once the summary
+//! is out.
+//!
+//! The 1 kHz loop never waits for it: the bridge is one more subscriber of topics whose
+//! publishers overwrite what a slow subscriber has not read (safe overflow), and it puts
+//! the per-cycle messages with Zenoh's drop-on-congestion, so a slow network costs
+//! messages to the remote monitor, never a cycle.
+
+use anyhow::{bail, Context, Result};
+use bridge::{carried, key, session, DEFAULT_ENDPOINT};
+use clap::Parser;
+use ipc_types::{qos, service, ControllerStatus, JointState, ObstacleInput, RunCommand, RunSummary};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+use transport::clock::now_ns;
+use transport::validate::{as_bytes, from_bytes};
+use transport::{ports, RunDomain};
+use zenoh::qos::CongestionControl;
+use zenoh::Wait;
+
+/// The node's name: an obstacle-input node never holds a run (`transport::domain`).
+const NODE: &str = "obstacle-input-bridge";
+/// How often the bridge looks at both sides.
+const POLL: Duration = Duration::from_micros(500);
+/// Remote inputs held between two looks; more, and the oldest go.
+const INBOUND_DEPTH: usize = 64;
+/// After the summary, time for Zenoh to deliver it before the session closes.
+const LINGER: Duration = Duration::from_millis(300);
+
+#[derive(Parser)]
+#[command(about = "Carry a run's obstacle input in and its state, status and summary out, over Zenoh")]
+struct Args {
+    /// The run id (12 hex digits) the supervisor was started with (`supervisor start ... --run`).
+    #[arg(long)]
+    run: String,
+    /// Zenoh endpoints to listen on (default tcp/127.0.0.1:7447; tcp/0.0.0.0:7447 for
+    /// other machines).
+    #[arg(long)]
+    listen: Vec<String>,
+    /// Zenoh endpoints to connect to (a router, or a remote peer that listens).
+    #[arg(long)]
+    connect: Vec<String>,
+}
+
+/// What went through, said at the end.
+#[derive(Debug, Default)]
+struct Counts {
+    inputs: u64,
+    refused: u64,
+    states: u64,
+    statuses: u64,
+    commands: u64,
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+        .context("installing the signal handler")?;
+
+    let domain = RunDomain::join(&args.run)?;
+    let node = domain.node(NODE)?;
+    // As deep as the supervisor's: a bridge starved of CPU for a few seconds (the plant
+    // and controller may hold both cores) still forwards every state.
+    let states = ports::subscriber::<JointState>(&node, &domain, service::JOINT_STATE, qos::RECORD_BUFFER)?;
+    let statuses = ports::subscriber::<ControllerStatus>(
+        &node,
+        &domain,
+        service::CONTROLLER_STATUS,
+        qos::RECORD_BUFFER,
+    )?;
+    let commands = ports::subscriber::<RunCommand>(&node, &domain, service::COMMAND, qos::COMMAND_BUFFER)?;
+    let summaries = ports::subscriber::<RunSummary>(&node, &domain, service::SUMMARY, qos::SUMMARY_BUFFER)?;
+    let input_out = ports::publisher::<ObstacleInput>(&node, &domain, service::OBSTACLE_INPUT)?;
+
+    let listen = if args.listen.is_empty() && args.connect.is_empty() {
+        vec![DEFAULT_ENDPOINT.to_string()]
+    } else {
+        args.listen.clone()
+    };
+    let z = session(&listen, &args.connect)?;
+    let zerr = |e: zenoh::Error| anyhow::anyhow!("zenoh: {e}");
+    let inbound = z
+        .declare_subscriber(key(&args.run, carried::IN[0]))
+        .with(zenoh::handlers::RingChannel::new(INBOUND_DEPTH))
+        .wait()
+        .map_err(zerr)?;
+    let per_cycle = |name: &str| {
+        z.declare_publisher(key(&args.run, name))
+            .congestion_control(CongestionControl::Drop)
+            .wait()
+            .map_err(zerr)
+    };
+    let (state_out, status_out, command_out) = (
+        per_cycle(service::JOINT_STATE)?,
+        per_cycle(service::CONTROLLER_STATUS)?,
+        per_cycle(service::COMMAND)?,
+    );
+    let summary_out = z
+        .declare_publisher(key(&args.run, service::SUMMARY))
+        .congestion_control(CongestionControl::Block)
+        .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+        .wait()
+        .map_err(zerr)?;
+    eprintln!(
+        "bridge: run {} on zenoh (listening on {}; connecting to {}): in {}, out {}",
+        args.run,
+        if listen.is_empty() { "nothing".into() } else { listen.join(", ") },
+        if args.connect.is_empty() { "nothing".into() } else { args.connect.join(", ") },
+        key(&args.run, carried::IN[0]),
+        carried::OUT.iter().map(|s| key(&args.run, s)).collect::<Vec<_>>().join(", ")
+    );
+
+    let mut n = Counts::default();
+    let mut summary_sent = false;
+    // One more pass after the summary: what the run published just before it goes too.
+    let mut last_pass = false;
+    while !stop.load(Ordering::Relaxed) && !last_pass {
+        last_pass = summary_sent;
+        // Remote -> run. The content is the supervisor's to judge; its size is ours.
+        while let Ok(Some(sample)) = inbound.try_recv() {
+            let bytes = sample.payload().to_bytes();
+            if bytes.len() != core::mem::size_of::<ObstacleInput>() {
+                n.refused += 1;
+                if n.refused == 1 {
+                    eprintln!(
+                        "bridge: refused a {}-byte message on {}: a ccs::ObstacleInput has {} bytes",
+                        bytes.len(),
+                        sample.key_expr(),
+                        core::mem::size_of::<ObstacleInput>()
+                    );
+                }
+                continue;
+            }
+            let mut input: ObstacleInput = from_bytes(&bytes);
+            input.stamp_ns = now_ns();
+            input_out.send_copy(input).map_err(|e| anyhow::anyhow!("publishing obstacle input: {e:?}"))?;
+            n.inputs += 1;
+        }
+        // Run -> remote. A put that fails (no route yet) loses that message only.
+        while let Some(s) = states.receive().map_err(|e| anyhow::anyhow!("reading joint state: {e:?}"))? {
+            let _ = state_out.put(as_bytes(&*s)).wait();
+            n.states += 1;
+        }
+        while let Some(s) =
+            statuses.receive().map_err(|e| anyhow::anyhow!("reading controller status: {e:?}"))?
+        {
+            let _ = status_out.put(as_bytes(&*s)).wait();
+            n.statuses += 1;
+        }
+        while let Some(c) = commands.receive().map_err(|e| anyhow::anyhow!("reading commands: {e:?}"))? {
+            let _ = command_out.put(as_bytes(&*c)).wait();
+            n.commands += 1;
+        }
+        while let Some(s) = summaries.receive().map_err(|e| anyhow::anyhow!("reading the summary: {e:?}"))? {
+            match s.text() {
+                Some(json) => {
+                    summary_out.put(json.to_string()).wait().map_err(zerr)?;
+                    summary_sent = true;
+                }
+                None => eprintln!("bridge: a summary sample that is not UTF-8 of its length: not forwarded"),
+            }
+        }
+        std::thread::sleep(POLL);
+    }
+    if summary_sent {
+        std::thread::sleep(LINGER);
+    }
+    eprintln!(
+        "bridge: {} obstacle inputs in ({} refused), {} joint states, {} statuses, {} commands out{}",
+        n.inputs,
+        n.refused,
+        n.states,
+        n.statuses,
+        n.commands,
+        if summary_sent { ", and the summary" } else { "" }
+    );
+    drop((states, statuses, commands, summaries, input_out));
+    drop(node);
+    domain.remove_leftovers();
+    if !summary_sent && !stop.load(Ordering::Relaxed) {
+        bail!("the run ended without a summary");
+    }
+    Ok(())
+}
