@@ -1,0 +1,268 @@
+//! `bridge-latency [--seconds 10] [--rate 20] [--out FILE.json]`: how long an obstacle
+//! takes from a remote publisher to the controller, through the Zenoh bridge, beside the
+//! same through a local iceoryx2 publisher.
+//!
+//! It starts a realtime `outside-obstacles` run and a bridge on loopback (the
+//! `supervisor`, `plant`, `controller` and `bridge` binaries beside this one: `cargo build
+//! --release && cargo build --release -p bridge`), then sends, in turn, a marked obstacle
+//! from its own Zenoh session (id 1) and from its own iceoryx2 publisher (id 2), far from
+//! the arm. For each it notes when it was sent (`CLOCK_MONOTONIC`, one machine, one
+//! clock), when the first obstacle set to the controller that holds it was published
+//! (this tool subscribes to the controller's own service and reads it every 50 us: an
+//! upper bound), and when that set's cycle was due, the instant the controller acts on it.
+
+use anyhow::{bail, Context, Result};
+use bridge::{key, session, wait_for_peer, CONNECT_TIMEOUT};
+use clap::Parser;
+use hdrhistogram::Histogram;
+use ipc_types::{obstacle_kind, qos, service, InputObstacle, JointState, ObstacleInput, ObstacleSet};
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use transport::clock::now_ns;
+use transport::validate::as_bytes;
+use transport::{ports, RunDomain};
+use zenoh::Wait;
+
+#[derive(Parser)]
+#[command(about = "Measure remote publish -> obstacle in the controller's set, bridged and direct")]
+struct Args {
+    /// How long to send markers for.
+    #[arg(long, default_value_t = 10.0)]
+    seconds: f64,
+    /// Markers per second on each path.
+    #[arg(long, default_value_t = 20.0)]
+    rate: f64,
+    /// Write the figures as JSON here too.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// A marker: obstacle `id` at x = base + i mm, far below the arm.
+struct MarkerPath {
+    name: &'static str,
+    id: u32,
+    base_x: f64,
+    y: f64,
+    sent: Vec<u64>,
+    /// Per marker: (set published seen, set's seq).
+    seen: Vec<Option<(u64, u64)>>,
+}
+
+impl MarkerPath {
+    fn marker(&self, i: usize) -> InputObstacle {
+        InputObstacle {
+            id: self.id,
+            kind: obstacle_kind::DISK,
+            position: [self.base_x + i as f64 * 1e-3, self.y],
+            radius: 0.05,
+            soi: 0.1,
+            lifetime_s: 1.0,
+            ..Default::default()
+        }
+    }
+
+    /// The marker an obstacle of a set is, if it is one of this path's.
+    fn index_of(&self, x: f64) -> Option<usize> {
+        let i = ((x - self.base_x) * 1e3).round();
+        (i >= 0.0 && (i as usize) < self.sent.len() && self.marker(i as usize).position[0] == x)
+            .then_some(i as usize)
+    }
+}
+
+struct Killed(Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn beside(name: &str) -> Result<PathBuf> {
+    let exe = std::env::current_exe()?;
+    let p = exe.parent().context("this executable's directory")?.join(name);
+    if !p.exists() {
+        bail!("{} is missing: cargo build --release && cargo build --release -p bridge", p.display());
+    }
+    Ok(p)
+}
+
+fn summary(h: &Histogram<u64>) -> serde_json::Value {
+    let us = |q: f64| h.value_at_quantile(q) as f64 / 1e3;
+    serde_json::json!({ "count": h.len(), "p50": us(0.5), "p90": us(0.9), "p99": us(0.99), "max": h.max() as f64 / 1e3 })
+}
+
+/// Runs that end before the measurement does (this VM's halted-core safe stop, README,
+/// Latency) are run again, up to this many in all.
+const ATTEMPTS: u32 = 3;
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    if !(args.seconds > 0.0 && args.seconds <= 600.0 && args.rate > 0.0 && args.rate <= 100.0) {
+        bail!("--seconds in (0, 600], --rate in (0, 100]");
+    }
+    let tmp = tempfile_dir()?;
+    let mut result = Ok(false);
+    for attempt in 1..=ATTEMPTS {
+        result = measure(&args, &tmp);
+        match &result {
+            Ok(false) => eprintln!("bridge-latency: attempt {attempt}: the run ended before the measurement"),
+            _ => break,
+        }
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    if !result? {
+        bail!("every run of {ATTEMPTS} ended before the measurement did");
+    }
+    Ok(())
+}
+
+/// One run measured; false if it ended before the measurement did.
+fn measure(args: &Args, tmp: &std::path::Path) -> Result<bool> {
+    // The shipped scenario, as long as the measurement needs.
+    let (text, _) = arm_model::scenario::Scenario::resolve_source("outside-obstacles")?;
+    let duration = args.seconds + 4.0;
+    let scenario = tmp.join("latency.toml");
+    std::fs::write(&scenario, text.replacen("duration_s = 10.0", &format!("duration_s = {duration}"), 1))?;
+    let run = RunDomain::new_unique().run_id().to_string();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let out_dir = tmp.join(format!("run-{run}"));
+    let _bridge = Killed(
+        Command::new(beside("bridge")?)
+            .args(["--run", &run, "--listen", &endpoint])
+            .stdin(Stdio::null())
+            .spawn()?,
+    );
+    let mut supervisor = Killed(
+        Command::new(beside("supervisor")?)
+            .args(["start", scenario.to_str().context("a UTF-8 temp path")?, "--run", &run, "--out"])
+            .arg(&out_dir)
+            .stdin(Stdio::null())
+            .spawn()?,
+    );
+    let until = Instant::now() + Duration::from_secs(60);
+    while std::fs::read_to_string(out_dir.join("trajectory.csv")).map_or(0, |c| c.lines().count()) < 2 {
+        if Instant::now() > until {
+            bail!("the run did not start within 60 s");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+
+    let z = session(&[], &[endpoint])?;
+    if !wait_for_peer(&z, CONNECT_TIMEOUT) {
+        bail!("the bridge did not answer");
+    }
+    let remote =
+        z.declare_publisher(key(&run, service::OBSTACLE_INPUT)).wait().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let domain = RunDomain::join(&run)?;
+    let node = domain.node("obstacle-input-latency")?;
+    let direct = ports::publisher::<ObstacleInput>(&node, &domain, service::OBSTACLE_INPUT)?;
+    let sets = ports::subscriber::<ObstacleSet>(&node, &domain, service::OBSTACLES, qos::OBSTACLE_BUFFER)?;
+    let states = ports::subscriber::<JointState>(&node, &domain, service::JOINT_STATE, qos::RECORD_BUFFER)?;
+
+    let mut paths = [
+        MarkerPath { name: "bridged", id: 1, base_x: 10.0, y: -3.0, sent: Vec::new(), seen: Vec::new() },
+        MarkerPath { name: "direct", id: 2, base_x: 20.0, y: -4.0, sent: Vec::new(), seen: Vec::new() },
+    ];
+    let mut due: HashMap<u64, u64> = HashMap::new();
+    let gap = Duration::from_secs_f64(0.5 / args.rate);
+    let (start, end) = (Instant::now(), Instant::now() + Duration::from_secs_f64(args.seconds));
+    let (mut next, mut turn) = (start, 0usize);
+    // Both markers stay in the sets (refreshed each turn) so neither expires.
+    let mut latest = [paths[0].marker(0), paths[1].marker(0)];
+    while Instant::now() < end + Duration::from_millis(500) {
+        if supervisor.0.try_wait()?.is_some() {
+            return Ok(false);
+        }
+        if Instant::now() >= next && Instant::now() < end {
+            next += gap;
+            let p = &mut paths[turn % 2];
+            let i = p.sent.len();
+            latest[turn % 2] = p.marker(i);
+            let mut m = ObstacleInput { count: 2, seq: turn as u64, ..Default::default() };
+            m.obstacles[..2].copy_from_slice(&latest);
+            m.stamp_ns = now_ns();
+            p.sent.push(m.stamp_ns);
+            p.seen.push(None);
+            if turn % 2 == 0 {
+                remote.put(as_bytes(&m)).wait().map_err(|e| anyhow::anyhow!("{e}"))?;
+            } else {
+                direct.send_copy(m).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            }
+            turn += 1;
+        }
+        while let Some(s) = sets.receive().map_err(|e| anyhow::anyhow!("{e:?}"))? {
+            let now = now_ns();
+            for o in &s.obstacles[..(s.count as usize).min(s.obstacles.len())] {
+                for p in paths.iter_mut() {
+                    if let Some(i) = p.index_of(o.position[0]) {
+                        p.seen[i].get_or_insert((now, s.seq));
+                    }
+                }
+            }
+        }
+        while let Some(s) = states.receive().map_err(|e| anyhow::anyhow!("{e:?}"))? {
+            due.insert(s.seq, s.due_ns);
+        }
+        std::thread::sleep(Duration::from_micros(50));
+    }
+    // The markers stay refreshed until the run ends, which then completes.
+    let status = loop {
+        if let Some(status) = supervisor.0.try_wait()? {
+            break status;
+        }
+        let mut m = ObstacleInput { count: 2, stamp_ns: now_ns(), ..Default::default() };
+        m.obstacles[..2].copy_from_slice(&latest);
+        direct.send_copy(m).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let _ = std::fs::remove_dir_all(&out_dir);
+    let mut report = serde_json::Map::new();
+    println!("path     markers  seen   to the set (us) p50 / p99 / max   to its cycle (us) p50 / p99 / max");
+    for p in &paths {
+        let (mut to_set, mut to_cycle) = (Histogram::<u64>::new(3)?, Histogram::<u64>::new(3)?);
+        for (sent, seen) in p.sent.iter().zip(&p.seen) {
+            if let Some((at, seq)) = seen {
+                to_set.record(at.saturating_sub(*sent))?;
+                if let Some(d) = due.get(seq) {
+                    to_cycle.record(d.saturating_sub(*sent))?;
+                }
+            }
+        }
+        let (a, b) = (summary(&to_set), summary(&to_cycle));
+        println!(
+            "{:8} {:7}  {:5}  {:>8.0} / {:>6.0} / {:>6.0}            {:>8.0} / {:>6.0} / {:>6.0}",
+            p.name,
+            p.sent.len(),
+            to_set.len(),
+            a["p50"].as_f64().unwrap_or(0.0),
+            a["p99"].as_f64().unwrap_or(0.0),
+            a["max"].as_f64().unwrap_or(0.0),
+            b["p50"].as_f64().unwrap_or(0.0),
+            b["p99"].as_f64().unwrap_or(0.0),
+            b["max"].as_f64().unwrap_or(0.0)
+        );
+        report.insert(
+            p.name.into(),
+            serde_json::json!({ "markers": p.sent.len(), "to_set_us": a, "to_cycle_us": b }),
+        );
+    }
+    if !status.success() {
+        eprintln!("bridge-latency: the run did not complete after the measurement ({status})");
+    }
+    if let Some(out) = &args.out {
+        let meta = serde_json::json!({ "seconds": args.seconds, "rate_hz": args.rate, "run_completed": status.success() });
+        report.insert("measured".into(), meta);
+        std::fs::write(out, serde_json::to_string_pretty(&report)? + "\n")?;
+    }
+    Ok(true)
+}
+
+fn tempfile_dir() -> Result<PathBuf> {
+    let dir = std::env::temp_dir().join(format!("bridge-latency-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    Ok(dir)
+}
