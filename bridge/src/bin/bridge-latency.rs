@@ -41,7 +41,6 @@ struct Args {
 
 /// A marker: obstacle `id` at x = base + i mm, far below the arm.
 struct MarkerPath {
-    name: &'static str,
     id: u32,
     base_x: f64,
     y: f64,
@@ -94,9 +93,18 @@ fn summary(h: &Histogram<u64>) -> serde_json::Value {
     serde_json::json!({ "count": h.len(), "p50": us(0.5), "p90": us(0.9), "p99": us(0.99), "max": h.max() as f64 / 1e3 })
 }
 
-/// Runs that end before the measurement does (this VM's halted-core safe stop, README,
-/// Latency) are run again, up to this many in all.
-const ATTEMPTS: u32 = 3;
+/// Runs end early now and then on this VM (its halted-core safe stop, README, Latency):
+/// what a run measured before it ended counts, and further runs measure the rest, up to
+/// this many runs in all.
+const ATTEMPTS: u32 = 5;
+
+/// Latencies of one path, ns, over every run measured.
+#[derive(Default)]
+struct Measured {
+    sent: usize,
+    to_set: Vec<u64>,
+    to_cycle: Vec<u64>,
+}
 
 fn main() -> Result<()> {
     let args = Args::parse();
@@ -104,26 +112,65 @@ fn main() -> Result<()> {
         bail!("--seconds in (0, 600], --rate in (0, 100]");
     }
     let tmp = tempfile_dir()?;
-    let mut result = Ok(false);
-    for attempt in 1..=ATTEMPTS {
-        result = measure(&args, &tmp);
-        match &result {
-            Ok(false) => eprintln!("bridge-latency: attempt {attempt}: the run ended before the measurement"),
-            _ => break,
+    let mut measured = [Measured::default(), Measured::default()];
+    let (mut seconds, mut runs) = (0.0, 0);
+    while seconds < args.seconds * 0.99 && runs < ATTEMPTS {
+        runs += 1;
+        let got = measure(&args, args.seconds - seconds, &tmp, &mut measured)?;
+        if got < (args.seconds - seconds) * 0.99 {
+            eprintln!("bridge-latency: run {runs} ended after {got:.1} s of measurement");
         }
+        seconds += got;
     }
     let _ = std::fs::remove_dir_all(&tmp);
-    if !result? {
-        bail!("every run of {ATTEMPTS} ended before the measurement did");
+    let mut report = serde_json::Map::new();
+    println!("{seconds:.1} s measured in {runs} run(s)");
+    println!("path     markers  seen   to the set (us) p50 / p99 / max   to its cycle (us) p50 / p99 / max");
+    for (name, m) in ["bridged", "direct"].iter().zip(&measured) {
+        let (mut to_set, mut to_cycle) = (Histogram::<u64>::new(3)?, Histogram::<u64>::new(3)?);
+        for &v in &m.to_set {
+            to_set.record(v)?;
+        }
+        for &v in &m.to_cycle {
+            to_cycle.record(v)?;
+        }
+        let (a, b) = (summary(&to_set), summary(&to_cycle));
+        let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(0.0);
+        println!(
+            "{name:8} {:7}  {:5}  {:>8.0} / {:>6.0} / {:>6.0}            {:>8.0} / {:>6.0} / {:>6.0}",
+            m.sent,
+            to_set.len(),
+            f(&a, "p50"),
+            f(&a, "p99"),
+            f(&a, "max"),
+            f(&b, "p50"),
+            f(&b, "p99"),
+            f(&b, "max")
+        );
+        report.insert(
+            (*name).into(),
+            serde_json::json!({ "markers": m.sent, "to_set_us": a, "to_cycle_us": b }),
+        );
+    }
+    if let Some(out) = &args.out {
+        report.insert(
+            "measured".into(),
+            serde_json::json!({ "seconds": seconds, "runs": runs, "rate_hz": args.rate }),
+        );
+        std::fs::write(out, serde_json::to_string_pretty(&report)? + "\n")?;
+    }
+    if seconds < args.seconds * 0.99 {
+        bail!("only {seconds:.1} s of {} s measured in {ATTEMPTS} runs", args.seconds);
     }
     Ok(())
 }
 
-/// One run measured; false if it ended before the measurement did.
-fn measure(args: &Args, tmp: &std::path::Path) -> Result<bool> {
+/// One run, measured for up to `seconds` or until it ends: adds to `measured` and
+/// returns the seconds measured.
+fn measure(args: &Args, seconds: f64, tmp: &std::path::Path, measured: &mut [Measured; 2]) -> Result<f64> {
     // The shipped scenario, as long as the measurement needs.
     let (text, _) = arm_model::scenario::Scenario::resolve_source("outside-obstacles")?;
-    let duration = args.seconds + 4.0;
+    let duration = seconds + 4.0;
     let scenario = tmp.join("latency.toml");
     std::fs::write(&scenario, text.replacen("duration_s = 10.0", &format!("duration_s = {duration}"), 1))?;
     let run = RunDomain::new_unique().run_id().to_string();
@@ -164,18 +211,20 @@ fn measure(args: &Args, tmp: &std::path::Path) -> Result<bool> {
     let states = ports::subscriber::<JointState>(&node, &domain, service::JOINT_STATE, qos::RECORD_BUFFER)?;
 
     let mut paths = [
-        MarkerPath { name: "bridged", id: 1, base_x: 10.0, y: -3.0, sent: Vec::new(), seen: Vec::new() },
-        MarkerPath { name: "direct", id: 2, base_x: 20.0, y: -4.0, sent: Vec::new(), seen: Vec::new() },
+        MarkerPath { id: 1, base_x: 10.0, y: -3.0, sent: Vec::new(), seen: Vec::new() },
+        MarkerPath { id: 2, base_x: 20.0, y: -4.0, sent: Vec::new(), seen: Vec::new() },
     ];
     let mut due: HashMap<u64, u64> = HashMap::new();
     let gap = Duration::from_secs_f64(0.5 / args.rate);
-    let (start, end) = (Instant::now(), Instant::now() + Duration::from_secs_f64(args.seconds));
+    let (start, mut end) = (Instant::now(), Instant::now() + Duration::from_secs_f64(seconds));
     let (mut next, mut turn) = (start, 0usize);
     // Both markers stay in the sets (refreshed each turn) so neither expires.
     let mut latest = [paths[0].marker(0), paths[1].marker(0)];
     while Instant::now() < end + Duration::from_millis(500) {
         if supervisor.0.try_wait()?.is_some() {
-            return Ok(false);
+            // Ended early: what came before it counts.
+            end = end.min(Instant::now());
+            break;
         }
         if Instant::now() >= next && Instant::now() < end {
             next += gap;
@@ -209,56 +258,33 @@ fn measure(args: &Args, tmp: &std::path::Path) -> Result<bool> {
         }
         std::thread::sleep(Duration::from_micros(50));
     }
-    // The markers stay refreshed until the run ends, which then completes.
-    let status = loop {
-        if let Some(status) = supervisor.0.try_wait()? {
-            break status;
-        }
+    // The markers stay refreshed until the run ends (it then completes, if it lasts).
+    while supervisor.0.try_wait()?.is_none() {
         let mut m = ObstacleInput { count: 2, stamp_ns: now_ns(), ..Default::default() };
         m.obstacles[..2].copy_from_slice(&latest);
         direct.send_copy(m).map_err(|e| anyhow::anyhow!("{e:?}"))?;
         std::thread::sleep(Duration::from_millis(100));
-    };
+    }
     let _ = std::fs::remove_dir_all(&out_dir);
-    let mut report = serde_json::Map::new();
-    println!("path     markers  seen   to the set (us) p50 / p99 / max   to its cycle (us) p50 / p99 / max");
-    for p in &paths {
-        let (mut to_set, mut to_cycle) = (Histogram::<u64>::new(3)?, Histogram::<u64>::new(3)?);
-        for (sent, seen) in p.sent.iter().zip(&p.seen) {
-            if let Some((at, seq)) = seen {
-                to_set.record(at.saturating_sub(*sent))?;
-                if let Some(d) = due.get(seq) {
-                    to_cycle.record(d.saturating_sub(*sent))?;
+    // A marker sent in the last moments of a run that ended early had no set to be seen in.
+    let cut =
+        now_ns().saturating_sub(Instant::now().saturating_duration_since(end).as_nanos() as u64 + 50_000_000);
+    for (p, m) in paths.iter().zip(measured.iter_mut()) {
+        for (&sent, seen) in p.sent.iter().zip(&p.seen) {
+            match seen {
+                Some((at, seq)) => {
+                    m.to_set.push(at.saturating_sub(sent));
+                    if let Some(d) = due.get(seq) {
+                        m.to_cycle.push(d.saturating_sub(sent));
+                    }
                 }
+                None if sent >= cut => continue,
+                None => {}
             }
+            m.sent += 1;
         }
-        let (a, b) = (summary(&to_set), summary(&to_cycle));
-        println!(
-            "{:8} {:7}  {:5}  {:>8.0} / {:>6.0} / {:>6.0}            {:>8.0} / {:>6.0} / {:>6.0}",
-            p.name,
-            p.sent.len(),
-            to_set.len(),
-            a["p50"].as_f64().unwrap_or(0.0),
-            a["p99"].as_f64().unwrap_or(0.0),
-            a["max"].as_f64().unwrap_or(0.0),
-            b["p50"].as_f64().unwrap_or(0.0),
-            b["p99"].as_f64().unwrap_or(0.0),
-            b["max"].as_f64().unwrap_or(0.0)
-        );
-        report.insert(
-            p.name.into(),
-            serde_json::json!({ "markers": p.sent.len(), "to_set_us": a, "to_cycle_us": b }),
-        );
     }
-    if !status.success() {
-        eprintln!("bridge-latency: the run did not complete after the measurement ({status})");
-    }
-    if let Some(out) = &args.out {
-        let meta = serde_json::json!({ "seconds": args.seconds, "rate_hz": args.rate, "run_completed": status.success() });
-        report.insert("measured".into(), meta);
-        std::fs::write(out, serde_json::to_string_pretty(&report)? + "\n")?;
-    }
-    Ok(true)
+    Ok((end - start).as_secs_f64())
 }
 
 fn tempfile_dir() -> Result<PathBuf> {
