@@ -186,3 +186,50 @@ fn a_message_of_the_wrong_size_is_refused_and_counted() {
     assert!(err.contains("0 obstacle inputs in ("), "{err}");
     assert!(transport::domain::shm_files_of(&run).is_empty(), "nothing left in /dev/shm");
 }
+
+#[test]
+fn any_run_given_an_id_is_bridged_out_lockstep_too() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (wrap, _) = arm_model::scenario::Scenario::resolve_source("wrap").unwrap();
+    let scenario = tmp.path().join("wrap-short.toml");
+    std::fs::write(&scenario, wrap.replacen("duration_s = 14.0", "duration_s = 1.0", 1)).unwrap();
+    let run = transport::RunDomain::new_unique().run_id().to_string();
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let bridge = Running::spawn(Path::new(BRIDGE), &["--run", &run, "--listen", &endpoint]);
+    let log = tmp.path().join("monitor.log");
+    let monitor = Running::spawn_to(
+        Path::new(REMOTE_MONITOR),
+        &["--run", &run, "--connect", &endpoint, "--timeout", "60"],
+        std::fs::File::create(&log).unwrap().into(),
+    );
+    let until = Instant::now() + Duration::from_secs(20);
+    while !std::fs::read_to_string(&log).unwrap_or_default().contains("watching") {
+        assert!(Instant::now() < until, "the monitor did not come up");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let dir = tmp.path().join("run");
+    let sup = Running::spawn(
+        &stack_binary("supervisor"),
+        &[
+            "start",
+            scenario.to_str().unwrap(),
+            "--mode",
+            "lockstep",
+            "--run",
+            &run,
+            "--out",
+            dir.to_str().unwrap(),
+        ],
+    )
+    .output_within(Duration::from_secs(60))
+    .expect("the run ends");
+    assert!(sup.status.success(), "{}", text(&sup.stderr));
+    let monitor =
+        monitor.output_within(Duration::from_secs(10)).expect("the monitor leaves after the summary");
+    let received: serde_json::Value = serde_json::from_str(text(&monitor.stdout).trim()).unwrap();
+    assert_eq!((received["scenario"].as_str(), received["completed"].as_bool()), (Some("wrap"), Some(true)));
+    assert!(received.get("obstacle_input").is_none(), "a run without [obstacle_input] says nothing of it");
+    assert!(bridge.output_within(Duration::from_secs(10)).expect("the bridge leaves").status.success());
+    let err = std::fs::read_to_string(&log).unwrap();
+    assert!(count_before(&err, " joint states (last seq") > 1000, "{err}");
+}

@@ -39,7 +39,8 @@ enum Command {
         #[arg(long, default_value_t = 30.0)]
         driver_timeout: f64,
         /// The run's id, 12 hex digits (default: fresh; with --driver external:
-        /// 000000000001, the id drivers use by default).
+        /// 000000000001, the id drivers use by default). A run given an id keeps its
+        /// services where outside processes (the Zenoh bridge, a publisher) find them.
         #[arg(long)]
         run: Option<String>,
         /// How the plant and the controller wait for their samples (SPEC section 3).
