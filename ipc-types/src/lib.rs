@@ -316,6 +316,7 @@ pub struct ObstacleSet {
 /// [`ObstacleSample`] (disks and finite boxes only), where it was at the input's stamp
 /// and how fast it moves, and how long this sighting stays good.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[type_name("ccs::InputObstacle")]
 #[repr(C)]
 pub struct InputObstacle {

@@ -9,11 +9,11 @@
 //! side: it maps stamps to sim time, refuses what cannot be trusted, and keeps the sets
 //! it published for the cycles still to be recorded.
 
-use arm_model::obstacle::{Core, Obstacle, ObstacleList};
+use arm_model::obstacle::{Obstacle, ObstacleList};
 use arm_model::scenario::{OnExpiry, Scenario};
-use arm_model::{Vec2, MAX_OBSTACLES};
+use arm_model::MAX_OBSTACLES;
 use arrayvec::ArrayVec;
-use ipc_types::ObstacleInput;
+use ipc_types::{InputObstacle, ObstacleInput};
 use serde::{Deserialize, Serialize};
 use transport::convert::{input_from_wire, InputError, Sighting};
 
@@ -122,51 +122,24 @@ pub struct AppliedInput {
     /// The publisher's seq and stamp, as sent.
     pub seq: u64,
     pub stamp_ns: u64,
-    pub obstacles: Vec<RecordedSighting>,
+    /// Its obstacles, as they came.
+    pub obstacles: Vec<InputObstacle>,
 }
 
-/// One obstacle of an [`AppliedInput`].
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RecordedSighting {
-    pub id: u32,
-    /// `disk` or `box`.
-    pub kind: String,
-    pub position: [f64; 2],
-    pub velocity: [f64; 2],
-    pub size: [f64; 2],
-    pub radius: f64,
-    pub soi: f64,
-    pub lifetime_s: f64,
-}
-
-impl RecordedSighting {
-    fn of(s: &Sighting) -> RecordedSighting {
-        let o = &s.obstacle;
-        let (kind, size) = match o.core {
-            Core::Point => ("disk", [0.0; 2]),
-            Core::Box { size } => ("box", size.into()),
-        };
-        RecordedSighting {
-            id: s.id,
-            kind: kind.into(),
-            position: o.position.into(),
-            velocity: o.velocity.into(),
-            size,
-            radius: o.radius,
-            soi: o.soi,
-            lifetime_s: s.lifetime_s,
+impl AppliedInput {
+    /// Its sightings, checked again as the supervisor checked them (a record is a file,
+    /// and a file may be damaged).
+    pub fn sightings(
+        &self,
+        scenario: &Scenario,
+        out: &mut ArrayVec<Sighting, MAX_OBSTACLES>,
+    ) -> Result<(), InputError> {
+        let mut input = ObstacleInput { count: self.obstacles.len() as u32, ..Default::default() };
+        if let Some(slots) = input.obstacles.get_mut(..self.obstacles.len()) {
+            slots.copy_from_slice(&self.obstacles);
         }
-    }
-
-    /// The sighting again, `None` for a kind this build does not know.
-    pub fn sighting(&self) -> Option<Sighting> {
-        let mut obstacle = match self.kind.as_str() {
-            "disk" => Obstacle::disk(Vec2::from(self.position), self.radius, self.soi),
-            "box" => Obstacle::rectangle(Vec2::from(self.position), Vec2::from(self.size), self.soi),
-            _ => return None,
-        };
-        obstacle.velocity = Vec2::from(self.velocity);
-        Some(Sighting { id: self.id, obstacle, lifetime_s: self.lifetime_s })
+        let max_lifetime = scenario.obstacle_input.as_ref().map_or(0.0, |i| i.max_lifetime_s);
+        input_from_wire(&input, scenario.input_ids(), max_lifetime, out)
     }
 }
 
@@ -266,7 +239,7 @@ impl ObstacleFeed {
             t_s: t0,
             seq: input.seq,
             stamp_ns: input.stamp_ns,
-            obstacles: self.sightings.iter().map(RecordedSighting::of).collect(),
+            obstacles: input.obstacles[..self.sightings.len()].to_vec(),
         })
     }
 
@@ -319,7 +292,7 @@ impl ObstacleFeed {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ipc_types::{obstacle_kind, InputObstacle};
+    use ipc_types::obstacle_kind;
 
     const MS: u64 = 1_000_000;
     const START: u64 = 1_000_000 * MS;
@@ -483,8 +456,9 @@ mod tests {
         for k in 0..=300u64 {
             while applied.first().is_some_and(|a| a.from_cycle <= k) {
                 let a = applied.remove(0);
-                let s: Vec<Sighting> = a.obstacles.iter().map(|o| o.sighting().unwrap()).collect();
-                replayed.apply(a.t_s, &s);
+                let mut sightings = ArrayVec::new();
+                a.sightings(&s, &mut sightings).unwrap();
+                replayed.apply(a.t_s, &sightings);
             }
             replayed.set_at(k as f64 * 0.001, &mut set, |_| {});
             assert_eq!(&set, feed.set(k).unwrap(), "cycle {k}");

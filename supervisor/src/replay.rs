@@ -31,8 +31,8 @@ pub enum ReplayError {
     RowLinks { file: PathBuf, line: u64, got: usize, want: usize },
     #[error("{dir}: the run took obstacles from its input service, which only run.mcap records: replay it --from mcap")]
     InputNeedsMcap { dir: PathBuf },
-    #[error("{file}: an obstacle input of kind `{kind}`, which this build does not know")]
-    InputKind { file: PathBuf, kind: String },
+    #[error("{file}: the obstacle input recorded for cycle {cycle} is not one the run could have taken: {problem}")]
+    BadInput { file: PathBuf, cycle: u64, problem: transport::convert::InputError },
 }
 
 /// The first cycle whose replayed torque differs from the recorded one.
@@ -104,7 +104,8 @@ fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path, mcap: bool) -> Resu
     let mut control = CycleControl::<N>::new(scenario);
     // The sets are built as the supervisor built them: each input merged from its cycle on.
     let mut merge = Merge::new(scenario);
-    let mut bad_kind = None;
+    let mut bad_input = None;
+    let mut sightings = arrayvec::ArrayVec::new();
     let mut obstacles = ObstacleList::new();
     let mut out = Replay {
         source: name,
@@ -126,15 +127,10 @@ fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path, mcap: bool) -> Resu
         let qd = Joints::<N>::from_column_slice(r.theta_dot());
         while inputs.front().is_some_and(|i| i.from_cycle <= out.cycles) {
             let Some(input) = inputs.pop_front() else { break };
-            let sightings: Option<Vec<_>> = input.obstacles.iter().map(|o| o.sighting()).collect();
-            match sightings {
-                Some(s) => merge.apply(input.t_s, &s),
-                None => {
-                    let kind =
-                        input.obstacles.iter().find(|o| o.sighting().is_none()).map(|o| o.kind.clone());
-                    if bad_kind.is_none() {
-                        bad_kind = kind;
-                    }
+            match input.sightings(scenario, &mut sightings) {
+                Ok(()) => merge.apply(input.t_s, &sightings),
+                Err(e) => {
+                    bad_input.get_or_insert((input.from_cycle, e));
                 }
             }
         }
@@ -166,8 +162,8 @@ fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path, mcap: bool) -> Resu
             .map_err(read_err)?
             .truncated_tail
     };
-    if let Some(kind) = bad_kind {
-        return Err(ReplayError::InputKind { file, kind });
+    if let Some((cycle, problem)) = bad_input {
+        return Err(ReplayError::BadInput { file, cycle, problem });
     }
     if let Some((line, got)) = wrong_links {
         return Err(ReplayError::RowLinks { file, line, got, want: N });
