@@ -32,6 +32,8 @@ const POLL: Duration = Duration::from_micros(500);
 const INBOUND_DEPTH: usize = 64;
 /// After the summary, time for Zenoh to deliver it before the session closes.
 const LINGER: Duration = Duration::from_millis(300);
+/// How often the bridge looks whether its run's supervisor is still there.
+const LIVENESS_EVERY: Duration = Duration::from_millis(20);
 
 #[derive(Parser)]
 #[command(about = "Carry a run's obstacle input in and its state, status and summary out, over Zenoh")]
@@ -120,10 +122,21 @@ fn main() -> Result<()> {
 
     let mut n = Counts::default();
     let mut summary_sent = false;
+    // A bridge that missed the summary (stopped, starved) still ends with its run: once
+    // the run's supervisor, seen before (or its states), is gone.
+    let (mut supervisor_seen, mut supervisor_gone) = (false, false);
+    let mut next_look = std::time::Instant::now();
     // One more pass after the summary: what the run published just before it goes too.
     let mut last_pass = false;
     while !stop.load(Ordering::Relaxed) && !last_pass {
-        last_pass = summary_sent;
+        last_pass = summary_sent || supervisor_gone;
+        if std::time::Instant::now() >= next_look {
+            next_look += LIVENESS_EVERY;
+            let up = domain.live_nodes().iter().any(|n| n.name == "supervisor");
+            // Seen up, or its run's states came: the run was on, and is over.
+            supervisor_gone = (supervisor_seen || n.states > 0) && !up;
+            supervisor_seen |= up;
+        }
         // Remote -> run. The content is the supervisor's to judge; its size is ours.
         while let Ok(Some(sample)) = inbound.try_recv() {
             let bytes = sample.payload().to_bytes();
@@ -186,7 +199,7 @@ fn main() -> Result<()> {
     drop(node);
     domain.remove_leftovers();
     if !summary_sent && !stop.load(Ordering::Relaxed) {
-        bail!("the run ended without a summary");
+        bail!("run {}'s supervisor is gone and no summary reached the bridge", args.run);
     }
     Ok(())
 }

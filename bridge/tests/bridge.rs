@@ -187,16 +187,12 @@ fn a_message_of_the_wrong_size_is_refused_and_counted() {
     assert!(transport::domain::shm_files_of(&run).is_empty(), "nothing left in /dev/shm");
 }
 
-#[test]
-fn any_run_given_an_id_is_bridged_out_lockstep_too() {
-    let tmp = tempfile::tempdir().unwrap();
-    let (wrap, _) = arm_model::scenario::Scenario::resolve_source("wrap").unwrap();
-    let scenario = tmp.path().join("wrap-short.toml");
-    std::fs::write(&scenario, wrap.replacen("duration_s = 14.0", "duration_s = 1.0", 1)).unwrap();
+/// Starts a bridge and a monitor of a fresh run on loopback, the monitor watching.
+fn bridge_and_monitor(tmp: &Path) -> (String, Running, Running, PathBuf) {
     let run = transport::RunDomain::new_unique().run_id().to_string();
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let bridge = Running::spawn(Path::new(BRIDGE), &["--run", &run, "--listen", &endpoint]);
-    let log = tmp.path().join("monitor.log");
+    let log = tmp.join("monitor.log");
     let monitor = Running::spawn_to(
         Path::new(REMOTE_MONITOR),
         &["--run", &run, "--connect", &endpoint, "--timeout", "60"],
@@ -207,7 +203,16 @@ fn any_run_given_an_id_is_bridged_out_lockstep_too() {
         assert!(Instant::now() < until, "the monitor did not come up");
         std::thread::sleep(Duration::from_millis(10));
     }
-    let dir = tmp.path().join("run");
+    (run, bridge, monitor, log)
+}
+
+/// A lockstep wrap of `seconds` on run `run`, started.
+fn lockstep_wrap(tmp: &Path, run: &str, seconds: f64) -> (Running, PathBuf) {
+    let (wrap, _) = arm_model::scenario::Scenario::resolve_source("wrap").unwrap();
+    let scenario = tmp.join("wrap-short.toml");
+    std::fs::write(&scenario, wrap.replacen("duration_s = 14.0", &format!("duration_s = {seconds}"), 1))
+        .unwrap();
+    let dir = tmp.join("run");
     let sup = Running::spawn(
         &stack_binary("supervisor"),
         &[
@@ -216,13 +221,20 @@ fn any_run_given_an_id_is_bridged_out_lockstep_too() {
             "--mode",
             "lockstep",
             "--run",
-            &run,
+            run,
             "--out",
             dir.to_str().unwrap(),
         ],
-    )
-    .output_within(Duration::from_secs(60))
-    .expect("the run ends");
+    );
+    (sup, dir)
+}
+
+#[test]
+fn any_run_given_an_id_is_bridged_out_lockstep_too() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (run, bridge, monitor, log) = bridge_and_monitor(tmp.path());
+    let sup =
+        lockstep_wrap(tmp.path(), &run, 1.0).0.output_within(Duration::from_secs(60)).expect("the run ends");
     assert!(sup.status.success(), "{}", text(&sup.stderr));
     let monitor =
         monitor.output_within(Duration::from_secs(10)).expect("the monitor leaves after the summary");
@@ -232,4 +244,35 @@ fn any_run_given_an_id_is_bridged_out_lockstep_too() {
     assert!(bridge.output_within(Duration::from_secs(10)).expect("the bridge leaves").status.success());
     let err = std::fs::read_to_string(&log).unwrap();
     assert!(count_before(&err, " joint states (last seq") > 1000, "{err}");
+}
+
+/// The bridge never holds up the run: stopped (SIGSTOP) from the run's first rows to its
+/// end, it leaves the run's speed alone; let go, it finds its run gone and ends, saying so.
+#[test]
+fn a_stopped_bridge_holds_nothing_up_and_ends_with_its_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (run, bridge, _monitor, _) = bridge_and_monitor(tmp.path());
+    let pid = bridge.0.as_ref().unwrap().id() as i32;
+    let (sup, dir) = lockstep_wrap(tmp.path(), &run, 14.0);
+    let until = Instant::now() + Duration::from_secs(30);
+    while rows(&dir) == 0 && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    // SAFETY: kill(2) of the child this test started and still holds.
+    unsafe { libc::kill(pid, libc::SIGSTOP) };
+    let sup = sup.output_within(Duration::from_secs(60)).expect("the run ends");
+    let err = text(&sup.stderr);
+    assert!(sup.status.success(), "{err}");
+    // Lockstep runs as fast as its peers go: 100x real time and more here (README).
+    let speed = count_before(&err, "x real time");
+    assert!(speed >= 20, "{speed}x real time with the bridge stopped: {err}");
+    // SAFETY: as above.
+    unsafe { libc::kill(pid, libc::SIGCONT) };
+    let out = bridge.output_within(Duration::from_secs(10)).expect("the bridge ends with its run");
+    let said = text(&out.stderr);
+    assert!(
+        said.contains("and the summary")
+            || said.contains("supervisor is gone and no summary reached the bridge"),
+        "{said}"
+    );
 }
