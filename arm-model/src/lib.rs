@@ -19,6 +19,7 @@ pub mod kinematics;
 pub mod obstacle;
 pub mod path;
 pub mod scenario;
+pub mod spatial;
 
 pub use nalgebra;
 
