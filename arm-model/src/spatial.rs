@@ -132,8 +132,8 @@ mod tests {
         let chain = Chain::planar(&lengths);
         let q = Joints::<4>::from([0.3, -1.1, 0.7, 2.0]);
         let (planar, spatial) = (Pose::new(&lengths, &q), chain.pose(&q));
-        for i in 0..4 {
-            for alpha in [0.0, 0.37, lengths[i]] {
+        for (i, &length) in lengths.iter().enumerate() {
+            for alpha in [0.0, 0.37, length] {
                 let p = spatial.point(i, &Vec3::new(alpha, 0.0, 0.0));
                 let want = planar.point(i, alpha);
                 assert!((p - Vec3::new(want.x, want.y, 0.0)).norm() < 1e-12, "link {i}, {alpha}");
