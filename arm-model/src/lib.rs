@@ -20,6 +20,7 @@ pub mod obstacle;
 pub mod path;
 pub mod scenario;
 pub mod spatial;
+pub mod urdf;
 
 pub use nalgebra;
 
