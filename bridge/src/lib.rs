@@ -20,7 +20,7 @@ pub fn key(run: &str, name: &str) -> String {
 pub mod carried {
     use ipc_types::service;
 
-    /// Remote -> run: `ccs::ObstacleInput`, restamped on arrival.
+    /// Remote -> run: `ccs::v2::ObstacleInput`, restamped on arrival.
     pub const IN: &[&str] = &[service::OBSTACLE_INPUT];
     /// Run -> remote: `ccs::JointState`, `ccs::ControllerStatus`, `ccs::RunCommand` as
     /// their bytes; the summary as its JSON text.

@@ -144,7 +144,7 @@ fn main() -> Result<()> {
                 n.refused += 1;
                 if n.refused == 1 {
                     eprintln!(
-                        "bridge: refused a {}-byte message on {}: a ccs::ObstacleInput has {} bytes",
+                        "bridge: refused a {}-byte message on {}: a ccs::v2::ObstacleInput has {} bytes",
                         bytes.len(),
                         sample.key_expr(),
                         core::mem::size_of::<ObstacleInput>()

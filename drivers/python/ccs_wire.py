@@ -14,6 +14,8 @@ import sys
 
 MAX_JOINTS = 8
 MAX_OBSTACLES = 8
+# x, y, z of every obstacle field; a planar run sets z = 0.
+SPACE_DIM = 3
 # Room for summary.json in a RunSummary.
 SUMMARY_BYTES = 16 * 1024
 
@@ -228,9 +230,9 @@ class ObstacleSample(ctypes.Structure):
     _fields_ = [
         ("kind", ctypes.c_uint32),
         ("_pad", ctypes.c_uint32),
-        ("position", ctypes.c_double * 2),
-        ("velocity", ctypes.c_double * 2),
-        ("size", ctypes.c_double * 2),
+        ("position", ctypes.c_double * SPACE_DIM),
+        ("velocity", ctypes.c_double * SPACE_DIM),
+        ("size", ctypes.c_double * SPACE_DIM),
         ("radius", ctypes.c_double),
         ("soi", ctypes.c_double),
         ("tip_exempt", ctypes.c_double),
@@ -238,7 +240,7 @@ class ObstacleSample(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "ccs::ObstacleSample"
+        return "ccs::v2::ObstacleSample"
 
 
 class ObstacleSet(ctypes.Structure):
@@ -252,7 +254,7 @@ class ObstacleSet(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "ccs::ObstacleSet"
+        return "ccs::v2::ObstacleSet"
 
 
 class InputObstacle(ctypes.Structure):
@@ -261,9 +263,9 @@ class InputObstacle(ctypes.Structure):
     _fields_ = [
         ("id", ctypes.c_uint32),
         ("kind", ctypes.c_uint32),
-        ("position", ctypes.c_double * 2),
-        ("velocity", ctypes.c_double * 2),
-        ("size", ctypes.c_double * 2),
+        ("position", ctypes.c_double * SPACE_DIM),
+        ("velocity", ctypes.c_double * SPACE_DIM),
+        ("size", ctypes.c_double * SPACE_DIM),
         ("radius", ctypes.c_double),
         ("soi", ctypes.c_double),
         ("lifetime_s", ctypes.c_double),
@@ -271,7 +273,7 @@ class InputObstacle(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "ccs::InputObstacle"
+        return "ccs::v2::InputObstacle"
 
 
 class ObstacleInput(ctypes.Structure):
@@ -286,7 +288,7 @@ class ObstacleInput(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "ccs::ObstacleInput"
+        return "ccs::v2::ObstacleInput"
 
 
 class RunSummary(ctypes.Structure):
@@ -364,7 +366,7 @@ def layout() -> dict:
         "bits": BITS,
         "contract": CONTRACT,
         "obstacle_kind": OBSTACLE_KIND,
-        "limits": {"MAX_JOINTS": MAX_JOINTS, "MAX_OBSTACLES": MAX_OBSTACLES, "SUMMARY_BYTES": SUMMARY_BYTES},
+        "limits": {"MAX_JOINTS": MAX_JOINTS, "MAX_OBSTACLES": MAX_OBSTACLES, "SPACE_DIM": SPACE_DIM, "SUMMARY_BYTES": SUMMARY_BYTES},
         "services": SERVICES,
         "qos": {
             "topics": {name: topic_qos(name) for name in TOPICS},

@@ -48,8 +48,15 @@ class Obstacle:
 
     def moved(self, dt):
         """This obstacle dt seconds later."""
-        p = (self.position[0] + self.velocity[0] * dt, self.position[1] + self.velocity[1] * dt)
+        p = tuple(x + v * dt for x, v in zip(self.position, self.velocity))
         return Obstacle(self.id, self.kind, p, self.velocity, self.size, self.radius, self.soi, self.lifetime_s)
+
+
+def in_space(v):
+    """x, y or x, y, z as the wire's SPACE_DIM coordinates (a missing z is 0)."""
+    if not 1 <= len(v) <= w.SPACE_DIM:
+        raise ValueError(f"{len(v)} coordinates; an obstacle has at most {w.SPACE_DIM}")
+    return tuple(v) + (0.0,) * (w.SPACE_DIM - len(v))
 
 
 class Publisher:
@@ -74,9 +81,10 @@ class Publisher:
         m.count = len(obstacles)
         for slot, o in zip(m.obstacles, obstacles):
             slot.id, slot.kind = o.id, o.kind
-            slot.position[:] = o.position
-            slot.velocity[:] = o.velocity
-            slot.size[:] = o.size
+            # Planar obstacles are given in x, y: z is 0 on the wire.
+            slot.position[:] = in_space(o.position)
+            slot.velocity[:] = in_space(o.velocity)
+            slot.size[:] = in_space(o.size)
             slot.radius, slot.soi, slot.lifetime_s = o.radius, o.soi, o.lifetime_s
         self.out.send_copy(m)
 

@@ -12,6 +12,9 @@ use iceoryx2::prelude::ZeroCopySend;
 pub const MAX_JOINTS: usize = 8;
 /// Obstacle capacity of an obstacle set.
 pub const MAX_OBSTACLES: usize = 8;
+/// Coordinates of every obstacle field: x, y, z. A planar run's obstacles lie in the
+/// x-y plane and carry z = 0 (any other z is refused); a spatial run uses all three.
+pub const SPACE_DIM: usize = 3;
 
 /// The stack's services, relative to a run's prefix (see [`service_name`]).
 pub mod service {
@@ -278,22 +281,27 @@ pub struct JointTorque {
 
 /// `ObstacleSample::kind`.
 pub mod obstacle_kind {
-    /// A disk: `position` is its centre, `radius` its radius, `soi` its SOI radius.
+    /// A disk (planar run) or sphere (spatial run): `position` is its centre, `radius`
+    /// its radius, `soi` its SOI radius.
     pub const DISK: u32 = 0;
-    /// An axis-aligned box from `position` (lower-left) to `position + size` (sides may
-    /// be infinite); `soi` is its boundary-layer thickness; `radius` is 0.
+    /// An axis-aligned rectangle or box from `position` (its lowest corner) to
+    /// `position + size` (sides may be infinite); `soi` is its boundary-layer
+    /// thickness; `radius` is 0.
     pub const BOX: u32 = 1;
 }
 
+/// One obstacle of a set. The obstacle types carry three coordinates since the spatial
+/// arms (SPEC section 13); their type names say `v2`, so a peer built against the
+/// planar-only layout is refused by iceoryx2 instead of misreading the samples.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("ccs::ObstacleSample")]
+#[type_name("ccs::v2::ObstacleSample")]
 #[repr(C)]
 pub struct ObstacleSample {
     pub kind: u32,
     pub _pad: u32,
-    pub position: [f64; 2],
-    pub velocity: [f64; 2],
-    pub size: [f64; 2],
+    pub position: [f64; SPACE_DIM],
+    pub velocity: [f64; SPACE_DIM],
+    pub size: [f64; SPACE_DIM],
     pub radius: f64,
     pub soi: f64,
     pub tip_exempt: f64,
@@ -301,7 +309,7 @@ pub struct ObstacleSample {
 
 /// Every obstacle as it is at `sim_time_s`, the time of cycle `seq`.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("ccs::ObstacleSet")]
+#[type_name("ccs::v2::ObstacleSet")]
 #[repr(C)]
 pub struct ObstacleSet {
     /// The cycle this set is for.
@@ -317,19 +325,19 @@ pub struct ObstacleSet {
 /// and how fast it moves, and how long this sighting stays good.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-#[type_name("ccs::InputObstacle")]
+#[type_name("ccs::v2::InputObstacle")]
 #[repr(C)]
 pub struct InputObstacle {
     /// One of the ids the scenario's `[obstacle_input]` declares.
     pub id: u32,
     /// One of [`obstacle_kind`].
     pub kind: u32,
-    /// Disk centre or box lower-left corner at the stamp, m.
-    pub position: [f64; 2],
+    /// Disk centre or box lowest corner at the stamp, m (z = 0 in a planar run).
+    pub position: [f64; SPACE_DIM],
     /// m/s; the supervisor moves the obstacle on at this velocity until it expires.
-    pub velocity: [f64; 2],
-    /// Box sides, m (0 for a disk).
-    pub size: [f64; 2],
+    pub velocity: [f64; SPACE_DIM],
+    /// Box sides, m (0 for a disk; z = 0 in a planar run).
+    pub size: [f64; SPACE_DIM],
     /// Disk radius, m (0 for a box).
     pub radius: f64,
     /// Disk SOI radius, or the box's boundary-layer thickness, m.
@@ -341,7 +349,7 @@ pub struct InputObstacle {
 
 /// A stamped set of obstacles from outside the run, on [`service::OBSTACLE_INPUT`].
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("ccs::ObstacleInput")]
+#[type_name("ccs::v2::ObstacleInput")]
 #[repr(C)]
 pub struct ObstacleInput {
     /// The publisher's own count; for its logs and for the record.
@@ -514,12 +522,12 @@ mod tests {
     fn layouts_are_fixed_and_unpadded() {
         assert_eq!(size_of::<JointState>(), 8 * 4 + 8 * MAX_JOINTS * 3 + 8 * 4 + 4 * 4 + 8);
         assert_eq!(size_of::<JointTorque>(), 8 * 3 + 8 * MAX_JOINTS + 4 * 2);
-        assert_eq!(size_of::<ObstacleSample>(), 4 * 2 + 8 * 6 + 8 * 3);
+        assert_eq!(size_of::<ObstacleSample>(), 4 * 2 + 8 * 3 * SPACE_DIM + 8 * 3);
         assert_eq!(size_of::<ObstacleSet>(), 8 * 2 + 4 * 2 + MAX_OBSTACLES * size_of::<ObstacleSample>());
         assert_eq!(size_of::<RunCommand>(), 8 * 2 + 4 * 2);
         assert_eq!(size_of::<ControllerStatus>(), 8 * 2 + 4 * 6);
         assert_eq!(size_of::<Heartbeat>(), 8 * 2);
-        assert_eq!(size_of::<InputObstacle>(), 4 * 2 + 8 * 9);
+        assert_eq!(size_of::<InputObstacle>(), 4 * 2 + 8 * 3 * SPACE_DIM + 8 * 3);
         assert_eq!(size_of::<ObstacleInput>(), 8 * 2 + 4 * 2 + MAX_OBSTACLES * size_of::<InputObstacle>());
         assert_eq!(size_of::<RunSummary>(), 4 * 2 + SUMMARY_BYTES);
         for a in [

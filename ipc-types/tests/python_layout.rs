@@ -41,10 +41,10 @@ fn rust_layouts() -> BTreeMap<&'static str, Layout> {
         ),
         ("ccs::JointTorque", layout!(JointTorque { seq, received_ns, published_ns, tau, links, braking })),
         (
-            "ccs::ObstacleSample",
+            "ccs::v2::ObstacleSample",
             layout!(ObstacleSample { kind, _pad, position, velocity, size, radius, soi, tip_exempt }),
         ),
-        ("ccs::ObstacleSet", layout!(ObstacleSet { seq, sim_time_s, count, _pad, obstacles })),
+        ("ccs::v2::ObstacleSet", layout!(ObstacleSet { seq, sim_time_s, count, _pad, obstacles })),
         ("ccs::RunCommand", layout!(RunCommand { seq, issued_ns, command, reason })),
         (
             "ccs::ControllerStatus",
@@ -52,10 +52,10 @@ fn rust_layouts() -> BTreeMap<&'static str, Layout> {
         ),
         ("ccs::Heartbeat", layout!(Heartbeat { seq, issued_ns })),
         (
-            "ccs::InputObstacle",
+            "ccs::v2::InputObstacle",
             layout!(InputObstacle { id, kind, position, velocity, size, radius, soi, lifetime_s }),
         ),
-        ("ccs::ObstacleInput", layout!(ObstacleInput { seq, stamp_ns, count, _pad, obstacles })),
+        ("ccs::v2::ObstacleInput", layout!(ObstacleInput { seq, stamp_ns, count, _pad, obstacles })),
         ("ccs::RunSummary", layout!(RunSummary { len, _pad, json })),
     ])
 }
@@ -185,6 +185,7 @@ fn the_contract_timing_and_limits_equal_the_rust_ones() {
     let limits = BTreeMap::from([
         ("MAX_JOINTS".to_string(), MAX_JOINTS as u64),
         ("MAX_OBSTACLES".to_string(), MAX_OBSTACLES as u64),
+        ("SPACE_DIM".to_string(), SPACE_DIM as u64),
         ("SUMMARY_BYTES".to_string(), SUMMARY_BYTES as u64),
     ]);
     assert_eq!(numbers(&py["limits"], "limits"), limits);

@@ -310,8 +310,8 @@ mod tests {
         InputObstacle {
             id,
             kind: obstacle_kind::DISK,
-            position: [x, 1.0],
-            velocity: [vx, 0.0],
+            position: [x, 1.0, 0.0],
+            velocity: [vx, 0.0, 0.0],
             radius: 0.1,
             soi: 0.3,
             lifetime_s,
@@ -411,7 +411,7 @@ mod tests {
         bad(
             &|o| {
                 o.kind = obstacle_kind::BOX;
-                o.size = [1.0, f64::INFINITY];
+                o.size = [1.0, f64::INFINITY, 0.0];
             },
             "obstacles[0].size[1] = inf",
         );
@@ -429,9 +429,9 @@ mod tests {
         b.obstacles[0] = InputObstacle {
             id: 3,
             kind: obstacle_kind::BOX,
-            position: [0.3, -0.7],
-            velocity: [0.1, 0.2],
-            size: [0.5, 0.25],
+            position: [0.3, -0.7, 0.0],
+            velocity: [0.1, 0.2, 0.0],
+            size: [0.5, 0.25, 0.0],
             soi: 0.05,
             lifetime_s: 0.5,
             ..Default::default()

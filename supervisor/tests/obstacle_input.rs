@@ -182,7 +182,7 @@ fn disk_at(id: u32, x: f64, y: f64) -> InputObstacle {
     InputObstacle {
         id,
         kind: obstacle_kind::DISK,
-        position: [x, y],
+        position: [x, y, 0.0],
         radius: 0.1,
         soi: 0.3,
         lifetime_s: 0.5,

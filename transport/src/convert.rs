@@ -1,24 +1,39 @@
 //! Between the wire types and the model's types: obstacles (supervisor -> controller)
 //! and joint vectors. Exact: values cross bit for bit.
 
+use arm_model::nalgebra::SVector;
 use arm_model::obstacle::{Core, Obstacle};
 use arm_model::scenario::{
     MAX_BOUNDARY_LAYER_M, MAX_OBSTACLE_RADIUS_M, MAX_POSITION_M, MAX_RECTANGLE_SIDE_M, MAX_SPEED_M_S,
 };
-use arm_model::{Joints, Vec2, MAX_OBSTACLES};
+use arm_model::{Joints, MAX_OBSTACLES};
 use arrayvec::ArrayVec;
-use ipc_types::{obstacle_kind, InputObstacle, ObstacleInput, ObstacleSample, ObstacleSet, MAX_JOINTS};
+use ipc_types::{
+    obstacle_kind, InputObstacle, ObstacleInput, ObstacleSample, ObstacleSet, MAX_JOINTS, SPACE_DIM,
+};
 
-pub fn obstacle_to_wire(o: &Obstacle) -> ObstacleSample {
+/// The first `D` coordinates of `v` on the wire, the rest 0 (a planar obstacle's z).
+fn in_space<const D: usize>(v: &SVector<f64, D>) -> [f64; SPACE_DIM] {
+    let mut out = [0.0; SPACE_DIM];
+    out[..D].copy_from_slice(v.as_slice());
+    out
+}
+
+/// The first `D` coordinates of a wire vector.
+fn of_space<const D: usize>(v: &[f64; SPACE_DIM]) -> SVector<f64, D> {
+    SVector::from_fn(|i, _| v[i])
+}
+
+pub fn obstacle_to_wire<const D: usize>(o: &Obstacle<D>) -> ObstacleSample {
     let (kind, size) = match o.core {
-        Core::Point => (obstacle_kind::DISK, [0.0; 2]),
-        Core::Box { size } => (obstacle_kind::BOX, size.into()),
+        Core::Point => (obstacle_kind::DISK, [0.0; SPACE_DIM]),
+        Core::Box { size } => (obstacle_kind::BOX, in_space(&size)),
     };
     ObstacleSample {
         kind,
         _pad: 0,
-        position: o.position.into(),
-        velocity: o.velocity.into(),
+        position: in_space(&o.position),
+        velocity: in_space(&o.velocity),
         size,
         radius: o.radius,
         soi: o.soi,
@@ -37,41 +52,46 @@ pub enum ObstacleSetError {
 }
 
 /// Finite position, velocity and extents; a disk's radius positive and its SOI larger;
-/// a box's sides positive (infinite allowed) and its layer positive.
-fn check_obstacle(s: &ObstacleSample) -> Result<(), &'static str> {
+/// a box's sides positive (infinite allowed) and its layer positive. In a planar run
+/// (`D = 2`) every z is 0: an obstacle off the plane is no planar arm's.
+fn check_obstacle<const D: usize>(s: &ObstacleSample) -> Result<(), &'static str> {
     let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
     if !finite(&s.position) || !finite(&s.velocity) || !finite(&[s.radius, s.soi, s.tip_exempt]) {
         return Err("a position, velocity, radius, SOI or exemption that is not finite");
+    }
+    let off_plane = |v: &[f64; SPACE_DIM]| v[D..].iter().any(|z| *z != 0.0);
+    if off_plane(&s.position) || off_plane(&s.velocity) || off_plane(&s.size) {
+        return Err("a z coordinate other than 0 in a planar run");
     }
     if s.tip_exempt < 0.0 {
         return Err("a negative tip exemption");
     }
     match s.kind {
         obstacle_kind::DISK if !(s.radius > 0.0 && s.soi > s.radius) => Err("a disk needs 0 < radius < SOI"),
-        obstacle_kind::BOX if !(s.size.iter().all(|x| *x > 0.0) && s.soi > 0.0) => {
+        obstacle_kind::BOX if !(s.size[..D].iter().all(|x| *x > 0.0) && s.soi > 0.0) => {
             Err("a box needs positive sides and a positive boundary layer")
         }
         _ => Ok(()),
     }
 }
 
-pub fn obstacle_from_wire(s: &ObstacleSample) -> Option<Obstacle> {
+pub fn obstacle_from_wire<const D: usize>(s: &ObstacleSample) -> Option<Obstacle<D>> {
     let core = match s.kind {
         obstacle_kind::DISK => Core::Point,
-        obstacle_kind::BOX => Core::Box { size: Vec2::from(s.size) },
+        obstacle_kind::BOX => Core::Box { size: of_space(&s.size) },
         _ => return None,
     };
     Some(Obstacle {
         core,
-        position: Vec2::from(s.position),
-        velocity: Vec2::from(s.velocity),
+        position: of_space(&s.position),
+        velocity: of_space(&s.velocity),
         radius: s.radius,
         soi: s.soi,
         tip_exempt: s.tip_exempt,
     })
 }
 
-pub fn set_to_wire(seq: u64, sim_time_s: f64, obstacles: &[Obstacle]) -> ObstacleSet {
+pub fn set_to_wire<const D: usize>(seq: u64, sim_time_s: f64, obstacles: &[Obstacle<D>]) -> ObstacleSet {
     let mut set = ObstacleSet {
         seq,
         sim_time_s,
@@ -84,9 +104,9 @@ pub fn set_to_wire(seq: u64, sim_time_s: f64, obstacles: &[Obstacle]) -> Obstacl
     set
 }
 
-pub fn set_from_wire(
+pub fn set_from_wire<const D: usize>(
     set: &ObstacleSet,
-    out: &mut ArrayVec<Obstacle, MAX_OBSTACLES>,
+    out: &mut ArrayVec<Obstacle<D>, MAX_OBSTACLES>,
 ) -> Result<(), ObstacleSetError> {
     out.clear();
     if set.count as usize > MAX_OBSTACLES {
@@ -94,7 +114,7 @@ pub fn set_from_wire(
     }
     for (i, s) in set.obstacles[..set.count as usize].iter().enumerate() {
         let o = obstacle_from_wire(s).ok_or(ObstacleSetError::Kind(i, s.kind))?;
-        check_obstacle(s).map_err(|what| ObstacleSetError::Value(i, what))?;
+        check_obstacle::<D>(s).map_err(|what| ObstacleSetError::Value(i, what))?;
         out.push(o);
     }
     if !set.sim_time_s.is_finite() {
@@ -107,9 +127,9 @@ pub fn set_from_wire(
 /// One obstacle of an outside input, checked: where it was at the input's stamp, and
 /// how long that stays good.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Sighting {
+pub struct Sighting<const D: usize = 2> {
     pub id: u32,
-    pub obstacle: Obstacle,
+    pub obstacle: Obstacle<D>,
     pub lifetime_s: f64,
 }
 
@@ -133,11 +153,11 @@ pub enum InputError {
 /// larger than the disk, as in the file; boxes are finite; the lifetime is positive and
 /// at most `max_lifetime_s`; ids are declared (`known`) and not repeated. The stamp is
 /// the caller's to judge: only it knows the clock.
-pub fn input_from_wire(
+pub fn input_from_wire<const D: usize>(
     input: &ObstacleInput,
     known: &[u32],
     max_lifetime_s: f64,
-    out: &mut ArrayVec<Sighting, MAX_OBSTACLES>,
+    out: &mut ArrayVec<Sighting<D>, MAX_OBSTACLES>,
 ) -> Result<(), InputError> {
     out.clear();
     if input.count as usize > MAX_OBSTACLES {
@@ -173,7 +193,7 @@ const _: () = assert!(
         && MAX_BOUNDARY_LAYER_M == 10.0
 );
 
-fn input_obstacle(i: usize, o: &InputObstacle) -> Result<Obstacle, InputError> {
+fn input_obstacle<const D: usize>(i: usize, o: &InputObstacle) -> Result<Obstacle<D>, InputError> {
     let check = |field: &'static str, v: f64, ok: bool, why: &'static str| {
         if ok && v.is_finite() {
             Ok(())
@@ -181,13 +201,22 @@ fn input_obstacle(i: usize, o: &InputObstacle) -> Result<Obstacle, InputError> {
             Err(InputError::Value(i, field, v, why))
         }
     };
-    const POSITION: [&str; 2] = ["position[0]", "position[1]"];
-    const VELOCITY: [&str; 2] = ["velocity[0]", "velocity[1]"];
-    const SIZE: [&str; 2] = ["size[0]", "size[1]"];
-    for k in 0..2 {
+    const POSITION: [&str; SPACE_DIM] = ["position[0]", "position[1]", "position[2]"];
+    const VELOCITY: [&str; SPACE_DIM] = ["velocity[0]", "velocity[1]", "velocity[2]"];
+    const SIZE: [&str; SPACE_DIM] = ["size[0]", "size[1]", "size[2]"];
+    for k in 0..D {
         let (p, v) = (o.position[k], o.velocity[k]);
         check(POSITION[k], p, p.abs() <= MAX_POSITION_M, "must be finite and within 1000 m")?;
         check(VELOCITY[k], v, v.abs() <= MAX_SPEED_M_S, "must be finite and within 100 m/s")?;
+    }
+    // A planar run's obstacles lie in its plane.
+    const IN_PLANE: &str = "must be 0: the run is planar";
+    for k in D..SPACE_DIM {
+        check(POSITION[k], o.position[k], o.position[k] == 0.0, IN_PLANE)?;
+        check(VELOCITY[k], o.velocity[k], o.velocity[k] == 0.0, IN_PLANE)?;
+        if o.kind == obstacle_kind::BOX {
+            check(SIZE[k], o.size[k], o.size[k] == 0.0, IN_PLANE)?;
+        }
     }
     let mut obstacle = match o.kind {
         obstacle_kind::DISK => {
@@ -199,19 +228,19 @@ fn input_obstacle(i: usize, o: &InputObstacle) -> Result<Obstacle, InputError> {
                 soi > r && soi <= MAX_OBSTACLE_RADIUS_M,
                 "must be larger than the radius, at most 100 m",
             )?;
-            Obstacle::disk(Vec2::from(o.position), r, soi)
+            Obstacle::ball(of_space(&o.position), r, soi)
         }
         obstacle_kind::BOX => {
-            for (field, &s) in SIZE.iter().zip(&o.size) {
+            for (field, &s) in SIZE.iter().zip(&o.size).take(D) {
                 check(field, s, s > 0.0 && s <= MAX_RECTANGLE_SIDE_M, "must be in (0, 1000] m")?;
             }
             let soi = o.soi;
             check("soi", soi, soi > 0.0 && soi <= MAX_BOUNDARY_LAYER_M, "must be in (0, 10] m")?;
-            Obstacle::rectangle(Vec2::from(o.position), Vec2::from(o.size), soi)
+            Obstacle::aligned_box(of_space(&o.position), of_space(&o.size), soi)
         }
         kind => return Err(InputError::Kind(i, kind)),
     };
-    obstacle.velocity = Vec2::from(o.velocity);
+    obstacle.velocity = of_space(&o.velocity);
     Ok(obstacle)
 }
 
@@ -230,6 +259,7 @@ pub fn to_wire<const N: usize>(v: &Joints<N>) -> [f64; MAX_JOINTS] {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use arm_model::Vec2;
 
     #[test]
     fn obstacles_cross_the_wire_bit_for_bit() {
@@ -245,13 +275,45 @@ mod tests {
     }
 
     #[test]
+    fn spatial_obstacles_cross_the_wire_bit_for_bit() {
+        use arm_model::nalgebra::Vector3;
+        let mut sphere = Obstacle::sphere(Vector3::new(0.4, -0.1, 0.7), 0.05, 0.2);
+        sphere.velocity = Vector3::new(0.0, 0.1, -1.0 / 3.0);
+        let cuboid = Obstacle::cuboid(Vector3::new(0.3, 0.2, 0.0), Vector3::new(0.1, 0.2, 0.5), 0.08);
+        let set = set_to_wire(3, 0.003, &[sphere, cuboid]);
+        let mut back = ArrayVec::<Obstacle<3>, MAX_OBSTACLES>::new();
+        set_from_wire(&set, &mut back).unwrap();
+        assert_eq!(back.as_slice(), &[sphere, cuboid]);
+        // The same set is no planar run's: the sphere is off the plane.
+        let planar = set_from_wire(&set, &mut ArrayVec::<Obstacle<2>, MAX_OBSTACLES>::new());
+        assert!(matches!(planar, Err(ObstacleSetError::Value(0, why)) if why.contains("planar")));
+    }
+
+    #[test]
+    fn a_planar_obstacle_has_z_zero_on_the_wire() {
+        let set = set_to_wire(0, 0.0, &[Obstacle::rectangle(Vec2::new(1.0, 2.0), Vec2::new(3.0, 4.0), 0.1)]);
+        let o = &set.obstacles[0];
+        assert_eq!((o.position[2], o.velocity[2], o.size[2]), (0.0, 0.0, 0.0));
+        for spoil in [
+            |s: &mut ObstacleSample| s.position[2] = 1e-9,
+            |s: &mut ObstacleSample| s.velocity[2] = -0.5,
+            |s: &mut ObstacleSample| s.size[2] = 1.0,
+        ] {
+            let mut set = set;
+            spoil(&mut set.obstacles[0]);
+            let planar = set_from_wire(&set, &mut ArrayVec::<Obstacle<2>, MAX_OBSTACLES>::new());
+            assert!(matches!(planar, Err(ObstacleSetError::Value(0, _))), "{:?}", set.obstacles[0]);
+        }
+    }
+
+    #[test]
     fn a_malformed_set_is_an_error() {
-        let mut set = set_to_wire(0, 0.0, &[]);
+        let mut set = set_to_wire::<2>(0, 0.0, &[]);
         set.count = 99;
-        assert_eq!(set_from_wire(&set, &mut ArrayVec::new()), Err(ObstacleSetError::Count(99)));
+        assert_eq!(set_from_wire::<2>(&set, &mut ArrayVec::new()), Err(ObstacleSetError::Count(99)));
         let mut set = set_to_wire(0, 0.0, &[Obstacle::disk(Vec2::zeros(), 0.1, 0.2)]);
         set.obstacles[0].kind = 9;
-        assert_eq!(set_from_wire(&set, &mut ArrayVec::new()), Err(ObstacleSetError::Kind(0, 9)));
+        assert_eq!(set_from_wire::<2>(&set, &mut ArrayVec::new()), Err(ObstacleSetError::Kind(0, 9)));
         for spoil in [
             |s: &mut ObstacleSample| s.position[1] = f64::NAN,
             |s: &mut ObstacleSample| s.soi = s.radius / 2.0,
@@ -260,7 +322,10 @@ mod tests {
         ] {
             let mut set = set_to_wire(0, 0.0, &[Obstacle::disk(Vec2::zeros(), 0.1, 0.2)]);
             spoil(&mut set.obstacles[0]);
-            assert!(matches!(set_from_wire(&set, &mut ArrayVec::new()), Err(ObstacleSetError::Value(0, _))));
+            assert!(matches!(
+                set_from_wire::<2>(&set, &mut ArrayVec::new()),
+                Err(ObstacleSetError::Value(0, _))
+            ));
         }
     }
 }

@@ -6,13 +6,15 @@
 #[path = "../../testing/rng.rs"]
 mod rng;
 
+use arm_model::obstacle::Obstacle;
+use arm_model::MAX_OBSTACLES;
 use ipc_types::{
     ControllerStatus, DriverStatus, Heartbeat, JointState, JointTorque, ObstacleInput, ObstacleSet,
     RunCommand,
 };
 use rng::Rng;
 use std::time::{Duration, Instant};
-use transport::convert::{input_from_wire, set_from_wire};
+use transport::convert::{input_from_wire, set_from_wire, Sighting};
 use transport::heartbeat::HeartbeatWatch;
 use transport::validate::{
     check_torque, from_bytes, CommandCheck, SampleFault, SeqRule, StateCheck, StatusCheck,
@@ -39,8 +41,11 @@ fn random_bytes_as_any_sample_never_panic() {
     let started = Instant::now();
     let mut rng = Rng::new(0x5eed);
     let mut buf = [0u8; 1024];
-    let mut obstacles = arrayvec::ArrayVec::new();
-    let (mut sightings, mut accepted_inputs) = (arrayvec::ArrayVec::new(), 0);
+    // Planar and spatial runs read the same wire types.
+    let mut obstacles = arrayvec::ArrayVec::<Obstacle<2>, MAX_OBSTACLES>::new();
+    let mut obstacles_3d = arrayvec::ArrayVec::<Obstacle<3>, MAX_OBSTACLES>::new();
+    let (mut sightings, mut accepted_inputs) = (arrayvec::ArrayVec::<Sighting<2>, MAX_OBSTACLES>::new(), 0);
+    let mut sightings_3d = arrayvec::ArrayVec::<Sighting<3>, MAX_OBSTACLES>::new();
     let (mut accepted_states, mut watch) = (0, HeartbeatWatch::default());
     watch.arm(0);
     for _ in 0..CASES {
@@ -55,6 +60,10 @@ fn random_bytes_as_any_sample_never_panic() {
         let _ = CommandCheck::default().check(&from_bytes::<RunCommand>(bytes));
         let _ = StatusCheck::new(32).check(&from_bytes::<ControllerStatus>(bytes));
         let _ = set_from_wire(&from_bytes::<ObstacleSet>(bytes), &mut obstacles);
+        let _ = set_from_wire(&from_bytes::<ObstacleSet>(bytes), &mut obstacles_3d);
+        if input_from_wire(&from_bytes::<ObstacleInput>(bytes), &[0, 1, 2], 1.0, &mut sightings_3d).is_ok() {
+            assert!(sightings_3d.iter().all(|s| s.obstacle.position.iter().all(|x| x.is_finite())));
+        }
         if input_from_wire(&from_bytes::<ObstacleInput>(bytes), &[0, 1, 2], 1.0, &mut sightings).is_ok() {
             accepted_inputs += 1;
             assert!(sightings.iter().all(|s| s.obstacle.position.iter().all(|x| x.is_finite())

@@ -54,7 +54,7 @@ impl MarkerPath {
         InputObstacle {
             id: self.id,
             kind: obstacle_kind::DISK,
-            position: [self.base_x + i as f64 * 1e-3, self.y],
+            position: [self.base_x + i as f64 * 1e-3, self.y, 0.0],
             radius: 0.05,
             soi: 0.1,
             lifetime_s: 1.0,

@@ -1,6 +1,6 @@
 //! `remote-obstacles --run RUN --connect ENDPOINT --disk ID X Y R SOI [--velocity ID VX VY]...`:
 //! the remote end of a bridged run's obstacle input, what a perception process on another
-//! machine would do. Puts one `ccs::ObstacleInput` (its wire bytes) on
+//! machine would do. Puts one `ccs::v2::ObstacleInput` (its wire bytes) on
 //! `ccs/<run>/obstacle_input` every 1/rate s, each obstacle moved on at its velocity from
 //! where the command line puts it; ends after `--duration` (default 10 s).
 
@@ -54,7 +54,7 @@ fn obstacles(args: &Args) -> Result<Vec<InputObstacle>> {
         out.push(InputObstacle {
             id: id(d[0])?,
             kind: obstacle_kind::DISK,
-            position: [d[1], d[2]],
+            position: [d[1], d[2], 0.0],
             radius: d[3],
             soi: d[4],
             lifetime_s: args.lifetime,
@@ -65,8 +65,8 @@ fn obstacles(args: &Args) -> Result<Vec<InputObstacle>> {
         out.push(InputObstacle {
             id: id(b[0])?,
             kind: obstacle_kind::BOX,
-            position: [b[1], b[2]],
-            size: [b[3], b[4]],
+            position: [b[1], b[2], 0.0],
+            size: [b[3], b[4], 0.0],
             soi: b[5],
             lifetime_s: args.lifetime,
             ..Default::default()
@@ -77,7 +77,7 @@ fn obstacles(args: &Args) -> Result<Vec<InputObstacle>> {
         let Some(o) = out.iter_mut().find(|o| o.id == which) else {
             bail!("--velocity for id {which}, which is neither a --disk nor a --box")
         };
-        o.velocity = [v[1], v[2]];
+        o.velocity = [v[1], v[2], 0.0];
     }
     if out.is_empty() || out.len() > MAX_OBSTACLES {
         bail!("give 1 to {MAX_OBSTACLES} obstacles (--disk, --box), not {}", out.len());
@@ -112,7 +112,7 @@ fn main() -> Result<()> {
         let dt = (now - t0).as_secs_f64();
         for (slot, o) in m.obstacles.iter_mut().zip(&start) {
             *slot = InputObstacle {
-                position: [o.position[0] + o.velocity[0] * dt, o.position[1] + o.velocity[1] * dt],
+                position: core::array::from_fn(|k| o.position[k] + o.velocity[k] * dt),
                 ..*o
             };
         }
