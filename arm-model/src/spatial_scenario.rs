@@ -153,7 +153,82 @@ pub(crate) fn builtin_text(name: &str) -> Option<&'static str> {
     BUILTIN.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
 }
 
+/// A scenario file of either kind, as the stack's processes load the run's copy.
+#[derive(Debug, Clone, PartialEq)]
+pub enum AnyScenario {
+    Planar(crate::scenario::Scenario),
+    Spatial(SpatialScenario),
+}
+
+impl AnyScenario {
+    /// A file of either kind: spatial if its `[arm]` names a URDF.
+    pub fn load(path: &Path) -> Result<AnyScenario, ScenarioError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ScenarioError::Io { file: file.clone(), source })?;
+        if is_spatial_text(&text) {
+            SpatialScenario::load(path).map(AnyScenario::Spatial)
+        } else {
+            crate::scenario::Scenario::from_toml(&text, &file).map(AnyScenario::Planar)
+        }
+    }
+}
+
+/// A spatial scenario's own copy for a run: its TOML with `arm.urdf` pointing at the
+/// URDF written beside it, so the run's directory holds all the stack's processes load.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunCopy {
+    pub scenario_toml: String,
+    pub urdf: String,
+}
+
+/// Where [`RunCopy::urdf`] goes, beside the scenario's copy.
+pub const RUN_URDF: &str = "arm.urdf";
+
 impl SpatialScenario {
+    /// What a run writes of the scenario `name_or_path` (a built-in name or a file):
+    /// its TOML, `arm.urdf` made [`RUN_URDF`], and the URDF's text. Errors as
+    /// [`Self::resolve`]'s.
+    pub fn run_copy(name_or_path: &str) -> Result<RunCopy, ScenarioError> {
+        let (text, file, urdf) = match builtin_text(name_or_path) {
+            Some(text) => {
+                let file = format!("scenarios/{name_or_path}.toml");
+                let urdf =
+                    |path: &str| BUILTIN_ARMS.iter().find(|(p, _)| *p == path).map(|(_, t)| t.to_string());
+                (text.to_string(), file, Self::urdf_text(text, &urdf))
+            }
+            None => {
+                let path = Path::new(name_or_path);
+                let file = path.display().to_string();
+                let text = std::fs::read_to_string(path)
+                    .map_err(|source| ScenarioError::Io { file: file.clone(), source })?;
+                let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+                let urdf = Self::urdf_text(&text, &|u: &str| std::fs::read_to_string(dir.join(u)).ok());
+                (text, file, urdf)
+            }
+        };
+        // Checked whole first: a copy is only made of a valid scenario.
+        let urdf_text = urdf.clone();
+        Self::from_toml(&text, &file, |_| urdf_text.clone())?;
+        let mut table: toml::Table = toml::from_str(&text)
+            .map_err(|e| ScenarioError::Parse { file: file.clone(), message: e.to_string() })?;
+        if let Some(arm) = table.get_mut("arm").and_then(|a| a.as_table_mut()) {
+            arm.insert("urdf".into(), toml::Value::String(RUN_URDF.into()));
+        }
+        let body = toml::to_string(&table)
+            .map_err(|e| ScenarioError::Parse { file: file.clone(), message: e.to_string() })?;
+        Ok(RunCopy {
+            scenario_toml: format!("# The run's copy of {file}; its URDF is {RUN_URDF}, beside it.\n{body}"),
+            urdf: urdf.unwrap_or_default(),
+        })
+    }
+
+    /// The text of the URDF a scenario's `arm.urdf` names, if it can be read.
+    fn urdf_text(text: &str, read: &dyn Fn(&str) -> Option<String>) -> Option<String> {
+        let table: toml::Table = toml::from_str(text).ok()?;
+        read(table.get("arm")?.get("urdf")?.as_str()?)
+    }
+
     /// A built-in name (`panda-wrap`, ...) or the path of a TOML file.
     pub fn resolve(name_or_path: &str) -> Result<SpatialScenario, ScenarioError> {
         if let Some((name, text)) = BUILTIN.iter().find(|(n, _)| *n == name_or_path) {

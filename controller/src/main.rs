@@ -5,7 +5,8 @@
 //! is the simulator or a robot.
 
 use anyhow::{bail, Context, Result};
-use arm_model::scenario::Scenario;
+use arm_model::links::Kinematics;
+use arm_model::spatial_scenario::AnyScenario;
 use arm_model::{with_links, Joints};
 use clap::Parser;
 use controller::cycle::{decide, Action, Situation, STALE_PERIODS};
@@ -47,9 +48,26 @@ fn main() -> std::process::ExitCode {
 }
 
 fn run(args: ProcessArgs) -> Result<()> {
-    let scenario = Scenario::load(&args.scenario)?;
-    let result = with_links!(scenario.links(), N => run_n::<N>(&args, &scenario))
-        .unwrap_or_else(|| bail!("{} links are not supported", scenario.links()));
+    let result = match AnyScenario::load(&args.scenario)? {
+        AnyScenario::Planar(s) => with_links!(s.links(), N => run_n(&args, Setup {
+            ctl: ConfigurationController::<N>::from_scenario(&s),
+            period_s: s.period_s,
+            brake_damping_nms: s.arm.brake_damping_nms,
+            torque_limit_nm: s.arm.torque_limit_nm,
+        }))
+        .unwrap_or_else(|| bail!("{} links are not supported", s.links())),
+        AnyScenario::Spatial(s) => with_links!(s.joints(), N => {
+            let ctl = ConfigurationController::<N, 3, _>::from_spatial_scenario(&s)
+                .context("the URDF's chain does not match its joint count")?;
+            run_n(&args, Setup {
+                ctl,
+                period_s: s.period_s,
+                brake_damping_nms: s.arm.brake_damping_nms,
+                torque_limit_nm: s.arm.torque_limit_nm,
+            })
+        })
+        .unwrap_or_else(|| bail!("{} joints are not supported", s.joints())),
+    };
     // The last one out of a run (an external driver may outlive its supervisor)
     // removes what iceoryx2 leaves of the run's domain.
     if let Ok(domain) = RunDomain::join(&args.run) {
@@ -58,7 +76,18 @@ fn run(args: ProcessArgs) -> Result<()> {
     result
 }
 
-fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> {
+/// What the loop needs of a run's scenario, planar or spatial.
+struct Setup<const N: usize, const D: usize, K> {
+    ctl: ConfigurationController<N, D, K>,
+    period_s: f64,
+    brake_damping_nms: f64,
+    torque_limit_nm: f64,
+}
+
+fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>>(
+    args: &ProcessArgs,
+    setup: Setup<N, D, K>,
+) -> Result<()> {
     let granted = rt::apply(&args.rt_request());
     let domain = RunDomain::join(&args.run)?;
     let node = domain.node("controller")?;
@@ -76,17 +105,17 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
     let wake = EventWait::new(&wake);
     let inject = Injection::from_env("controller")?;
 
-    let mut ctl = ConfigurationController::<N>::from_scenario(scenario);
-    let mut feed = ObstacleFeed::default();
-    let mut obstacles = ObstacleList::new();
-    let period_ns = (scenario.period_s * 1e9).round() as u64;
+    let Setup { mut ctl, period_s, brake_damping_nms, torque_limit_nm } = setup;
+    let mut feed = ObstacleFeed::<D>::default();
+    let mut obstacles = ObstacleList::<D>::new();
+    let period_ns = (period_s * 1e9).round() as u64;
     let stale_ns = STALE_PERIODS * period_ns;
     let lockstep = args.mode == CycleMode::Lockstep;
     let policy = Policy { mode: args.wait, lockstep };
     let mut status = ControllerStatus { ready: 1, rt_granted: granted, ..Default::default() };
     status_out.send_copy(status).context("announcing readiness")?;
 
-    let mut states = StateCheck::new(N, scenario.period_s, SeqRule::Increasing);
+    let mut states = StateCheck::new(N, period_s, SeqRule::Increasing);
     let mut command_check = CommandCheck::default();
     let mut heartbeat = HeartbeatWatch::default();
     let mut pending: Option<(JointState, Option<SampleFault>)> = None;
@@ -178,13 +207,13 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
                 status.faults |= faults;
                 // A rate that is not finite cannot be damped: no torque on that joint.
                 let qd_safe = Joints::<N>::from_fn(|i, _| if qd[i].is_finite() { qd[i] } else { 0.0 });
-                braking_torque(&qd_safe, scenario.arm.brake_damping_nms)
+                braking_torque(&qd_safe, brake_damping_nms)
             }
         };
         let mut tau = to_wire(&tau);
         match inject.at(state.seq) {
             Some(Fault::NanTorque) => tau[0] = f64::NAN,
-            Some(Fault::OverLimitTorque) => tau[0] = 10.0 * scenario.arm.torque_limit_nm,
+            Some(Fault::OverLimitTorque) => tau[0] = 10.0 * torque_limit_nm,
             _ => {}
         }
         let published_ns = now_ns();

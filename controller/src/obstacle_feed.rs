@@ -9,26 +9,27 @@ pub use arm_model::obstacle::ObstacleList;
 pub const FEED_DEPTH: usize = 256;
 
 #[derive(Debug, Clone)]
-struct Entry {
+struct Entry<const D: usize> {
     seq: u64,
     sim_time_s: f64,
-    obstacles: ObstacleList,
+    obstacles: ObstacleList<D>,
 }
 
+/// The sets of a planar (`D = 2`) or a spatial (`D = 3`) run.
 #[derive(Debug, Clone)]
-pub struct ObstacleFeed {
-    slots: [Option<Entry>; FEED_DEPTH],
+pub struct ObstacleFeed<const D: usize = 2> {
+    slots: [Option<Entry<D>>; FEED_DEPTH],
     newest: Option<u64>,
 }
 
-impl Default for ObstacleFeed {
+impl<const D: usize> Default for ObstacleFeed<D> {
     fn default() -> Self {
         ObstacleFeed { slots: core::array::from_fn(|_| None), newest: None }
     }
 }
 
-impl ObstacleFeed {
-    pub fn insert(&mut self, seq: u64, sim_time_s: f64, obstacles: &[Obstacle]) {
+impl<const D: usize> ObstacleFeed<D> {
+    pub fn insert(&mut self, seq: u64, sim_time_s: f64, obstacles: &[Obstacle<D>]) {
         let slot = &mut self.slots[(seq % FEED_DEPTH as u64) as usize];
         let list = slot.get_or_insert_with(|| Entry { seq, sim_time_s, obstacles: ObstacleList::new() });
         list.seq = seq;
@@ -39,7 +40,7 @@ impl ObstacleFeed {
     }
 
     /// The set published for cycle `seq`, if it is here.
-    pub fn exact(&self, seq: u64) -> Option<&[Obstacle]> {
+    pub fn exact(&self, seq: u64) -> Option<&[Obstacle<D>]> {
         match &self.slots[(seq % FEED_DEPTH as u64) as usize] {
             Some(e) if e.seq == seq => Some(&e.obstacles),
             _ => None,
@@ -48,7 +49,7 @@ impl ObstacleFeed {
 
     /// The newest set, each obstacle moved along its velocity to time `t`. False when
     /// no set has arrived yet.
-    pub fn newest_at(&self, t: f64, out: &mut ObstacleList) -> bool {
+    pub fn newest_at(&self, t: f64, out: &mut ObstacleList<D>) -> bool {
         out.clear();
         let Some(e) = self.newest.and_then(|n| self.slots[(n % FEED_DEPTH as u64) as usize].as_ref()) else {
             return false;

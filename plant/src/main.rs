@@ -8,6 +8,7 @@
 
 use anyhow::{bail, Context, Result};
 use arm_model::scenario::Scenario;
+use arm_model::spatial_scenario::{AnyScenario, SpatialScenario};
 use arm_model::{with_links, Joints};
 use clap::Parser;
 use iceoryx2::port::listener::Listener;
@@ -18,7 +19,7 @@ use ipc_types::{
 };
 use plant::cycle::{self, Orphaned, Pacing};
 use plant::watchdog::Watchdog;
-use plant::{ArmDynamics, Simulator};
+use plant::{ArmDynamics, Dynamics, Simulator, SpatialDynamics};
 use std::time::Duration;
 use transport::args::{CycleMode, ProcessArgs};
 use transport::clock::{now_ns, sleep_until_ns};
@@ -52,9 +53,14 @@ fn main() -> std::process::ExitCode {
 }
 
 fn run(args: ProcessArgs) -> Result<()> {
-    let scenario = Scenario::load(&args.scenario)?;
-    let result = with_links!(scenario.links(), N => run_n::<N>(&args, &scenario))
-        .unwrap_or_else(|| bail!("{} links are not supported", scenario.links()));
+    let result = match AnyScenario::load(&args.scenario)? {
+        AnyScenario::Planar(s) => with_links!(s.links(), N => run_n(&args, planar::<N>(&s)))
+            .unwrap_or_else(|| bail!("{} links are not supported", s.links())),
+        AnyScenario::Spatial(s) => {
+            with_links!(s.joints(), N => spatial::<N>(&s).and_then(|p| run_n(&args, p)))
+                .unwrap_or_else(|| bail!("{} joints are not supported", s.joints()))
+        }
+    };
     // The last one out of a run (an external driver may outlive its supervisor)
     // removes what iceoryx2 leaves of the run's domain.
     if let Ok(domain) = RunDomain::join(&args.run) {
@@ -113,7 +119,41 @@ impl Ports {
     }
 }
 
-fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> {
+/// The simulated arm of a run: its dynamics at the initial state, the watchdog's
+/// limits, and whether the driver compensates gravity itself (SPEC section 13).
+struct Arm<const N: usize, A> {
+    sim: Simulator<N, A>,
+    watchdog: Watchdog<N>,
+    period_s: f64,
+    compensate_gravity: bool,
+}
+
+fn planar<const N: usize>(s: &Scenario) -> Arm<N, ArmDynamics<N>> {
+    Arm {
+        sim: Simulator::at_rest(
+            ArmDynamics::<N>::from_scenario(s),
+            Joints::<N>::from_column_slice(&s.arm.theta0),
+        ),
+        watchdog: Watchdog::new(s.arm.torque_limit_nm, s.arm.brake_damping_nms),
+        period_s: s.period_s,
+        compensate_gravity: false,
+    }
+}
+
+fn spatial<const N: usize>(s: &SpatialScenario) -> Result<Arm<N, SpatialDynamics<N>>> {
+    let friction: [f64; N] =
+        s.arm.friction_nms.clone().try_into().map_err(|_| anyhow::anyhow!("arm.friction_nms"))?;
+    let dynamics = SpatialDynamics::<N>::from_urdf(&s.model, friction, s.gravity())
+        .context("the URDF's chain does not match its joint count")?;
+    Ok(Arm {
+        sim: Simulator::at_rest(dynamics, s.theta0::<N>()),
+        watchdog: Watchdog::new(s.arm.torque_limit_nm, s.arm.brake_damping_nms),
+        period_s: s.period_s,
+        compensate_gravity: s.arm.gravity_compensation,
+    })
+}
+
+fn run_n<const N: usize, A: Dynamics<N>>(args: &ProcessArgs, arm: Arm<N, A>) -> Result<()> {
     let granted = rt::apply(&args.rt_request());
     let domain = RunDomain::join(&args.run)?;
     let node = domain.node("plant")?;
@@ -143,12 +183,7 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
     let mut command_check = CommandCheck::default();
     let mut reported_bad_command = false;
 
-    let mut sim = Simulator::at_rest(
-        ArmDynamics::<N>::from_scenario(scenario),
-        Joints::<N>::from_column_slice(&scenario.arm.theta0),
-    );
-    let mut watchdog = Watchdog::<N>::new(scenario.arm.torque_limit_nm, scenario.arm.brake_damping_nms);
-    let period_s = scenario.period_s;
+    let Arm { mut sim, mut watchdog, period_s, compensate_gravity } = arm;
     let period_ns = (period_s * 1e9).round() as u64;
     let realtime = args.mode == CycleMode::Realtime;
     let policy = Policy { mode: args.wait, lockstep: !realtime };
@@ -266,7 +301,7 @@ fn run_n<const N: usize>(args: &ProcessArgs, scenario: &Scenario) -> Result<()> 
         prev_rtt_ns = torque.map_or(0, |_| held_ns - state.published_ns);
         prev_compute_ns = torque.map_or(0, |t| t.published_ns.saturating_sub(t.received_ns));
         applied = decision.tau;
-        if let Err(fault) = sim.try_step(&applied, period_s) {
+        if let Err(fault) = sim.try_step(&sim.driven(&applied, compensate_gravity), period_s) {
             // The arm cannot be simulated on: say so in one more state, then leave.
             watchdog.stop(driver_fault::DYNAMICS);
             state.seq = k + 1;

@@ -17,6 +17,11 @@ pub trait Dynamics<const N: usize> {
     /// The diagonal of C: each joint's viscous friction.
     fn friction(&self) -> &[f64; N];
     fn kinetic_energy(&self, q: &Joints<N>, qd: &Joints<N>) -> f64;
+    /// G(q), the torque that holds the arm against gravity: none for the paper's planar
+    /// arms.
+    fn gravity_torque(&self, _q: &Joints<N>) -> Joints<N> {
+        Joints::zeros()
+    }
 
     /// q'' = H^-1 (T - V - C q'), or the fault that makes it meaningless: a mass matrix
     /// not finite or not positive definite, or an acceleration not finite.
@@ -99,6 +104,16 @@ impl<const N: usize, D: Dynamics<N>> Simulator<N, D> {
     /// mass matrix that is singular or not finite at any RK4 stage, or a state after the
     /// step that is not finite or beyond [`MAX_STATE_ABS`]. On a fault the state is left
     /// as it was before the step, so the caller can still brake from it.
+    /// What a driver applies for the controller's `command`: the command, plus its own
+    /// gravity compensation G(q) when the run asks for it (SPEC section 13).
+    pub fn driven(&self, command: &Joints<N>, compensate_gravity: bool) -> Joints<N> {
+        if compensate_gravity {
+            command + self.arm.gravity_torque(&self.q)
+        } else {
+            *command
+        }
+    }
+
     pub fn try_step(&mut self, tau: &Joints<N>, dt: f64) -> Result<(), DynamicsFault> {
         let f = |q: &Joints<N>, qd: &Joints<N>| Ok((*qd, self.arm.try_acceleration(q, qd, tau)?));
         let (q, qd) = rk4(self.q, self.qd, dt, f)?;

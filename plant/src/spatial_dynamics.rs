@@ -196,6 +196,9 @@ impl<const N: usize> Dynamics<N> for SpatialDynamics<N> {
     fn kinetic_energy(&self, q: &Joints<N>, qd: &Joints<N>) -> f64 {
         SpatialDynamics::kinetic_energy(self, q, qd)
     }
+    fn gravity_torque(&self, q: &Joints<N>) -> Joints<N> {
+        SpatialDynamics::gravity_torque(self, q)
+    }
 }
 
 #[cfg(test)]

@@ -165,7 +165,7 @@ fn simulate_n<const N: usize>(
             out.min_limit_margin_rad = out.min_limit_margin_rad.min((sim.q[k] - lo).min(hi - sim.q[k]));
         }
         // The driver's own gravity compensation, on top of what the controller commands.
-        let applied = if s.arm.gravity_compensation { tau + sim.arm.gravity_torque(&sim.q) } else { tau };
+        let applied = sim.driven(&tau, s.arm.gravity_compensation);
         if sim.try_step(&applied, period).is_err() {
             abort.get_or_insert((
                 AbortReason::DriverSafeStop { peer: "plant", cause: "its dynamics failed" },
