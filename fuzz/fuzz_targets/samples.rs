@@ -8,7 +8,9 @@ use ipc_types::{
     contract, ControllerStatus, Heartbeat, JointState, JointTorque, ObstacleInput, ObstacleSet, RunCommand,
 };
 use libfuzzer_sys::fuzz_target;
-use transport::convert::{input_from_wire, set_from_wire};
+use arm_model::obstacle::Obstacle;
+use arm_model::MAX_OBSTACLES;
+use transport::convert::{input_from_wire, set_from_wire, Sighting};
 use transport::heartbeat::HeartbeatWatch;
 use transport::validate::{check_torque, from_bytes, CommandCheck, SeqRule, StateCheck, StatusCheck};
 
@@ -33,17 +35,23 @@ fuzz_target!(|data: &[u8]| {
     let _ = check_torque(&from_bytes::<JointTorque>(data), 4, NOW);
     let _ = CommandCheck::default().check(&from_bytes::<RunCommand>(data));
     let _ = StatusCheck::new(32).check(&from_bytes::<ControllerStatus>(data));
-    let mut obstacles = arrayvec::ArrayVec::new();
+    // Planar (D = 2) and spatial (D = 3) runs read the same wire types.
+    obstacles_pass_finite::<2>(data);
+    obstacles_pass_finite::<3>(data);
+    let mut watch = HeartbeatWatch::default();
+    watch.heard(&from_bytes::<Heartbeat>(data), NOW);
+});
+
+fn obstacles_pass_finite<const D: usize>(data: &[u8]) {
+    let mut obstacles = arrayvec::ArrayVec::<Obstacle<D>, MAX_OBSTACLES>::new();
     if set_from_wire(&from_bytes::<ObstacleSet>(data), &mut obstacles).is_ok() {
         assert!(obstacles.iter().all(|o| o.position.iter().all(|x| x.is_finite()) && o.soi > 0.0));
     }
-    let mut sightings = arrayvec::ArrayVec::new();
+    let mut sightings = arrayvec::ArrayVec::<Sighting<D>, MAX_OBSTACLES>::new();
     if input_from_wire(&from_bytes::<ObstacleInput>(data), &[1, 2, 3], 1.0, &mut sightings).is_ok() {
         assert!(sightings.iter().all(|s| s.obstacle.position.iter().all(|x| x.is_finite())
             && s.obstacle.soi > s.obstacle.radius
             && s.lifetime_s > 0.0
             && s.lifetime_s <= 1.0));
     }
-    let mut watch = HeartbeatWatch::default();
-    watch.heard(&from_bytes::<Heartbeat>(data), NOW);
-});
+}
