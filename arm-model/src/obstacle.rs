@@ -14,6 +14,13 @@ use nalgebra::SVector;
 /// The obstacles of one instant, in a fixed-capacity list (no heap).
 pub type ObstacleList<const D: usize = 2> = arrayvec::ArrayVec<Obstacle<D>, MAX_OBSTACLES>;
 
+/// Where a scenario's obstacles are at any instant: what the supervisor builds each
+/// cycle's set from. Planar and spatial scenarios both are such paths.
+pub trait ObstaclePaths<const D: usize>: std::fmt::Debug + Send + Sync {
+    /// Every obstacle at time `t`, in the scenario's order.
+    fn obstacles_at(&self, t: f64, out: &mut ObstacleList<D>);
+}
+
 /// The convex set an obstacle is grown from.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Core<const D: usize = 2> {

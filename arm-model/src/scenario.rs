@@ -403,6 +403,12 @@ pub fn builtin_names() -> Vec<&'static str> {
     BUILTIN.iter().map(|(n, _)| *n).collect()
 }
 
+impl crate::obstacle::ObstaclePaths<2> for Scenario {
+    fn obstacles_at(&self, t: f64, out: &mut ObstacleList) {
+        Scenario::obstacles_at(self, t, out)
+    }
+}
+
 impl Scenario {
     /// A built-in name (`wrap`, `paper-exact/wrap`, ...) or the path of a TOML file.
     pub fn resolve(name_or_path: &str) -> Result<Scenario, ScenarioError> {

@@ -153,8 +153,16 @@ pub(crate) fn builtin_text(name: &str) -> Option<&'static str> {
     BUILTIN.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
 }
 
+impl crate::obstacle::ObstaclePaths<3> for SpatialScenario {
+    fn obstacles_at(&self, t: f64, out: &mut ObstacleList<3>) {
+        SpatialScenario::obstacles_at(self, t, out)
+    }
+}
+
 /// A scenario file of either kind, as the stack's processes load the run's copy.
 #[derive(Debug, Clone, PartialEq)]
+// Loaded once per process, never moved about: boxing would only add a step.
+#[allow(clippy::large_enum_variant)]
 pub enum AnyScenario {
     Planar(crate::scenario::Scenario),
     Spatial(SpatialScenario),
@@ -315,6 +323,15 @@ impl SpatialScenario {
 
     pub fn theta0<const N: usize>(&self) -> Joints<N> {
         Joints::<N>::from_fn(|i, _| self.arm.theta0[i])
+    }
+
+    /// Each joint's torque limit: its URDF `effort`, capped by `arm.torque_limit_nm`. It
+    /// bounds the torque the controller commands; the driver's gravity compensation
+    /// comes on top, as a torque-controlled arm's interface takes it.
+    pub fn torque_limits<const N: usize>(&self) -> [f64; N] {
+        core::array::from_fn(|k| {
+            self.model.efforts.get(k).map_or(f64::INFINITY, |e| *e).min(self.arm.torque_limit_nm)
+        })
     }
 
     /// The arm's capsules; `None` if `N` is not its joint count.

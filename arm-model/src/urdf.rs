@@ -61,6 +61,9 @@ pub struct UrdfArm {
     pub inertials: Vec<Inertial>,
     /// [lower, upper] of each moving joint, rad (a continuous joint's are infinite).
     pub limits: Vec<[f64; 2]>,
+    /// Each moving joint's torque limit (`<limit effort>`), N m; infinite where the URDF
+    /// gives none.
+    pub efforts: Vec<f64>,
     /// The tip link's frame in the last moving link's frame.
     pub tip: Isometry3<f64>,
 }
@@ -77,6 +80,8 @@ pub enum UrdfError {
     Branch(String),
     #[error("joint `{0}`: its axis must be a non-zero, finite vector")]
     Axis(String),
+    #[error("joint `{joint}`: effort {effort} must be a finite torque limit, N m, at least 0 (0: none)")]
+    Effort { joint: String, effort: f64 },
     #[error("joint `{joint}`: limits [{lower}, {upper}] must be ordered, and finite for a revolute joint")]
     Limits { joint: String, lower: f64, upper: f64 },
     #[error("link `{0}`: its mass and inertia must be finite, the mass not negative")]
@@ -135,6 +140,7 @@ pub fn read(text: &str, tip: &str) -> Result<UrdfArm, UrdfError> {
         joint_names: Vec::new(),
         inertials: Vec::new(),
         limits: Vec::new(),
+        efforts: Vec::new(),
         tip: Isometry3::identity(),
     };
     // The transform from the last moving link's frame to where the walk has come.
@@ -171,6 +177,12 @@ pub fn read(text: &str, tip: &str) -> Result<UrdfArm, UrdfError> {
                 arm.joint_names.push(j.name.clone());
                 arm.inertials.push(inertial_of(child)?);
                 arm.limits.push(limits);
+                // urdf-rs reads a missing effort as 0: no limit given.
+                let effort = j.limit.effort;
+                if !(effort.is_finite() && effort >= 0.0) {
+                    return Err(UrdfError::Effort { joint: j.name.clone(), effort });
+                }
+                arm.efforts.push(if effort > 0.0 { effort } else { f64::INFINITY });
                 pending = Isometry3::identity();
             }
             ref kind => {
@@ -302,6 +314,8 @@ mod tests {
             [-2.8973, 2.8973],
         ];
         assert_eq!(arm.limits, limits);
+        // Franka's torque limits: 87 N m at the shoulder and elbow, 12 N m at the wrist.
+        assert_eq!(arm.efforts, [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]);
         // Gaz et al. (2019): links 1 to 7 together 16.062132 kg; the hand's 0.73 kg rides
         // on link 7. The base, panda_link0, does not move and is not among them.
         let mass = |arm: &UrdfArm| arm.inertials.iter().map(|b| b.mass).sum::<f64>();

@@ -147,7 +147,7 @@ fn spatial<const N: usize>(s: &SpatialScenario) -> Result<Arm<N, SpatialDynamics
         .context("the URDF's chain does not match its joint count")?;
     Ok(Arm {
         sim: Simulator::at_rest(dynamics, s.theta0::<N>()),
-        watchdog: Watchdog::new(s.arm.torque_limit_nm, s.arm.brake_damping_nms),
+        watchdog: Watchdog::per_joint(s.torque_limits::<N>(), s.arm.brake_damping_nms),
         period_s: s.period_s,
         compensate_gravity: s.arm.gravity_compensation,
     })

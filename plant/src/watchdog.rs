@@ -11,7 +11,8 @@ pub use ipc_types::contract::HOLD_CYCLES;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Watchdog<const N: usize> {
-    torque_limit: f64,
+    /// Each joint's torque limit, N m.
+    torque_limit: [f64; N],
     brake_damping: f64,
     last_good: Joints<N>,
     misses_in_row: u32,
@@ -42,7 +43,13 @@ pub enum Incoming<'a> {
 }
 
 impl<const N: usize> Watchdog<N> {
+    /// One torque limit for every joint.
     pub fn new(torque_limit: f64, brake_damping: f64) -> Self {
+        Watchdog::per_joint([torque_limit; N], brake_damping)
+    }
+
+    /// A torque limit per joint (a spatial arm's, from its URDF).
+    pub fn per_joint(torque_limit: [f64; N], brake_damping: f64) -> Self {
         Watchdog {
             torque_limit,
             brake_damping,
@@ -95,7 +102,7 @@ impl<const N: usize> Watchdog<N> {
                 self.faults |= driver_fault::TORQUE_MALFORMED;
                 None
             }
-            Incoming::Torque(tau) => match check_torque(tau, self.torque_limit) {
+            Incoming::Torque(tau) => match check_torque(tau, &self.torque_limit) {
                 Ok(()) => Some(Joints::<N>::from_column_slice(tau)),
                 Err(TorqueFault::NotFinite { .. }) => {
                     self.faults |= driver_fault::TORQUE_NOT_FINITE;
@@ -139,9 +146,9 @@ impl<const N: usize> Watchdog<N> {
     fn brake(&self, qd: &Joints<N>) -> Decision<N> {
         // Damping opposes the motion; clamped so a fast arm is never pushed harder than
         // the limit allows.
-        let limit = self.torque_limit;
+        let limit = &self.torque_limit;
         Decision {
-            tau: (-qd * self.brake_damping).map(|t| t.clamp(-limit, limit)),
+            tau: Joints::<N>::from_fn(|i, _| (-qd[i] * self.brake_damping).clamp(-limit[i], limit[i])),
             status: DriverStatus::SafeStop,
         }
     }

@@ -7,8 +7,12 @@ use crate::record::{run_is_over, RecordTo, Recorded, Recorder};
 use crate::results::{Outcome, WriteError};
 use crate::safety::AbortReason;
 use crate::signals::Interrupt;
+use arm_model::kinematics::PlanarArm;
+use arm_model::links::Kinematics;
 use arm_model::obstacle::ObstacleList;
 use arm_model::scenario::Scenario;
+use arm_model::spatial::SpatialArm;
+use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::{with_links, Joints};
 use controller::{braking_torque, ConfigurationController};
 use plant::watchdog::{Incoming, Watchdog};
@@ -107,8 +111,9 @@ fn run_n<const N: usize>(
 /// The torque of a cycle as the in-process loop takes it: the adaptive law while the
 /// task runs, the brake after an abort, both through the plant's torque guard. Shared
 /// with `supervisor replay`, which must take each recorded state the same way.
-pub struct CycleControl<const N: usize> {
-    ctl: ConfigurationController<N>,
+/// A planar arm's (`D = 2`, the default) or a spatial one's.
+pub struct CycleControl<const N: usize, const D: usize = 2, K = PlanarArm<N>> {
+    ctl: ConfigurationController<N, D, K>,
     guard: Watchdog<N>,
     brake_damping_nms: f64,
 }
@@ -121,7 +126,21 @@ impl<const N: usize> CycleControl<N> {
             brake_damping_nms: scenario.arm.brake_damping_nms,
         }
     }
+}
 
+impl<const N: usize> CycleControl<N, 3, SpatialArm<N>> {
+    /// A spatial arm's, with its per-joint torque limits; `None` if `N` is not its
+    /// joint count.
+    pub fn spatial(s: &SpatialScenario) -> Option<Self> {
+        Some(CycleControl {
+            ctl: ConfigurationController::<N, 3, _>::from_spatial_scenario(s)?,
+            guard: Watchdog::<N>::per_joint(s.torque_limits::<N>(), s.arm.brake_damping_nms),
+            brake_damping_nms: s.arm.brake_damping_nms,
+        })
+    }
+}
+
+impl<const N: usize, const D: usize, K: Kinematics<D, N>> CycleControl<N, D, K> {
     /// The cycles must come in order: the adaptive law's gains build up over them.
     pub fn torque(
         &mut self,
@@ -129,7 +148,7 @@ impl<const N: usize> CycleControl<N> {
         t: f64,
         q: &Joints<N>,
         qd: &Joints<N>,
-        obstacles: &ObstacleList,
+        obstacles: &ObstacleList<D>,
     ) -> Joints<N> {
         let command = if tracking {
             self.ctl.step(t, q, qd, obstacles).tau

@@ -195,12 +195,12 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             Ok(std::process::ExitCode::SUCCESS)
         }
         Command::Start { scenario, mode, out, cores, driver, driver_timeout, run, wait, live } => {
-            if arm_model::spatial_scenario::is_spatial(&scenario) {
-                let stack_only = !matches!(mode, Mode::InProcess)
-                    || !matches!(driver, DriverKind::Sim)
-                    || live.is_some()
-                    || run.is_some();
-                return start_spatial(&scenario, stack_only, out);
+            let spatial = arm_model::spatial_scenario::is_spatial(&scenario);
+            if spatial && (!matches!(driver, DriverKind::Sim) || live.is_some() || run.is_some()) {
+                anyhow::bail!(
+                    "{scenario}: a spatial arm runs with the simulated plant only so far (no --driver external, --live or --run): \
+                     its runs have no run.mcap or live channels yet (issue 13)"
+                );
             }
             // Before the first cycle: a signal from here on ends the run in order.
             let interrupt = Interrupt::install().context("installing the signal handlers")?;
@@ -226,6 +226,9 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                 bin_dir: None,
                 live,
             };
+            if spatial {
+                return report_spatial(&start::run_spatial(&scenario, &opts)?);
+            }
             let started = start::run(&scenario, &opts)?;
             report(&started.summary, &started.dir)
         }
@@ -243,29 +246,21 @@ fn parse_cores(s: &str) -> Result<[usize; 2], String> {
     }
 }
 
-/// A spatial arm's scenario (SPEC section 13): so far in one process only, writing
-/// summary.json, trajectory.csv and configurations.svg.
-fn start_spatial(scenario: &str, stack_only: bool, out: Option<PathBuf>) -> Result<std::process::ExitCode> {
-    let s = arm_model::spatial_scenario::SpatialScenario::resolve(scenario)?;
-    if stack_only {
-        anyhow::bail!(
-            "{}: a spatial arm runs with --mode in-process only so far (no --driver external, --live or --run): \
-             the three-process stack's wire types carry planar obstacles (issue 13)",
-            s.name
-        );
-    }
-    let dir = out.unwrap_or_else(|| start::default_out_dir(&s.name));
-    let o = supervisor::spatial::run_to_dir(&s, &dir)?;
+/// One line on stdout for a spatial run (SPEC section 13) that completed; the reason on
+/// stderr and a non-zero exit code otherwise.
+fn report_spatial(started: &start::StartedSpatial) -> Result<std::process::ExitCode> {
+    let o = &started.outcome;
     say!(
         "{}: {} cycles, tracking error after 1 s max {:.4} m rms {:.4} m (first second {:.4} m), min clearance {:.4} m (link {}), max active {}/{}, peak torque {:.1} N m -> {}",
-        s.name, o.cycles, o.tracking_error_max_m, o.tracking_error_rms_m, o.start_error_max_m, o.min_clearance_m,
-        o.min_clearance_link, o.max_active_constraints, o.redundancy, o.peak_torque_nm, dir.display()
+        started.name,
+        o.cycles, o.tracking_error_max_m, o.tracking_error_rms_m, o.start_error_max_m, o.min_clearance_m,
+        o.min_clearance_link, o.max_active_constraints, o.redundancy, o.peak_torque_nm, started.dir.display()
     );
     if o.completed {
         return Ok(std::process::ExitCode::SUCCESS);
     }
     if let Some((reason, t)) = &o.abort {
-        note!("supervisor: {} aborted at t = {t:.3} s: {reason}", s.name);
+        note!("supervisor: {} aborted at t = {t:.3} s: {reason}", started.name);
     }
     Ok(std::process::ExitCode::FAILURE)
 }

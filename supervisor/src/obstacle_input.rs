@@ -9,12 +9,14 @@
 //! side: it maps stamps to sim time, refuses what cannot be trusted, and keeps the sets
 //! it published for the cycles still to be recorded.
 
-use arm_model::obstacle::{Obstacle, ObstacleList};
-use arm_model::scenario::{OnExpiry, Scenario};
+use arm_model::obstacle::{Obstacle, ObstacleList, ObstaclePaths};
+use arm_model::scenario::{ObstacleInputSpec, OnExpiry, Scenario};
+use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::MAX_OBSTACLES;
 use arrayvec::ArrayVec;
 use ipc_types::{InputObstacle, ObstacleInput};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 use transport::convert::{input_from_wire, InputError, Sighting};
 
 /// A stamp later than the supervisor's clock by more than this is refused: the
@@ -26,8 +28,8 @@ const KEPT_SETS: usize = 512;
 
 /// An outside obstacle held in the sets.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Held {
-    obstacle: Obstacle,
+struct Held<const D: usize> {
+    obstacle: Obstacle<D>,
     /// Sim time it was seen at.
     t0: f64,
     lifetime_s: f64,
@@ -42,22 +44,26 @@ pub struct Expired {
     pub lifetime_s: f64,
 }
 
-/// The obstacle set of each instant: the scenario's, then the outside ones held.
+/// The obstacle set of each instant: the scenario's, then the outside ones held; in
+/// the plane (`D = 2`) or in space.
 #[derive(Debug, Clone)]
-pub struct Merge {
-    scenario: Scenario,
+pub struct Merge<const D: usize = 2> {
+    paths: Arc<dyn ObstaclePaths<D>>,
     /// The declared ids, in the scenario's order; `held[i]` is `ids[i]`'s.
     ids: ArrayVec<u32, MAX_OBSTACLES>,
-    held: [Option<Held>; MAX_OBSTACLES],
+    held: [Option<Held<D>>; MAX_OBSTACLES],
 }
 
 impl Merge {
     pub fn new(scenario: &Scenario) -> Merge {
-        Merge {
-            scenario: scenario.clone(),
-            ids: scenario.input_ids().iter().copied().take(MAX_OBSTACLES).collect(),
-            held: [None; MAX_OBSTACLES],
-        }
+        Merge::of_paths(Arc::new(scenario.clone()), scenario.input_ids())
+    }
+}
+
+impl<const D: usize> Merge<D> {
+    /// The obstacles on `paths`, and room for the outside ones of `ids`.
+    pub fn of_paths(paths: Arc<dyn ObstaclePaths<D>>, ids: &[u32]) -> Merge<D> {
+        Merge { paths, ids: ids.iter().copied().take(MAX_OBSTACLES).collect(), held: [None; MAX_OBSTACLES] }
     }
 
     fn slot(&self, id: u32) -> Option<usize> {
@@ -65,7 +71,7 @@ impl Merge {
     }
 
     /// Sightings made at sim time `t0` replace what was held of their ids.
-    pub fn apply(&mut self, t0: f64, sightings: &[Sighting]) {
+    pub fn apply(&mut self, t0: f64, sightings: &[Sighting<D>]) {
         for s in sightings {
             if let Some(i) = self.slot(s.id) {
                 self.held[i] = Some(Held { obstacle: s.obstacle, t0, lifetime_s: s.lifetime_s });
@@ -80,8 +86,8 @@ impl Merge {
 
     /// The set at `t`: the scenario's obstacles, then each outside one moved on to `t`.
     /// One whose lifetime has passed leaves the set and is handed to `expired`.
-    pub fn set_at(&mut self, t: f64, out: &mut ObstacleList, mut expired: impl FnMut(Expired)) {
-        self.scenario.obstacles_at(t, out);
+    pub fn set_at(&mut self, t: f64, out: &mut ObstacleList<D>, mut expired: impl FnMut(Expired)) {
+        self.paths.obstacles_at(t, out);
         for (&id, slot) in self.ids.iter().zip(&mut self.held) {
             let Some(h) = *slot else { continue };
             if t > h.t0 + h.lifetime_s {
@@ -155,32 +161,46 @@ pub struct InputStats {
 }
 
 /// The supervisor's obstacle sets, cycle by cycle, with the outside input merged in.
-pub struct ObstacleFeed {
-    merge: Merge,
+pub struct ObstacleFeed<const D: usize = 2> {
+    merge: Merge<D>,
     declared: bool,
     max_lifetime_s: f64,
     on_expiry: OnExpiry,
     period_s: f64,
-    kept: Box<[(u64, ObstacleList)]>,
+    kept: Box<[(u64, ObstacleList<D>)]>,
     /// The next cycle to build a set for, and to publish one for.
     built: u64,
     published: u64,
     /// A cycle's due time and sim time: a stamp is placed in sim time from it.
     anchor: (u64, f64),
-    sightings: ArrayVec<Sighting, MAX_OBSTACLES>,
+    sightings: ArrayVec<Sighting<D>, MAX_OBSTACLES>,
     stats: InputStats,
 }
 
 impl ObstacleFeed {
     /// The sets of `scenario`'s run, whose cycle 0 is due at `start_ns`.
     pub fn new(scenario: &Scenario, start_ns: u64) -> ObstacleFeed {
-        let input = scenario.obstacle_input.as_ref();
+        ObstacleFeed::of(Merge::new(scenario), scenario.obstacle_input.as_ref(), scenario.period_s, start_ns)
+    }
+}
+
+impl ObstacleFeed<3> {
+    /// The sets of a spatial run: its spheres and boxes (it declares no outside input).
+    pub fn spatial(scenario: &SpatialScenario, start_ns: u64) -> ObstacleFeed<3> {
+        ObstacleFeed::of(Merge::of_paths(Arc::new(scenario.clone()), &[]), None, scenario.period_s, start_ns)
+    }
+}
+
+impl<const D: usize> ObstacleFeed<D> {
+    /// The sets `merge` builds, every `period_s`, with the outside input `input`
+    /// declares (none: every input is refused).
+    pub fn of(merge: Merge<D>, input: Option<&ObstacleInputSpec>, period_s: f64, start_ns: u64) -> Self {
         ObstacleFeed {
-            merge: Merge::new(scenario),
+            merge,
             declared: input.is_some(),
             max_lifetime_s: input.map_or(0.0, |i| i.max_lifetime_s),
             on_expiry: input.map_or(OnExpiry::Abort, |i| i.on_expiry),
-            period_s: scenario.period_s,
+            period_s,
             kept: vec![(u64::MAX, ObstacleList::new()); KEPT_SETS].into_boxed_slice(),
             built: 0,
             published: 0,
@@ -267,7 +287,7 @@ impl ObstacleFeed {
     /// kept is skipped: its cycle has long passed).
     pub fn publish<E>(
         &mut self,
-        mut publish: impl FnMut(u64, f64, &ObstacleList) -> Result<(), E>,
+        mut publish: impl FnMut(u64, f64, &ObstacleList<D>) -> Result<(), E>,
     ) -> Result<(), E> {
         self.published = self.published.max(self.built.saturating_sub(KEPT_SETS as u64));
         while self.published < self.built {
@@ -279,7 +299,7 @@ impl ObstacleFeed {
     }
 
     /// The set built for cycle `k`, if it is still kept.
-    pub fn set(&self, k: u64) -> Option<&ObstacleList> {
+    pub fn set(&self, k: u64) -> Option<&ObstacleList<D>> {
         let (at, set) = &self.kept[k as usize % KEPT_SETS];
         (*at == k).then_some(set)
     }

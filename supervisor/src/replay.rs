@@ -17,6 +17,8 @@ use crate::results::{read_trajectory, SCENARIO_TOML, TRAJECTORY_CSV};
 use crate::run_mcap::{read_run, Recorded, RUN_MCAP};
 use arm_model::obstacle::ObstacleList;
 use arm_model::scenario::Scenario;
+use arm_model::spatial::SpatialArm;
+use arm_model::spatial_scenario::{AnyScenario, SpatialScenario};
 use arm_model::{with_links, Joints};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -29,6 +31,10 @@ pub enum ReplayError {
     Links { file: PathBuf, links: usize },
     #[error("{file}: line {line}: a {got}-link row in a {want}-link run")]
     RowLinks { file: PathBuf, line: u64, got: usize, want: usize },
+    #[error(
+        "{dir}: a spatial run has no run.mcap yet: replay its trajectory.csv (--from csv, or no --from)"
+    )]
+    SpatialMcap { dir: PathBuf },
     #[error("{dir}: the run took obstacles from its input service, which only run.mcap records: replay it --from mcap")]
     InputNeedsMcap { dir: PathBuf },
     #[error("{file}: the obstacle input recorded for cycle {cycle} is not one the run could have taken: {problem}")]
@@ -77,14 +83,50 @@ impl Replay {
     pub fn identical(&self) -> bool {
         self.first_divergence.is_none()
     }
+
+    fn new(source: &'static str, joints: usize) -> Replay {
+        Replay {
+            source,
+            cycles: 0,
+            first_divergence: None,
+            max_abs_diff: vec![0.0; joints],
+            recorded: Vec::new(),
+            replayed: Vec::new(),
+            truncated_tail: false,
+        }
+    }
+
+    /// The next cycle, at `t`: its torques as recorded and as replayed.
+    fn compare(&mut self, t: f64, recorded: &[f64], replayed: &[f64]) {
+        for (j, (&a, &b)) in recorded.iter().zip(replayed).enumerate() {
+            self.max_abs_diff[j] = self.max_abs_diff[j].max((b - a).abs());
+            if self.first_divergence.is_none() && a.to_bits() != b.to_bits() {
+                self.first_divergence =
+                    Some(Divergence { cycle: self.cycles, t, joint: j, recorded: a, replayed: b });
+            }
+        }
+        self.recorded.push((t, recorded.to_vec()));
+        self.replayed.push((t, replayed.to_vec()));
+        self.cycles += 1;
+    }
 }
 
 /// Replays the run recorded in `dir`: its `scenario.toml`, and its `run.mcap` or
 /// `trajectory.csv` as `source` says.
 pub fn replay(dir: &Path, source: Source) -> Result<Replay, ReplayError> {
     let file = dir.join(SCENARIO_TOML);
-    let scenario = Scenario::load(&file)
-        .map_err(|e| ReplayError::Read { file: file.clone(), message: e.to_string() })?;
+    let scenario = match AnyScenario::load(&file)
+        .map_err(|e| ReplayError::Read { file: file.clone(), message: e.to_string() })?
+    {
+        AnyScenario::Planar(s) => s,
+        AnyScenario::Spatial(s) => {
+            if source == Source::Mcap {
+                return Err(ReplayError::SpatialMcap { dir: dir.to_path_buf() });
+            }
+            return with_links!(s.joints(), N => replay_spatial::<N>(&s, dir))
+                .unwrap_or_else(|| Err(ReplayError::Links { file, links: s.joints() }));
+        }
+    };
     let mcap = match source {
         Source::Auto => dir.join(RUN_MCAP).exists(),
         Source::Mcap => true,
@@ -107,15 +149,7 @@ fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path, mcap: bool) -> Resu
     let mut bad_input = None;
     let mut sightings = arrayvec::ArrayVec::new();
     let mut obstacles = ObstacleList::new();
-    let mut out = Replay {
-        source: name,
-        cycles: 0,
-        first_divergence: None,
-        max_abs_diff: vec![0.0; N],
-        recorded: Vec::new(),
-        replayed: Vec::new(),
-        truncated_tail: false,
-    };
+    let mut out = Replay::new(name, N);
     let mut wrong_links = None;
     // `inputs`: the recorded inputs read but not yet merged.
     let mut each = |r: &CycleRecord, inputs: &mut VecDeque<AppliedInput>| {
@@ -136,16 +170,7 @@ fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path, mcap: bool) -> Resu
         }
         merge.set_at(r.t, &mut obstacles, |_| {});
         let tau = control.torque(r.tracking, r.t, &q, &qd, &obstacles);
-        for (j, (&a, &b)) in r.tau().iter().zip(tau.iter()).enumerate() {
-            out.max_abs_diff[j] = out.max_abs_diff[j].max((b - a).abs());
-            if out.first_divergence.is_none() && a.to_bits() != b.to_bits() {
-                out.first_divergence =
-                    Some(Divergence { cycle: out.cycles, t: r.t, joint: j, recorded: a, replayed: b });
-            }
-        }
-        out.recorded.push((r.t, r.tau().to_vec()));
-        out.replayed.push((r.t, tau.iter().copied().collect()));
-        out.cycles += 1;
+        out.compare(r.t, r.tau(), tau.as_slice());
     };
     let truncated = if mcap {
         let bytes = std::fs::read(&file).map_err(|e| read_err(e.to_string()))?;
@@ -169,6 +194,27 @@ fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path, mcap: bool) -> Resu
         return Err(ReplayError::RowLinks { file, line, got, want: N });
     }
     out.truncated_tail = truncated;
+    Ok(out)
+}
+
+/// A spatial run (SPEC section 13) from its `trajectory.csv`, its obstacles those of its
+/// scenario, through this build's 3-D controller, as in-process mode takes each cycle.
+fn replay_spatial<const N: usize>(s: &SpatialScenario, dir: &Path) -> Result<Replay, ReplayError> {
+    let file = dir.join(TRAJECTORY_CSV);
+    let read_err = |message: String| ReplayError::Read { file: file.clone(), message };
+    let mut control = CycleControl::<N, 3, SpatialArm<N>>::spatial(s)
+        .ok_or_else(|| ReplayError::Links { file: file.clone(), links: s.joints() })?;
+    let mut obstacles = ObstacleList::<3>::new();
+    let mut out = Replay::new(TRAJECTORY_CSV, N);
+    let input = std::fs::File::open(&file).map_err(|e| read_err(e.to_string()))?;
+    let scan = crate::spatial::read_rows(std::io::BufReader::new(input), N, |r| {
+        s.obstacles_at(r.t, &mut obstacles);
+        let (q, qd) = (Joints::<N>::from_column_slice(&r.q), Joints::<N>::from_column_slice(&r.qd));
+        let tau = control.torque(r.tracking, r.t, &q, &qd, &obstacles);
+        out.compare(r.t, &r.tau, tau.as_slice());
+    })
+    .map_err(read_err)?;
+    out.truncated_tail = scan.truncated_tail;
     Ok(out)
 }
 

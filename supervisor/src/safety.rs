@@ -7,7 +7,8 @@
 use arm_model::constraints::{
     active_count, link_clearances, link_obstacle_pairs, min_clearance, Pairs, SoiGrowth,
 };
-use arm_model::kinematics::Pose;
+use arm_model::kinematics::PlanarArm;
+use arm_model::links::Kinematics;
 use arm_model::obstacle::Obstacle;
 use arm_model::{Joints, MAX_LINKS};
 
@@ -25,21 +26,33 @@ pub struct Observation {
     pub over_redundancy: bool,
 }
 
+/// The monitor of a planar arm (`D = 2`, the default) or of a spatial one (`D = 3`,
+/// `K` its capsules).
 #[derive(Debug, Clone)]
-pub struct SafetyMonitor<const N: usize> {
-    lengths: [f64; N],
+pub struct SafetyMonitor<const N: usize, const D: usize = 2, K = PlanarArm<N>> {
+    arm: K,
     growth: SoiGrowth,
     redundancy: usize,
-    pairs: Pairs<N>,
+    pairs: Pairs<N, D>,
 }
 
 impl<const N: usize> SafetyMonitor<N> {
     pub fn new(lengths: [f64; N], growth: SoiGrowth, redundancy: usize) -> Self {
-        SafetyMonitor { lengths, growth, redundancy, pairs: Pairs::new() }
+        SafetyMonitor::of_arm(PlanarArm { lengths }, growth, redundancy)
+    }
+}
+
+impl<const N: usize, const D: usize, K: Kinematics<D, N>> SafetyMonitor<N, D, K> {
+    pub fn of_arm(arm: K, growth: SoiGrowth, redundancy: usize) -> Self {
+        SafetyMonitor { arm, growth, redundancy, pairs: Pairs::new() }
     }
 
-    pub fn observe(&mut self, q: &Joints<N>, qd: &Joints<N>, obstacles: &[Obstacle]) -> Observation {
-        link_obstacle_pairs(&Pose::new(&self.lengths, q), qd, obstacles, self.growth, &mut self.pairs);
+    pub fn arm(&self) -> &K {
+        &self.arm
+    }
+
+    pub fn observe(&mut self, q: &Joints<N>, qd: &Joints<N>, obstacles: &[Obstacle<D>]) -> Observation {
+        link_obstacle_pairs(&self.arm.pose(q), qd, obstacles, self.growth, &mut self.pairs);
         let active = active_count(&self.pairs);
         let mut link_clearance = [f64::INFINITY; MAX_LINKS];
         link_clearance[..N].copy_from_slice(&link_clearances(&self.pairs));

@@ -6,21 +6,26 @@
 //! The three-process modes of spatial arms (3-D obstacles on the wire, run.mcap, replay)
 //! are still to come; this is the reference they will be checked against.
 
+use crate::channels::Level;
+use crate::in_process::CycleControl;
+use crate::obstacle_input::{AppliedInput, Rejection};
 use crate::record::run_is_over;
-use crate::safety::AbortReason;
-use arm_model::constraints::{active_count, min_clearance};
+use crate::results::Outcome;
+use crate::safety::{AbortReason, Observation, SafetyMonitor};
+use crate::supervision::Row;
 use arm_model::links::Kinematics;
 use arm_model::obstacle::ObstacleList;
+use arm_model::path::Trajectory;
+use arm_model::spatial::SpatialArm;
 use arm_model::spatial::Vec3;
 use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::{with_links, Joints};
-use controller::{braking_torque, ConfigurationController};
-use plant::watchdog::{Incoming, Watchdog};
 use plant::{Simulator, SpatialDynamics};
 use report::spatial_figures::SpatialPicture;
 use std::fs::File;
 use std::io::{BufWriter, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 /// How a spatial run went.
 #[derive(Debug, Clone, PartialEq)]
@@ -34,9 +39,14 @@ pub struct SpatialOutcome {
     /// Largest and RMS |X - X_d| from the first second on.
     pub tracking_error_max_m: f64,
     pub tracking_error_rms_m: f64,
+    /// Largest and RMS |X - X_d| over the whole run, as a planar summary has them.
+    pub error_max_m: f64,
+    pub error_rms_m: f64,
     /// Smallest distance from a capsule's surface to an obstacle's, and its 1-based link.
     pub min_clearance_m: f64,
     pub min_clearance_link: usize,
+    /// When the clearance was smallest, s.
+    pub min_clearance_time_s: f64,
     pub max_active_constraints: usize,
     pub redundancy: usize,
     /// Largest commanded torque (gravity compensation excluded), N m.
@@ -63,8 +73,10 @@ pub struct SpatialRow<'a> {
     pub x: [f64; 3],
     pub x_d: [f64; 3],
     pub active: usize,
-    /// Smallest capsule-to-obstacle clearance this cycle (infinite with no obstacle).
+    /// Smallest capsule-to-obstacle clearance this cycle (infinite with no obstacle),
+    /// and its 1-based link (0 with no obstacle).
     pub min_clearance: f64,
+    pub min_clearance_link: usize,
     /// Whether the task is tracking (false once aborted: the arm brakes).
     pub tracking: bool,
 }
@@ -90,27 +102,15 @@ fn simulate_n<const N: usize>(
 ) -> Option<SpatialOutcome> {
     let friction: [f64; N] = s.arm.friction_nms.clone().try_into().ok()?;
     let dynamics = SpatialDynamics::<N>::from_urdf(&s.model, friction, s.gravity())?;
-    let mut ctl = ConfigurationController::<N, 3, _>::from_spatial_scenario(s)?;
+    // The torque of each cycle as replay takes it too: the law, or the brake, guarded.
+    let mut control = CycleControl::<N, 3, SpatialArm<N>>::spatial(s)?;
     let mut sim = Simulator::at_rest(dynamics, s.theta0::<N>());
-    let mut guard = Watchdog::<N>::new(s.arm.torque_limit_nm, s.arm.brake_damping_nms);
     let (period, planned, r) = (s.period_s, s.cycles(), s.redundancy());
+    // What the supervisor of a three-process run sees of each cycle, seen the same way.
+    let mut rows = RowMaker::<N>::new(s)?;
+    let mut tally = SpatialTally::new(s);
     let mut obstacles = ObstacleList::<3>::new();
     let mut abort: Option<(AbortReason, f64)> = None;
-    let mut out = SpatialOutcome {
-        completed: false,
-        abort: None,
-        cycles: 0,
-        start_error_max_m: 0.0,
-        tracking_error_max_m: 0.0,
-        tracking_error_rms_m: 0.0,
-        min_clearance_m: f64::INFINITY,
-        min_clearance_link: 0,
-        max_active_constraints: 0,
-        redundancy: r,
-        peak_torque_nm: 0.0,
-        min_limit_margin_rad: f64::INFINITY,
-    };
-    let (mut squares, mut counted) = (0.0, 0u64);
     let mut k: u64 = 0;
     loop {
         let t = k as f64 * period;
@@ -118,55 +118,18 @@ fn simulate_n<const N: usize>(
             break;
         }
         s.obstacles_at(t, &mut obstacles);
-        let (mut x, mut x_d, mut active, mut clearance) = ([f64::NAN; 3], [f64::NAN; 3], 0, f64::INFINITY);
-        let mut command = None;
-        if abort.is_none() {
-            let step = ctl.step(t, &sim.q, &sim.qd, &obstacles);
-            active = active_count(ctl.pairs());
-            (x, x_d) = (step.x.into(), step.x_d.into());
-            out.max_active_constraints = out.max_active_constraints.max(active);
-            if let Some((c, link)) = min_clearance(ctl.pairs()) {
-                clearance = c;
-                if c < out.min_clearance_m {
-                    (out.min_clearance_m, out.min_clearance_link) = (c, link + 1);
-                }
-            }
-            if active > r {
-                // As in-process mode: the cycle that finds c > r already brakes.
-                abort = Some((AbortReason::TooManyConstraints { active, redundancy: r }, t));
-            } else {
-                let error = (step.x - step.x_d).norm();
-                if t < 1.0 {
-                    out.start_error_max_m = out.start_error_max_m.max(error);
-                } else {
-                    out.tracking_error_max_m = out.tracking_error_max_m.max(error);
-                    squares += error * error;
-                    counted += 1;
-                }
-                command = Some(step.tau);
-            }
+        let seen = rows.monitor.observe(&sim.q, &sim.qd, &obstacles);
+        if abort.is_none() && seen.over_redundancy {
+            // As in-process mode: the cycle that finds c > r already brakes.
+            abort = Some((AbortReason::TooManyConstraints { active: seen.active, redundancy: r }, t));
         }
-        let tracking = command.is_some();
-        let command = command.unwrap_or_else(|| braking_torque(&sim.qd, s.arm.brake_damping_nms));
-        let tau = guard.decide(Incoming::Torque(command.as_slice()), &sim.qd).tau;
-        out.peak_torque_nm = out.peak_torque_nm.max(tau.amax());
-        on_row(&SpatialRow {
-            t,
-            q: sim.q.as_slice(),
-            qd: sim.qd.as_slice(),
-            tau: tau.as_slice(),
-            x,
-            x_d,
-            active,
-            min_clearance: clearance,
-            tracking,
+        let tracking = abort.is_none();
+        let tau = control.torque(tracking, t, &sim.q, &sim.qd, &obstacles);
+        rows.show(t, &sim.q, &sim.qd, &tau, &seen, tracking, |row| {
+            tally.add(row);
+            on_row(row);
         });
-        for (k, [lo, hi]) in s.model.limits.iter().enumerate() {
-            out.min_limit_margin_rad = out.min_limit_margin_rad.min((sim.q[k] - lo).min(hi - sim.q[k]));
-        }
-        // The driver's own gravity compensation, on top of what the controller commands.
-        let applied = sim.driven(&tau, s.arm.gravity_compensation);
-        if sim.try_step(&applied, period).is_err() {
+        if sim.try_step(&sim.driven(&tau, s.arm.gravity_compensation), period).is_err() {
             abort.get_or_insert((
                 AbortReason::DriverSafeStop { peer: "plant", cause: "its dynamics failed" },
                 t,
@@ -175,25 +138,329 @@ fn simulate_n<const N: usize>(
         }
         k += 1;
     }
-    out.cycles = k;
-    out.tracking_error_rms_m = if counted > 0 { (squares / counted as f64).sqrt() } else { 0.0 };
-    out.completed = abort.is_none() && k >= planned;
-    out.abort = abort;
-    Some(out)
+    let completed = abort.is_none() && k >= planned;
+    Some(tally.outcome(completed, abort))
 }
 
-/// What `supervisor start` writes for a spatial scenario (in-process only so far):
+/// A cycle as a [`SpatialRow`]: the end-effector and its desired position, and what
+/// the safety monitor saw. In-process mode and the three-process stack's recorder both
+/// make their rows here, so that the two modes' rows can be compared bit for bit.
+struct RowMaker<const N: usize> {
+    monitor: SafetyMonitor<N, 3, SpatialArm<N>>,
+    desired: Trajectory<3>,
+}
+
+impl<const N: usize> RowMaker<N> {
+    fn new(s: &SpatialScenario) -> Option<Self> {
+        let monitor = SafetyMonitor::of_arm(s.spatial_arm::<N>()?, s.avoidance.growth(), s.redundancy());
+        Some(RowMaker { monitor, desired: s.desired })
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn show(
+        &self,
+        t: f64,
+        q: &Joints<N>,
+        qd: &Joints<N>,
+        tau: &Joints<N>,
+        seen: &Observation,
+        tracking: bool,
+        on_row: impl FnOnce(&SpatialRow),
+    ) {
+        on_row(&SpatialRow {
+            t,
+            q: q.as_slice(),
+            qd: qd.as_slice(),
+            tau: tau.as_slice(),
+            x: self.monitor.arm().pose(q).tip.into(),
+            x_d: self.desired.sample(t).p.into(),
+            active: seen.active,
+            min_clearance: seen.min_clearance.map_or(f64::INFINITY, |c| c.0),
+            min_clearance_link: seen.min_clearance.map_or(0, |c| c.1 + 1),
+            tracking,
+        });
+    }
+}
+
+/// The numbers of [`SpatialOutcome`], row by row.
+#[derive(Debug, Clone)]
+pub struct SpatialTally {
+    limits: Vec<[f64; 2]>,
+    out: SpatialOutcome,
+    /// Sums of squared errors and their counts: from the first second on, and all.
+    squares: f64,
+    counted: u64,
+    all_squares: f64,
+    all_counted: u64,
+}
+
+impl SpatialTally {
+    pub fn new(s: &SpatialScenario) -> Self {
+        SpatialTally {
+            limits: s.model.limits.clone(),
+            out: SpatialOutcome {
+                completed: false,
+                abort: None,
+                cycles: 0,
+                start_error_max_m: 0.0,
+                tracking_error_max_m: 0.0,
+                tracking_error_rms_m: 0.0,
+                error_max_m: 0.0,
+                error_rms_m: 0.0,
+                min_clearance_m: f64::INFINITY,
+                min_clearance_link: 0,
+                min_clearance_time_s: 0.0,
+                max_active_constraints: 0,
+                redundancy: s.redundancy(),
+                peak_torque_nm: 0.0,
+                min_limit_margin_rad: f64::INFINITY,
+            },
+            squares: 0.0,
+            counted: 0,
+            all_squares: 0.0,
+            all_counted: 0,
+        }
+    }
+
+    pub fn add(&mut self, r: &SpatialRow) {
+        let out = &mut self.out;
+        out.cycles += 1;
+        out.max_active_constraints = out.max_active_constraints.max(r.active);
+        if r.min_clearance < out.min_clearance_m {
+            (out.min_clearance_m, out.min_clearance_link) = (r.min_clearance, r.min_clearance_link);
+            out.min_clearance_time_s = r.t;
+        }
+        if r.tracking {
+            let error = r.x.iter().zip(&r.x_d).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+            out.error_max_m = out.error_max_m.max(error);
+            self.all_squares += error * error;
+            self.all_counted += 1;
+            if r.t < 1.0 {
+                out.start_error_max_m = out.start_error_max_m.max(error);
+            } else {
+                out.tracking_error_max_m = out.tracking_error_max_m.max(error);
+                self.squares += error * error;
+                self.counted += 1;
+            }
+        }
+        out.peak_torque_nm = r.tau.iter().fold(out.peak_torque_nm, |m, t| m.max(t.abs()));
+        for (q, [lo, hi]) in r.q.iter().zip(&self.limits) {
+            out.min_limit_margin_rad = out.min_limit_margin_rad.min((q - lo).min(hi - q));
+        }
+    }
+
+    /// The outcome so far, for a run that `completed` or ended for `abort`.
+    pub fn outcome(&self, completed: bool, abort: Option<(AbortReason, f64)>) -> SpatialOutcome {
+        let rms = |squares: f64, n: u64| if n > 0 { (squares / n as f64).sqrt() } else { 0.0 };
+        SpatialOutcome {
+            completed,
+            abort,
+            tracking_error_rms_m: rms(self.squares, self.counted),
+            error_rms_m: rms(self.all_squares, self.all_counted),
+            ..self.out.clone()
+        }
+    }
+}
+
+/// What `supervisor start` writes for a spatial scenario run in-process:
 /// `summary.json`, `trajectory.csv` (one row per cycle) and `configurations.svg` (the
 /// arm from above and from the side).
 pub fn run_to_dir(s: &SpatialScenario, dir: &Path) -> Result<SpatialOutcome, SpatialStartError> {
-    let io = |what: &'static str, path: &Path| {
-        let path = path.display().to_string();
-        move |source| SpatialStartError::Io { what, path, source }
-    };
-    std::fs::create_dir_all(dir).map_err(io("creating", dir))?;
-    let csv_path = dir.join("trajectory.csv");
-    let mut csv = BufWriter::new(File::create(&csv_path).map_err(io("creating", &csv_path))?);
-    let n = s.joints();
+    let mut files = SpatialFiles::create(s, dir)?;
+    let outcome = simulate_with(s, |r| files.row(r))?;
+    files.finish(s, &outcome, None)?;
+    Ok(outcome)
+}
+
+/// A spatial run's rows on the three-process stack, as its supervisor completes them:
+/// made by the same [`RowMaker`] and tallied by the same [`SpatialTally`] as in-process
+/// mode's, written to the same files.
+pub struct SpatialRecorder<const N: usize> {
+    scenario: SpatialScenario,
+    rows: RowMaker<N>,
+    tally: SpatialTally,
+    files: Option<SpatialFiles>,
+}
+
+/// A spatial stack run's rows, all recorded: [`SpatialRecorded::write`] writes its
+/// summary and picture once the run's outcome is known.
+pub struct SpatialRecorded {
+    scenario: SpatialScenario,
+    tally: SpatialTally,
+    files: Option<SpatialFiles>,
+}
+
+impl std::fmt::Debug for SpatialRecorded {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SpatialRecorded").field("tally", &self.tally).finish()
+    }
+}
+
+impl<const N: usize> SpatialRecorder<N> {
+    /// Records into `dir` (created), or only tallies with `None`.
+    pub fn new(s: &SpatialScenario, dir: Option<&Path>) -> Result<Self, SpatialStartError> {
+        Ok(SpatialRecorder {
+            scenario: s.clone(),
+            rows: RowMaker::new(s).ok_or(SpatialRunError::Joints(s.joints()))?,
+            tally: SpatialTally::new(s),
+            files: dir.map(|d| SpatialFiles::create(s, d)).transpose()?,
+        })
+    }
+
+    pub fn finish(self) -> SpatialRecorded {
+        SpatialRecorded { scenario: self.scenario, tally: self.tally, files: self.files }
+    }
+}
+
+impl SpatialRecorded {
+    /// The run's outcome, from the stack's: its numbers, and `summary.json` and
+    /// `configurations.svg` beside `trajectory.csv`.
+    pub fn write(self, run: &Outcome) -> Result<SpatialOutcome, SpatialStartError> {
+        let completed = run.abort.is_none() && self.tally.out.cycles >= run.planned_cycles;
+        let outcome = self.tally.outcome(completed, run.abort.clone());
+        if let Some(files) = self.files {
+            files.finish(&self.scenario, &outcome, Some(run))?;
+        }
+        Ok(outcome)
+    }
+}
+
+impl<const N: usize> crate::stack::RunRecord<N, 3> for SpatialRecorder<N> {
+    fn push(&mut self, row: &Row<N, 3>) {
+        let (tally, files) = (&mut self.tally, &mut self.files);
+        self.rows.show(row.t, &row.q, &row.qd, &row.tau, &row.seen, row.tracking, |r| {
+            tally.add(r);
+            if let Some(f) = files {
+                f.row(r);
+            }
+        });
+    }
+    // A spatial run has no run.mcap yet: its commands are in summary.json's reason.
+    fn command(&mut self, _t: f64, _level: Level, _text: &str) {}
+    // Spatial scenarios declare no outside obstacles: the supervisor refuses them all.
+    fn input(&mut self, _input: &AppliedInput) {}
+    fn input_rejected(&mut self, _t: f64, _why: &Rejection, _count: u64) {}
+    fn flush_if_due(&mut self, now: Instant) {
+        if let Some(f) = &mut self.files {
+            f.flush_if_due(now);
+        }
+    }
+    fn rows(&self) -> u64 {
+        self.tally.out.cycles
+    }
+    fn summary_json(&self, outcome: &Outcome, _period_s: f64) -> Option<String> {
+        let completed = outcome.abort.is_none() && self.tally.out.cycles >= outcome.planned_cycles;
+        Some(summary_json(
+            &self.scenario,
+            &self.tally.outcome(completed, outcome.abort.clone()),
+            Some(outcome),
+        ))
+    }
+}
+
+/// `trajectory.csv` as it goes, and the configurations `configurations.svg` draws.
+struct SpatialFiles {
+    dir: PathBuf,
+    csv_path: PathBuf,
+    csv: BufWriter<File>,
+    written: std::io::Result<()>,
+    last_flush: Instant,
+    stride: u64,
+    k: u64,
+    /// The configurations to draw: time and joint angles.
+    drawn: Vec<(f64, Vec<f64>)>,
+    last: Option<(f64, Vec<f64>)>,
+}
+
+/// How often the rows written so far reach the file: a run killed midway keeps them.
+const FLUSH_INTERVAL: std::time::Duration = std::time::Duration::from_millis(250);
+
+impl SpatialFiles {
+    fn create(s: &SpatialScenario, dir: &Path) -> Result<SpatialFiles, SpatialStartError> {
+        std::fs::create_dir_all(dir).map_err(io("creating", dir))?;
+        let csv_path = dir.join("trajectory.csv");
+        let mut csv = BufWriter::new(File::create(&csv_path).map_err(io("creating", &csv_path))?);
+        writeln!(csv, "{}", csv_header(s.joints())).map_err(io("writing", &csv_path))?;
+        Ok(SpatialFiles {
+            dir: dir.to_path_buf(),
+            csv_path,
+            csv,
+            written: Ok(()),
+            last_flush: Instant::now(),
+            // Some thirty configurations for the picture, and the last.
+            stride: (s.cycles() / 29).max(1),
+            k: 0,
+            drawn: Vec::new(),
+            last: None,
+        })
+    }
+
+    fn row(&mut self, r: &SpatialRow) {
+        if self.written.is_ok() {
+            self.written = write_row(&mut self.csv, r);
+        }
+        if self.k.is_multiple_of(self.stride) {
+            self.drawn.push((r.t, r.q.to_vec()));
+        }
+        self.last = Some((r.t, r.q.to_vec()));
+        self.k += 1;
+    }
+
+    fn flush_if_due(&mut self, now: Instant) {
+        if now.duration_since(self.last_flush) >= FLUSH_INTERVAL && self.written.is_ok() {
+            self.written = self.csv.flush();
+            self.last_flush = now;
+        }
+    }
+
+    /// Flushes the rows and writes the picture and `summary.json` (`stack`: the
+    /// three-process run's own figures; `None` in-process).
+    fn finish(
+        mut self,
+        s: &SpatialScenario,
+        outcome: &SpatialOutcome,
+        stack: Option<&Outcome>,
+    ) -> Result<(), SpatialStartError> {
+        let csv_path = self.csv_path.clone();
+        std::mem::replace(&mut self.written, Ok(())).map_err(io("writing", &csv_path))?;
+        self.csv.flush().map_err(io("writing", &csv_path))?;
+        if let Some((t, q)) = self.last.take() {
+            if self.drawn.last().map(|d| d.0) != Some(t) {
+                self.drawn.push((t, q));
+            }
+        }
+        let drawn: Vec<(f64, Vec<Vec3>)> = self.drawn.iter().map(|(t, q)| (*t, joint_points(s, q))).collect();
+        let moving =
+            s.sphere.iter().any(|o| !o.centre.is_fixed()) || s.boxes.iter().any(|o| !o.corner.is_fixed());
+        let times: Vec<f64> = if moving { drawn.iter().map(|d| d.0).collect() } else { vec![0.0] };
+        let obstacles: Vec<ObstacleList<3>> = times
+            .iter()
+            .map(|&t| {
+                let mut list = ObstacleList::new();
+                s.obstacles_at(t, &mut list);
+                list
+            })
+            .collect();
+        let desired: Vec<Vec3> =
+            (0..=400).map(|i| s.desired.sample(s.duration_s * i as f64 / 400.0).p).collect();
+        let every = drawn.get(1).map_or(0.0, |d| d.0 - drawn[0].0);
+        let title = format!("{}: the arm every {every:.2} s, light to dark", s.name);
+        let picture = SpatialPicture {
+            title: &title,
+            configurations: &drawn,
+            obstacles: &obstacles,
+            desired: &desired,
+        };
+        report::spatial_figures::projections(&picture, &self.dir.join("configurations.svg"))?;
+        let summary_path = self.dir.join("summary.json");
+        std::fs::write(&summary_path, summary_json(s, outcome, stack))
+            .map_err(io("writing", &summary_path))?;
+        Ok(())
+    }
+}
+
+/// The header of a spatial run's `trajectory.csv` for an arm of `n` joints.
+fn csv_header(n: usize) -> String {
     let mut header = vec!["t".to_string()];
     for name in ["theta", "theta_dot", "tau"] {
         header.extend((1..=n).map(|k| format!("{name}_{k}")));
@@ -201,50 +468,74 @@ pub fn run_to_dir(s: &SpatialScenario, dir: &Path) -> Result<SpatialOutcome, Spa
     header.extend(
         ["x", "y", "z", "x_d", "y_d", "z_d", "active", "min_clearance", "tracking"].map(String::from),
     );
-    writeln!(csv, "{}", header.join(",")).map_err(io("writing", &csv_path))?;
-    // Some thirty configurations for the picture, and the last.
-    let stride = (s.cycles() / 29).max(1);
-    let mut drawn: Vec<(f64, Vec<Vec3>)> = Vec::new();
-    let mut last: Option<(f64, Vec<f64>)> = None;
-    let mut written: std::io::Result<()> = Ok(());
-    let mut k = 0u64;
-    let outcome = simulate_with(s, |r| {
-        if written.is_ok() {
-            written = write_row(&mut csv, r);
-        }
-        if k.is_multiple_of(stride) {
-            drawn.push((r.t, joint_points(s, r.q)));
-        }
-        last = Some((r.t, r.q.to_vec()));
-        k += 1;
-    })?;
-    written.map_err(io("writing", &csv_path))?;
-    csv.flush().map_err(io("writing", &csv_path))?;
-    if let Some((t, q)) = last {
-        if drawn.last().map(|d| d.0) != Some(t) {
-            drawn.push((t, joint_points(s, &q)));
-        }
+    header.join(",")
+}
+
+/// What `supervisor replay` needs of one row of a spatial `trajectory.csv`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CsvRow {
+    pub t: f64,
+    pub q: Vec<f64>,
+    pub qd: Vec<f64>,
+    pub tau: Vec<f64>,
+    pub tracking: bool,
+}
+
+/// Reads the rows of a spatial run's `trajectory.csv` (an `n`-joint arm's) in order; a
+/// last line cut short (a killed run) is left out and said in the scan. Every cell is
+/// checked: a file is untrusted input.
+pub fn read_rows(
+    mut input: impl std::io::BufRead,
+    n: usize,
+    mut each: impl FnMut(&CsvRow),
+) -> Result<crate::results::CsvScan, String> {
+    let mut line = String::new();
+    let mut read_line = |line: &mut String| {
+        line.clear();
+        input.read_line(line).map_err(|e| e.to_string())
+    };
+    read_line(&mut line)?;
+    if line.trim_end_matches('\n') != csv_header(n) {
+        return Err(format!("line 1 is not the header of a {n}-joint spatial trajectory: {}", csv_header(n)));
     }
-    let moving =
-        s.sphere.iter().any(|o| !o.centre.is_fixed()) || s.boxes.iter().any(|o| !o.corner.is_fixed());
-    let times: Vec<f64> = if moving { drawn.iter().map(|d| d.0).collect() } else { vec![0.0] };
-    let obstacles: Vec<ObstacleList<3>> = times
-        .iter()
-        .map(|&t| {
-            let mut list = ObstacleList::new();
-            s.obstacles_at(t, &mut list);
-            list
-        })
-        .collect();
-    let desired: Vec<Vec3> = (0..=400).map(|i| s.desired.sample(s.duration_s * i as f64 / 400.0).p).collect();
-    let every = drawn.get(1).map_or(0.0, |d| d.0 - drawn[0].0);
-    let title = format!("{}: the arm every {every:.2} s, light to dark", s.name);
-    let picture =
-        SpatialPicture { title: &title, configurations: &drawn, obstacles: &obstacles, desired: &desired };
-    report::spatial_figures::projections(&picture, &dir.join("configurations.svg"))?;
-    let summary_path = dir.join("summary.json");
-    std::fs::write(&summary_path, summary_json(s, &outcome)).map_err(io("writing", &summary_path))?;
-    Ok(outcome)
+    let mut scan = crate::results::CsvScan { rows: 0, truncated_tail: false };
+    let cells = 1 + 3 * n + 9;
+    let mut row = CsvRow { t: 0.0, q: vec![0.0; n], qd: vec![0.0; n], tau: vec![0.0; n], tracking: false };
+    loop {
+        if read_line(&mut line)? == 0 {
+            return Ok(scan);
+        }
+        let Some(text) = line.strip_suffix('\n') else {
+            scan.truncated_tail = true;
+            return Ok(scan);
+        };
+        let at = |what: String| format!("line {}: {what}", scan.rows + 2);
+        let parts: Vec<&str> = text.split(',').collect();
+        if parts.len() != cells {
+            return Err(at(format!("{} cells, expected {cells}", parts.len())));
+        }
+        let num = |i: usize| -> Result<f64, String> {
+            parts[i].parse().map_err(|_| at(format!("cell {} is not a number: `{}`", i + 1, parts[i])))
+        };
+        row.t = num(0)?;
+        for j in 0..n {
+            row.q[j] = num(1 + j)?;
+            row.qd[j] = num(1 + n + j)?;
+            row.tau[j] = num(1 + 2 * n + j)?;
+        }
+        row.tracking = match parts[cells - 1] {
+            "1" => true,
+            "0" => false,
+            other => return Err(at(format!("tracking is `{other}`, not 1 or 0"))),
+        };
+        each(&row);
+        scan.rows += 1;
+    }
+}
+
+fn io(what: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> SpatialStartError {
+    let path = path.display().to_string();
+    move |source| SpatialStartError::Io { what, path, source }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -281,12 +572,14 @@ fn joint_points(s: &SpatialScenario, q: &[f64]) -> Vec<Vec3> {
 
 /// summary.json of a spatial run: the planar summary's keys where they mean the same,
 /// and what only a spatial run has (the first second's error, the limit margin).
-fn summary_json(s: &SpatialScenario, o: &SpatialOutcome) -> String {
+fn summary_json(s: &SpatialScenario, o: &SpatialOutcome, stack: Option<&Outcome>) -> String {
     let finite = |v: f64| if v.is_finite() { serde_json::json!(v) } else { serde_json::Value::Null };
     let value = serde_json::json!({
         "scenario": s.name,
-        "mode": "in-process",
-        "driver": "sim",
+        "mode": stack.map_or("in-process", |r| r.mode.as_str()),
+        "wait": stack.and_then(|r| r.wait.clone()),
+        "driver": stack.map_or("sim", |r| r.driver.as_str()),
+        "run_id": stack.and_then(|r| r.run_id.clone()),
         "arm": s.model.name,
         "joints": s.joints(),
         "gravity_compensation": s.arm.gravity_compensation,
@@ -296,18 +589,21 @@ fn summary_json(s: &SpatialScenario, o: &SpatialOutcome) -> String {
         "aborted": o.abort.is_some(),
         "abort_reason": o.abort.as_ref().map(|(why, _)| why.to_string()),
         "abort_time_s": o.abort.as_ref().map(|(_, t)| *t),
+        "tracking_error_max_m": o.error_max_m,
+        "tracking_error_rms_m": o.error_rms_m,
         "start_error_max_m": o.start_error_max_m,
         "tracking_error_max_after_1s_m": o.tracking_error_max_m,
         "tracking_error_rms_after_1s_m": o.tracking_error_rms_m,
         "min_clearance_m": finite(o.min_clearance_m),
         "min_clearance_link": (o.min_clearance_link > 0).then_some(o.min_clearance_link),
+        "min_clearance_time_s": o.min_clearance_m.is_finite().then_some(o.min_clearance_time_s),
         "max_active_constraints": o.max_active_constraints,
         "redundancy": o.redundancy,
         "peak_torque_nm": o.peak_torque_nm,
         "min_joint_limit_margin_rad": o.min_limit_margin_rad,
-        "deadline_misses": 0,
-        "overruns": 0,
-        "latency_us": null,
+        "deadline_misses": stack.map_or(0, |r| r.deadline_misses),
+        "overruns": stack.map_or(0, |r| r.overruns),
+        "latency_us": stack.and_then(|r| r.latency.as_ref()),
     });
     let mut text = serde_json::to_string_pretty(&value).unwrap_or_default();
     text.push('\n');

@@ -10,13 +10,18 @@ use crate::channels::Level;
 use crate::cpu::{CpuWindow, PeerCpu};
 use crate::latency::LatencyRecorder;
 use crate::live::LiveFeed;
+use crate::obstacle_input::{AppliedInput, Rejection};
 use crate::record::{RecordTo, Recorded, Recorder};
 use crate::results::{Outcome, Summary, WriteError};
 use crate::safety::AbortReason;
 use crate::signals::Interrupt;
-use crate::supervision::{RunFacts, Supervision};
+use crate::spatial::{SpatialRecorded, SpatialRecorder};
+use crate::supervision::{Row, RunFacts, Supervision};
+use arm_model::links::Kinematics;
 use arm_model::obstacle::ObstacleList;
 use arm_model::scenario::Scenario;
+use arm_model::spatial::SpatialArm;
+use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::with_links;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -85,15 +90,22 @@ pub struct StackOptions {
 
 /// What a three-process run produced.
 #[derive(Debug)]
-pub struct StackRun {
+pub struct StackRun<Rec = Recorded> {
     pub outcome: Outcome,
     /// The summary's numbers; the rows are in `trajectory.csv`.
-    pub recorded: Recorded,
+    pub recorded: Rec,
     pub latency: LatencyRecorder,
     /// CPU time of each spawned peer from the start command to the end of cycling.
     pub cpu: Vec<PeerCpu>,
     /// What each process asked for and was granted, and other things worth saying.
     pub notes: Vec<String>,
+}
+
+impl<Rec> StackRun<Rec> {
+    fn map<T>(self, f: impl FnOnce(Rec) -> T) -> StackRun<T> {
+        let StackRun { outcome, recorded, latency, cpu, notes } = self;
+        StackRun { outcome, recorded: f(recorded), latency, cpu, notes }
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -112,6 +124,8 @@ pub enum StackError {
     Ipc(String),
     #[error(transparent)]
     Record(#[from] WriteError),
+    #[error(transparent)]
+    Spatial(crate::spatial::SpatialStartError),
 }
 
 fn ipc<E: core::fmt::Debug>(what: &str) -> impl Fn(E) -> StackError + '_ {
@@ -119,6 +133,60 @@ fn ipc<E: core::fmt::Debug>(what: &str) -> impl Fn(E) -> StackError + '_ {
 }
 
 pub fn run(scenario: &Scenario, opts: &StackOptions) -> Result<StackRun, StackError> {
+    let outsiders = scenario.obstacle_input.is_some();
+    with_domain(opts, outsiders, |domain| {
+        with_links!(scenario.links(), N => {
+            let recorder = || Ok(Recorder::<N>::new(scenario, &opts.record, opts.live.clone())?);
+            let plan = Plan {
+                name: &scenario.name,
+                period_s: scenario.period_s,
+                duration_s: scenario.duration_s,
+                planned_cycles: scenario.cycles(),
+                redundancy: scenario.redundancy(),
+                input_ids: scenario.obstacle_input.as_ref().map(|i| i.ids.clone()),
+            };
+            let supervision = |facts, now| Ok(Supervision::<N>::new(scenario, facts, now));
+            run_n(&plan, supervision, recorder, opts, domain).map(|run| run.map(Recorder::finish))
+        })
+        .unwrap_or(Err(StackError::Links(scenario.links())))
+    })
+}
+
+/// A spatial arm's run (SPEC section 13) on the three-process stack: the same
+/// supervision, with the arm's capsules and spheres and boxes in 3-D; its rows go to
+/// `record`, the spatial run's own files.
+pub fn run_spatial(
+    scenario: &SpatialScenario,
+    record: Option<&Path>,
+    opts: &StackOptions,
+) -> Result<StackRun<SpatialRecorded>, StackError> {
+    with_domain(opts, false, |domain| {
+        with_links!(scenario.joints(), N => {
+            let recorder = || SpatialRecorder::<N>::new(scenario, record).map_err(StackError::Spatial);
+            let plan = Plan {
+                name: &scenario.name,
+                period_s: scenario.period_s,
+                duration_s: scenario.duration_s,
+                planned_cycles: scenario.cycles(),
+                redundancy: scenario.redundancy(),
+                input_ids: None,
+            };
+            let supervision = |facts, now| {
+                Supervision::<N, 3, SpatialArm<N>>::spatial(scenario, facts, now)
+                    .ok_or(StackError::Links(scenario.joints()))
+            };
+            run_n(&plan, supervision, recorder, opts, domain).map(|run| run.map(SpatialRecorder::finish))
+        })
+        .unwrap_or(Err(StackError::Links(scenario.joints())))
+    })
+}
+
+/// Claims the run's domain, runs `body` on it and removes what iceoryx2 leaves of it.
+fn with_domain<T>(
+    opts: &StackOptions,
+    outsiders: bool,
+    body: impl FnOnce(&RunDomain) -> Result<T, StackError>,
+) -> Result<T, StackError> {
     // Whatever earlier runs left behind (killed processes, a killed supervisor) goes first.
     for run in transport::domain::clean_stale_runs().runs_removed {
         note!("supervisor: removed the shared memory of dead run {run}");
@@ -132,12 +200,69 @@ pub fn run(scenario: &Scenario, opts: &StackOptions) -> Result<StackRun, StackEr
     // A run whose every process the supervisor starts keeps iceoryx2's files on tmpfs;
     // an external driver, and an outside obstacle publisher, look for them where the
     // driver guide says.
-    let outsiders = opts.findable || opts.driver != Driver::Sim || scenario.obstacle_input.is_some();
+    let outsiders = opts.findable || opts.driver != Driver::Sim || outsiders;
     let domain = if outsiders { domain } else { domain.with_private_root()? };
-    let result = with_links!(scenario.links(), N => run_n::<N>(scenario, opts, &domain))
-        .unwrap_or(Err(StackError::Links(scenario.links())));
+    let result = body(&domain);
     domain.remove_leftovers();
     result
+}
+
+/// What the stack needs to know of a run's scenario, planar or spatial.
+struct Plan<'a> {
+    name: &'a str,
+    period_s: f64,
+    duration_s: f64,
+    planned_cycles: u64,
+    redundancy: usize,
+    /// The outside obstacles' ids the scenario declares, if it takes any.
+    input_ids: Option<Vec<u32>>,
+}
+
+/// Where a run's rows and events go: `Recorder` for a planar arm (`trajectory.csv`,
+/// `run.mcap`, the live view), `SpatialRecorder` for a spatial one.
+pub trait RunRecord<const N: usize, const D: usize> {
+    fn push(&mut self, row: &Row<N, D>);
+    fn command(&mut self, t: f64, level: Level, text: &str);
+    fn input(&mut self, input: &AppliedInput);
+    fn input_rejected(&mut self, t: f64, why: &Rejection, count: u64);
+    fn flush_if_due(&mut self, now: std::time::Instant);
+    fn rows(&self) -> u64;
+    /// `summary.json` of the run that ended as `outcome`, for the summary service.
+    fn summary_json(&self, outcome: &Outcome, period_s: f64) -> Option<String>;
+}
+
+impl<const N: usize> RunRecord<N, 2> for Recorder<N> {
+    fn push(&mut self, row: &Row<N>) {
+        Recorder::push(
+            self,
+            row.t,
+            &row.q,
+            &row.qd,
+            &row.tau,
+            &row.seen,
+            row.tracking,
+            Some(row.latency),
+            &row.obstacles,
+        );
+    }
+    fn command(&mut self, t: f64, level: Level, text: &str) {
+        Recorder::command(self, t, level, text)
+    }
+    fn input(&mut self, input: &AppliedInput) {
+        Recorder::input(self, input)
+    }
+    fn input_rejected(&mut self, t: f64, why: &Rejection, count: u64) {
+        Recorder::input_rejected(self, t, why, count)
+    }
+    fn flush_if_due(&mut self, now: std::time::Instant) {
+        Recorder::flush_if_due(self, now)
+    }
+    fn rows(&self) -> u64 {
+        Recorder::rows(self)
+    }
+    fn summary_json(&self, outcome: &Outcome, period_s: f64) -> Option<String> {
+        serde_json::to_string(&Summary::new(outcome, self.stats(), period_s)).ok()
+    }
 }
 
 /// A spawned peer, killed if the supervisor leaves before it does.
@@ -267,14 +392,14 @@ struct ObstacleSets {
 impl ObstacleSets {
     /// Wakes the controller with `wake` when there are new sets it may wait for.
     /// Returns the abort an expired outside obstacle calls for.
-    fn publish_until<const N: usize>(
+    fn publish_until<const N: usize, const D: usize, K: Kinematics<D, N>>(
         &mut self,
         upto: u64,
-        sup: &mut Supervision<N>,
+        sup: &mut Supervision<N, D, K>,
         wake: &Notifier<ipc::Service>,
     ) -> Result<Option<Reason>, StackError> {
         let mut sent = false;
-        let abort = sup.publish_sets(upto, |k, t, set: &ObstacleList| {
+        let abort = sup.publish_sets(upto, |k, t, set: &ObstacleList<D>| {
             sent = true;
             self.out.send_copy(set_to_wire(k, t, set)).map(|_| ()).map_err(ipc("publishing obstacles"))
         })?;
@@ -285,11 +410,13 @@ impl ObstacleSets {
     }
 }
 
-fn run_n<const N: usize>(
-    scenario: &Scenario,
+fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>, R: RunRecord<N, D>>(
+    plan: &Plan,
+    supervision: impl FnOnce(RunFacts, u64) -> Result<Supervision<N, D, K>, StackError>,
+    recorder: impl FnOnce() -> Result<R, StackError>,
     opts: &StackOptions,
     domain: &RunDomain,
-) -> Result<StackRun, StackError> {
+) -> Result<StackRun<R>, StackError> {
     let node = domain.node("supervisor")?;
     // Every service of the run exists before a peer starts, so that the peers only
     // open them: two processes creating one service at once cost one of them a 25 ms
@@ -306,8 +433,8 @@ fn run_n<const N: usize>(
     let obstacles_topic = ports::topic::<ObstacleSet>(&node, domain, service::OBSTACLES)?;
     let input_in =
         ports::subscriber::<ObstacleInput>(&node, domain, service::OBSTACLE_INPUT, qos::INPUT_BUFFER)?;
-    if let Some(input) = &scenario.obstacle_input {
-        let ids: Vec<String> = input.ids.iter().map(u32::to_string).collect();
+    if let Some(ids) = &plan.input_ids {
+        let ids: Vec<String> = ids.iter().map(u32::to_string).collect();
         note!(
             "supervisor: obstacle input on {} (ids {}); publish with: python3 drivers/python/publish_obstacles.py --run {}",
             domain.service_name(service::OBSTACLE_INPUT),
@@ -437,21 +564,21 @@ fn run_n<const N: usize>(
     // The obstacle sets run ahead of the plant: far in lockstep (the controller waits
     // for the exact set of each cycle), a cycle or two in realtime (it extrapolates).
     let window: u64 = if realtime { 2 } else { 192 };
-    let mut sup = Supervision::<N>::new(scenario, RunFacts { driver: driver_name, realtime }, now_ns());
+    let mut sup = supervision(RunFacts { driver: driver_name, realtime }, now_ns())?;
     sets.publish_until(window, &mut sup, &commands.wake_controller)?;
     heartbeats.tick(now_ns())?;
     let peers = plant.iter().chain([&controller]).map(|p| (p.name, p.pid()));
     let cpu_window = CpuWindow::start(peers.collect::<Vec<_>>());
-    let mut recorder = Recorder::<N>::new(scenario, &opts.record, opts.live.clone())?;
+    let mut recorder = recorder()?;
     commands.send(CommandKind::Start, Reason::None)?;
-    recorder.command(0.0, Level::Info, &format!("start {} ({})", scenario.name, opts.mode.as_str()));
+    recorder.command(0.0, Level::Info, &format!("start {} ({})", plan.name, opts.mode.as_str()));
     let mut abort_recorded = false;
     let started_ns = now_ns();
 
-    let period_ns = (scenario.period_s * 1e9).round() as u64;
+    let period_ns = (plan.period_s * 1e9).round() as u64;
     let mut latency = if opts.trace_cycles {
         // Reserved once: the loop below never allocates for it.
-        LatencyRecorder::with_trace(scenario.cycles() as usize + TRACE_SLACK)
+        LatencyRecorder::with_trace(plan.planned_cycles as usize + TRACE_SLACK)
     } else {
         LatencyRecorder::default()
     };
@@ -487,17 +614,8 @@ fn run_n<const N: usize>(
             if d.accepted {
                 latency.record(&s, realtime, period_ns);
             }
-            if let Some(row) = d.row {
-                recorder.push(
-                    row.t,
-                    &row.q,
-                    &row.qd,
-                    &row.tau,
-                    &row.seen,
-                    row.tracking,
-                    Some(row.latency),
-                    &row.obstacles,
-                );
+            if let Some(row) = &d.row {
+                recorder.push(row);
             }
             if let Some(reason) = d.abort {
                 commands.send(CommandKind::Abort, reason)?;
@@ -529,9 +647,9 @@ fn run_n<const N: usize>(
             let _ = write!(
                 std::io::stderr(),
                 "\r{}: t = {:6.2} s / {:.2} s  active = {}  rtt p99 = {:.0} us  misses = {}  overruns = {}   ",
-                scenario.name,
+                plan.name,
                 sup.sim_time_s(),
-                scenario.duration_s,
+                plan.duration_s,
                 sup.latest_active(),
                 latency.rtt.percentiles().p99,
                 sup.deadline_misses(),
@@ -549,7 +667,7 @@ fn run_n<const N: usize>(
     notes.push(format!(
         "{rows} cycles in {:.1} ms of wall time: {:.0}x real time",
         wall_s * 1e3,
-        rows as f64 * scenario.period_s / wall_s
+        rows as f64 * plan.period_s / wall_s
     ));
 
     let aborted = sup.abort().is_some();
@@ -562,14 +680,14 @@ fn run_n<const N: usize>(
     };
     let grace = |name: &str| if hung == Some(name) { Duration::ZERO } else { Duration::from_secs(2) };
     let (deadline_misses, overruns) = (sup.deadline_misses(), sup.overruns());
-    let obstacle_input = scenario.obstacle_input.is_some().then(|| sup.input_stats().clone());
+    let obstacle_input = plan.input_ids.is_some().then(|| sup.input_stats().clone());
     let outcome = Outcome {
-        scenario: scenario.name.clone(),
+        scenario: plan.name.to_string(),
         mode: opts.mode.as_str().into(),
         wait: Some(opts.wait.as_str().into()),
         driver: if plant.is_some() { "sim" } else { "external" }.into(),
-        redundancy: scenario.redundancy(),
-        planned_cycles: scenario.cycles(),
+        redundancy: plan.redundancy,
+        planned_cycles: plan.planned_cycles,
         abort: sup.into_abort(),
         deadline_misses,
         overruns,
@@ -579,8 +697,7 @@ fn run_n<const N: usize>(
     };
     // The summary goes out while the peers leave, so a subscriber (the Zenoh bridge)
     // has the time they take to read it.
-    let summary = Summary::new(&outcome, recorder.stats(), scenario.period_s);
-    match serde_json::to_string(&summary).ok().and_then(|json| RunSummary::of(&json)) {
+    match recorder.summary_json(&outcome, plan.period_s).and_then(|json| RunSummary::of(&json)) {
         Some(s) => summary_out.send_copy(s).map(|_| ()).map_err(ipc("publishing the summary"))?,
         None => notes.push("the summary did not fit a RunSummary sample: not published".into()),
     }
@@ -588,5 +705,5 @@ fn run_n<const N: usize>(
         p.finish(grace(p.name));
     }
     controller.finish(grace(controller.name));
-    Ok(StackRun { outcome, recorded: recorder.finish(), latency, cpu, notes })
+    Ok(StackRun { outcome, recorded: recorder, latency, cpu, notes })
 }

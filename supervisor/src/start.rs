@@ -8,6 +8,7 @@ use crate::results::{RunInfo, Summary, WriteError};
 use crate::signals::Interrupt;
 use crate::stack::{Driver, StackError, StackOptions};
 use arm_model::scenario::{Scenario, ScenarioError};
+use arm_model::spatial_scenario::{SpatialScenario, RUN_URDF};
 use std::path::{Path, PathBuf};
 use transport::args::{CycleMode, WaitMode};
 use transport::domain::DomainError;
@@ -86,6 +87,8 @@ pub enum StartError {
     Pictures(#[from] report::ReportError),
     #[error(transparent)]
     Live(#[from] LiveError),
+    #[error(transparent)]
+    Spatial(#[from] crate::spatial::SpatialStartError),
 }
 
 fn io<'a>(what: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> StartError + 'a {
@@ -214,6 +217,72 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
     }
     report::redraw(&dir)?;
     Ok(Started { dir, summary, notes })
+}
+
+/// A spatial run whose results are all written.
+#[derive(Debug)]
+pub struct StartedSpatial {
+    pub name: String,
+    pub dir: PathBuf,
+    pub outcome: crate::spatial::SpatialOutcome,
+    pub notes: Vec<String>,
+}
+
+/// Runs a spatial scenario (SPEC section 13; a built-in name or a TOML file) in any
+/// mode with the simulated arm, and writes `scenario.toml` with its URDF beside it (what
+/// the processes load), `trajectory.csv`, `summary.json`, `configurations.svg` and, in
+/// the three-process modes, the latency histograms.
+pub fn run_spatial(scenario: &str, opts: &StartOptions) -> Result<StartedSpatial, StartError> {
+    let copy = SpatialScenario::run_copy(scenario)?;
+    let named = SpatialScenario::resolve(scenario)?;
+    let dir = opts.out.clone().unwrap_or_else(|| default_out_dir(&named.name));
+    std::fs::create_dir_all(&dir).map_err(io("creating", &dir))?;
+    let scenario_file = dir.join(crate::results::SCENARIO_TOML);
+    std::fs::write(&scenario_file, &copy.scenario_toml).map_err(io("writing", &scenario_file))?;
+    let urdf_file = dir.join(RUN_URDF);
+    std::fs::write(&urdf_file, &copy.urdf).map_err(io("writing", &urdf_file))?;
+    // The supervisor reads what its peers read.
+    let s = SpatialScenario::load(&scenario_file)?;
+    let mut notes = Vec::new();
+    let outcome = match opts.mode {
+        Mode::InProcess => crate::spatial::run_to_dir(&s, &dir)?,
+        Mode::Realtime | Mode::Lockstep => {
+            let realtime = opts.mode == Mode::Realtime;
+            let stack = StackOptions {
+                mode: if realtime { CycleMode::Realtime } else { CycleMode::Lockstep },
+                wait: opts.wait,
+                cores: opts.cores,
+                scenario_file: std::path::absolute(&scenario_file)
+                    .map_err(io("resolving", &scenario_file))?,
+                interrupt: opts.interrupt.clone(),
+                record: RecordTo::Nowhere,
+                progress: opts.progress,
+                bin_dir: opts.bin_dir.clone(),
+                driver: opts.driver.clone(),
+                run_id: opts.run.clone(),
+                live: None,
+                trace_cycles: false,
+                findable: opts.run.is_some(),
+            };
+            let _cores = if realtime {
+                Some(transport::rt::CoreLock::acquire().map_err(StartError::CoreLock)?)
+            } else {
+                None
+            };
+            let run = crate::stack::run_spatial(&s, Some(&dir), &stack)?;
+            if opts.notes_to_stderr {
+                for note in &run.notes {
+                    note!("supervisor: {note}");
+                }
+            }
+            notes = run.notes;
+            run.latency
+                .write(&dir)
+                .map_err(|source| StartError::Latency { dir: dir.display().to_string(), source })?;
+            run.recorded.write(&run.outcome)?
+        }
+    };
+    Ok(StartedSpatial { name: s.name.clone(), dir, outcome, notes })
 }
 
 /// `runs/<scenario>-<UTC time>/`.

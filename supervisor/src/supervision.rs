@@ -13,8 +13,12 @@ use crate::obstacle_input::{AppliedInput, InputStats, ObstacleFeed, Rejection};
 use crate::record::run_is_over;
 use crate::safety::{AbortReason, Observation, SafetyMonitor};
 use crate::signals::Signal;
+use arm_model::kinematics::PlanarArm;
+use arm_model::links::Kinematics;
 use arm_model::obstacle::ObstacleList;
 use arm_model::scenario::Scenario;
+use arm_model::spatial::SpatialArm;
+use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::Joints;
 use ipc_types::{
     contract, driver_fault, ControllerStatus, DriverStatus, JointState, ObstacleInput, Reason, MAX_OBSTACLES,
@@ -31,7 +35,7 @@ pub const REALTIME_HANG_NS: u64 = 200_000_000;
 
 /// A complete row: the state at t_k and the torque applied over [t_k, t_k+1).
 #[derive(Debug, Clone, PartialEq)]
-pub struct Row<const N: usize> {
+pub struct Row<const N: usize, const D: usize = 2> {
     pub t: f64,
     pub q: Joints<N>,
     pub qd: Joints<N>,
@@ -41,21 +45,21 @@ pub struct Row<const N: usize> {
     pub tracking: bool,
     pub latency: CycleLatency,
     /// The obstacle set of cycle k, as the controller was given it.
-    pub obstacles: ObstacleList,
+    pub obstacles: ObstacleList<D>,
 }
 
 /// What the supervisor must do after an event.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Decision<const N: usize> {
+pub struct Decision<const N: usize, const D: usize = 2> {
     /// A row to record.
-    pub row: Option<Row<N>>,
+    pub row: Option<Row<N, D>>,
     /// Command the controller to abort (brake the arm to rest), for this reason.
     pub abort: Option<Reason>,
     /// The sample was valid and cycling: its latency figures may be recorded.
     pub accepted: bool,
 }
 
-impl<const N: usize> Default for Decision<N> {
+impl<const N: usize, const D: usize> Default for Decision<N, D> {
     fn default() -> Self {
         Decision { row: None, abort: None, accepted: false }
     }
@@ -69,14 +73,15 @@ pub struct RunFacts {
     pub realtime: bool,
 }
 
-pub struct Supervision<const N: usize> {
+/// The supervision of a planar arm's run (`D = 2`, the default) or a spatial one's.
+pub struct Supervision<const N: usize, const D: usize = 2, K = PlanarArm<N>> {
     facts: RunFacts,
-    scenario: Scenario,
+    redundancy: usize,
     planned: u64,
     states: StateCheck,
     statuses: StatusCheck,
-    monitor: SafetyMonitor<N>,
-    feed: ObstacleFeed,
+    monitor: SafetyMonitor<N, D, K>,
+    feed: ObstacleFeed<D>,
     abort: Option<(AbortReason, f64)>,
     /// The last valid cycling state: its row completes with the next one.
     prev: Option<JointState>,
@@ -94,17 +99,50 @@ pub struct Supervision<const N: usize> {
 impl<const N: usize> Supervision<N> {
     /// A run that starts at `now_ns`.
     pub fn new(scenario: &Scenario, facts: RunFacts, now_ns: u64) -> Self {
+        let monitor =
+            SafetyMonitor::new(scenario.lengths(), scenario.avoidance_growth(), scenario.redundancy());
+        let feed = ObstacleFeed::new(scenario, now_ns);
+        Supervision::of(
+            scenario.cycles(),
+            scenario.period_s,
+            monitor,
+            feed,
+            scenario.redundancy(),
+            facts,
+            now_ns,
+        )
+    }
+}
+
+impl<const N: usize> Supervision<N, 3, SpatialArm<N>> {
+    /// A spatial arm's run that starts at `now_ns`; `None` if `N` is not its joint count.
+    pub fn spatial(scenario: &SpatialScenario, facts: RunFacts, now_ns: u64) -> Option<Self> {
+        let r = scenario.redundancy();
+        let monitor = SafetyMonitor::of_arm(scenario.spatial_arm::<N>()?, scenario.avoidance.growth(), r);
+        let feed = ObstacleFeed::spatial(scenario, now_ns);
+        Some(Supervision::of(scenario.cycles(), scenario.period_s, monitor, feed, r, facts, now_ns))
+    }
+}
+
+impl<const N: usize, const D: usize, K: Kinematics<D, N>> Supervision<N, D, K> {
+    /// A run of `planned` cycles of `period_s` that starts at `now_ns`, its c <= r
+    /// checked by `monitor`, its obstacle sets built by `feed`.
+    pub fn of(
+        planned: u64,
+        period_s: f64,
+        monitor: SafetyMonitor<N, D, K>,
+        feed: ObstacleFeed<D>,
+        redundancy: usize,
+        facts: RunFacts,
+        now_ns: u64,
+    ) -> Self {
         Supervision {
-            planned: scenario.cycles(),
-            states: StateCheck::new(N, scenario.period_s, SeqRule::Next),
+            planned,
+            states: StateCheck::new(N, period_s, SeqRule::Next),
             statuses: StatusCheck::new(N * MAX_OBSTACLES),
-            monitor: SafetyMonitor::new(
-                scenario.lengths(),
-                scenario.avoidance_growth(),
-                scenario.redundancy(),
-            ),
-            feed: ObstacleFeed::new(scenario, now_ns),
-            scenario: scenario.clone(),
+            monitor,
+            feed,
+            redundancy,
             facts,
             abort: None,
             prev: None,
@@ -148,7 +186,7 @@ impl<const N: usize> Supervision<N> {
 
     /// A joint state read at `now_ns`. What a driver published before it died is
     /// still taken: a dead driver's brake phase sits in the buffer.
-    pub fn on_state(&mut self, s: &JointState, now_ns: u64) -> Decision<N> {
+    pub fn on_state(&mut self, s: &JointState, now_ns: u64) -> Decision<N, D> {
         if self.is_complete() || self.bad_sample_ns.is_some() {
             return Decision::default();
         }
@@ -190,7 +228,7 @@ impl<const N: usize> Supervision<N> {
             let obstacles = self.feed.set(p.seq).cloned().unwrap_or_default();
             let seen = self.monitor.observe(&q, &qd, &obstacles);
             if seen.over_redundancy {
-                let redundancy = self.scenario.redundancy();
+                let redundancy = self.redundancy;
                 if self.fault(AbortReason::TooManyConstraints { active: seen.active, redundancy }) {
                     decision.abort = Some(Reason::TooManyConstraints);
                 }
@@ -271,7 +309,7 @@ impl<const N: usize> Supervision<N> {
     pub fn publish_sets<E>(
         &mut self,
         upto: u64,
-        publish: impl FnMut(u64, f64, &ObstacleList) -> Result<(), E>,
+        publish: impl FnMut(u64, f64, &ObstacleList<D>) -> Result<(), E>,
     ) -> Result<Option<Reason>, E> {
         let abort = self.build_sets(upto);
         self.feed.publish(publish)?;
@@ -283,7 +321,7 @@ impl<const N: usize> Supervision<N> {
     }
 
     /// A controller status.
-    pub fn on_status(&mut self, s: &ControllerStatus) -> Decision<N> {
+    pub fn on_status(&mut self, s: &ControllerStatus) -> Decision<N, D> {
         match self.statuses.check(s) {
             Ok(s) => {
                 self.latest_active = s.active;

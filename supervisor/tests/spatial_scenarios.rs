@@ -55,9 +55,10 @@ fn without_the_drivers_gravity_compensation_the_self_motion_falls_past_the_limit
 }
 
 /// `supervisor start` takes a spatial scenario in-process and writes its summary, its
-/// rows and its picture; the stack's modes refuse it, saying why.
+/// rows and its picture; what a spatial run cannot do yet (an external driver) is
+/// refused, saying why, before anything is written.
 #[test]
-fn supervisor_start_runs_a_spatial_scenario_in_process_and_refuses_the_stack_modes() {
+fn supervisor_start_runs_a_spatial_scenario_in_process_and_refuses_an_external_driver() {
     let supervisor = env!("CARGO_BIN_EXE_supervisor");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("sweep");
@@ -78,20 +79,18 @@ fn supervisor_start_runs_a_spatial_scenario_in_process_and_refuses_the_stack_mod
     assert!(svg.contains("top (x-y)") && svg.contains("side (x-z)"));
 
     let refused = std::process::Command::new(supervisor)
-        .args(["start", "panda-sweep", "--mode", "lockstep", "--out"])
+        .args(["start", "panda-sweep", "--mode", "lockstep", "--driver", "external", "--out"])
         .arg(dir.path().join("refused"))
         .output()
         .unwrap();
     assert!(!refused.status.success());
     let said = String::from_utf8_lossy(&refused.stderr);
-    assert!(said.contains("--mode in-process only so far"), "{said}");
+    assert!(said.contains("simulated plant only so far"), "{said}");
     assert!(!dir.path().join("refused").exists(), "nothing written");
 }
 
-/// c > r aborts a spatial run as a planar one: five spheres on five links of the Panda
-/// (r = 4) at the start; the arm is braked, the reason named.
-#[test]
-fn more_active_constraints_than_the_redundancy_abort_a_spatial_run() {
+/// `panda-wrap` with five spheres on five of its links (r = 4): c > r at once.
+fn five_spheres() -> String {
     let mut text = include_str!("../../scenarios/panda-wrap.toml").to_string();
     for centre in
         [[-0.068, 0.1, 0.476], [-0.1, 0.1, 0.636], [0.13, 0.1, 0.70], [0.36, 0.1, 0.76], [0.45, 0.1, 0.69]]
@@ -101,6 +100,14 @@ fn more_active_constraints_than_the_redundancy_abort_a_spatial_run() {
             centre[0], centre[1], centre[2]
         );
     }
+    text
+}
+
+/// c > r aborts a spatial run as a planar one: five spheres on five links of the Panda
+/// (r = 4) at the start; the arm is braked, the reason named.
+#[test]
+fn more_active_constraints_than_the_redundancy_abort_a_spatial_run() {
+    let text = five_spheres();
     let urdf = |p: &str| {
         (p == "arms/panda.urdf").then(|| include_str!("../../scenarios/arms/panda.urdf").to_string())
     };
