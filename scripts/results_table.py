@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
-"""Runs the four scenarios, shipped and paper-exact, in-process, and prints the
-README's results table from their summary.json files.
+"""Runs the four planar scenarios, shipped and paper-exact, and the three spatial ones
+in-process, and prints the README's results table from their summary.json files; then
+runs the spatial ones in all three modes and prints the table of "Spatial arms".
 
-    cargo build --release -p supervisor && python3 scripts/results_table.py
+    cargo build --release && python3 scripts/results_table.py
 """
 import json
 import pathlib
@@ -13,10 +14,11 @@ import tempfile
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 SUPERVISOR = ROOT / "target" / "release" / "supervisor"
 SCENARIOS = ["wrap", "two-obstacles", "moving-obstacle", "rectangle"]
+SPATIAL = ["panda-wrap", "panda-sweep", "panda-gap"]
 
 
-def run(name: str, out: pathlib.Path) -> dict:
-    proc = subprocess.run([str(SUPERVISOR), "start", name, "--mode", "in-process", "--out", str(out)],
+def run(name: str, out: pathlib.Path, mode: str = "in-process") -> dict:
+    proc = subprocess.run([str(SUPERVISOR), "start", name, "--mode", mode, "--out", str(out)],
                           capture_output=True, text=True)
     summary = out / "summary.json"
     if not summary.exists():
@@ -32,6 +34,17 @@ def cell(s: dict) -> list:
             f"{s['max_active_constraints']}/{s['redundancy']}", f"{s['peak_torque_nm']:.0f}", status]
 
 
+def spatial_cell(s: dict) -> list:
+    clearance = f"{s['min_clearance_m'] * 1000:+.1f} mm (link {s['min_clearance_link']})"
+    status = "completed" if s["completed"] else f"aborted at {s['abort_time_s']:.2f} s"
+    lat = s.get("latency_us") or {}
+    rtt = lat.get("rtt")
+    latency = f"{rtt['p50']:.1f} / {rtt['p99']:.1f}" if rtt else "-"
+    return [f"{s['tracking_error_max_after_1s_m'] * 1000:.1f} / {s['tracking_error_rms_after_1s_m'] * 1000:.1f}",
+            f"{s['start_error_max_m'] * 1000:.1f}", clearance, f"{s['max_active_constraints']}/{s['redundancy']}",
+            f"{s['peak_torque_nm']:.1f}", f"{s['deadline_misses']} / {s['overruns']}", latency, status]
+
+
 def main() -> None:
     print("| scenario | variant | max error (mm) | RMS error (mm) | min clearance | max active c/r | peak torque (N m) | outcome |")
     print("|---|---|---|---|---|---|---|---|")
@@ -40,6 +53,22 @@ def main() -> None:
             for variant, full in (("shipped", name), ("paper-exact", f"paper-exact/{name}")):
                 s = run(full, pathlib.Path(tmp) / full.replace("/", "-"))
                 print("| " + " | ".join([name, variant] + cell(s)) + " |")
+        for name in SPATIAL:
+            s = run(name, pathlib.Path(tmp) / name)
+            print("| " + " | ".join([name, "spatial, 7 joints"] + cell(s)) + " |")
+        print()
+        print("| scenario | mode | error after 1 s max / RMS (mm) | first second max (mm) | min clearance "
+              "| max active c/r | peak torque (N m) | misses / overruns | rtt p50 / p99 (us) | outcome | rows |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
+        for name in SPATIAL:
+            rows = {}
+            for mode in ("in-process", "lockstep", "realtime"):
+                out = pathlib.Path(tmp) / f"{name}-{mode}"
+                s = run(name, out, mode)
+                rows[mode] = (out / "trajectory.csv").read_bytes()
+                same = "= in-process" if mode != "in-process" and rows[mode] == rows["in-process"] else (
+                    "-" if mode == "in-process" else "differ")
+                print("| " + " | ".join([name, mode] + spatial_cell(s) + [same]) + " |")
 
 
 if __name__ == "__main__":
