@@ -449,8 +449,8 @@ impl Scenario {
                 return ScenarioError::Invalid {
                     file: file.to_string(),
                     field: "arm.urdf".into(),
-                    problem: "names a URDF: this is a spatial arm's scenario (SPEC section 13), which so far runs only \
-                              in one process through `supervisor::spatial::simulate`, not in the stack's modes"
+                    problem: "names a URDF: this is a spatial arm's scenario (SPEC section 13); read it with \
+                              `SpatialScenario` (`supervisor start` and the stack's processes tell the two apart)"
                         .into(),
                 };
             }

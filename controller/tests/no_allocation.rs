@@ -2,6 +2,7 @@
 //! watches the obstacle feed. (The step itself is watched on the benchmarked cases, in
 //! `benches/tests/no_allocation.rs`.)
 
+use arm_model::nalgebra::Vector3;
 use arm_model::obstacle::Obstacle;
 use arm_model::Vec2;
 use controller::obstacle_feed::{ObstacleFeed, ObstacleList};
@@ -16,19 +17,34 @@ use counting_alloc::allocations;
 fn taking_obstacle_sets_allocates_nothing() {
     let obstacles =
         [Obstacle::disk(Vec2::new(1.5, 0.5), 0.2, 0.6), Obstacle::disk(Vec2::new(2.5, -0.5), 0.2, 0.6)];
-    let mut feed = ObstacleFeed::default();
-    let mut list = ObstacleList::new();
+    assert_eq!(cycle_allocations(&obstacles), 0, "taking planar obstacle sets allocated");
+}
+
+/// The same for a spatial arm's sets: spheres and boxes in 3-D.
+#[test]
+fn taking_spatial_obstacle_sets_allocates_nothing() {
+    let obstacles = [
+        Obstacle::sphere(Vector3::new(0.4, 0.1, 0.6), 0.05, 0.2),
+        Obstacle::cuboid(Vector3::new(0.3, -0.2, 0.0), Vector3::new(0.1, 0.1, 0.4), 0.05),
+    ];
+    assert_eq!(cycle_allocations(&obstacles), 0, "taking spatial obstacle sets allocated");
+}
+
+/// Allocations made by 1000 cycles of taking `obstacles` off the wire into the feed.
+fn cycle_allocations<const D: usize>(obstacles: &[Obstacle<D>]) -> usize {
+    let mut feed = ObstacleFeed::<D>::default();
+    let mut list = ObstacleList::<D>::new();
     // Fill every slot once first: the feed's slots are made on first use.
     for k in 0..controller::obstacle_feed::FEED_DEPTH as u64 {
-        feed.insert(k, k as f64 * 1e-3, &obstacles);
+        feed.insert(k, k as f64 * 1e-3, obstacles);
     }
     let before = allocations();
     for k in 0..1000u64 {
-        let wire = transport::convert::set_to_wire(k, k as f64 * 1e-3, &obstacles);
+        let wire = transport::convert::set_to_wire(k, k as f64 * 1e-3, obstacles);
         transport::convert::set_from_wire(&wire, &mut list).unwrap();
         feed.insert(wire.seq, wire.sim_time_s, &list);
         assert!(feed.exact(k).is_some());
         assert!(feed.newest_at(k as f64 * 1e-3, &mut list));
     }
-    assert_eq!(allocations() - before, 0, "taking obstacle sets allocated");
+    allocations() - before
 }

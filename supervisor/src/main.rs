@@ -119,7 +119,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             }
             for name in arm_model::spatial_scenario::builtin_spatial_names() {
                 let s = arm_model::spatial_scenario::SpatialScenario::resolve(name)?;
-                say!("{name:<28} {:>6.2} s  {} (spatial: --mode in-process)", s.duration_s, s.description);
+                say!("{name:<28} {:>6.2} s  {} (spatial, 7 joints)", s.duration_s, s.description);
             }
             Ok(std::process::ExitCode::SUCCESS)
         }

@@ -1,10 +1,12 @@
 //! A spatial scenario (SPEC section 13) run in one process: the adaptive configuration
 //! controller of a spatial arm, the simulated arm with its driver's gravity compensation,
 //! and the supervisor's c <= r policy with r = n - 3, as `--mode in-process` runs the
-//! planar ones; and what `supervisor start` writes of it.
+//! planar ones; and what every mode writes of a spatial run.
 //!
-//! The three-process modes of spatial arms (3-D obstacles on the wire, run.mcap, replay)
-//! are still to come; this is the reference they will be checked against.
+//! The three-process modes record through [`SpatialRecorder`], which makes its rows with
+//! the same [`RowMaker`] and tallies them with the same [`SpatialTally`] as the loop
+//! here: a lockstep run's `trajectory.csv` is this one's, byte for byte. Not yet for a
+//! spatial run: `run.mcap` and the live view.
 
 use crate::channels::Level;
 use crate::in_process::CycleControl;
