@@ -405,9 +405,21 @@ impl Columns {
 /// Reads a `trajectory.csv` row by row, in bounded memory, handing each complete row
 /// to `each`. A last line without its newline is a row the writer did not finish: it
 /// is ignored and reported. Any other bad line is an error naming its line.
-pub fn read_trajectory(
+pub fn read_trajectory(input: impl BufRead, mut each: impl FnMut(&CycleRecord)) -> Result<CsvScan, String> {
+    read_csv(input, Columns::parse, |columns, text| {
+        each(&columns.row(text)?);
+        Ok(())
+    })
+}
+
+/// The rows of a CSV file in order: `header` reads its first line, `row` each complete
+/// line after it with what `header` made of it (their errors are given the line's
+/// number). A last line without its newline (a writer killed mid-row) is left out, and
+/// the scan says so.
+pub fn read_csv<H>(
     mut input: impl BufRead,
-    mut each: impl FnMut(&CycleRecord),
+    header: impl FnOnce(&str) -> Result<H, String>,
+    mut row: impl FnMut(&H, &str) -> Result<(), String>,
 ) -> Result<CsvScan, String> {
     let mut line = String::new();
     let mut read_line = |line: &mut String| {
@@ -415,10 +427,10 @@ pub fn read_trajectory(
         input.read_line(line).map_err(|e| e.to_string())
     };
     read_line(&mut line)?;
-    if !line.ends_with('\n') {
+    let Some(first) = line.strip_suffix('\n') else {
         return Err("no complete header line".into());
-    }
-    let columns = Columns::parse(&line).map_err(|e| format!("line 1: {e}"))?;
+    };
+    let header = header(first).map_err(|e| format!("line 1: {e}"))?;
     let mut scan = CsvScan { rows: 0, truncated_tail: false };
     loop {
         if read_line(&mut line)? == 0 {
@@ -428,8 +440,7 @@ pub fn read_trajectory(
             scan.truncated_tail = true;
             return Ok(scan);
         };
-        let r = columns.row(text).map_err(|e| format!("line {}: {e}", scan.rows + 2))?;
-        each(&r);
+        row(&header, text).map_err(|e| format!("line {}: {e}", scan.rows + 2))?;
         scan.rows += 1;
     }
 }

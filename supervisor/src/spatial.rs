@@ -487,37 +487,26 @@ pub struct CsvRow {
 /// last line cut short (a killed run) is left out and said in the scan. Every cell is
 /// checked: a file is untrusted input.
 pub fn read_rows(
-    mut input: impl std::io::BufRead,
+    input: impl std::io::BufRead,
     n: usize,
     mut each: impl FnMut(&CsvRow),
 ) -> Result<crate::results::CsvScan, String> {
-    let mut line = String::new();
-    let mut read_line = |line: &mut String| {
-        line.clear();
-        input.read_line(line).map_err(|e| e.to_string())
-    };
-    read_line(&mut line)?;
-    if line.trim_end_matches('\n') != csv_header(n) {
-        return Err(format!("line 1 is not the header of a {n}-joint spatial trajectory: {}", csv_header(n)));
-    }
-    let mut scan = crate::results::CsvScan { rows: 0, truncated_tail: false };
     let cells = 1 + 3 * n + 9;
     let mut row = CsvRow { t: 0.0, q: vec![0.0; n], qd: vec![0.0; n], tau: vec![0.0; n], tracking: false };
-    loop {
-        if read_line(&mut line)? == 0 {
-            return Ok(scan);
+    let header = |line: &str| {
+        if line == csv_header(n) {
+            Ok(())
+        } else {
+            Err(format!("not the header of a {n}-joint spatial trajectory: {}", csv_header(n)))
         }
-        let Some(text) = line.strip_suffix('\n') else {
-            scan.truncated_tail = true;
-            return Ok(scan);
-        };
-        let at = |what: String| format!("line {}: {what}", scan.rows + 2);
+    };
+    crate::results::read_csv(input, header, |_, text| {
         let parts: Vec<&str> = text.split(',').collect();
         if parts.len() != cells {
-            return Err(at(format!("{} cells, expected {cells}", parts.len())));
+            return Err(format!("{} cells, expected {cells}", parts.len()));
         }
         let num = |i: usize| -> Result<f64, String> {
-            parts[i].parse().map_err(|_| at(format!("cell {} is not a number: `{}`", i + 1, parts[i])))
+            parts[i].parse().map_err(|_| format!("cell {} is not a number: `{}`", i + 1, parts[i]))
         };
         row.t = num(0)?;
         for j in 0..n {
@@ -528,11 +517,11 @@ pub fn read_rows(
         row.tracking = match parts[cells - 1] {
             "1" => true,
             "0" => false,
-            other => return Err(at(format!("tracking is `{other}`, not 1 or 0"))),
+            other => return Err(format!("tracking is `{other}`, not 1 or 0")),
         };
         each(&row);
-        scan.rows += 1;
-    }
+        Ok(())
+    })
 }
 
 fn io(what: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> SpatialStartError {

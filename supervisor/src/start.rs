@@ -6,7 +6,7 @@ use crate::live::{LiveError, LiveServer};
 use crate::record::RecordTo;
 use crate::results::{RunInfo, Summary, WriteError};
 use crate::signals::Interrupt;
-use crate::stack::{Driver, StackError, StackOptions};
+use crate::stack::{Driver, StackError, StackOptions, StackRun};
 use arm_model::scenario::{Scenario, ScenarioError};
 use arm_model::spatial_scenario::{SpatialScenario, RUN_URDF};
 use std::path::{Path, PathBuf};
@@ -158,39 +158,10 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
     let (outcome, mut recorded) = match opts.mode {
         Mode::InProcess => crate::in_process::run(&s, &record, &opts.interrupt, feed)?,
         Mode::Realtime | Mode::Lockstep => {
-            let realtime = opts.mode == Mode::Realtime;
-            let stack = StackOptions {
-                mode: if realtime { CycleMode::Realtime } else { CycleMode::Lockstep },
-                wait: opts.wait,
-                cores: opts.cores,
-                scenario_file: std::path::absolute(&scenario_file)
-                    .map_err(io("resolving", &scenario_file))?,
-                interrupt: opts.interrupt.clone(),
-                record,
-                progress: opts.progress,
-                bin_dir: opts.bin_dir.clone(),
-                driver: opts.driver.clone(),
-                run_id,
-                live: feed,
-                trace_cycles: false,
-                // A run the user named is one others may look for (a bridge, a publisher).
-                findable: opts.run.is_some(),
-            };
-            let _cores = if realtime {
-                Some(transport::rt::CoreLock::acquire().map_err(StartError::CoreLock)?)
-            } else {
-                None
-            };
-            let run = crate::stack::run(&s, &stack)?;
-            if opts.notes_to_stderr {
-                for note in &run.notes {
-                    note!("supervisor: {note}");
-                }
-            }
+            let run = on_stack(opts, &scenario_file, &dir, record, run_id, feed, |stack| {
+                crate::stack::run(&s, stack)
+            })?;
             notes = run.notes;
-            run.latency
-                .write(&dir)
-                .map_err(|source| StartError::Latency { dir: dir.display().to_string(), source })?;
             (run.outcome, run.recorded)
         }
     };
@@ -247,42 +218,59 @@ pub fn run_spatial(scenario: &str, opts: &StartOptions) -> Result<StartedSpatial
     let outcome = match opts.mode {
         Mode::InProcess => crate::spatial::run_to_dir(&s, &dir)?,
         Mode::Realtime | Mode::Lockstep => {
-            let realtime = opts.mode == Mode::Realtime;
-            let stack = StackOptions {
-                mode: if realtime { CycleMode::Realtime } else { CycleMode::Lockstep },
-                wait: opts.wait,
-                cores: opts.cores,
-                scenario_file: std::path::absolute(&scenario_file)
-                    .map_err(io("resolving", &scenario_file))?,
-                interrupt: opts.interrupt.clone(),
-                record: RecordTo::Nowhere,
-                progress: opts.progress,
-                bin_dir: opts.bin_dir.clone(),
-                driver: opts.driver.clone(),
-                run_id: opts.run.clone(),
-                live: None,
-                trace_cycles: false,
-                findable: opts.run.is_some(),
-            };
-            let _cores = if realtime {
-                Some(transport::rt::CoreLock::acquire().map_err(StartError::CoreLock)?)
-            } else {
-                None
-            };
-            let run = crate::stack::run_spatial(&s, Some(&dir), &stack)?;
-            if opts.notes_to_stderr {
-                for note in &run.notes {
-                    note!("supervisor: {note}");
-                }
-            }
+            // The spatial recorder writes the rows itself (no run.mcap yet).
+            let run =
+                on_stack(opts, &scenario_file, &dir, RecordTo::Nowhere, opts.run.clone(), None, |stack| {
+                    crate::stack::run_spatial(&s, Some(&dir), stack)
+                })?;
             notes = run.notes;
-            run.latency
-                .write(&dir)
-                .map_err(|source| StartError::Latency { dir: dir.display().to_string(), source })?;
             run.recorded.write(&run.outcome)?
         }
     };
     Ok(StartedSpatial { name: s.name.clone(), dir, outcome, notes })
+}
+
+/// A three-process run by `run`, with the stack's options made from the user's: the
+/// realtime core lock held while it goes, its notes said, its latency histograms
+/// written into `dir`.
+fn on_stack<Rec>(
+    opts: &StartOptions,
+    scenario_file: &Path,
+    dir: &Path,
+    record: RecordTo,
+    run_id: Option<String>,
+    live: Option<crate::live::LiveFeed>,
+    run: impl FnOnce(&StackOptions) -> Result<StackRun<Rec>, StackError>,
+) -> Result<StackRun<Rec>, StartError> {
+    let realtime = opts.mode == Mode::Realtime;
+    let stack = StackOptions {
+        mode: if realtime { CycleMode::Realtime } else { CycleMode::Lockstep },
+        wait: opts.wait,
+        cores: opts.cores,
+        scenario_file: std::path::absolute(scenario_file).map_err(io("resolving", scenario_file))?,
+        interrupt: opts.interrupt.clone(),
+        record,
+        progress: opts.progress,
+        bin_dir: opts.bin_dir.clone(),
+        driver: opts.driver.clone(),
+        run_id,
+        live,
+        trace_cycles: false,
+        // A run the user named is one others may look for (a bridge, a publisher).
+        findable: opts.run.is_some(),
+    };
+    let _cores =
+        if realtime { Some(transport::rt::CoreLock::acquire().map_err(StartError::CoreLock)?) } else { None };
+    let run = run(&stack)?;
+    if opts.notes_to_stderr {
+        for note in &run.notes {
+            note!("supervisor: {note}");
+        }
+    }
+    run.latency
+        .write(dir)
+        .map_err(|source| StartError::Latency { dir: dir.display().to_string(), source })?;
+    Ok(run)
 }
 
 /// `runs/<scenario>-<UTC time>/`.
