@@ -196,10 +196,9 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
         }
         Command::Start { scenario, mode, out, cores, driver, driver_timeout, run, wait, live } => {
             let spatial = arm_model::spatial_scenario::is_spatial(&scenario);
-            if spatial && (!matches!(driver, DriverKind::Sim) || live.is_some() || run.is_some()) {
+            if spatial && live.is_some() {
                 anyhow::bail!(
-                    "{scenario}: a spatial arm runs with the simulated plant only so far (no --driver external, --live or --run): \
-                     its runs have no run.mcap or live channels yet (issue 13)"
+                    "{scenario}: a spatial arm's run has no live view yet (--live): its channels are planar so far (issue 13)"
                 );
             }
             // Before the first cycle: a signal from here on ends the run in order.

@@ -101,17 +101,10 @@ fn io<'a>(what: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> 
 pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
     let (text, file) = Scenario::resolve_source(scenario)?;
     let s = Scenario::from_toml(&text, &file)?;
-    let external = matches!(opts.driver, Driver::External { .. });
-    if external && opts.mode == Mode::InProcess {
-        return Err(StartError::ExternalInProcess);
-    }
     if s.obstacle_input.is_some() && opts.mode != Mode::Realtime {
         return Err(StartError::InputNeedsRealtime(file));
     }
-    if let Some(id) = &opts.run {
-        // One owner per run, in every mode: refused before anything is written.
-        transport::RunDomain::join(id)?.claim(external)?;
-    }
+    let external = claim(opts)?;
     // Before anything is written: an address in use is refused with nothing left behind.
     let live = match opts.live {
         Some(addr) => {
@@ -129,12 +122,7 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
     std::fs::write(&scenario_file, &text).map_err(io("writing", &scenario_file))?;
     let three_process = opts.mode != Mode::InProcess;
     // Chosen here, not by the stack, so that run.json can name it.
-    let run_id = three_process.then(|| {
-        opts.run.clone().unwrap_or_else(|| match opts.driver {
-            Driver::External { .. } => DEFAULT_EXTERNAL_RUN.to_string(),
-            Driver::Sim => transport::RunDomain::new_unique().run_id().to_string(),
-        })
-    });
+    let run_id = three_process.then(|| stack_run_id(opts));
     let info = RunInfo {
         scenario: s.name.clone(),
         mode: match opts.mode {
@@ -206,6 +194,7 @@ pub struct StartedSpatial {
 pub fn run_spatial(scenario: &str, opts: &StartOptions) -> Result<StartedSpatial, StartError> {
     let copy = SpatialScenario::run_copy(scenario)?;
     let named = SpatialScenario::resolve(scenario)?;
+    claim(opts)?;
     let dir = opts.out.clone().unwrap_or_else(|| default_out_dir(&named.name));
     std::fs::create_dir_all(&dir).map_err(io("creating", &dir))?;
     let scenario_file = dir.join(crate::results::SCENARIO_TOML);
@@ -228,6 +217,29 @@ pub fn run_spatial(scenario: &str, opts: &StartOptions) -> Result<StartedSpatial
         }
     };
     Ok(StartedSpatial { name: s.name.clone(), dir, outcome, notes })
+}
+
+/// What the options ask of the run's owners, checked before anything is written: an
+/// external driver needs the three-process stack, and a run id the user names must be
+/// free (one owner per run, in every mode). Returns whether the driver is external.
+fn claim(opts: &StartOptions) -> Result<bool, StartError> {
+    let external = matches!(opts.driver, Driver::External { .. });
+    if external && opts.mode == Mode::InProcess {
+        return Err(StartError::ExternalInProcess);
+    }
+    if let Some(id) = &opts.run {
+        transport::RunDomain::join(id)?.claim(external)?;
+    }
+    Ok(external)
+}
+
+/// The run id of a three-process run: the user's, else the external driver's default,
+/// else a fresh one.
+fn stack_run_id(opts: &StartOptions) -> String {
+    opts.run.clone().unwrap_or_else(|| match opts.driver {
+        Driver::External { .. } => DEFAULT_EXTERNAL_RUN.to_string(),
+        Driver::Sim => transport::RunDomain::new_unique().run_id().to_string(),
+    })
 }
 
 /// A three-process run by `run`, with the stack's options made from the user's: the

@@ -55,10 +55,10 @@ fn without_the_drivers_gravity_compensation_the_self_motion_falls_past_the_limit
 }
 
 /// `supervisor start` takes a spatial scenario in-process and writes its summary, its
-/// rows and its picture; what a spatial run cannot do yet (an external driver) is
-/// refused, saying why, before anything is written.
+/// rows and its picture; what a spatial run cannot do yet (a live view) is refused,
+/// saying why, before anything is written.
 #[test]
-fn supervisor_start_runs_a_spatial_scenario_in_process_and_refuses_an_external_driver() {
+fn supervisor_start_runs_a_spatial_scenario_in_process_and_refuses_a_live_view() {
     let supervisor = env!("CARGO_BIN_EXE_supervisor");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("sweep");
@@ -79,13 +79,13 @@ fn supervisor_start_runs_a_spatial_scenario_in_process_and_refuses_an_external_d
     assert!(svg.contains("top (x-y)") && svg.contains("side (x-z)"));
 
     let refused = std::process::Command::new(supervisor)
-        .args(["start", "panda-sweep", "--mode", "lockstep", "--driver", "external", "--out"])
+        .args(["start", "panda-sweep", "--mode", "lockstep", "--live", "127.0.0.1:0", "--out"])
         .arg(dir.path().join("refused"))
         .output()
         .unwrap();
     assert!(!refused.status.success());
     let said = String::from_utf8_lossy(&refused.stderr);
-    assert!(said.contains("simulated plant only so far"), "{said}");
+    assert!(said.contains("no live view yet"), "{said}");
     assert!(!dir.path().join("refused").exists(), "nothing written");
 }
 

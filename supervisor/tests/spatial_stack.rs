@@ -64,6 +64,37 @@ fn replay(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("replay/replay.json")).unwrap()).unwrap()
 }
 
+/// The driver contract holds for a 7-joint arm: the simulator started by hand as an
+/// external driver runs a spatial scenario as the spawned one does, row for row.
+#[test]
+fn the_simulator_drives_a_spatial_run_as_an_external_driver() {
+    let dir = tempfile::tempdir().unwrap();
+    let file =
+        scenario_file(dir.path(), "panda-sweep", |t| t.replace("duration_s = 10.0", "duration_s = 1.0"));
+    let run = transport::RunDomain::new_unique().run_id().to_string();
+    common::require_peers();
+    let plant = Path::new(common::SUPERVISOR).parent().unwrap().join("plant");
+    let mut driver = std::process::Command::new(plant)
+        .args(["--run", &run, "--mode", "lockstep", "--scenario", &file])
+        .stdin(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let external = dir.path().join("external");
+    let o = start(&[&file, "--mode", "lockstep", "--driver", "external", "--run", &run], &external);
+    let left = driver.wait().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(left.success(), "the driver left on the stop command");
+    let s = summary(&external);
+    assert_eq!(
+        (s["driver"].as_str(), s["completed"].as_bool(), s["cycles"].as_u64()),
+        (Some("external"), Some(true), Some(1000))
+    );
+    let spawned = dir.path().join("spawned");
+    assert!(start(&[&file, "--mode", "lockstep"], &spawned).status.success());
+    assert!(rows(&external) == rows(&spawned), "external and spawned simulator rows differ");
+    assert!(transport::domain::shm_files_of(&run).is_empty(), "{:?}", transport::domain::shm_files_of(&run));
+}
+
 #[test]
 fn a_realtime_spatial_run_tracks_clear_of_its_obstacles() {
     let dir = tempfile::tempdir().unwrap();
