@@ -8,8 +8,10 @@
 
 use crate::obstacle_input::AppliedInput;
 use crate::record::CycleRecord;
+use arm_model::nalgebra::SVector;
 use arm_model::obstacle::{Core, Obstacle};
 use arm_model::scenario::Scenario;
+use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::MAX_LINKS;
 use arm_model::MAX_OBSTACLES;
 use foxglove::schemas::{
@@ -120,6 +122,9 @@ pub struct ControlState {
     pub min_clearance_link: u32,
     /// The task was running (false while braking after an abort).
     pub tracking: bool,
+    /// The end-effector's and the desired z (a spatial arm's; 0 for a planar one).
+    pub z_m: f64,
+    pub z_desired_m: f64,
 }
 
 /// `/latency`: cycle k's timing as its driver reported it.
@@ -150,24 +155,41 @@ pub struct Cycle {
     pub record: CycleRecord,
     /// Clearance of each link (0-based), infinite without obstacles.
     pub link_clearance: [f64; MAX_LINKS],
-    /// Joint origins from the base, then the tip: `links + 1` points.
-    pub points: [[f64; 2]; MAX_LINKS + 1],
+    /// Joint origins from the base, then the tip: `links + 1` points (z = 0 for a planar
+    /// arm).
+    pub points: [[f64; 3]; MAX_LINKS + 1],
     pub latency: Option<CycleLatency>,
-    /// The cycle's obstacle set: the first `obstacle_count`.
-    pub obstacles: [Obstacle; MAX_OBSTACLES],
+    /// The cycle's obstacle set, in space (a planar one's at z = 0): the first
+    /// `obstacle_count`.
+    pub obstacles: [Obstacle<3>; MAX_OBSTACLES],
     pub obstacle_count: usize,
 }
 
 impl Cycle {
-    /// A copy of `obstacles` (at most [`MAX_OBSTACLES`]) for a cycle.
-    pub fn obstacle_array(obstacles: &[Obstacle]) -> ([Obstacle; MAX_OBSTACLES], usize) {
-        let mut out = [Obstacle::disk(Default::default(), 0.0, 0.0); MAX_OBSTACLES];
+    /// A copy of `obstacles` (at most [`MAX_OBSTACLES`]) for a cycle, in space.
+    pub fn obstacle_array<const D: usize>(
+        obstacles: &[Obstacle<D>],
+    ) -> ([Obstacle<3>; MAX_OBSTACLES], usize) {
+        let lift = |v: &SVector<f64, D>| SVector::<f64, 3>::from_fn(|i, _| v.get(i).copied().unwrap_or(0.0));
+        let mut out = [Obstacle::sphere(Default::default(), 0.0, 0.0); MAX_OBSTACLES];
         let n = obstacles.len().min(MAX_OBSTACLES);
-        out[..n].copy_from_slice(&obstacles[..n]);
+        for (slot, o) in out.iter_mut().zip(&obstacles[..n]) {
+            *slot = Obstacle {
+                core: match o.core {
+                    Core::Point => Core::Point,
+                    Core::Box { size } => Core::Box { size: lift(&size) },
+                },
+                position: lift(&o.position),
+                velocity: lift(&o.velocity),
+                radius: o.radius,
+                soi: o.soi,
+                tip_exempt: o.tip_exempt,
+            };
+        }
         (out, n)
     }
 
-    pub fn obstacles(&self) -> &[Obstacle] {
+    pub fn obstacles(&self) -> &[Obstacle<3>] {
         &self.obstacles[..self.obstacle_count]
     }
 }
@@ -190,7 +212,10 @@ fn stamp(ns: u64) -> Option<Timestamp> {
 /// Turns cycles into messages. Its messages are kept and refilled, so a cycle costs
 /// encoding only.
 pub struct Encoder {
-    scenario: Scenario,
+    /// The desired path, drawn once at the start.
+    desired: Vec<Point3>,
+    /// A spatial arm's run: obstacles drawn as solids, not as flat shapes in the plane.
+    spatial: bool,
     joints: JointStates,
     state: ControlState,
     scene: SceneUpdate,
@@ -214,17 +239,37 @@ fn at(x: f64, y: f64, z: f64) -> Option<Pose> {
 /// An infinite side (a quadrant) is drawn this long.
 const DRAWN_INFINITY_M: f64 = 20.0;
 
+/// Points of the desired path along the run, for the scene.
+const DESIRED_POINTS: usize = 400;
+
 impl Encoder {
     pub fn new(scenario: &Scenario) -> Self {
-        let joints = (1..=scenario.links())
-            .map(|i| JointState { name: format!("joint{i}"), ..Default::default() })
-            .collect();
+        let desired = (0..=DESIRED_POINTS).map(|i| {
+            let p = scenario.desired.sample(scenario.duration_s * i as f64 / DESIRED_POINTS as f64).p;
+            Point3 { x: p.x, y: p.y, z: 0.0 }
+        });
+        Encoder::of(scenario.links(), scenario.redundancy(), desired.collect(), false)
+    }
+
+    /// A spatial arm's run (SPEC section 13).
+    pub fn spatial(scenario: &SpatialScenario) -> Self {
+        let desired = (0..=DESIRED_POINTS).map(|i| {
+            let p = scenario.desired.sample(scenario.duration_s * i as f64 / DESIRED_POINTS as f64).p;
+            Point3 { x: p.x, y: p.y, z: p.z }
+        });
+        Encoder::of(scenario.joints(), scenario.redundancy(), desired.collect(), true)
+    }
+
+    fn of(links: usize, redundancy: usize, desired: Vec<Point3>, spatial: bool) -> Self {
+        let joints =
+            (1..=links).map(|i| JointState { name: format!("joint{i}"), ..Default::default() }).collect();
         Encoder {
-            scenario: scenario.clone(),
+            desired,
+            spatial,
             joints: JointStates { timestamp: None, joints },
             state: ControlState {
-                redundancy: scenario.redundancy() as u32,
-                clearance_m: vec![0.0; scenario.links()],
+                redundancy: redundancy as u32,
+                clearance_m: vec![0.0; links],
                 ..Default::default()
             },
             scene: SceneUpdate::default(),
@@ -243,13 +288,7 @@ impl Encoder {
 
     /// What comes before the first cycle: the desired path, drawn once for the run.
     pub fn start(&mut self, out: &mut impl FnMut(Topic, u64, &[u8])) {
-        let steps = 400;
-        let points = (0..=steps)
-            .map(|i| {
-                let p = self.scenario.desired.sample(self.scenario.duration_s * i as f64 / steps as f64).p;
-                Point3 { x: p.x, y: p.y, z: 0.0 }
-            })
-            .collect();
+        let points = self.desired.clone();
         let path = SceneEntity {
             timestamp: stamp(0),
             frame_id: FRAME.into(),
@@ -283,8 +322,8 @@ impl Encoder {
 
         let mut s = std::mem::take(&mut self.state);
         s.t_s = r.t;
-        (s.x_m, s.y_m) = (r.x[0], r.x[1]);
-        (s.x_desired_m, s.y_desired_m) = (r.x_d[0], r.x_d[1]);
+        (s.x_m, s.y_m, s.z_m) = (r.x[0], r.x[1], r.x[2]);
+        (s.x_desired_m, s.y_desired_m, s.z_desired_m) = (r.x_d[0], r.x_d[1], r.x_d[2]);
         s.error_mm = r.tracking_error() * 1e3;
         s.active = r.active as u32;
         s.clearance_m.copy_from_slice(&c.link_clearance[..r.links]);
@@ -330,15 +369,15 @@ impl Encoder {
             let points = &c.points[..=r.links];
             let line = &mut arm.lines[0];
             line.points.clear();
-            line.points.extend(points.iter().map(|p| Point3 { x: p[0], y: p[1], z: 0.0 }));
+            line.points.extend(points.iter().map(|p| Point3 { x: p[0], y: p[1], z: p[2] }));
             line.color = if r.tracking { rgba(0.2, 0.4, 0.9, 1.0) } else { rgba(0.9, 0.2, 0.2, 1.0) };
             arm.spheres.extend(points.iter().map(|p| SpherePrimitive {
-                pose: at(p[0], p[1], 0.0),
+                pose: at(p[0], p[1], p[2]),
                 size: Some(Vector3 { x: 0.06, y: 0.06, z: 0.06 }),
                 color: rgba(0.1, 0.1, 0.1, 1.0),
             }));
             target.spheres.push(SpherePrimitive {
-                pose: at(r.x_d[0], r.x_d[1], 0.0),
+                pose: at(r.x_d[0], r.x_d[1], r.x_d[2]),
                 size: Some(Vector3 { x: 0.08, y: 0.08, z: 0.08 }),
                 color: rgba(0.1, 0.7, 0.2, 1.0),
             });
@@ -346,6 +385,14 @@ impl Encoder {
             // The obstacles of this instant, as the controller was given them.
             for o in c.obstacles() {
                 match o.core {
+                    Core::Point if self.spatial => {
+                        obstacles.spheres.push(ball(o, o.radius, solid));
+                        soi.spheres.push(ball(o, o.soi, zone));
+                    }
+                    Core::Box { size } if self.spatial => {
+                        obstacles.cubes.push(solid_box(o, size.into(), 0.0, solid));
+                        soi.cubes.push(solid_box(o, size.into(), o.soi, zone));
+                    }
                     Core::Point => {
                         obstacles.cylinders.push(disk(o, o.radius, -0.01, solid));
                         soi.cylinders.push(disk(o, o.soi, -0.02, zone));
@@ -394,8 +441,30 @@ impl Encoder {
     }
 }
 
+/// A sphere of `radius` about a spatial obstacle's centre.
+fn ball(o: &Obstacle<3>, radius: f64, color: Option<Color>) -> SpherePrimitive {
+    let d = 2.0 * radius;
+    SpherePrimitive {
+        pose: at(o.position.x, o.position.y, o.position.z),
+        size: Some(Vector3 { x: d, y: d, z: d }),
+        color,
+    }
+}
+
+/// A box (grown by `by` on every side); infinite sides drawn long.
+fn solid_box(o: &Obstacle<3>, size: [f64; 3], by: f64, color: Option<Color>) -> CubePrimitive {
+    let side = |s: f64| if s.is_finite() { s } else { DRAWN_INFINITY_M } + 2.0 * by;
+    let [w, h, d] = size.map(side);
+    let p = o.position;
+    CubePrimitive {
+        pose: at(p.x - by + w / 2.0, p.y - by + h / 2.0, p.z - by + d / 2.0),
+        size: Some(Vector3 { x: w, y: h, z: d }),
+        color,
+    }
+}
+
 /// A disk as a flat cylinder, below the arm's plane so the arm stays visible.
-fn disk(o: &Obstacle, radius: f64, z: f64, color: Option<Color>) -> CylinderPrimitive {
+fn disk(o: &Obstacle<3>, radius: f64, z: f64, color: Option<Color>) -> CylinderPrimitive {
     let d = 2.0 * radius;
     CylinderPrimitive {
         pose: at(o.position.x, o.position.y, z),
@@ -407,7 +476,7 @@ fn disk(o: &Obstacle, radius: f64, z: f64, color: Option<Color>) -> CylinderPrim
 }
 
 /// A rectangle (grown by `by` on every side) as a flat box; infinite sides drawn long.
-fn rectangle(o: &Obstacle, size: [f64; 2], by: f64, color: Option<Color>) -> CubePrimitive {
+fn rectangle(o: &Obstacle<3>, size: [f64; 2], by: f64, color: Option<Color>) -> CubePrimitive {
     let side = |s: f64| if s.is_finite() { s } else { DRAWN_INFINITY_M } + 2.0 * by;
     let (w, h) = (side(size[0]), side(size[1]));
     CubePrimitive {
@@ -484,6 +553,8 @@ mod tests {
                 min_clearance_m: 1e-3,
                 min_clearance_link: 3,
                 tracking,
+                z_m: 0.7,
+                z_desired_m: -0.25,
             };
             let mut buf = Vec::new();
             s.encode(&mut buf).unwrap();

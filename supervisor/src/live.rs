@@ -10,6 +10,7 @@
 use crate::channels::{Cycle, Encoder, Level, Topic};
 use crate::obstacle_input::AppliedInput;
 use arm_model::scenario::Scenario;
+use arm_model::spatial_scenario::SpatialScenario;
 use foxglove::{Context, PartialMetadata, RawChannel, WebSocketServer, WebSocketServerHandle};
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -119,6 +120,15 @@ pub struct LiveServer {
 impl LiveServer {
     /// Serves on `addr` (port 0: any free port, see [`LiveServer::addr`]).
     pub fn start(addr: SocketAddr, scenario: &Scenario) -> Result<LiveServer, LiveError> {
+        LiveServer::with_encoder(addr, &scenario.name, Encoder::new(scenario))
+    }
+
+    /// Serves a spatial arm's run (SPEC section 13): its scene in 3-D.
+    pub fn start_spatial(addr: SocketAddr, scenario: &SpatialScenario) -> Result<LiveServer, LiveError> {
+        LiveServer::with_encoder(addr, &scenario.name, Encoder::spatial(scenario))
+    }
+
+    fn with_encoder(addr: SocketAddr, name: &str, encoder: Encoder) -> Result<LiveServer, LiveError> {
         let ctx = Context::new();
         let mut channels = Vec::with_capacity(Topic::ALL.len());
         for topic in Topic::ALL {
@@ -131,7 +141,7 @@ impl LiveServer {
             channels.push(channel);
         }
         let server = WebSocketServer::new()
-            .name(format!("ccs supervisor: {}", scenario.name))
+            .name(format!("ccs supervisor: {name}"))
             .bind(addr.ip().to_string(), addr.port())
             .message_backlog_size(CLIENT_BACKLOG)
             .context(&ctx)
@@ -139,7 +149,6 @@ impl LiveServer {
             .map_err(|e| LiveError::Serve { addr, message: e.to_string() })?;
         let bound = SocketAddr::new(addr.ip(), server.port());
         let (to, from) = sync_channel(LIVE_QUEUE);
-        let encoder = Encoder::new(scenario);
         let thread = std::thread::Builder::new()
             .name("live".into())
             .spawn(move || serve(from, encoder, channels))

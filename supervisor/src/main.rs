@@ -196,11 +196,6 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
         }
         Command::Start { scenario, mode, out, cores, driver, driver_timeout, run, wait, live } => {
             let spatial = arm_model::spatial_scenario::is_spatial(&scenario);
-            if spatial && live.is_some() {
-                anyhow::bail!(
-                    "{scenario}: a spatial arm's run has no live view yet (--live): its channels are planar so far (issue 13)"
-                );
-            }
             // Before the first cycle: a signal from here on ends the run in order.
             let interrupt = Interrupt::install().context("installing the signal handlers")?;
             let opts = StartOptions {

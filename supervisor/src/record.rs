@@ -34,8 +34,9 @@ pub struct CycleRecord {
     pub theta: [f64; MAX_LINKS],
     pub theta_dot: [f64; MAX_LINKS],
     pub tau: [f64; MAX_LINKS],
-    pub x: [f64; 2],
-    pub x_d: [f64; 2],
+    /// End-effector and desired position (a planar arm's z is 0).
+    pub x: [f64; 3],
+    pub x_d: [f64; 3],
     pub active: usize,
     /// Smallest link-to-surface distance this cycle (infinite without obstacles).
     pub min_clearance: f64,
@@ -43,6 +44,11 @@ pub struct CycleRecord {
     pub min_clearance_link: usize,
     /// Whether the task was running (false while braking after an abort or fault).
     pub tracking: bool,
+}
+
+/// A point of the plane as a point of space, at z = 0.
+fn in_space(p: arm_model::Vec2) -> [f64; 3] {
+    [p.x, p.y, 0.0]
 }
 
 pub fn padded<const N: usize>(v: &Joints<N>) -> [f64; MAX_LINKS] {
@@ -61,8 +67,8 @@ impl CycleRecord {
             theta: [0.0; MAX_LINKS],
             theta_dot: [0.0; MAX_LINKS],
             tau: [0.0; MAX_LINKS],
-            x: [0.0; 2],
-            x_d: [0.0; 2],
+            x: [0.0; 3],
+            x_d: [0.0; 3],
             active: 0,
             min_clearance: f64::INFINITY,
             min_clearance_link: 0,
@@ -80,7 +86,8 @@ impl CycleRecord {
         &self.tau[..self.links]
     }
     pub fn tracking_error(&self) -> f64 {
-        (self.x[0] - self.x_d[0]).hypot(self.x[1] - self.x_d[1])
+        // hypot(e, 0) is e exactly: a planar arm's error is the planar formula's.
+        (self.x[0] - self.x_d[0]).hypot(self.x[1] - self.x_d[1]).hypot(self.x[2] - self.x_d[2])
     }
 }
 
@@ -307,8 +314,8 @@ impl<const N: usize> Recorder<N> {
             theta: padded(q),
             theta_dot: padded(qd),
             tau: padded(tau),
-            x: pose.tip.into(),
-            x_d: self.desired.sample(t).p.into(),
+            x: in_space(pose.tip),
+            x_d: in_space(self.desired.sample(t).p),
             active: seen.active,
             min_clearance: clearance,
             min_clearance_link: link,
@@ -320,9 +327,9 @@ impl<const N: usize> Recorder<N> {
         if self.mcap.is_none() && self.live.is_none() {
             return;
         }
-        let mut points = [[0.0; 2]; MAX_LINKS + 1];
+        let mut points = [[0.0; 3]; MAX_LINKS + 1];
         for (p, j) in points.iter_mut().zip(pose.joint.iter().chain([&pose.tip])) {
-            *p = [j.x, j.y];
+            *p = in_space(*j);
         }
         let (obstacles, obstacle_count) = Cycle::obstacle_array(obstacles);
         let cycle = Cycle {

@@ -179,12 +179,30 @@ impl Summary {
 
     /// The outcome in a sentence: `completed: ...` or `aborted at ...: why`.
     pub fn outcome_sentence(&self) -> String {
-        match (&self.abort_reason, self.abort_time_s) {
-            (Some(why), Some(at)) => format!("aborted at {at:.3} s: {why}; {} cycles", self.cycles),
-            (Some(why), None) => format!("aborted: {why}; {} cycles", self.cycles),
-            _ if self.completed => format!("completed: {} cycles, {:.3} s", self.cycles, self.sim_time_s),
-            _ => format!("ended after {} cycles", self.cycles),
-        }
+        outcome_sentence(
+            self.abort_reason.as_deref(),
+            self.abort_time_s,
+            self.completed,
+            self.cycles,
+            self.sim_time_s,
+        )
+    }
+}
+
+/// A run's outcome in a sentence, as `run.mcap` ends with it: `completed: ...`, or why
+/// and when it was aborted.
+pub fn outcome_sentence(
+    abort_reason: Option<&str>,
+    abort_time_s: Option<f64>,
+    completed: bool,
+    cycles: u64,
+    sim_time_s: f64,
+) -> String {
+    match (abort_reason, abort_time_s) {
+        (Some(why), Some(at)) => format!("aborted at {at:.3} s: {why}; {cycles} cycles"),
+        (Some(why), None) => format!("aborted: {why}; {cycles} cycles"),
+        _ if completed => format!("completed: {cycles} cycles, {sim_time_s:.3} s"),
+        _ => format!("ended after {cycles} cycles"),
     }
 }
 
@@ -306,7 +324,7 @@ pub fn csv_header(links: usize) -> String {
 pub fn csv_row(out: &mut String, r: &CycleRecord) {
     let mut num = zmij::Buffer::new();
     out.push_str(num.format(r.t));
-    for v in r.theta().iter().chain(r.theta_dot()).chain(r.tau()).chain(&r.x).chain(&r.x_d) {
+    for v in r.theta().iter().chain(r.theta_dot()).chain(r.tau()).chain(&r.x[..2]).chain(&r.x_d[..2]) {
         out.push(',');
         out.push_str(num.format(*v));
     }
@@ -379,8 +397,8 @@ impl Columns {
             r.tau[j] = num(1 + 2 * n + j)?;
         }
         let c = 1 + 3 * n;
-        r.x = [num(c)?, num(c + 1)?];
-        r.x_d = [num(c + 2)?, num(c + 3)?];
+        r.x = [num(c)?, num(c + 1)?, 0.0];
+        r.x_d = [num(c + 2)?, num(c + 3)?, 0.0];
         r.active = int(c + 4)?;
         match (cells[c + 5], cells[c + 6]) {
             ("", "") => {}

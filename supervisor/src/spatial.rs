@@ -5,22 +5,28 @@
 //!
 //! The three-process modes record through [`SpatialRecorder`], which makes its rows with
 //! the same [`RowMaker`] and tallies them with the same [`SpatialTally`] as the loop
-//! here: a lockstep run's `trajectory.csv` is this one's, byte for byte. Not yet for a
-//! spatial run: `run.mcap` and the live view.
+//! here: a lockstep run's `trajectory.csv` is this one's, byte for byte. Both write
+//! `run.mcap` and offer each cycle to the live view with the planar runs' [`Encoder`],
+//! its scene in 3-D.
 
-use crate::channels::Level;
+use crate::channels::{Cycle, CycleLatency, Encoder, Level};
 use crate::in_process::CycleControl;
+use crate::live::LiveFeed;
 use crate::obstacle_input::{AppliedInput, Rejection};
 use crate::record::run_is_over;
+use crate::record::CycleRecord;
 use crate::results::Outcome;
+use crate::run_mcap::RunMcap;
 use crate::safety::{AbortReason, Observation, SafetyMonitor};
 use crate::supervision::Row;
 use arm_model::links::Kinematics;
+use arm_model::obstacle::Obstacle;
 use arm_model::obstacle::ObstacleList;
 use arm_model::path::Trajectory;
 use arm_model::spatial::SpatialArm;
 use arm_model::spatial::Vec3;
 use arm_model::spatial_scenario::SpatialScenario;
+use arm_model::MAX_LINKS;
 use arm_model::{with_links, Joints};
 use plant::{Simulator, SpatialDynamics};
 use report::spatial_figures::SpatialPicture;
@@ -81,6 +87,14 @@ pub struct SpatialRow<'a> {
     pub min_clearance_link: usize,
     /// Whether the task is tracking (false once aborted: the arm brakes).
     pub tracking: bool,
+    /// Joint origins, base to tip, then the tip: `n + 1` points.
+    pub points: &'a [[f64; 3]],
+    /// Each link's clearance (infinite with no obstacle).
+    pub link_clearance: &'a [f64],
+    /// The cycle's obstacles, as the controller was given them.
+    pub obstacles: &'a [Obstacle<3>],
+    /// The cycle's latency as its driver reported it (three-process modes).
+    pub latency: Option<CycleLatency>,
 }
 
 /// Runs a spatial scenario to its end, or to its abort and the arm braked to rest.
@@ -127,7 +141,7 @@ fn simulate_n<const N: usize>(
         }
         let tracking = abort.is_none();
         let tau = control.torque(tracking, t, &sim.q, &sim.qd, &obstacles);
-        rows.show(t, &sim.q, &sim.qd, &tau, &seen, tracking, |row| {
+        rows.show(t, &sim.q, &sim.qd, &tau, &seen, tracking, &obstacles, None, |row| {
             tally.add(row);
             on_row(row);
         });
@@ -167,14 +181,25 @@ impl<const N: usize> RowMaker<N> {
         tau: &Joints<N>,
         seen: &Observation,
         tracking: bool,
+        obstacles: &[Obstacle<3>],
+        latency: Option<CycleLatency>,
         on_row: impl FnOnce(&SpatialRow),
     ) {
+        let pose = self.monitor.arm().pose(q);
+        let mut points = [[0.0; 3]; MAX_LINKS + 1];
+        for (p, o) in points.iter_mut().zip(pose.origin.iter().chain([&pose.tip])) {
+            *p = (*o).into();
+        }
         on_row(&SpatialRow {
             t,
             q: q.as_slice(),
             qd: qd.as_slice(),
             tau: tau.as_slice(),
-            x: self.monitor.arm().pose(q).tip.into(),
+            points: &points[..=N],
+            link_clearance: &seen.link_clearance[..N],
+            obstacles,
+            latency,
+            x: pose.tip.into(),
             x_d: self.desired.sample(t).p.into(),
             active: seen.active,
             min_clearance: seen.min_clearance.map_or(f64::INFINITY, |c| c.0),
@@ -267,9 +292,17 @@ impl SpatialTally {
 /// What `supervisor start` writes for a spatial scenario run in-process:
 /// `summary.json`, `trajectory.csv` (one row per cycle) and `configurations.svg` (the
 /// arm from above and from the side).
-pub fn run_to_dir(s: &SpatialScenario, dir: &Path) -> Result<SpatialOutcome, SpatialStartError> {
-    let mut files = SpatialFiles::create(s, dir)?;
+pub fn run_to_dir(
+    s: &SpatialScenario,
+    dir: &Path,
+    live: Option<LiveFeed>,
+) -> Result<SpatialOutcome, SpatialStartError> {
+    let mut files = SpatialFiles::create(s, dir, live)?;
+    files.command(0.0, Level::Info, &format!("start {} (in-process)", s.name));
     let outcome = simulate_with(s, |r| files.row(r))?;
+    if let Some((why, at)) = &outcome.abort {
+        files.command(*at, Level::Warning, &format!("abort: {why}"));
+    }
     files.finish(s, &outcome, None)?;
     Ok(outcome)
 }
@@ -299,13 +332,18 @@ impl std::fmt::Debug for SpatialRecorded {
 }
 
 impl<const N: usize> SpatialRecorder<N> {
-    /// Records into `dir` (created), or only tallies with `None`.
-    pub fn new(s: &SpatialScenario, dir: Option<&Path>) -> Result<Self, SpatialStartError> {
+    /// Records into `dir` (created), or only tallies with `None`; offers each cycle to
+    /// `live` too, if given.
+    pub fn new(
+        s: &SpatialScenario,
+        dir: Option<&Path>,
+        live: Option<LiveFeed>,
+    ) -> Result<Self, SpatialStartError> {
         Ok(SpatialRecorder {
             scenario: s.clone(),
             rows: RowMaker::new(s).ok_or(SpatialRunError::Joints(s.joints()))?,
             tally: SpatialTally::new(s),
-            files: dir.map(|d| SpatialFiles::create(s, d)).transpose()?,
+            files: dir.map(|d| SpatialFiles::create(s, d, live)).transpose()?,
         })
     }
 
@@ -330,15 +368,29 @@ impl SpatialRecorded {
 impl<const N: usize> crate::stack::RunRecord<N, 3> for SpatialRecorder<N> {
     fn push(&mut self, row: &Row<N, 3>) {
         let (tally, files) = (&mut self.tally, &mut self.files);
-        self.rows.show(row.t, &row.q, &row.qd, &row.tau, &row.seen, row.tracking, |r| {
-            tally.add(r);
-            if let Some(f) = files {
-                f.row(r);
-            }
-        });
+        let latency = Some(row.latency);
+        self.rows.show(
+            row.t,
+            &row.q,
+            &row.qd,
+            &row.tau,
+            &row.seen,
+            row.tracking,
+            &row.obstacles,
+            latency,
+            |r| {
+                tally.add(r);
+                if let Some(f) = files {
+                    f.row(r);
+                }
+            },
+        );
     }
-    // A spatial run has no run.mcap yet: its commands are in summary.json's reason.
-    fn command(&mut self, _t: f64, _level: Level, _text: &str) {}
+    fn command(&mut self, t: f64, level: Level, text: &str) {
+        if let Some(f) = &mut self.files {
+            f.command(t, level, text);
+        }
+    }
     // Spatial scenarios declare no outside obstacles: the supervisor refuses them all.
     fn input(&mut self, _input: &AppliedInput) {}
     fn input_rejected(&mut self, _t: f64, _why: &Rejection, _count: u64) {}
@@ -372,18 +424,41 @@ struct SpatialFiles {
     /// The configurations to draw: time and joint angles.
     drawn: Vec<(f64, Vec<f64>)>,
     last: Option<(f64, Vec<f64>)>,
+    /// Sim time of the last row.
+    last_t: f64,
+    /// `run.mcap`, its channels those of a planar run's (SPEC section 11).
+    mcap: RunMcap,
+    encoder: Encoder,
+    live: Option<LiveFeed>,
 }
 
 /// How often the rows written so far reach the file: a run killed midway keeps them.
 const FLUSH_INTERVAL: std::time::Duration = std::time::Duration::from_millis(250);
 
 impl SpatialFiles {
-    fn create(s: &SpatialScenario, dir: &Path) -> Result<SpatialFiles, SpatialStartError> {
+    fn create(
+        s: &SpatialScenario,
+        dir: &Path,
+        live: Option<LiveFeed>,
+    ) -> Result<SpatialFiles, SpatialStartError> {
         std::fs::create_dir_all(dir).map_err(io("creating", dir))?;
         let csv_path = dir.join("trajectory.csv");
         let mut csv = BufWriter::new(File::create(&csv_path).map_err(io("creating", &csv_path))?);
         writeln!(csv, "{}", csv_header(s.joints())).map_err(io("writing", &csv_path))?;
+        let mut encoder = Encoder::spatial(s);
+        let info = [
+            ("scenario", s.name.clone()),
+            ("description", s.description.clone()),
+            ("links", s.joints().to_string()),
+            ("redundancy", s.redundancy().to_string()),
+            ("period_s", s.period_s.to_string()),
+            ("arm", s.model.name.clone()),
+        ];
+        let mcap = RunMcap::create(dir, &mut encoder, &info).map_err(SpatialStartError::Mcap)?;
         Ok(SpatialFiles {
+            mcap,
+            encoder,
+            live,
             dir: dir.to_path_buf(),
             csv_path,
             csv,
@@ -394,6 +469,7 @@ impl SpatialFiles {
             k: 0,
             drawn: Vec::new(),
             last: None,
+            last_t: 0.0,
         })
     }
 
@@ -406,11 +482,58 @@ impl SpatialFiles {
         }
         self.last = Some((r.t, r.q.to_vec()));
         self.k += 1;
+        let n = r.q.len();
+        let pad = |v: &[f64]| {
+            let mut out = [0.0; MAX_LINKS];
+            out[..v.len()].copy_from_slice(v);
+            out
+        };
+        let mut link_clearance = [f64::INFINITY; MAX_LINKS];
+        link_clearance[..n].copy_from_slice(r.link_clearance);
+        let mut points = [[0.0; 3]; MAX_LINKS + 1];
+        points[..r.points.len()].copy_from_slice(r.points);
+        let (obstacles, obstacle_count) = Cycle::obstacle_array(r.obstacles);
+        let cycle = Cycle {
+            record: CycleRecord {
+                t: r.t,
+                links: n,
+                theta: pad(r.q),
+                theta_dot: pad(r.qd),
+                tau: pad(r.tau),
+                x: r.x,
+                x_d: r.x_d,
+                active: r.active,
+                min_clearance: r.min_clearance,
+                min_clearance_link: r.min_clearance_link.saturating_sub(1),
+                tracking: r.tracking,
+            },
+            link_clearance,
+            points,
+            latency: r.latency,
+            obstacles,
+            obstacle_count,
+        };
+        let mcap = &mut self.mcap;
+        self.encoder.cycle(&cycle, &mut |topic, ns, bytes| mcap.write(topic, ns, bytes));
+        if let Some(live) = &self.live {
+            live.cycle(&cycle);
+        }
+        self.last_t = r.t;
+    }
+
+    /// A command or decision of the supervisor, on `run.mcap`'s `/commands`.
+    fn command(&mut self, t: f64, level: Level, text: &str) {
+        let mcap = &mut self.mcap;
+        self.encoder.command(t, level, text, &mut |topic, ns, bytes| mcap.write(topic, ns, bytes));
+        if let Some(live) = &self.live {
+            live.command(t, level, text);
+        }
     }
 
     fn flush_if_due(&mut self, now: Instant) {
         if now.duration_since(self.last_flush) >= FLUSH_INTERVAL && self.written.is_ok() {
             self.written = self.csv.flush();
+            self.mcap.flush();
             self.last_flush = now;
         }
     }
@@ -455,9 +578,23 @@ impl SpatialFiles {
         };
         report::spatial_figures::projections(&picture, &self.dir.join("configurations.svg"))?;
         let summary_path = self.dir.join("summary.json");
-        std::fs::write(&summary_path, summary_json(s, outcome, stack))
-            .map_err(io("writing", &summary_path))?;
-        Ok(())
+        let json = summary_json(s, outcome, stack);
+        std::fs::write(&summary_path, &json).map_err(io("writing", &summary_path))?;
+        let why = outcome.abort.as_ref().map(|(why, _)| why.to_string());
+        let sentence = crate::results::outcome_sentence(
+            why.as_deref(),
+            outcome.abort.as_ref().map(|(_, at)| *at),
+            outcome.completed,
+            outcome.cycles,
+            outcome.cycles as f64 * s.period_s,
+        );
+        if let Some(live) = &self.live {
+            live.summary(self.last_t, &sentence, &json);
+        }
+        match self.mcap.finish(&mut self.encoder, self.last_t, &sentence, &json) {
+            Some(e) => Err(SpatialStartError::Mcap(e)),
+            None => Ok(()),
+        }
     }
 }
 
@@ -537,6 +674,8 @@ pub enum SpatialStartError {
     Io { what: &'static str, path: String, source: std::io::Error },
     #[error("drawing the pictures: {0}")]
     Pictures(#[from] report::ReportError),
+    #[error("run.mcap: {0}")]
+    Mcap(crate::results::WriteError),
 }
 
 fn write_row(csv: &mut impl Write, r: &SpatialRow) -> std::io::Result<()> {

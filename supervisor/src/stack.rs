@@ -162,7 +162,8 @@ pub fn run_spatial(
 ) -> Result<StackRun<SpatialRecorded>, StackError> {
     with_domain(opts, false, |domain| {
         with_links!(scenario.joints(), N => {
-            let recorder = || SpatialRecorder::<N>::new(scenario, record).map_err(StackError::Spatial);
+            let recorder =
+                || SpatialRecorder::<N>::new(scenario, record, opts.live.clone()).map_err(StackError::Spatial);
             let plan = Plan {
                 name: &scenario.name,
                 period_s: scenario.period_s,

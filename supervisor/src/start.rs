@@ -106,15 +106,7 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
     }
     let external = claim(opts)?;
     // Before anything is written: an address in use is refused with nothing left behind.
-    let live = match opts.live {
-        Some(addr) => {
-            let server = LiveServer::start(addr, &s)?;
-            // Said at once: a viewer (or a test) connects while the run goes.
-            note!("supervisor: live view on ws://{}", server.addr());
-            Some(server)
-        }
-        None => None,
-    };
+    let live = start_live(opts, |addr| LiveServer::start(addr, &s))?;
     let dir = opts.out.clone().unwrap_or_else(|| default_out_dir(&s.name));
     // The run's own copy of its scenario: the processes load it, pictures use it.
     std::fs::create_dir_all(&dir).map_err(io("creating", &dir))?;
@@ -160,17 +152,7 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
         let json = serde_json::to_string(&summary).unwrap_or_default();
         m.finish(&summary.outcome_sentence(), &json)
     });
-    if let Some(live) = live {
-        let r = live.finish();
-        let note = format!(
-            "live view on ws://{}: {} messages sent, {} cycles dropped (queue full)",
-            r.addr, r.sent, r.dropped
-        );
-        if opts.notes_to_stderr {
-            note!("supervisor: {note}");
-        }
-        notes.push(note);
-    }
+    finish_live(live, opts, &mut notes);
     if let Some(e) = recorded.error.or(mcap_error) {
         return Err(StartError::Results(e));
     }
@@ -195,6 +177,8 @@ pub fn run_spatial(scenario: &str, opts: &StartOptions) -> Result<StartedSpatial
     let copy = SpatialScenario::run_copy(scenario)?;
     let named = SpatialScenario::resolve(scenario)?;
     claim(opts)?;
+    let live = start_live(opts, |addr| LiveServer::start_spatial(addr, &named))?;
+    let feed = live.as_ref().and_then(LiveServer::feed);
     let dir = opts.out.clone().unwrap_or_else(|| default_out_dir(&named.name));
     std::fs::create_dir_all(&dir).map_err(io("creating", &dir))?;
     let scenario_file = dir.join(crate::results::SCENARIO_TOML);
@@ -205,18 +189,46 @@ pub fn run_spatial(scenario: &str, opts: &StartOptions) -> Result<StartedSpatial
     let s = SpatialScenario::load(&scenario_file)?;
     let mut notes = Vec::new();
     let outcome = match opts.mode {
-        Mode::InProcess => crate::spatial::run_to_dir(&s, &dir)?,
+        Mode::InProcess => crate::spatial::run_to_dir(&s, &dir, feed)?,
         Mode::Realtime | Mode::Lockstep => {
-            // The spatial recorder writes the rows itself (no run.mcap yet).
-            let run =
-                on_stack(opts, &scenario_file, &dir, RecordTo::Nowhere, opts.run.clone(), None, |stack| {
-                    crate::stack::run_spatial(&s, Some(&dir), stack)
-                })?;
+            // The spatial recorder writes the run's files itself.
+            let run_id = Some(stack_run_id(opts));
+            let run = on_stack(opts, &scenario_file, &dir, RecordTo::Nowhere, run_id, feed, |stack| {
+                crate::stack::run_spatial(&s, Some(&dir), stack)
+            })?;
             notes = run.notes;
             run.recorded.write(&run.outcome)?
         }
     };
+    finish_live(live, opts, &mut notes);
     Ok(StartedSpatial { name: s.name.clone(), dir, outcome, notes })
+}
+
+/// The live view the options ask for, serving, its address said at once: a viewer (or
+/// a test) connects while the run goes.
+fn start_live(
+    opts: &StartOptions,
+    serve: impl FnOnce(std::net::SocketAddr) -> Result<LiveServer, LiveError>,
+) -> Result<Option<LiveServer>, StartError> {
+    let Some(addr) = opts.live else { return Ok(None) };
+    let server = serve(addr)?;
+    note!("supervisor: live view on ws://{}", server.addr());
+    Ok(Some(server))
+}
+
+/// Ends the live view once everything is offered, and says what it sent and dropped.
+fn finish_live(live: Option<LiveServer>, opts: &StartOptions, notes: &mut Vec<String>) {
+    if let Some(live) = live {
+        let r = live.finish();
+        let note = format!(
+            "live view on ws://{}: {} messages sent, {} cycles dropped (queue full)",
+            r.addr, r.sent, r.dropped
+        );
+        if opts.notes_to_stderr {
+            note!("supervisor: {note}");
+        }
+        notes.push(note);
+    }
 }
 
 /// What the options ask of the run's owners, checked before anything is written: an

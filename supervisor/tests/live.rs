@@ -49,7 +49,9 @@ struct Watched {
 
 #[test]
 fn a_foxglove_client_receives_the_advertised_channels_of_a_live_run() {
-    let w = unless_halted_core_stall(|_| watch_a_live_run(), |w| &w.output);
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = shortened("moving-obstacle", 3.0, tmp.path());
+    let w = unless_halted_core_stall(|_| watch_a_live_run(&scenario, "moving-obstacle"), |w| &w.output);
     let err = stderr(&w.output);
     assert!(w.output.status.success(), "{err}");
     let states = &w.by_topic["/joint_states"];
@@ -63,10 +65,33 @@ fn a_foxglove_client_receives_the_advertised_channels_of_a_live_run() {
     assert!(note.contains("0 cycles dropped"), "{note}");
 }
 
-fn watch_a_live_run() -> Watched {
+/// A spatial arm's run (SPEC section 13) is served live too: its seven joints, its 3-D
+/// scene, its summary.
+#[test]
+fn a_foxglove_client_watches_a_spatial_run_live() {
     let tmp = tempfile::tempdir().unwrap();
-    let scenario = shortened("moving-obstacle", 3.0, tmp.path());
-    let dir = tmp.path().join("run");
+    std::fs::create_dir_all(tmp.path().join("arms")).unwrap();
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    std::fs::copy(format!("{root}/scenarios/arms/panda.urdf"), tmp.path().join("arms/panda.urdf")).unwrap();
+    let text = std::fs::read_to_string(format!("{root}/scenarios/panda-sweep.toml")).unwrap();
+    let scenario = tmp.path().join("panda-sweep.toml");
+    std::fs::write(&scenario, text.replace("duration_s = 10.0", "duration_s = 3.0")).unwrap();
+    let w = unless_halted_core_stall(|_| watch_a_live_run(&scenario, "panda-sweep"), |w| &w.output);
+    assert!(w.output.status.success(), "{}", stderr(&w.output));
+    assert_eq!(
+        w.last_positions.len(),
+        7,
+        "the Panda's joints: {:?}",
+        w.by_topic.iter().map(|(k, v)| (k, v.len())).collect::<Vec<_>>()
+    );
+    assert!(w.by_topic["/scene"].len() >= 50, "{} scenes", w.by_topic["/scene"].len());
+    assert!(w.by_topic.contains_key("/summary"), "{:?}", w.by_topic.keys());
+}
+
+/// Runs `scenario` (named `name`) in realtime with `--live` and watches it as a
+/// Foxglove client would, to its end.
+fn watch_a_live_run(scenario: &std::path::Path, name: &str) -> Watched {
+    let dir = scenario.with_extension("run");
     let mut child =
         spawn_start(&[scenario.to_str().unwrap(), "--mode", "realtime", "--live", "127.0.0.1:0"], &dir);
     let mut err_lines = BufReader::new(child.stderr.take().unwrap()).lines().map_while(Result::ok);
@@ -97,7 +122,7 @@ fn watch_a_live_run() -> Watched {
             _ => {}
         }
     }
-    assert!(server_info.unwrap()["name"].as_str().unwrap().contains("moving-obstacle"));
+    assert!(server_info.unwrap()["name"].as_str().unwrap().contains(name));
     let topics: Vec<(&str, &str)> = channels.values().map(|(t, s)| (t.as_str(), s.as_str())).collect();
     for want in [
         ("/joint_states", "foxglove.JointStates"),

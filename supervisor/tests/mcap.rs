@@ -107,6 +107,33 @@ fn every_cycle_of_an_in_process_and_a_lockstep_run_is_in_run_mcap() {
     }
 }
 
+/// A spatial arm's run (SPEC section 13) has the same channels, its scene in 3-D: the
+/// Panda's joints off the floor, its sphere a sphere.
+#[test]
+fn every_cycle_of_a_spatial_run_is_in_run_mcap_with_its_scene_in_3d() {
+    let tmp = tempfile::tempdir().unwrap();
+    std::fs::create_dir_all(tmp.path().join("arms")).unwrap();
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    std::fs::copy(format!("{root}/scenarios/arms/panda.urdf"), tmp.path().join("arms/panda.urdf")).unwrap();
+    let text = std::fs::read_to_string(format!("{root}/scenarios/panda-wrap.toml")).unwrap();
+    let scenario = tmp.path().join("panda-wrap.toml");
+    std::fs::write(&scenario, text.replace("duration_s = 12.0", "duration_s = 1.0")).unwrap();
+    for mode in ["in-process", "lockstep"] {
+        let dir = tmp.path().join(mode);
+        let o = start(&[scenario.to_str().unwrap(), "--mode", mode], &dir);
+        assert!(o.status.success(), "{mode}: {}", stderr(&o));
+        assert_recorded(&dir, mode == "lockstep");
+        let by_topic = messages(&std::fs::read(dir.join("run.mcap")).unwrap(), true);
+        let scene = foxglove::schemas::SceneUpdate::decode(by_topic["/scene"][1].1.as_slice()).unwrap();
+        let entity = |id: &str| scene.entities.iter().find(|e| e.id == id).unwrap();
+        let arm = &entity("arm").lines[0].points;
+        assert_eq!(arm.len(), 8, "seven joints and the tip");
+        assert!(arm.iter().skip(1).all(|p| p.z > 0.3), "{mode}: the arm stands up: {arm:?}");
+        assert_eq!(entity("obstacles").spheres.len(), 1, "{mode}: the sphere, drawn as one");
+        assert_eq!(entity("soi").spheres.len(), 1);
+    }
+}
+
 /// An abort is a command, with its reason, and the outcome says it.
 #[test]
 fn an_abort_and_its_reason_are_in_run_mcap() {

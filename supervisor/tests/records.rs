@@ -99,8 +99,8 @@ fn synthetic_rows(n: usize) -> Vec<CycleRecord> {
                 theta,
                 theta_dot,
                 tau,
-                x: [1.0 + 0.01 * s, -2.0 + 0.003 * k as f64 / n as f64],
-                x_d: [1.0, -2.0],
+                x: [1.0 + 0.01 * s, -2.0 + 0.003 * k as f64 / n as f64, 0.0],
+                x_d: [1.0, -2.0, 0.0],
                 active: k % 4,
                 min_clearance: clearance,
                 // As the recorder keeps it: no link without a clearance.
