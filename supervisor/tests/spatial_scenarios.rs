@@ -55,10 +55,10 @@ fn without_the_drivers_gravity_compensation_the_self_motion_falls_past_the_limit
 }
 
 /// `supervisor start` takes a spatial scenario in-process and writes its summary, its
-/// rows and its picture; what a spatial run cannot do yet (a live view) is refused,
-/// saying why, before anything is written.
+/// rows and its picture; its replay reads the rows, and a replay of the `run.mcap` it
+/// cannot read yet is refused, saying why.
 #[test]
-fn supervisor_start_runs_a_spatial_scenario_in_process_and_refuses_a_live_view() {
+fn supervisor_start_runs_a_spatial_scenario_in_process_and_replay_reads_its_rows() {
     let supervisor = env!("CARGO_BIN_EXE_supervisor");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("sweep");
@@ -78,15 +78,22 @@ fn supervisor_start_runs_a_spatial_scenario_in_process_and_refuses_a_live_view()
     let svg = std::fs::read_to_string(out.join("configurations.svg")).unwrap();
     assert!(svg.contains("top (x-y)") && svg.contains("side (x-z)"));
 
-    let refused = std::process::Command::new(supervisor)
-        .args(["start", "panda-sweep", "--mode", "lockstep", "--live", "127.0.0.1:0", "--out"])
-        .arg(dir.path().join("refused"))
-        .output()
-        .unwrap();
+    assert!(out.join("run.mcap").exists());
+
+    let replay = |from: &str| {
+        std::process::Command::new(supervisor).args(["replay", "--from", from]).arg(&out).output().unwrap()
+    };
+    let read = replay("csv");
+    assert!(read.status.success(), "{}", String::from_utf8_lossy(&read.stderr));
+    assert!(
+        String::from_utf8_lossy(&read.stdout).contains("10000 cycles"),
+        "{}",
+        String::from_utf8_lossy(&read.stdout)
+    );
+    let refused = replay("mcap");
     assert!(!refused.status.success());
     let said = String::from_utf8_lossy(&refused.stderr);
-    assert!(said.contains("no live view yet"), "{said}");
-    assert!(!dir.path().join("refused").exists(), "nothing written");
+    assert!(said.contains("replay its trajectory.csv"), "{said}");
 }
 
 /// `panda-wrap` with five spheres on five of its links (r = 4): c > r at once.
