@@ -11,6 +11,7 @@
 //! | (29)-(32) Jacobian of a point on a link | [`kinematics::Pose::point_jacobian`], [`spatial::CapsulePose`] |
 //! | (15), (17)-(20) critical points and the active test (disks, rectangles; spheres, boxes) | [`critical_point`] |
 //! | (21), (22), (24) E_c, dE_c, J_c | [`constraints`] |
+//! | (5)-(6) Y = [X; Z], Z = g(theta): equality constraints and their Jacobian rows | [`equality`] |
 //! | what those need of any arm: its links as segments | [`links`] |
 //! | Section IV desired paths and obstacle motion | [`path`] |
 //! | scenario files: planar, spatial (an arm from its URDF) | [`scenario`], [`spatial_scenario`], [`urdf`] |
@@ -18,6 +19,7 @@
 pub mod constraints;
 pub mod critical_point;
 pub mod dispatch;
+pub mod equality;
 pub mod kinematics;
 pub mod links;
 pub mod obstacle;

@@ -22,6 +22,26 @@ fn a_four_link_step_with_two_active_constraints_allocates_nothing() {
     assert_eq!((active, allocated), (2, 0), "active constraints, allocations");
 }
 
+/// With equality constraints of every kind (Section II) beside the inequality ones.
+#[test]
+fn a_step_with_equality_constraints_allocates_nothing() {
+    use arm_model::equality::KinematicFunction;
+    use controller::configuration::EqualityTask;
+    let (ctl, q, qd, obstacles) = benches::two_constraint_case();
+    let gains = arm_model::scenario::Scenario::resolve("wrap").unwrap().controller.end_effector;
+    let functions = [
+        KinematicFunction::JointAngle { joint: 0 },
+        KinematicFunction::LinkAngle { link: 3 },
+        KinematicFunction::PointCoordinate { link: 1, alpha: 1.0, axis: 1 },
+    ];
+    let mut ctl = functions.iter().fold(ctl, |c, &function| {
+        let desired = arm_model::path::Trajectory::fixed([0.1]);
+        c.with_equality(EqualityTask { function, desired, gains }).unwrap()
+    });
+    let (active, allocated) = watched(|t| ctl.step(t, &q, &qd, &obstacles).active);
+    assert_eq!((active, allocated), (2, 0), "active inequality constraints, allocations");
+}
+
 #[test]
 fn a_seven_joint_step_with_four_active_constraints_allocates_nothing() {
     let (mut ctl, q, qd, obstacles) = benches::four_constraint_case();

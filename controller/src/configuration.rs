@@ -10,6 +10,7 @@
 
 use crate::adaptive::{AdaptiveLaw, Sample};
 use arm_model::constraints::{link_obstacle_pairs, Pairs, SoiGrowth};
+use arm_model::equality::KinematicFunction;
 use arm_model::kinematics::PlanarArm;
 use arm_model::links::{Kinematics, LinkSegments};
 use arm_model::obstacle::Obstacle;
@@ -18,6 +19,7 @@ use arm_model::scenario::{AdaptiveGains, Avoidance, ControllerGains, Scenario};
 use arm_model::spatial::SpatialArm;
 use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::{Joints, MAX_OBSTACLES};
+use arrayvec::ArrayVec;
 use nalgebra::{SVector, Vector1};
 
 /// What one control step produced.
@@ -53,6 +55,21 @@ pub struct ConfigurationController<const N: usize, const D: usize = 2, K = Plana
     /// One adaptive state per (link, obstacle) pair while it is active.
     constraint: [[Option<AdaptiveLaw<1>>; MAX_OBSTACLES]; N],
     pairs: Pairs<N, D>,
+    /// The equality constraints Z = g(theta) -> Z_d(t), each with its own law.
+    equalities: ArrayVec<(EqualityTask, AdaptiveLaw<1>), MAX_EQUALITIES>,
+}
+
+/// Most equality constraints a controller holds: every one takes a degree of
+/// redundancy, and an arm has at most `MAX_LINKS - 2`.
+pub const MAX_EQUALITIES: usize = arm_model::MAX_LINKS;
+
+/// An equality constraint, Section II: the kinematic function Z = g(theta), (6), made to
+/// track Z_d(t) by the adaptive law (9)-(10) with feed-forward, as the end-effector is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EqualityTask {
+    pub function: KinematicFunction,
+    pub desired: Trajectory<1>,
+    pub gains: AdaptiveGains,
 }
 
 impl ControllerSettings {
@@ -93,7 +110,20 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> ConfigurationControlle
             end_effector: AdaptiveLaw::new(),
             constraint: [[None; MAX_OBSTACLES]; N],
             pairs: Pairs::new(),
+            equalities: ArrayVec::new(),
         }
+    }
+
+    /// Adds an equality constraint, its law's gains starting from zero. `None` (and
+    /// nothing added) when the controller holds [`MAX_EQUALITIES`] already.
+    pub fn with_equality(mut self, task: EqualityTask) -> Option<Self> {
+        self.equalities.try_push((task, AdaptiveLaw::new())).ok()?;
+        Some(self)
+    }
+
+    /// The equality constraints, in the order they were added.
+    pub fn equalities(&self) -> impl Iterator<Item = &EqualityTask> {
+        self.equalities.iter().map(|(task, _)| task)
     }
 
     /// The (link, obstacle) pairs of the last step, with their constraint terms.
@@ -127,6 +157,22 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> ConfigurationControlle
         let f_e = self.end_effector.force(&self.settings.end_effector, &sample, period);
         // (11), first term.
         let mut tau = je.transpose() * f_e;
+
+        // Equality constraints, Section II: each row of Z = g(theta) tracks Z_d(t) with
+        // the law (9)-(10) and its feed-forward, E = Z_d - Z; (11) maps F_z by its row.
+        for (task, law) in &mut self.equalities {
+            let g = task.function.evaluate(&pose, q);
+            let z_d = task.desired.sample(t);
+            let sample = Sample {
+                e: Vector1::new(z_d.p[0] - g.z),
+                e_dot: Vector1::new(z_d.v[0] - (g.row * qd)[0]),
+                y_d: z_d.p,
+                y_d_dot: z_d.v,
+                y_d_ddot: z_d.a,
+            };
+            let f_z = law.force(&task.gains, &sample, period)[0];
+            tau += g.row.transpose() * f_z;
+        }
 
         // Constraints, (13)-(14), and (11)'s second term row by row.
         link_obstacle_pairs(&pose, qd, obstacles, self.settings.growth, &mut self.pairs);
