@@ -70,12 +70,7 @@ fn a_foxglove_client_receives_the_advertised_channels_of_a_live_run() {
 #[test]
 fn a_foxglove_client_watches_a_spatial_run_live() {
     let tmp = tempfile::tempdir().unwrap();
-    std::fs::create_dir_all(tmp.path().join("arms")).unwrap();
-    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
-    std::fs::copy(format!("{root}/scenarios/arms/panda.urdf"), tmp.path().join("arms/panda.urdf")).unwrap();
-    let text = std::fs::read_to_string(format!("{root}/scenarios/panda-sweep.toml")).unwrap();
-    let scenario = tmp.path().join("panda-sweep.toml");
-    std::fs::write(&scenario, text.replace("duration_s = 10.0", "duration_s = 3.0")).unwrap();
+    let scenario = shortened("panda-sweep", 3.0, tmp.path());
     let w = unless_halted_core_stall(|_| watch_a_live_run(&scenario, "panda-sweep"), |w| &w.output);
     assert!(w.output.status.success(), "{}", stderr(&w.output));
     assert_eq!(

@@ -112,12 +112,7 @@ fn every_cycle_of_an_in_process_and_a_lockstep_run_is_in_run_mcap() {
 #[test]
 fn every_cycle_of_a_spatial_run_is_in_run_mcap_with_its_scene_in_3d() {
     let tmp = tempfile::tempdir().unwrap();
-    std::fs::create_dir_all(tmp.path().join("arms")).unwrap();
-    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
-    std::fs::copy(format!("{root}/scenarios/arms/panda.urdf"), tmp.path().join("arms/panda.urdf")).unwrap();
-    let text = std::fs::read_to_string(format!("{root}/scenarios/panda-wrap.toml")).unwrap();
-    let scenario = tmp.path().join("panda-wrap.toml");
-    std::fs::write(&scenario, text.replace("duration_s = 12.0", "duration_s = 1.0")).unwrap();
+    let scenario = shortened("panda-wrap", 1.0, tmp.path());
     for mode in ["in-process", "lockstep"] {
         let dir = tmp.path().join(mode);
         let o = start(&[scenario.to_str().unwrap(), "--mode", mode], &dir);

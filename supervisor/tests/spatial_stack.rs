@@ -13,15 +13,11 @@ fn rows(dir: &Path) -> String {
     std::fs::read_to_string(dir.join("trajectory.csv")).expect("trajectory.csv written")
 }
 
-/// A copy of a shipped spatial scenario in `dir`, changed by `edit`, with its arm beside it.
-fn scenario_file(dir: &Path, name: &str, edit: impl Fn(String) -> String) -> String {
-    std::fs::create_dir_all(dir.join("arms")).unwrap();
-    let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/arms/panda.urdf");
-    std::fs::copy(urdf, dir.join("arms/panda.urdf")).unwrap();
-    let text =
-        std::fs::read_to_string(format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
-    let path = dir.join(format!("{name}.toml"));
-    std::fs::write(&path, edit(text)).unwrap();
+/// A shipped spatial scenario shortened to `duration_s`, with its arm beside it, and
+/// changed by `edit`.
+fn scenario_file(dir: &Path, name: &str, duration_s: f64, edit: impl Fn(String) -> String) -> String {
+    let path = common::shortened(name, duration_s, dir);
+    std::fs::write(&path, edit(std::fs::read_to_string(&path).unwrap())).unwrap();
     path.display().to_string()
 }
 
@@ -69,8 +65,7 @@ fn replay(dir: &Path) -> serde_json::Value {
 #[test]
 fn the_simulator_drives_a_spatial_run_as_an_external_driver() {
     let dir = tempfile::tempdir().unwrap();
-    let file =
-        scenario_file(dir.path(), "panda-sweep", |t| t.replace("duration_s = 10.0", "duration_s = 1.0"));
+    let file = scenario_file(dir.path(), "panda-sweep", 1.0, |t| t);
     let run = transport::RunDomain::new_unique().run_id().to_string();
     common::require_peers();
     let plant = Path::new(common::SUPERVISOR).parent().unwrap().join("plant");
@@ -99,7 +94,7 @@ fn the_simulator_drives_a_spatial_run_as_an_external_driver() {
 fn a_realtime_spatial_run_tracks_clear_of_its_obstacles() {
     let dir = tempfile::tempdir().unwrap();
     // Four seconds of panda-gap: the forearm in the gap from about 1.5 s on.
-    let file = scenario_file(dir.path(), "panda-gap", |t| t.replace("duration_s = 12.0", "duration_s = 4.0"));
+    let file = scenario_file(dir.path(), "panda-gap", 4.0, |t| t);
     let out = dir.path().join("rt");
     let o = unless_halted_core_stall(|_| start(&[&file, "--mode", "realtime"], &out), |o| o);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -117,7 +112,7 @@ fn a_realtime_spatial_run_tracks_clear_of_its_obstacles() {
 #[test]
 fn more_constraints_than_the_redundancy_abort_a_lockstep_spatial_run_braked() {
     let dir = tempfile::tempdir().unwrap();
-    let file = scenario_file(dir.path(), "panda-wrap", |mut t| {
+    let file = scenario_file(dir.path(), "panda-wrap", 12.0, |mut t| {
         for c in [
             [-0.068, 0.1, 0.476],
             [-0.1, 0.1, 0.636],

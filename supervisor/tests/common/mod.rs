@@ -87,6 +87,13 @@ pub fn shortened(name: &str, duration_s: f64, dir: &Path) -> PathBuf {
     let end = start + text[start..].find('\n').unwrap();
     let text = format!("{}duration_s = {duration_s}{}", &text[..start], &text[end..]);
     let path = dir.join(format!("{}-short.toml", name.replace('/', "-")));
+    // A spatial scenario's URDF goes beside it, where its `arm.urdf` looks.
+    if let Some(line) = text.lines().find(|l| l.trim_start().starts_with("urdf = \"")) {
+        let urdf = line.split('"').nth(1).unwrap();
+        let from = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(urdf);
+        std::fs::create_dir_all(dir.join(urdf).parent().unwrap()).unwrap();
+        std::fs::copy(from, dir.join(urdf)).unwrap();
+    }
     std::fs::write(&path, text).unwrap();
     path
 }
