@@ -276,6 +276,12 @@ impl SpatialTally {
         }
     }
 
+    /// The outcome of a three-process run that ended as `run` says.
+    pub fn outcome_of(&self, run: &Outcome) -> SpatialOutcome {
+        let completed = run.abort.is_none() && self.out.cycles >= run.planned_cycles;
+        self.outcome(completed, run.abort.clone())
+    }
+
     /// The outcome so far, for a run that `completed` or ended for `abort`.
     pub fn outcome(&self, completed: bool, abort: Option<(AbortReason, f64)>) -> SpatialOutcome {
         let rms = |squares: f64, n: u64| if n > 0 { (squares / n as f64).sqrt() } else { 0.0 };
@@ -356,8 +362,7 @@ impl SpatialRecorded {
     /// The run's outcome, from the stack's: its numbers, and `summary.json` and
     /// `configurations.svg` beside `trajectory.csv`.
     pub fn write(self, run: &Outcome) -> Result<SpatialOutcome, SpatialStartError> {
-        let completed = run.abort.is_none() && self.tally.out.cycles >= run.planned_cycles;
-        let outcome = self.tally.outcome(completed, run.abort.clone());
+        let outcome = self.tally.outcome_of(run);
         if let Some(files) = self.files {
             files.finish(&self.scenario, &outcome, Some(run))?;
         }
@@ -403,12 +408,7 @@ impl<const N: usize> crate::stack::RunRecord<N, 3> for SpatialRecorder<N> {
         self.tally.out.cycles
     }
     fn summary_json(&self, outcome: &Outcome, _period_s: f64) -> Option<String> {
-        let completed = outcome.abort.is_none() && self.tally.out.cycles >= outcome.planned_cycles;
-        Some(summary_json(
-            &self.scenario,
-            &self.tally.outcome(completed, outcome.abort.clone()),
-            Some(outcome),
-        ))
+        Some(summary_json(&self.scenario, &self.tally.outcome_of(outcome), Some(outcome)))
     }
 }
 
