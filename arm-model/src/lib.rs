@@ -12,6 +12,7 @@
 //! | (15), (17)-(20) critical points and the active test (disks, rectangles; spheres, boxes) | [`critical_point`] |
 //! | (21), (22), (24) E_c, dE_c, J_c | [`constraints`] |
 //! | (5)-(6) Y = [X; Z], Z = g(theta): equality constraints and their Jacobian rows | [`equality`] |
+//! | joint limits as inequality constraints, (13)-(14) with a boundary layer | [`joint_limits`] |
 //! | what those need of any arm: its links as segments | [`links`] |
 //! | Section IV desired paths and obstacle motion | [`path`] |
 //! | scenario files: planar, spatial (an arm from its URDF) | [`scenario`], [`spatial_scenario`], [`urdf`] |
@@ -20,6 +21,7 @@ pub mod constraints;
 pub mod critical_point;
 pub mod dispatch;
 pub mod equality;
+pub mod joint_limits;
 pub mod kinematics;
 pub mod links;
 pub mod obstacle;

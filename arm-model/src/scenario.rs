@@ -1,6 +1,8 @@
 //! Scenario files: the arm, the task, the controller's gains and the obstacles, in
 //! TOML. A bad file is an error that names the file, the field and what is wrong.
 
+use crate::equality::{check_equalities, EqualitySpec, EqualityTask, Fits};
+use crate::joint_limits::{JointLimitSpec, JointLimits};
 use crate::obstacle::{Obstacle, ObstacleList};
 use crate::path::Trajectory;
 use crate::{Vec2, MAX_LINKS, MAX_OBSTACLES, MIN_LINKS};
@@ -213,25 +215,34 @@ pub struct Scenario {
     /// Obstacles that outside processes publish while the run goes.
     #[serde(default)]
     pub obstacle_input: Option<ObstacleInputSpec>,
+    /// Kinematic functions Z = g(theta) to track besides X (Section II).
+    #[serde(default)]
+    pub equality: Vec<EqualitySpec>,
+    /// Each joint's range, kept as inequality constraints.
+    #[serde(default)]
+    pub joint_limits: Option<JointLimitSpec>,
 }
 
 fn default_period() -> f64 {
     0.001
 }
 
+impl AdaptiveGains {
+    /// Every gain bounded, `name` naming the table.
+    pub(crate) fn check(&self, name: &str) -> Check {
+        for i in 0..6 {
+            nonneg(format!("{name}.k[{i}]"), self.k[i], MAX_ADAPTATION_GAIN, "")?;
+            nonneg(format!("{name}.h[{i}]"), self.h[i], MAX_ADAPTATION_GAIN, "")?;
+        }
+        positive(format!("{name}.wp"), self.wp, MAX_WEIGHT, "")?;
+        positive(format!("{name}.wv"), self.wv, MAX_WEIGHT, "")
+    }
+}
+
 impl ControllerGains {
     pub(crate) fn check(&self) -> Check {
-        for (name, g) in
-            [("controller.end_effector", &self.end_effector), ("controller.constraint", &self.constraint)]
-        {
-            for i in 0..6 {
-                nonneg(format!("{name}.k[{i}]"), g.k[i], MAX_ADAPTATION_GAIN, "")?;
-                nonneg(format!("{name}.h[{i}]"), g.h[i], MAX_ADAPTATION_GAIN, "")?;
-            }
-            positive(format!("{name}.wp"), g.wp, MAX_WEIGHT, "")?;
-            positive(format!("{name}.wv"), g.wv, MAX_WEIGHT, "")?;
-        }
-        Ok(())
+        self.end_effector.check("controller.end_effector")?;
+        self.constraint.check("controller.constraint")
     }
 }
 
@@ -392,6 +403,9 @@ const BUILTIN: &[(&str, &str)] = &[
     ("rectangle", include_str!("../../scenarios/rectangle.toml")),
     ("closing-disks", include_str!("../../scenarios/closing-disks.toml")),
     ("outside-obstacles", include_str!("../../scenarios/outside-obstacles.toml")),
+    ("wrap-oriented", include_str!("../../scenarios/wrap-oriented.toml")),
+    ("elbow", include_str!("../../scenarios/elbow.toml")),
+    ("limits", include_str!("../../scenarios/limits.toml")),
     ("paper-exact/wrap", include_str!("../../scenarios/paper-exact/wrap.toml")),
     ("paper-exact/two-obstacles", include_str!("../../scenarios/paper-exact/two-obstacles.toml")),
     ("paper-exact/moving-obstacle", include_str!("../../scenarios/paper-exact/moving-obstacle.toml")),
@@ -491,6 +505,16 @@ impl Scenario {
         self.disk.len() + self.rectangle.len()
     }
 
+    /// The equality constraints the controller tracks, in file order.
+    pub fn equality_tasks(&self) -> impl Iterator<Item = EqualityTask> + '_ {
+        self.equality.iter().filter_map(|e| e.task(&self.controller.end_effector))
+    }
+
+    /// The joint limits, if the file gives them; `None` too if `N` is not its link count.
+    pub fn joint_limits<const N: usize>(&self) -> Option<JointLimits<N>> {
+        self.joint_limits.as_ref()?.limits(None)
+    }
+
     /// The ids outside processes may publish (none without `[obstacle_input]`).
     pub fn input_ids(&self) -> &[u32] {
         self.obstacle_input.as_ref().map_or(&[], |i| &i.ids)
@@ -586,6 +610,13 @@ impl Scenario {
         }
         for (i, d) in self.disk.iter().enumerate() {
             d.check(&format!("disk[{i}]"), duration)?;
+        }
+        let lengths: Vec<f64> = self.arm.links.iter().map(|l| l.length_m).collect();
+        let fits =
+            Fits { lengths: &lengths, redundancy: self.redundancy(), planar: true, duration_s: duration };
+        check_equalities(&self.equality, &fits)?;
+        if let Some(limits) = &self.joint_limits {
+            limits.check(None, &self.arm.theta0)?;
         }
         let last = self.arm.links[n - 1].length_m;
         for (i, r) in self.rectangle.iter().enumerate() {

@@ -15,6 +15,8 @@
 //! gravity_compensation = true  # the driver's (the default)
 //! ```
 
+use crate::equality::{check_equalities, EqualitySpec, EqualityTask, Fits};
+use crate::joint_limits::{JointLimitSpec, JointLimits};
 use crate::obstacle::{Obstacle, ObstacleList};
 use crate::path::Trajectory;
 use crate::scenario::{
@@ -33,6 +35,8 @@ pub const SPATIAL_TASK_DIM: usize = 3;
 pub const MIN_SPATIAL_JOINTS: usize = 4;
 /// Largest capsule radius, m.
 pub const MAX_LINK_RADIUS_M: f64 = 1.0;
+/// The boundary layer of an arm's URDF limits when its file gives none, rad.
+pub const DEFAULT_LIMIT_LAYER_RAD: f64 = 0.1;
 /// Largest gravity, m/s^2 (ten times the Earth's).
 pub const MAX_GRAVITY_M_S2: f64 = 100.0;
 
@@ -99,6 +103,10 @@ struct SpatialFile {
     sphere: Vec<Sphere>,
     #[serde(default, rename = "box")]
     boxes: Vec<Cuboid>,
+    #[serde(default)]
+    equality: Vec<EqualitySpec>,
+    #[serde(default)]
+    joint_limits: Option<JointLimitSpec>,
 }
 
 fn default_period() -> f64 {
@@ -120,6 +128,11 @@ pub struct SpatialScenario {
     pub avoidance: Avoidance,
     pub sphere: Vec<Sphere>,
     pub boxes: Vec<Cuboid>,
+    /// Kinematic functions Z = g(theta) to track besides X (Section II).
+    pub equality: Vec<EqualitySpec>,
+    /// The boundary layer of the URDF's joint limits, which are always kept as
+    /// constraints (the default layer if `None`).
+    pub joint_limits: Option<JointLimitSpec>,
 }
 
 /// The spatial scenarios shipped in `scenarios/`, and the arms they name.
@@ -298,6 +311,8 @@ impl SpatialScenario {
             avoidance: f.avoidance,
             sphere: f.sphere,
             boxes: f.boxes,
+            equality: f.equality,
+            joint_limits: f.joint_limits,
         };
         s.validate().map_err(invalid)?;
         Ok(s)
@@ -332,6 +347,37 @@ impl SpatialScenario {
         core::array::from_fn(|k| {
             self.model.efforts.get(k).map_or(f64::INFINITY, |e| *e).min(self.arm.torque_limit_nm)
         })
+    }
+
+    /// The equality constraints the controller tracks, in file order.
+    pub fn equality_tasks(&self) -> impl Iterator<Item = EqualityTask> + '_ {
+        self.equality.iter().filter_map(|e| e.task(&self.controller.end_effector))
+    }
+
+    /// The URDF's joint limits, kept as constraints with `[joint_limits]`'s boundary
+    /// layer ([`DEFAULT_LIMIT_LAYER_RAD`] without one); `None` if `N` is not its joint
+    /// count.
+    pub fn joint_limits<const N: usize>(&self) -> Option<JointLimits<N>> {
+        self.limit_spec().limits(Some(&self.model.limits))
+    }
+
+    fn limit_spec(&self) -> JointLimitSpec {
+        self.joint_limits.clone().unwrap_or(JointLimitSpec {
+            min_rad: None,
+            max_rad: None,
+            boundary_layer_rad: DEFAULT_LIMIT_LAYER_RAD,
+        })
+    }
+
+    /// Each link's segment length, m: fixed by the URDF, whatever the angles (see
+    /// `desired_within_reach`).
+    fn segment_lengths(&self) -> Vec<f64> {
+        let m = &self.model;
+        m.joints[1..]
+            .iter()
+            .map(|j| j.origin.translation.vector.norm())
+            .chain([m.tip.translation.vector.norm()])
+            .collect()
     }
 
     /// The arm's capsules; `None` if `N` is not its joint count.
@@ -405,6 +451,15 @@ impl SpatialScenario {
         for (i, s) in self.sphere.iter().enumerate() {
             s.check(&format!("sphere[{i}]"), self.duration_s)?;
         }
+        let lengths = self.segment_lengths();
+        let fits = Fits {
+            lengths: &lengths,
+            redundancy: self.redundancy(),
+            planar: false,
+            duration_s: self.duration_s,
+        };
+        check_equalities(&self.equality, &fits)?;
+        self.limit_spec().check(Some(&self.model.limits), &self.arm.theta0)?;
         for (i, b) in self.boxes.iter().enumerate() {
             check_path(&format!("box[{i}].corner"), &b.corner, self.duration_s)?;
             for (k, side) in b.size_m.iter().enumerate() {
@@ -427,8 +482,7 @@ impl SpatialScenario {
     fn desired_within_reach(&self) -> Check {
         let m = &self.model;
         let base = m.joints[0].origin.translation.vector;
-        let reach: f64 = m.joints[1..].iter().map(|j| j.origin.translation.vector.norm()).sum::<f64>()
-            + m.tip.translation.vector.norm();
+        let reach: f64 = self.segment_lengths().iter().sum();
         let tol = 1e-9 * reach;
         // Bounded by MAX_CYCLES, as the planar check is.
         for k in 0..=self.cycles() {

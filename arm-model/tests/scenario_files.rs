@@ -8,14 +8,14 @@ const WRAP: &str = include_str!("../../scenarios/wrap.toml");
 
 #[test]
 fn every_shipped_scenario_loads_and_describes_four_links() {
-    assert_eq!(builtin_names().len(), 10);
+    assert_eq!(builtin_names().len(), 13);
     for name in builtin_names() {
         let s = Scenario::resolve(name).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!(s.name, name);
         assert_eq!(s.links(), 4);
         assert_eq!(s.redundancy(), 2);
-        // Obstacles of its own, or from outside.
-        assert!(s.obstacle_count() + s.input_ids().len() >= 1, "{name}");
+        // Obstacles of its own or from outside, or an equality constraint to track.
+        assert!(s.obstacle_count() + s.input_ids().len() + s.equality.len() >= 1, "{name}");
     }
 }
 

@@ -39,7 +39,8 @@ fn a_step_with_equality_constraints_allocates_nothing() {
         c.with_equality(EqualityTask { function, desired, gains }).unwrap()
     });
     let (active, allocated) = watched(|t| ctl.step(t, &q, &qd, &obstacles).active);
-    assert_eq!((active, allocated), (2, 0), "active inequality constraints, allocations");
+    // c: the three equalities and the two inequalities.
+    assert_eq!((active, allocated), (3 + 2, 0), "active constraints, allocations");
 }
 
 #[test]
@@ -47,4 +48,30 @@ fn a_seven_joint_step_with_four_active_constraints_allocates_nothing() {
     let (mut ctl, q, qd, obstacles) = benches::four_constraint_case();
     let (active, allocated) = watched(|t| ctl.step(t, &q, &qd, &obstacles).active);
     assert_eq!((active, allocated), (4, 0), "active constraints, allocations");
+}
+
+/// Joint limits as inequality constraints, and the supervisor's monitor counting them
+/// with an equality constraint: the `limits` and `wrap-oriented` scenarios' own.
+#[test]
+fn joint_limits_and_the_monitor_of_both_kinds_allocate_nothing() {
+    use arm_model::obstacle::ObstacleList;
+    use arm_model::scenario::Scenario;
+    use arm_model::Joints;
+    use controller::ConfigurationController;
+    use supervisor::safety::SafetyMonitor;
+    let s = Scenario::resolve("limits").unwrap();
+    let mut ctl = ConfigurationController::<4>::from_scenario(&s);
+    let mut obstacles = ObstacleList::new();
+    s.obstacles_at(0.0, &mut obstacles);
+    // Joint 1 inside its upper limit's layer, moving up.
+    let q = Joints::<4>::new(-0.15, -1.73, 1.73, -1.73);
+    let qd = Joints::<4>::new(0.2, 0.0, 0.0, 0.0);
+    let (active, allocated) = watched(|t| ctl.step(t, &q, &qd, &obstacles).active);
+    assert_eq!((active, allocated), (1, 0), "the active limit, allocations");
+
+    let oriented = Scenario::resolve("wrap-oriented").unwrap();
+    let mut monitor = SafetyMonitor::<4>::of_scenario(&oriented);
+    let q = Joints::<4>::from_column_slice(&oriented.arm.theta0);
+    let (active, allocated) = watched(|t| monitor.observe(t, &q, &qd, &obstacles).active);
+    assert_eq!((active, allocated), (1, 0), "the equality, allocations");
 }

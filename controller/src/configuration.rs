@@ -10,7 +10,8 @@
 
 use crate::adaptive::{AdaptiveLaw, Sample};
 use arm_model::constraints::{link_obstacle_pairs, Pairs, SoiGrowth};
-use arm_model::equality::KinematicFunction;
+pub use arm_model::equality::{EqualityTask, MAX_EQUALITIES};
+use arm_model::joint_limits::{JointLimits, Side};
 use arm_model::kinematics::PlanarArm;
 use arm_model::links::{Kinematics, LinkSegments};
 use arm_model::obstacle::Obstacle;
@@ -57,19 +58,10 @@ pub struct ConfigurationController<const N: usize, const D: usize = 2, K = Plana
     pairs: Pairs<N, D>,
     /// The equality constraints Z = g(theta) -> Z_d(t), each with its own law.
     equalities: ArrayVec<(EqualityTask, AdaptiveLaw<1>), MAX_EQUALITIES>,
-}
-
-/// Most equality constraints a controller holds: every one takes a degree of
-/// redundancy, and an arm has at most `MAX_LINKS - 2`.
-pub const MAX_EQUALITIES: usize = arm_model::MAX_LINKS;
-
-/// An equality constraint, Section II: the kinematic function Z = g(theta), (6), made to
-/// track Z_d(t) by the adaptive law (9)-(10) with feed-forward, as the end-effector is.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct EqualityTask {
-    pub function: KinematicFunction,
-    pub desired: Trajectory<1>,
-    pub gains: AdaptiveGains,
+    /// Joint limits, kept as inequality constraints with the constraint gains.
+    limits: Option<JointLimits<N>>,
+    /// One adaptive state per joint while its limit is active, and which limit.
+    limit_law: [Option<(Side, AdaptiveLaw<1>)>; N],
 }
 
 impl ControllerSettings {
@@ -86,17 +78,26 @@ impl ControllerSettings {
 
 impl<const N: usize> ConfigurationController<N> {
     /// The controller a scenario describes; `N` must equal its link count.
+    /// Its equality constraints and joint limits with it.
     pub fn from_scenario(s: &Scenario) -> Self {
         let settings = ControllerSettings::of(s.period_s, &s.controller, &s.avoidance);
-        ConfigurationController::new(PlanarArm { lengths: s.lengths() }, s.desired, settings)
+        let mut c = ConfigurationController::new(PlanarArm { lengths: s.lengths() }, s.desired, settings);
+        // A checked scenario has at most r < MAX_EQUALITIES of them.
+        c.equalities.extend(s.equality_tasks().take(MAX_EQUALITIES).map(|t| (t, AdaptiveLaw::new())));
+        c.limits = s.joint_limits();
+        c
     }
 }
 
 impl<const N: usize> ConfigurationController<N, 3, SpatialArm<N>> {
-    /// The controller a spatial scenario describes; `None` if `N` is not its joint count.
+    /// The controller a spatial scenario describes, with its equality constraints and
+    /// joint limits; `None` if `N` is not its joint count.
     pub fn from_spatial_scenario(s: &SpatialScenario) -> Option<Self> {
         let settings = ControllerSettings::of(s.period_s, &s.controller, &s.avoidance);
-        Some(ConfigurationController::new(s.spatial_arm::<N>()?, s.desired, settings))
+        let mut c = ConfigurationController::new(s.spatial_arm::<N>()?, s.desired, settings);
+        c.equalities.extend(s.equality_tasks().take(MAX_EQUALITIES).map(|t| (t, AdaptiveLaw::new())));
+        c.limits = s.joint_limits();
+        Some(c)
     }
 }
 
@@ -111,7 +112,15 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> ConfigurationControlle
             constraint: [[None; MAX_OBSTACLES]; N],
             pairs: Pairs::new(),
             equalities: ArrayVec::new(),
+            limits: None,
+            limit_law: [None; N],
         }
+    }
+
+    /// Keeps every joint inside `limits`, as inequality constraints.
+    pub fn with_limits(mut self, limits: JointLimits<N>) -> Self {
+        self.limits = Some(limits);
+        self
     }
 
     /// Adds an equality constraint, its law's gains starting from zero. `None` (and
@@ -180,7 +189,8 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> ConfigurationControlle
         for row in &mut self.constraint {
             row.iter_mut().skip(obstacles.len()).for_each(|slot| *slot = None);
         }
-        let mut active = 0;
+        // Every equality constraint is always active: each takes a degree of redundancy.
+        let mut active = self.equalities.len();
         for p in &self.pairs {
             let slot = &mut self.constraint[p.link][p.obstacle];
             if !p.is_active() {
@@ -192,6 +202,26 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> ConfigurationControlle
             let s = Sample::feedback(Vector1::new(p.error()), Vector1::new(p.error_rate()));
             let f_c = law.force(&self.settings.constraint, &s, period)[0];
             tau += p.jacobian.transpose() * f_c;
+        }
+
+        // Joint limits, the same inequality law: the row is +-e_j, so (11) adds the
+        // force to joint j's torque alone.
+        if let Some(limits) = &self.limits {
+            for (j, slot) in self.limit_law.iter_mut().enumerate() {
+                let term = limits.term(j, q, qd);
+                if !term.is_active() {
+                    *slot = None;
+                    continue;
+                }
+                active += 1;
+                // A law belongs to one limit: crossing to the other side starts afresh.
+                if slot.is_some_and(|(side, _)| side != term.side) {
+                    *slot = None;
+                }
+                let (_, law) = slot.get_or_insert_with(|| (term.side, AdaptiveLaw::new()));
+                let s = Sample::feedback(Vector1::new(term.error()), Vector1::new(term.error_rate()));
+                tau[j] += term.sign * law.force(&self.settings.constraint, &s, period)[0];
+            }
         }
         ControlOutput { tau, active, x: tip, x_d: desired.p }
     }

@@ -1,7 +1,9 @@
-//! An equality constraint (Section II) in closed loop with the simulated planar arm: the
-//! `wrap` arm tracks its circle while its first joint is held, a degree of redundancy
-//! used for the "additional task". (Its end-effector's orientation cannot be held along
-//! that circle: at a fixed angle the wrist would leave the first three links' reach.)
+//! Equality constraints and joint limits (Section II) in closed loop with the simulated
+//! planar arm. An equality constraint: the `wrap` arm tracks its circle while its first
+//! joint is held, a degree of redundancy used for the "additional task". (A fixed
+//! orientation cannot be held along that circle: the wrist would leave the first three
+//! links' reach; `wrap-oriented` turns it with the circle.) A joint limit: `limits`
+//! keeps joint 1 below a bound that the free arm passes.
 
 use arm_model::equality::KinematicFunction;
 use arm_model::path::Trajectory;
@@ -47,4 +49,39 @@ fn holding_joint_1_keeps_it_while_the_circle_is_tracked() {
     assert!(held_error <= 0.05, "the end-effector still tracks: {held_error} m");
     assert!(held_turn < 0.05, "joint 1 is held: {held_turn} rad");
     assert!(free_turn > 4.0 * held_turn, "without the constraint it turns: {free_turn} rad");
+}
+
+/// Joint limits as inequality constraints: `limits` is `wrap` with joint 1 capped at
+/// -0.1 rad, which the free arm passes. Returns joint 1's largest angle and the most
+/// constraints active at once.
+fn run_limited(limited: bool) -> (f64, usize) {
+    let mut s = Scenario::resolve("limits").unwrap();
+    if !limited {
+        s.joint_limits = None;
+    }
+    let q0 = Joints::<4>::from_column_slice(&s.arm.theta0);
+    let mut ctl = ConfigurationController::<4>::from_scenario(&s);
+    let mut sim = Simulator::at_rest(ArmDynamics::<4>::from_scenario(&s), q0);
+    let mut obstacles = arm_model::obstacle::ObstacleList::new();
+    let (mut highest, mut most) = (f64::NEG_INFINITY, 0);
+    for k in 0..s.cycles() {
+        let t = k as f64 * s.period_s;
+        s.obstacles_at(t, &mut obstacles);
+        let out = ctl.step(t, &sim.q, &sim.qd, &obstacles);
+        highest = highest.max(sim.q[0]);
+        most = most.max(out.active);
+        sim.step(&out.tau, s.period_s);
+    }
+    (highest, most)
+}
+
+#[test]
+fn a_joint_limit_holds_where_the_free_arm_passes_it() {
+    let (free, _) = run_limited(false);
+    let (limited, most) = run_limited(true);
+    println!("joint 1 at most: free {free:.4} rad, limited {limited:.4} rad (limit -0.1), c at most {most}");
+    assert!(free > -0.05, "the free arm passes the limit: {free} rad");
+    assert!(limited < -0.1, "the limit holds: {limited} rad");
+    // The limit counted in c, with the disk: both degrees of redundancy used.
+    assert_eq!(most, 2);
 }

@@ -64,15 +64,12 @@ fn run_n<const N: usize>(
             break;
         }
         scenario.obstacles_at(t, &mut obstacles);
-        let seen = recorder.observe(&sim.q, &sim.qd, &obstacles);
+        let seen = recorder.observe(t, &sim.q, &sim.qd, &obstacles);
         if let (None, Some(signal)) = (&abort, interrupt.raised()) {
             abort = Some((AbortReason::Interrupted(signal), t));
         }
         if seen.over_redundancy && abort.is_none() {
-            abort = Some((
-                AbortReason::TooManyConstraints { active: seen.active, redundancy: scenario.redundancy() },
-                t,
-            ));
+            abort = Some((recorder.too_many(), t));
         }
         let tracking = abort.is_none();
         if let (Some((why, at)), true) = (&abort, tracking_was) {

@@ -11,9 +11,9 @@
 use crate::channels::{Cycle, CycleLatency, Encoder, Level};
 use crate::live::LiveFeed;
 use crate::obstacle_input::{AppliedInput, Rejection};
-use crate::results::{csv_header, csv_row, RunStats, WriteError, TRAJECTORY_CSV};
+use crate::results::{csv_header, csv_row, ConstraintStats, RunStats, WriteError, TRAJECTORY_CSV};
 use crate::run_mcap::RunMcap;
-use crate::safety::{Observation, SafetyMonitor};
+use crate::safety::{AbortReason, Observation, SafetyMonitor};
 use arm_model::kinematics::Pose;
 use arm_model::obstacle::Obstacle;
 use arm_model::path::Trajectory;
@@ -273,22 +273,29 @@ impl<const N: usize> Recorder<N> {
         Ok(Recorder {
             lengths: scenario.lengths(),
             desired: scenario.desired,
-            monitor: SafetyMonitor::new(
-                scenario.lengths(),
-                scenario.avoidance_growth(),
-                scenario.redundancy(),
-            ),
+            monitor: SafetyMonitor::of_scenario(scenario),
             out: TrajectoryWriter::new(to, N)?,
             mcap,
             live,
             last_t: 0.0,
-            stats: RunStats::default(),
+            stats: RunStats {
+                constraints: ConstraintStats::new(
+                    scenario.equality_tasks().map(|e| e.function),
+                    if scenario.joint_limits.is_some() { N } else { 0 },
+                ),
+                ..RunStats::default()
+            },
         })
     }
 
     /// The active set and clearance of the state (q, qd) at time t.
-    pub fn observe(&mut self, q: &Joints<N>, qd: &Joints<N>, obstacles: &[Obstacle]) -> Observation {
-        self.monitor.observe(q, qd, obstacles)
+    pub fn observe(&mut self, t: f64, q: &Joints<N>, qd: &Joints<N>, obstacles: &[Obstacle]) -> Observation {
+        self.monitor.observe(t, q, qd, obstacles)
+    }
+
+    /// Why the run aborts after an observation with c > r, the constraints named.
+    pub fn too_many(&self) -> AbortReason {
+        self.monitor.too_many()
     }
 
     /// Records the row of cycle k: the state at t_k and the torque applied after it,
@@ -322,6 +329,7 @@ impl<const N: usize> Recorder<N> {
             tracking,
         };
         self.stats.add(&row);
+        self.stats.constraints.add(tracking, seen);
         self.last_t = t;
         let flushed = self.out.row(&row, Instant::now());
         if self.mcap.is_none() && self.live.is_none() {

@@ -5,7 +5,8 @@
 
 use crate::obstacle_input::InputStats;
 use crate::record::CycleRecord;
-use crate::safety::AbortReason;
+use crate::safety::{AbortReason, Observation};
+use arm_model::equality::{KinematicFunction, MAX_EQUALITIES};
 use arm_model::MAX_LINKS;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
@@ -93,6 +94,12 @@ pub struct Summary {
     /// obstacles expired: only for a scenario with `[obstacle_input]`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub obstacle_input: Option<InputStats>,
+    /// Each equality constraint's tracking error: only for a scenario that has them.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub equality_constraints: Vec<EqualityError>,
+    /// Each joint's smallest margin to its limits, rad: only for an arm with limits.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub joint_limit_margins_rad: Option<Vec<f64>>,
 }
 
 impl Summary {
@@ -169,6 +176,8 @@ impl Summary {
             latency_us: None,
             run_id: None,
             obstacle_input: None,
+            equality_constraints: stats.constraints.equalities(),
+            joint_limit_margins_rad: stats.constraints.margins(),
         }
     }
 
@@ -235,6 +244,100 @@ pub struct RunStats {
     pub closest: Option<Closest>,
     pub max_active: usize,
     pub peak_torque: f64,
+    /// Equality-constraint errors and joint-limit margins (not in the CSV: a summary
+    /// rebuilt from it has none).
+    pub constraints: ConstraintStats,
+}
+
+/// What `summary.json` says of a run's equality constraints and joint limits, one
+/// observation at a time: each equality's largest and RMS |Z_d - Z| while the task
+/// runs, and each joint's smallest margin to its limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ConstraintStats {
+    functions: [Option<KinematicFunction>; MAX_EQUALITIES],
+    error_max: [f64; MAX_EQUALITIES],
+    error_sq_sum: [f64; MAX_EQUALITIES],
+    tracking_rows: u64,
+    /// How many joints have limits: the arm's, or none.
+    limited: usize,
+    margin: [f64; MAX_LINKS],
+}
+
+impl Default for ConstraintStats {
+    fn default() -> Self {
+        ConstraintStats::new(std::iter::empty(), 0)
+    }
+}
+
+/// One equality constraint's tracking error over a run, as `summary.json` gives it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EqualityError {
+    /// `link 4's absolute angle`, ...
+    pub function: String,
+    /// Of the errors: `rad` for an angle, `m` for a coordinate.
+    pub unit: &'static str,
+    pub error_max: f64,
+    pub error_rms: f64,
+}
+
+impl ConstraintStats {
+    /// For the equalities `functions` and, if `limited` > 0, that many joints' limits.
+    pub fn new(functions: impl Iterator<Item = KinematicFunction>, limited: usize) -> Self {
+        let mut all = [None; MAX_EQUALITIES];
+        for (slot, f) in all.iter_mut().zip(functions) {
+            *slot = Some(f);
+        }
+        ConstraintStats {
+            functions: all,
+            error_max: [0.0; MAX_EQUALITIES],
+            error_sq_sum: [0.0; MAX_EQUALITIES],
+            tracking_rows: 0,
+            limited,
+            margin: [f64::INFINITY; MAX_LINKS],
+        }
+    }
+
+    pub fn add(&mut self, tracking: bool, seen: &Observation) {
+        if tracking {
+            self.tracking_rows += 1;
+            for i in 0..MAX_EQUALITIES {
+                let e = (seen.z_d[i] - seen.z[i]).abs();
+                self.error_max[i] = self.error_max[i].max(e);
+                self.error_sq_sum[i] += e * e;
+            }
+        }
+        for (m, s) in self.margin.iter_mut().zip(&seen.limit_margin).take(self.limited) {
+            *m = m.min(*s);
+        }
+    }
+
+    /// The smallest margin of any joint, rad; infinite without limits.
+    pub fn min_margin(&self) -> f64 {
+        self.margin.iter().fold(f64::INFINITY, |a, b| a.min(*b))
+    }
+
+    /// Each equality constraint's errors, in the scenario's order.
+    pub fn equalities(&self) -> Vec<EqualityError> {
+        let rows = self.tracking_rows.max(1) as f64;
+        (0..MAX_EQUALITIES)
+            .filter_map(|i| {
+                let f = self.functions[i]?;
+                let unit = if matches!(f, KinematicFunction::PointCoordinate { .. }) { "m" } else { "rad" };
+                Some(EqualityError {
+                    function: f.to_string(),
+                    unit,
+                    error_max: self.error_max[i],
+                    error_rms: (self.error_sq_sum[i] / rows).sqrt(),
+                })
+            })
+            .collect()
+    }
+
+    /// Each joint's smallest margin to its limits, rad (negative: passed); `None`
+    /// without limits.
+    pub fn margins(&self) -> Option<Vec<f64>> {
+        (self.limited > 0).then(|| self.margin[..self.limited].to_vec())
+    }
 }
 
 impl RunStats {

@@ -15,7 +15,7 @@ use crate::live::LiveFeed;
 use crate::obstacle_input::{AppliedInput, Rejection};
 use crate::record::run_is_over;
 use crate::record::CycleRecord;
-use crate::results::Outcome;
+use crate::results::{ConstraintStats, Outcome};
 use crate::run_mcap::RunMcap;
 use crate::safety::{AbortReason, Observation, SafetyMonitor};
 use crate::supervision::Row;
@@ -60,8 +60,10 @@ pub struct SpatialOutcome {
     /// Largest commanded torque (gravity compensation excluded), N m.
     pub peak_torque_nm: f64,
     /// Smallest distance of any joint to its URDF limits over the run, rad (negative:
-    /// a limit was passed; the limits are not yet constraints, issue 14).
+    /// a limit was passed).
     pub min_limit_margin_rad: f64,
+    /// Each equality constraint's errors, and each joint's margin to its limits.
+    pub constraints: ConstraintStats,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -95,6 +97,8 @@ pub struct SpatialRow<'a> {
     pub obstacles: &'a [Obstacle<3>],
     /// The cycle's latency as its driver reported it (three-process modes).
     pub latency: Option<CycleLatency>,
+    /// What the safety monitor saw: the equality constraints' values, the limit margins.
+    pub seen: &'a Observation,
 }
 
 /// Runs a spatial scenario to its end, or to its abort and the arm braked to rest.
@@ -121,7 +125,7 @@ fn simulate_n<const N: usize>(
     // The torque of each cycle as replay takes it too: the law, or the brake, guarded.
     let mut control = CycleControl::<N, 3, SpatialArm<N>>::spatial(s)?;
     let mut sim = Simulator::at_rest(dynamics, s.theta0::<N>());
-    let (period, planned, r) = (s.period_s, s.cycles(), s.redundancy());
+    let (period, planned) = (s.period_s, s.cycles());
     // What the supervisor of a three-process run sees of each cycle, seen the same way.
     let mut rows = RowMaker::<N>::new(s)?;
     let mut tally = SpatialTally::new(s);
@@ -134,10 +138,10 @@ fn simulate_n<const N: usize>(
             break;
         }
         s.obstacles_at(t, &mut obstacles);
-        let seen = rows.monitor.observe(&sim.q, &sim.qd, &obstacles);
+        let seen = rows.monitor.observe(t, &sim.q, &sim.qd, &obstacles);
         if abort.is_none() && seen.over_redundancy {
             // As in-process mode: the cycle that finds c > r already brakes.
-            abort = Some((AbortReason::TooManyConstraints { active: seen.active, redundancy: r }, t));
+            abort = Some((rows.monitor.too_many(), t));
         }
         let tracking = abort.is_none();
         let tau = control.torque(tracking, t, &sim.q, &sim.qd, &obstacles);
@@ -168,8 +172,7 @@ struct RowMaker<const N: usize> {
 
 impl<const N: usize> RowMaker<N> {
     fn new(s: &SpatialScenario) -> Option<Self> {
-        let monitor = SafetyMonitor::of_arm(s.spatial_arm::<N>()?, s.avoidance.growth(), s.redundancy());
-        Some(RowMaker { monitor, desired: s.desired })
+        Some(RowMaker { monitor: SafetyMonitor::of_spatial(s)?, desired: s.desired })
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -205,6 +208,7 @@ impl<const N: usize> RowMaker<N> {
             min_clearance: seen.min_clearance.map_or(f64::INFINITY, |c| c.0),
             min_clearance_link: seen.min_clearance.map_or(0, |c| c.1 + 1),
             tracking,
+            seen,
         });
     }
 }
@@ -212,7 +216,6 @@ impl<const N: usize> RowMaker<N> {
 /// The numbers of [`SpatialOutcome`], row by row.
 #[derive(Debug, Clone)]
 pub struct SpatialTally {
-    limits: Vec<[f64; 2]>,
     out: SpatialOutcome,
     /// Sums of squared errors and their counts: from the first second on, and all.
     squares: f64,
@@ -224,7 +227,6 @@ pub struct SpatialTally {
 impl SpatialTally {
     pub fn new(s: &SpatialScenario) -> Self {
         SpatialTally {
-            limits: s.model.limits.clone(),
             out: SpatialOutcome {
                 completed: false,
                 abort: None,
@@ -241,6 +243,7 @@ impl SpatialTally {
                 redundancy: s.redundancy(),
                 peak_torque_nm: 0.0,
                 min_limit_margin_rad: f64::INFINITY,
+                constraints: ConstraintStats::new(s.equality_tasks().map(|e| e.function), s.joints()),
             },
             squares: 0.0,
             counted: 0,
@@ -271,9 +274,8 @@ impl SpatialTally {
             }
         }
         out.peak_torque_nm = r.tau.iter().fold(out.peak_torque_nm, |m, t| m.max(t.abs()));
-        for (q, [lo, hi]) in r.q.iter().zip(&self.limits) {
-            out.min_limit_margin_rad = out.min_limit_margin_rad.min((q - lo).min(hi - q));
-        }
+        out.constraints.add(r.tracking, r.seen);
+        out.min_limit_margin_rad = out.constraints.min_margin();
     }
 
     /// The outcome of a three-process run that ended as `run` says.
@@ -731,6 +733,8 @@ fn summary_json(s: &SpatialScenario, o: &SpatialOutcome, stack: Option<&Outcome>
         "redundancy": o.redundancy,
         "peak_torque_nm": o.peak_torque_nm,
         "min_joint_limit_margin_rad": o.min_limit_margin_rad,
+        "joint_limit_margins_rad": o.constraints.margins(),
+        "equality_constraints": o.constraints.equalities(),
         "deadline_misses": stack.map_or(0, |r| r.deadline_misses),
         "overruns": stack.map_or(0, |r| r.overruns),
         "latency_us": stack.and_then(|r| r.latency.as_ref()),

@@ -76,7 +76,6 @@ pub struct RunFacts {
 /// The supervision of a planar arm's run (`D = 2`, the default) or a spatial one's.
 pub struct Supervision<const N: usize, const D: usize = 2, K = PlanarArm<N>> {
     facts: RunFacts,
-    redundancy: usize,
     planned: u64,
     states: StateCheck,
     statuses: StatusCheck,
@@ -99,28 +98,18 @@ pub struct Supervision<const N: usize, const D: usize = 2, K = PlanarArm<N>> {
 impl<const N: usize> Supervision<N> {
     /// A run that starts at `now_ns`.
     pub fn new(scenario: &Scenario, facts: RunFacts, now_ns: u64) -> Self {
-        let monitor =
-            SafetyMonitor::new(scenario.lengths(), scenario.avoidance_growth(), scenario.redundancy());
+        let monitor = SafetyMonitor::of_scenario(scenario);
         let feed = ObstacleFeed::new(scenario, now_ns);
-        Supervision::of(
-            scenario.cycles(),
-            scenario.period_s,
-            monitor,
-            feed,
-            scenario.redundancy(),
-            facts,
-            now_ns,
-        )
+        Supervision::of(scenario.cycles(), scenario.period_s, monitor, feed, facts, now_ns)
     }
 }
 
 impl<const N: usize> Supervision<N, 3, SpatialArm<N>> {
     /// A spatial arm's run that starts at `now_ns`; `None` if `N` is not its joint count.
     pub fn spatial(scenario: &SpatialScenario, facts: RunFacts, now_ns: u64) -> Option<Self> {
-        let r = scenario.redundancy();
-        let monitor = SafetyMonitor::of_arm(scenario.spatial_arm::<N>()?, scenario.avoidance.growth(), r);
+        let monitor = SafetyMonitor::of_spatial(scenario)?;
         let feed = ObstacleFeed::spatial(scenario, now_ns);
-        Some(Supervision::of(scenario.cycles(), scenario.period_s, monitor, feed, r, facts, now_ns))
+        Some(Supervision::of(scenario.cycles(), scenario.period_s, monitor, feed, facts, now_ns))
     }
 }
 
@@ -132,7 +121,6 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> Supervision<N, D, K> {
         period_s: f64,
         monitor: SafetyMonitor<N, D, K>,
         feed: ObstacleFeed<D>,
-        redundancy: usize,
         facts: RunFacts,
         now_ns: u64,
     ) -> Self {
@@ -142,7 +130,6 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> Supervision<N, D, K> {
             statuses: StatusCheck::new(N * MAX_OBSTACLES),
             monitor,
             feed,
-            redundancy,
             facts,
             abort: None,
             prev: None,
@@ -226,12 +213,10 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> Supervision<N, D, K> {
                 decision.abort = decision.abort.or(Some(reason));
             }
             let obstacles = self.feed.set(p.seq).cloned().unwrap_or_default();
-            let seen = self.monitor.observe(&q, &qd, &obstacles);
-            if seen.over_redundancy {
-                let redundancy = self.redundancy;
-                if self.fault(AbortReason::TooManyConstraints { active: seen.active, redundancy }) {
-                    decision.abort = Some(Reason::TooManyConstraints);
-                }
+            let seen = self.monitor.observe(p.sim_time_s, &q, &qd, &obstacles);
+            // Named once: while the arm brakes, c > r is no news.
+            if seen.over_redundancy && self.abort.is_none() && self.fault(self.monitor.too_many()) {
+                decision.abort = Some(Reason::TooManyConstraints);
             }
             let tracking = self.abort.is_none();
             let latency = CycleLatency::of_cycle(&p, s);

@@ -212,7 +212,7 @@ fn the_recorder_flushes_by_rows_and_by_time_and_keeps_no_rows() {
     assert_eq!(data_lines(&file), 0, "the header is on disk at once");
     let q = Joints::<4>::from_column_slice(&scenario.arm.theta0);
     let qd = Joints::<4>::zeros();
-    let seen = rec.observe(&q, &qd, &[]);
+    let seen = rec.observe(0.0, &q, &qd, &[]);
     let started = Instant::now();
     for k in 0..FLUSH_ROWS {
         rec.push(f64::from(k) * 1e-3, &q, &qd, &qd, &seen, true, None, &[]);
@@ -232,7 +232,9 @@ fn the_recorder_flushes_by_rows_and_by_time_and_keeps_no_rows() {
     assert!(recorded.error.is_none());
     assert_eq!(data_lines(&file), 11 * FLUSH_ROWS as usize + 1);
     let (stats, _) = stats_of_csv(tmp.path()).unwrap();
-    assert_eq!(stats, recorded.stats, "the file tells what the accumulator saw");
+    // Equality errors and limit margins are not in the file (wrap has neither).
+    let rows_only = RunStats { constraints: Default::default(), ..recorded.stats };
+    assert_eq!(stats, rows_only, "the file tells what the accumulator saw");
 }
 
 // --- Killed and signalled supervisors -----------------------------------------------
