@@ -5,7 +5,9 @@ use crate::hgrm::Distribution;
 use crate::run_data::{Row, RunData};
 use crate::ReportError;
 use arm_model::constraints::{link_obstacle_pairs, Pairs, SoiGrowth};
-use arm_model::kinematics::Pose;
+use arm_model::equality::KinematicFunction;
+use arm_model::kinematics::{PlanarArm, Pose};
+use arm_model::links::Kinematics;
 use arm_model::obstacle::{Core, ObstacleList};
 use arm_model::{with_links, Joints, Vec2};
 use plotters::coord::Shift;
@@ -260,17 +262,48 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
 }
 
+/// (title, y label, actual, desired) of one panel of `tracking.svg`.
+type Panel = (String, &'static str, Vec<(f64, f64)>, Vec<(f64, f64)>);
+
+/// Each equality constraint's Z = g(theta) against Z_d(t), from the recorded angles.
+fn equality_panels(run: &RunData) -> Vec<Panel> {
+    with_links!(run.scenario.links(), N => equality_panels_n::<N>(run)).unwrap_or_default()
+}
+
+fn equality_panels_n<const N: usize>(run: &RunData) -> Vec<Panel> {
+    let arm = PlanarArm::<N> { lengths: run.scenario.lengths() };
+    run.scenario
+        .equality_tasks()
+        .enumerate()
+        .map(|(i, task)| {
+            let angle = !matches!(task.function, KinematicFunction::PointCoordinate { .. });
+            let actual = run
+                .rows
+                .iter()
+                .map(|r| {
+                    let q = Joints::<N>::from_column_slice(&r.theta);
+                    (r.t, task.function.evaluate(&arm.pose(&q), &q).z)
+                })
+                .collect();
+            let desired = run.rows.iter().map(|r| (r.t, task.desired.sample(r.t).p[0])).collect();
+            let title = format!("{}: equality constraint Z{}, {}", run.scenario.name, i + 1, task.function);
+            (title, if angle { "Z (rad)" } else { "Z (m)" }, actual, desired)
+        })
+        .collect()
+}
+
 /// The end-effector coordinate (or path radius) against its desired value, like the
-/// paper's Figures 4b-7b.
+/// paper's Figures 4b-7b; then each equality constraint's Z against Z_d.
 pub fn tracking(run: &RunData, file: &Path) -> Result<PathBuf, ReportError> {
     let e = draw_err(file);
-    let root = SVGBackend::new(file, (900, 640)).into_drawing_area();
+    let equalities = equality_panels(run);
+    let end_effector = if circular(run).is_some() { 1 } else { 2 };
+    let height = 320 * (end_effector + equalities.len()).max(2) as u32;
+    let root = SVGBackend::new(file, (900, height)).into_drawing_area();
     root.fill(&WHITE).map_err(&e)?;
     let t_end = run.rows.last().map_or(0.0, |r| r.t);
     let name = &run.scenario.name;
-    // (title, y label, actual, desired) per panel.
-    type Panel = (String, &'static str, Vec<(f64, f64)>, Vec<(f64, f64)>);
-    let panels: Vec<Panel> = match circular(run) {
+    let mut panels: Vec<Panel> = match circular(run) {
         Some((c, _)) => {
             let radius = |p: [f64; 2]| (Vec2::from(p) - c).norm();
             vec![(
@@ -291,6 +324,7 @@ pub fn tracking(run: &RunData, file: &Path) -> Result<PathBuf, ReportError> {
             })
             .collect(),
     };
+    panels.extend(equalities);
     let areas = root.split_evenly((panels.len(), 1));
     for (area, (title, y_desc, actual, desired)) in areas.iter().zip(panels) {
         let y = range(actual.iter().chain(&desired).map(|p| p.1));

@@ -1,0 +1,130 @@
+//! Equality constraints and joint limits (issue 14) through `supervisor start`: the
+//! three scenarios in all three modes, lockstep identical to in-process and replayed bit
+//! for bit, their errors and margins in `summary.json`, and an abort that names an
+//! equality constraint among the active set.
+
+mod common;
+
+use common::*;
+use std::process::Command;
+
+const SCENARIOS: [&str; 3] = ["wrap-oriented", "elbow", "limits"];
+
+#[test]
+fn lockstep_runs_are_bit_identical_to_in_process_and_replay_bit_for_bit() {
+    let tmp = tempfile::tempdir().unwrap();
+    for name in SCENARIOS {
+        let (a, b) = (tmp.path().join(format!("{name}-lockstep")), tmp.path().join(format!("{name}-ip")));
+        let lockstep = start(&[name, "--mode", "lockstep"], &a);
+        assert!(lockstep.status.success(), "{name}: {}", stderr(&lockstep));
+        assert!(start(&[name, "--mode", "in-process"], &b).status.success());
+        let read = |d: &std::path::Path| std::fs::read(d.join("trajectory.csv")).unwrap();
+        assert!(read(&a) == read(&b), "{name}: lockstep and in-process trajectories differ");
+        let (s, t) = (summary(&a), summary(&b));
+        assert_eq!(s["completed"], true, "{name}");
+        assert_eq!(s["equality_constraints"], t["equality_constraints"], "{name}");
+        assert_eq!(s["joint_limit_margins_rad"], t["joint_limit_margins_rad"], "{name}");
+        assert!(shm_files_of(s["run_id"].as_str().unwrap()).is_empty(), "{name} left files in /dev/shm");
+        // The controller's law, re-run on every recorded state, gives every torque.
+        let o = Command::new(SUPERVISOR).arg("replay").arg(&b).args(["--from", "csv"]).output().unwrap();
+        assert!(o.status.success(), "{name}: {}", stderr(&o));
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(b.join("replay").join("replay.json")).unwrap())
+                .unwrap();
+        assert_eq!(r["identical"], true, "{name}: {r}");
+    }
+}
+
+#[test]
+fn summaries_give_each_equality_error_and_each_joint_margin() {
+    let tmp = tempfile::tempdir().unwrap();
+    for name in SCENARIOS {
+        let dir = tmp.path().join(name);
+        assert!(start(&[name, "--mode", "in-process"], &dir).status.success(), "{name}");
+        let s = summary(&dir);
+        assert_eq!(s["completed"], true, "{name}: {s}");
+        assert!(s["max_active_constraints"].as_u64().unwrap() <= 2, "{name}");
+        let equalities = s["equality_constraints"].as_array().cloned().unwrap_or_default();
+        match name {
+            "wrap-oriented" | "elbow" => {
+                assert_eq!(equalities.len(), 1, "{name}: {s}");
+                let e = &equalities[0];
+                let (function, unit) = if name == "elbow" {
+                    ("link 1's y at 1 m", "m")
+                } else {
+                    ("link 4's absolute angle", "rad")
+                };
+                assert_eq!((e["function"].as_str(), e["unit"].as_str()), (Some(function), Some(unit)));
+                let (max, rms) = (e["error_max"].as_f64().unwrap(), e["error_rms"].as_f64().unwrap());
+                // Tracked, not merely reported: within a few hundredths.
+                assert!(0.0 < rms && rms <= max && max < 0.05, "{name}: {e}");
+                assert!(s.get("joint_limit_margins_rad").is_none(), "{name}: no limits");
+                // Held while the end-effector still tracks X_d.
+                assert!(s["tracking_error_rms_m"].as_f64().unwrap() < 0.02, "{name}: {s}");
+                // And drawn: Z against Z_d, below the end-effector's panels.
+                let svg = std::fs::read_to_string(dir.join("tracking.svg")).unwrap();
+                let title = format!("equality constraint Z1, {}", function.replace('\'', "&apos;"));
+                assert!(svg.contains(&title), "{name}: no panel `{title}`");
+            }
+            _ => {
+                assert!(equalities.is_empty());
+                let m: Vec<f64> = s["joint_limit_margins_rad"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.as_f64().unwrap())
+                    .collect();
+                assert_eq!(m.len(), 4);
+                // Joint 1 comes into its 0.1 rad layer and stays inside its range; the
+                // free wrap passes the limit (controller/tests/equality.rs).
+                assert!(0.0 < m[0] && m[0] < 0.1, "{m:?}");
+                assert!(m[1..].iter().all(|&v| v > 0.1), "{m:?}");
+                assert!(s["min_clearance_m"].as_f64().unwrap() > 0.0, "{s}");
+            }
+        }
+    }
+}
+
+#[test]
+fn a_short_realtime_run_tracks_its_equality() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = shortened("elbow", 1.0, tmp.path());
+    let mut out = tmp.path().join("rt");
+    let o = unless_halted_core_stall(
+        |attempt| {
+            out = tmp.path().join(format!("rt-{attempt}"));
+            start(&[scenario.to_str().unwrap()], &out)
+        },
+        |o| o,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = summary(&out);
+    assert_eq!((s["mode"].as_str(), s["completed"].as_bool()), (Some("realtime"), Some(true)), "{s}");
+    let e = &s["equality_constraints"][0];
+    assert_eq!(e["function"], "link 1's y at 1 m");
+    assert!(e["error_max"].as_f64().unwrap() < 0.05, "{e}");
+}
+
+/// wrap-oriented with a disk on its first two links at the start: its equality and
+/// two obstacle constraints make c = 3 > r = 2, and the abort names all three.
+#[test]
+fn an_abort_names_the_equality_among_the_active_set() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/wrap-oriented.toml"))
+            .unwrap()
+            + "\n[[disk]]\ncentre = { offset = [0.3, -0.3] }\nradius_m = 0.05\nsoi_radius_m = 0.5\n";
+    let file = tmp.path().join("crowded.toml");
+    std::fs::write(&file, text).unwrap();
+    for mode in ["in-process", "lockstep"] {
+        let dir = tmp.path().join(mode);
+        let o = start(&[file.to_str().unwrap(), "--mode", mode], &dir);
+        assert!(!o.status.success(), "{mode}: an abort is a failure");
+        let s = summary(&dir);
+        let why = s["abort_reason"].as_str().unwrap();
+        assert!(why.starts_with("c > r: "), "{mode}: {why}");
+        assert!(why.contains("link 4's absolute angle held"), "{mode}: {why}");
+        assert!(why.contains("link 1 in obstacle 2's SOI"), "{mode}: {why}");
+        assert_eq!(s["abort_time_s"], 0.0, "{mode}");
+    }
+}
