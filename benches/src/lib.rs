@@ -3,6 +3,7 @@
 
 pub mod conditions;
 pub mod floors;
+pub mod optimality;
 
 use arm_model::links::{Kinematics, LinkSegments};
 use arm_model::obstacle::Obstacle;
