@@ -16,7 +16,7 @@ fn main() {
         ("wrap-oriented", "wrap's circle, orientation held"),
         ("elbow", "line, elbow height held"),
     ];
-    println!("| task | c / r | method | KE integral (J s) | ratio | from 1 s on (J s) | ratio | max |X - X_d| after 1 s (mm) | max |Z - Z_d| after 1 s |");
+    println!("| task | c / r | method | KE integral (J s) | ratio | from 1 s on (J s) | ratio | X error max after 1 s (mm) | Z error max after 1 s |");
     println!("|---|---|---|---|---|---|---|---|---|");
     for (name, task) in tasks {
         let s = Scenario::resolve(name).expect("a shipped scenario");

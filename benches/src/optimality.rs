@@ -68,7 +68,7 @@ pub fn run<const N: usize>(s: &Scenario, method: Method) -> EnergyRun {
     let mut q = Joints::<N>::from_column_slice(&s.arm.theta0);
     let mut qd = Joints::<N>::zeros();
     let mut ctl = ConfigurationController::<N>::from_scenario(s);
-    let mut sim = Simulator::at_rest(dynamics.clone(), q);
+    let mut sim = Simulator::at_rest(dynamics, q);
     let dt = s.period_s;
     let mut out =
         EnergyRun { integral_j_s: 0.0, integral_after_1s_j_s: 0.0, error_max_m: 0.0, z_error_max: 0.0 };
