@@ -68,18 +68,19 @@ pub struct LinkObstacle<const N: usize, const D: usize = 2> {
     pub clearance: f64,
 }
 
-impl<const N: usize, const D: usize> LinkObstacle<N, D> {
-    /// Active in the sense of (20): counted and inside the SOI.
-    #[inline]
-    pub fn is_active(&self) -> bool {
-        self.counted && self.g < 0.0
-    }
+/// An inequality constraint g >= 0 of (13): an obstacle's SOI, a joint limit's layer.
+/// Its error and rate are those of (21)-(22), zero while it is inactive.
+pub trait Inequality {
+    /// Active in the sense of (20).
+    fn is_active(&self) -> bool;
+    fn g(&self) -> f64;
+    fn g_dot(&self) -> f64;
 
     /// E_c, (21): the depth inside the SOI. Zero when inactive, (13).
     #[inline]
-    pub fn error(&self) -> f64 {
+    fn error(&self) -> f64 {
         if self.is_active() {
-            -self.g
+            -self.g()
         } else {
             0.0
         }
@@ -87,12 +88,28 @@ impl<const N: usize, const D: usize> LinkObstacle<N, D> {
 
     /// dE_c = -dg/dt, (22). Zero when inactive, (13).
     #[inline]
-    pub fn error_rate(&self) -> f64 {
+    fn error_rate(&self) -> f64 {
         if self.is_active() {
-            -self.g_dot
+            -self.g_dot()
         } else {
             0.0
         }
+    }
+}
+
+impl<const N: usize, const D: usize> Inequality for LinkObstacle<N, D> {
+    /// Counted, and inside the SOI.
+    #[inline]
+    fn is_active(&self) -> bool {
+        self.counted && self.g < 0.0
+    }
+    #[inline]
+    fn g(&self) -> f64 {
+        self.g
+    }
+    #[inline]
+    fn g_dot(&self) -> f64 {
+        self.g_dot
     }
 }
 

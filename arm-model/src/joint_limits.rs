@@ -6,6 +6,7 @@
 //! is then one more row of J_c, (13)-(14): g = (theta - min) - layer for the lower
 //! limit, g = (max - theta) - layer for the upper, with E_c = -g and the row +-e_i.
 
+pub use crate::constraints::Inequality;
 use crate::scenario::{bad, positive, Check, Num, MAX_ABS_THETA0_RAD};
 use crate::Joints;
 use serde::Deserialize;
@@ -146,31 +147,19 @@ pub struct LimitTerm {
     pub sign: f64,
 }
 
-impl LimitTerm {
-    /// Active in the sense of (20): inside the layer.
+impl Inequality for LimitTerm {
+    /// Inside the layer.
     #[inline]
-    pub fn is_active(&self) -> bool {
+    fn is_active(&self) -> bool {
         self.g < 0.0
     }
-
-    /// E_c, (21): the depth inside the layer; zero when inactive, (13).
     #[inline]
-    pub fn error(&self) -> f64 {
-        if self.is_active() {
-            -self.g
-        } else {
-            0.0
-        }
+    fn g(&self) -> f64 {
+        self.g
     }
-
-    /// dE_c = -dg/dt; zero when inactive, (13).
     #[inline]
-    pub fn error_rate(&self) -> f64 {
-        if self.is_active() {
-            -self.g_dot
-        } else {
-            0.0
-        }
+    fn g_dot(&self) -> f64 {
+        self.g_dot
     }
 }
 

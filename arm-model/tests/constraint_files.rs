@@ -2,7 +2,7 @@
 //! scenarios read as their comments say, and each bad value names its field.
 
 use arm_model::equality::KinematicFunction;
-use arm_model::joint_limits::Side;
+use arm_model::joint_limits::{Inequality, Side};
 use arm_model::scenario::{Scenario, ScenarioError};
 use arm_model::spatial_scenario::{SpatialScenario, DEFAULT_LIMIT_LAYER_RAD};
 use arm_model::Joints;

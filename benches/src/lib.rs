@@ -57,6 +57,8 @@ pub fn four_constraint_case(
 
 #[cfg(test)]
 mod tests {
+    use arm_model::constraints::Inequality;
+
     #[test]
     fn the_benchmarked_case_has_two_active_constraints() {
         let (mut ctl, q, qd, obstacles) = super::two_constraint_case();

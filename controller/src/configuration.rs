@@ -9,7 +9,7 @@
 //! T = J_e' F_e + J_c' F_c.
 
 use crate::adaptive::{AdaptiveLaw, Sample};
-use arm_model::constraints::{link_obstacle_pairs, Pairs, SoiGrowth};
+use arm_model::constraints::{link_obstacle_pairs, Inequality, Pairs, SoiGrowth};
 pub use arm_model::equality::{EqualityTask, MAX_EQUALITIES};
 use arm_model::joint_limits::{JointLimits, Side};
 use arm_model::kinematics::PlanarArm;
@@ -60,8 +60,9 @@ pub struct ConfigurationController<const N: usize, const D: usize = 2, K = Plana
     equalities: ArrayVec<(EqualityTask, AdaptiveLaw<1>), MAX_EQUALITIES>,
     /// Joint limits, kept as inequality constraints with the constraint gains.
     limits: Option<JointLimits<N>>,
-    /// One adaptive state per joint while its limit is active, and which limit.
-    limit_law: [Option<(Side, AdaptiveLaw<1>)>; N],
+    /// One adaptive state per joint while its limit is active, and which limit it is.
+    limit_law: [Option<AdaptiveLaw<1>>; N],
+    limit_side: [Side; N],
 }
 
 impl ControllerSettings {
@@ -114,6 +115,7 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> ConfigurationControlle
             equalities: ArrayVec::new(),
             limits: None,
             limit_law: [None; N],
+            limit_side: [Side::Lower; N],
         }
     }
 
@@ -191,40 +193,48 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> ConfigurationControlle
         }
         // Every equality constraint is always active: each takes a degree of redundancy.
         let mut active = self.equalities.len();
+        let gains = &self.settings.constraint;
         for p in &self.pairs {
-            let slot = &mut self.constraint[p.link][p.obstacle];
-            if !p.is_active() {
-                *slot = None;
-                continue;
+            if let Some(f_c) = inequality_force(&mut self.constraint[p.link][p.obstacle], p, gains, period) {
+                active += 1;
+                tau += p.jacobian.transpose() * f_c;
             }
-            active += 1;
-            let law = slot.get_or_insert_with(AdaptiveLaw::new);
-            let s = Sample::feedback(Vector1::new(p.error()), Vector1::new(p.error_rate()));
-            let f_c = law.force(&self.settings.constraint, &s, period)[0];
-            tau += p.jacobian.transpose() * f_c;
         }
 
         // Joint limits, the same inequality law: the row is +-e_j, so (11) adds the
         // force to joint j's torque alone.
         if let Some(limits) = &self.limits {
-            for (j, slot) in self.limit_law.iter_mut().enumerate() {
+            for j in 0..N {
                 let term = limits.term(j, q, qd);
-                if !term.is_active() {
-                    *slot = None;
-                    continue;
+                // A law belongs to one limit: the other side's starts afresh.
+                if self.limit_side[j] != term.side {
+                    (self.limit_law[j], self.limit_side[j]) = (None, term.side);
                 }
-                active += 1;
-                // A law belongs to one limit: crossing to the other side starts afresh.
-                if slot.is_some_and(|(side, _)| side != term.side) {
-                    *slot = None;
+                if let Some(f_c) = inequality_force(&mut self.limit_law[j], &term, gains, period) {
+                    active += 1;
+                    tau[j] += term.sign * f_c;
                 }
-                let (_, law) = slot.get_or_insert_with(|| (term.side, AdaptiveLaw::new()));
-                let s = Sample::feedback(Vector1::new(term.error()), Vector1::new(term.error_rate()));
-                tau[j] += term.sign * law.force(&self.settings.constraint, &s, period)[0];
             }
         }
         ControlOutput { tau, active, x: tip, x_d: desired.p }
     }
+}
+
+/// One inequality constraint's force, (13)-(14): its own scalar law's, started from zero
+/// when it becomes active; `None`, and the law dropped, while it is not.
+fn inequality_force(
+    law: &mut Option<AdaptiveLaw<1>>,
+    constraint: &impl Inequality,
+    gains: &AdaptiveGains,
+    period: f64,
+) -> Option<f64> {
+    if !constraint.is_active() {
+        *law = None;
+        return None;
+    }
+    let law = law.get_or_insert_with(AdaptiveLaw::new);
+    let s = Sample::feedback(Vector1::new(constraint.error()), Vector1::new(constraint.error_rate()));
+    Some(law.force(gains, &s, period)[0])
 }
 
 /// The torque that brings the arm to rest: pure joint damping.

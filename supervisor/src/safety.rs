@@ -5,7 +5,7 @@
 //! controller uses, so the two can never disagree about what "active" means.
 
 use arm_model::constraints::{
-    active_count, link_clearances, link_obstacle_pairs, min_clearance, Pairs, SoiGrowth,
+    active_count, link_clearances, link_obstacle_pairs, min_clearance, Inequality, Pairs, SoiGrowth,
 };
 use arm_model::equality::{EqualityTask, KinematicFunction, MAX_EQUALITIES};
 use arm_model::joint_limits::{JointLimits, Side};
