@@ -128,3 +128,40 @@ fn an_abort_names_the_equality_among_the_active_set() {
         assert_eq!(s["abort_time_s"], 0.0, "{mode}");
     }
 }
+
+/// A spatial arm holds an equality too: panda-wrap with the elbow's height (joint 4's
+/// origin) held where it starts, a degree of the Panda's r = 4, in-process and lockstep
+/// alike; its URDF limits are constraints all the while.
+#[test]
+fn the_panda_holds_its_elbow_height_while_it_tracks_the_circle() {
+    use arm_model::equality::KinematicFunction;
+    use arm_model::links::Kinematics;
+    use arm_model::spatial_scenario::SpatialScenario;
+    let tmp = tempfile::tempdir().unwrap();
+    let source = shortened("panda-wrap", 6.0, tmp.path());
+    let s = SpatialScenario::load(&source).unwrap();
+    let arm = s.spatial_arm::<7>().unwrap();
+    let q0 = s.theta0::<7>();
+    let elbow = KinematicFunction::PointCoordinate { link: 3, alpha: 0.0, axis: 2 };
+    let z0 = elbow.evaluate(&arm.pose(&q0), &q0).z;
+    let text = std::fs::read_to_string(&source).unwrap()
+        + &format!("\n[[equality]]\npoint = {{ link = 4, alpha_m = 0.0, axis = \"z\" }}\ndesired = {{ offset = [{z0}] }}\n");
+    std::fs::write(&source, text).unwrap();
+    let (a, b) = (tmp.path().join("ip"), tmp.path().join("lockstep"));
+    assert!(start(&[source.to_str().unwrap(), "--mode", "in-process"], &a).status.success());
+    let o = start(&[source.to_str().unwrap(), "--mode", "lockstep"], &b);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let read = |d: &std::path::Path| std::fs::read(d.join("trajectory.csv")).unwrap();
+    assert!(read(&a) == read(&b), "lockstep and in-process rows differ");
+    let s = summary(&a);
+    assert_eq!(s["completed"], true, "{s}");
+    let e = &s["equality_constraints"][0];
+    println!("elbow: {e}; end-effector after 1 s: {} m", s["tracking_error_max_after_1s_m"]);
+    assert_eq!(e["function"], "link 4's z at 0 m");
+    assert!(e["error_max"].as_f64().unwrap() < 0.02, "the elbow is held: {e}");
+    assert!(s["tracking_error_max_after_1s_m"].as_f64().unwrap() < 0.05, "{s}");
+    let margins = s["joint_limit_margins_rad"].as_array().unwrap();
+    assert_eq!(margins.len(), 7);
+    assert!(margins.iter().all(|m| m.as_f64().unwrap() > 0.0), "{margins:?}");
+    assert_eq!(summary(&b)["equality_constraints"], s["equality_constraints"]);
+}
