@@ -262,8 +262,8 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
 }
 
-/// (title, y label, actual, desired) of one panel of `tracking.svg`.
-type Panel = (String, &'static str, Vec<(f64, f64)>, Vec<(f64, f64)>);
+/// (title, y label, actual, desired) of one panel of value against time.
+pub type Panel = (String, &'static str, Vec<(f64, f64)>, Vec<(f64, f64)>);
 
 /// Each equality constraint's Z = g(theta) against Z_d(t), from the recorded angles.
 fn equality_panels(run: &RunData) -> Vec<Panel> {
@@ -276,7 +276,6 @@ fn equality_panels_n<const N: usize>(run: &RunData) -> Vec<Panel> {
         .equality_tasks()
         .enumerate()
         .map(|(i, task)| {
-            let angle = !matches!(task.function, KinematicFunction::PointCoordinate { .. });
             let actual = run
                 .rows
                 .iter()
@@ -286,21 +285,27 @@ fn equality_panels_n<const N: usize>(run: &RunData) -> Vec<Panel> {
                 })
                 .collect();
             let desired = run.rows.iter().map(|r| (r.t, task.desired.sample(r.t).p[0])).collect();
-            let title = format!("{}: equality constraint Z{}, {}", run.scenario.name, i + 1, task.function);
-            (title, if angle { "Z (rad)" } else { "Z (m)" }, actual, desired)
+            equality_panel(&run.scenario.name, i, &task.function, actual, desired)
         })
         .collect()
+}
+
+/// The panel of a run's equality constraint `i` (0-based): Z against Z_d over time.
+pub fn equality_panel(
+    scenario: &str,
+    i: usize,
+    function: &KinematicFunction,
+    actual: Vec<(f64, f64)>,
+    desired: Vec<(f64, f64)>,
+) -> Panel {
+    let unit =
+        if matches!(function, KinematicFunction::PointCoordinate { .. }) { "Z (m)" } else { "Z (rad)" };
+    (format!("{scenario}: equality constraint Z{}, {function}", i + 1), unit, actual, desired)
 }
 
 /// The end-effector coordinate (or path radius) against its desired value, like the
 /// paper's Figures 4b-7b; then each equality constraint's Z against Z_d.
 pub fn tracking(run: &RunData, file: &Path) -> Result<PathBuf, ReportError> {
-    let e = draw_err(file);
-    let equalities = equality_panels(run);
-    let end_effector = if circular(run).is_some() { 1 } else { 2 };
-    let height = 320 * (end_effector + equalities.len()).max(2) as u32;
-    let root = SVGBackend::new(file, (900, height)).into_drawing_area();
-    root.fill(&WHITE).map_err(&e)?;
     let t_end = run.rows.last().map_or(0.0, |r| r.t);
     let name = &run.scenario.name;
     let mut panels: Vec<Panel> = match circular(run) {
@@ -324,8 +329,19 @@ pub fn tracking(run: &RunData, file: &Path) -> Result<PathBuf, ReportError> {
             })
             .collect(),
     };
-    panels.extend(equalities);
-    let areas = root.split_evenly((panels.len(), 1));
+    panels.extend(equality_panels(run));
+    time_panels(panels, t_end, file)
+}
+
+/// Panels of values against their desired values over `t_end` seconds, one above the
+/// other (at least two panels' height): `tracking.svg`'s, and a spatial run's
+/// equality constraints'.
+pub fn time_panels(panels: Vec<Panel>, t_end: f64, file: &Path) -> Result<PathBuf, ReportError> {
+    let e = draw_err(file);
+    let height = 320 * panels.len().max(2) as u32;
+    let root = SVGBackend::new(file, (900, height)).into_drawing_area();
+    root.fill(&WHITE).map_err(&e)?;
+    let areas = root.split_evenly((panels.len().max(1), 1));
     for (area, (title, y_desc, actual, desired)) in areas.iter().zip(panels) {
         let y = range(actual.iter().chain(&desired).map(|p| p.1));
         let mut chart = time_chart(area, &title, y_desc, t_end, y, file)?;

@@ -19,6 +19,7 @@ use crate::results::{ConstraintStats, Outcome};
 use crate::run_mcap::RunMcap;
 use crate::safety::{AbortReason, Observation, SafetyMonitor};
 use crate::supervision::Row;
+use arm_model::equality::MAX_EQUALITIES;
 use arm_model::links::Kinematics;
 use arm_model::obstacle::Obstacle;
 use arm_model::obstacle::ObstacleList;
@@ -425,6 +426,9 @@ struct SpatialFiles {
     k: u64,
     /// The configurations to draw: time and joint angles.
     drawn: Vec<(f64, Vec<f64>)>,
+    /// Each equality constraint's Z and Z_d, every `z_stride` rows, for `equalities.svg`.
+    z_series: Vec<(f64, [f64; MAX_EQUALITIES], [f64; MAX_EQUALITIES])>,
+    z_stride: u64,
     last: Option<(f64, Vec<f64>)>,
     /// Sim time of the last row.
     last_t: f64,
@@ -433,6 +437,11 @@ struct SpatialFiles {
     encoder: Encoder,
     live: Option<LiveFeed>,
 }
+
+/// A spatial run's picture of its equality constraints, Z against Z_d (when it has any).
+pub const EQUALITIES_SVG: &str = "equalities.svg";
+/// Points of each equality constraint drawn there.
+const Z_POINTS: usize = 2000;
 
 /// How often the rows written so far reach the file: a run killed midway keeps them.
 const FLUSH_INTERVAL: std::time::Duration = std::time::Duration::from_millis(250);
@@ -470,6 +479,10 @@ impl SpatialFiles {
             stride: (s.cycles() / 29).max(1),
             k: 0,
             drawn: Vec::new(),
+            // At most Z_POINTS points of each equality constraint over the planned run,
+            // and room now for those and a braking tail's.
+            z_series: Vec::with_capacity(if s.equality.is_empty() { 0 } else { Z_POINTS + Z_POINTS / 2 }),
+            z_stride: s.cycles().div_ceil(Z_POINTS as u64).max(1),
             last: None,
             last_t: 0.0,
         })
@@ -481,6 +494,9 @@ impl SpatialFiles {
         }
         if self.k.is_multiple_of(self.stride) {
             self.drawn.push((r.t, r.q.to_vec()));
+        }
+        if self.k.is_multiple_of(self.z_stride) && self.z_series.len() < self.z_series.capacity() {
+            self.z_series.push((r.t, r.seen.z, r.seen.z_d));
         }
         self.last = Some((r.t, r.q.to_vec()));
         self.k += 1;
@@ -579,6 +595,19 @@ impl SpatialFiles {
             desired: &desired,
         };
         report::spatial_figures::projections(&picture, &self.dir.join("configurations.svg"))?;
+        let panels: Vec<_> = s
+            .equality_tasks()
+            .take(MAX_EQUALITIES)
+            .enumerate()
+            .map(|(i, task)| {
+                let actual = self.z_series.iter().map(|p| (p.0, p.1[i])).collect();
+                let desired = self.z_series.iter().map(|p| (p.0, p.2[i])).collect();
+                report::figures::equality_panel(&s.name, i, &task.function, actual, desired)
+            })
+            .collect();
+        if !panels.is_empty() {
+            report::figures::time_panels(panels, self.last_t, &self.dir.join(EQUALITIES_SVG))?;
+        }
         let summary_path = self.dir.join("summary.json");
         let json = summary_json(s, outcome, stack);
         std::fs::write(&summary_path, &json).map_err(io("writing", &summary_path))?;

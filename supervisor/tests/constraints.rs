@@ -131,7 +131,7 @@ fn an_abort_names_the_equality_among_the_active_set() {
 
 /// A spatial arm holds an equality too: panda-wrap with the elbow's height (joint 4's
 /// origin) held where it starts, a degree of the Panda's r = 4, in-process and lockstep
-/// alike; its URDF limits are constraints all the while.
+/// alike, drawn in `equalities.svg`; its URDF limits are constraints all the while.
 #[test]
 fn the_panda_holds_its_elbow_height_while_it_tracks_the_circle() {
     use arm_model::equality::KinematicFunction;
@@ -164,4 +164,18 @@ fn the_panda_holds_its_elbow_height_while_it_tracks_the_circle() {
     assert_eq!(margins.len(), 7);
     assert!(margins.iter().all(|m| m.as_f64().unwrap() > 0.0), "{margins:?}");
     assert_eq!(summary(&b)["equality_constraints"], s["equality_constraints"]);
+    // Drawn in both modes: Z against Z_d.
+    for dir in [&a, &b] {
+        let svg = std::fs::read_to_string(dir.join("equalities.svg")).unwrap();
+        assert!(svg.contains("equality constraint Z1, link 4&apos;s z at 0 m"), "{}", dir.display());
+    }
+    // A spatial run without equalities draws no such picture.
+    let plain = tmp.path().join("plain");
+    assert!(start(
+        &[shortened("panda-sweep", 0.5, tmp.path()).to_str().unwrap(), "--mode", "in-process"],
+        &plain
+    )
+    .status
+    .success());
+    assert!(!plain.join("equalities.svg").exists());
 }
