@@ -5,9 +5,10 @@
 
 use crate::obstacle_input::InputStats;
 use crate::record::CycleRecord;
-use crate::safety::{AbortReason, Observation};
+use crate::safety::{AbortReason, Observation, SafetyMonitor};
 use arm_model::equality::{KinematicFunction, MAX_EQUALITIES};
-use arm_model::MAX_LINKS;
+use arm_model::scenario::Scenario;
+use arm_model::{with_links, Joints, MAX_LINKS};
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 use std::io::BufRead;
@@ -244,8 +245,8 @@ pub struct RunStats {
     pub closest: Option<Closest>,
     pub max_active: usize,
     pub peak_torque: f64,
-    /// Equality-constraint errors and joint-limit margins (not in the CSV: a summary
-    /// rebuilt from it has none).
+    /// Equality-constraint errors and joint-limit margins (not columns of the CSV: a
+    /// summary rebuilt from it sees the rows' angles through the run's scenario).
     pub constraints: ConstraintStats,
 }
 
@@ -576,6 +577,23 @@ pub fn stats_of_csv(dir: &Path) -> Result<(RunStats, CsvScan), ReadError> {
     Ok((stats, scan))
 }
 
+/// The [`ConstraintStats`] of a planar run's `trajectory.csv`, through the safety
+/// monitor of its scenario (`N` its link count), as the run's recorder kept them.
+fn constraint_stats_of_csv<const N: usize>(s: &Scenario, dir: &Path) -> Result<ConstraintStats, ReadError> {
+    let mut monitor = SafetyMonitor::<N>::of_scenario(s);
+    let limited = if s.joint_limits.is_some() { N } else { 0 };
+    let mut stats = ConstraintStats::new(s.equality_tasks().map(|e| e.function), limited);
+    let path = dir.join(TRAJECTORY_CSV);
+    let file = std::fs::File::open(&path).map_err(|e| ReadError::at(&path, e.to_string()))?;
+    read_trajectory(std::io::BufReader::new(file), |r| {
+        let (q, qd) =
+            (Joints::<N>::from_column_slice(r.theta()), Joints::<N>::from_column_slice(r.theta_dot()));
+        stats.add(r.tracking, &monitor.observe(r.t, &q, &qd, &[]));
+    })
+    .map_err(|e| ReadError::at(&path, e))?;
+    Ok(stats)
+}
+
 /// What [`rebuild_summary`] did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rebuilt {
@@ -587,7 +605,15 @@ pub struct Rebuilt {
 /// the rows of its `trajectory.csv`.
 pub fn rebuild_summary(dir: &Path) -> Result<Rebuilt, RebuildError> {
     let info = RunInfo::read(dir)?;
-    let (stats, csv) = stats_of_csv(dir)?;
+    let (mut stats, csv) = stats_of_csv(dir)?;
+    // The equality errors and limit margins are the rows' angles seen through the
+    // run's own scenario, as its supervisor saw them; a copy that cannot be read leaves
+    // them out, not the rest.
+    if let Ok(s) = Scenario::load(&dir.join(SCENARIO_TOML)) {
+        if let Some(constraints) = with_links!(s.links(), N => constraint_stats_of_csv::<N>(&s, dir)) {
+            stats.constraints = constraints?;
+        }
+    }
     let summary = Summary::supervisor_died(&info, &stats);
     summary.write(dir)?;
     Ok(Rebuilt { summary, csv })

@@ -179,3 +179,26 @@ fn the_panda_holds_its_elbow_height_while_it_tracks_the_circle() {
     .success());
     assert!(!plain.join("equalities.svg").exists());
 }
+
+/// A summary rebuilt from the rows (`supervisor report DIR`, as after a killed
+/// supervisor) gives the same equality errors and limit margins as the run's own.
+#[test]
+fn a_rebuilt_summary_keeps_the_equality_errors_and_limit_margins() {
+    let tmp = tempfile::tempdir().unwrap();
+    for name in ["elbow", "limits"] {
+        let dir = tmp.path().join(name);
+        assert!(start(&[name, "--mode", "lockstep"], &dir).status.success(), "{name}");
+        let original = summary(&dir);
+        std::fs::remove_file(dir.join("summary.json")).unwrap();
+        let o = Command::new(SUPERVISOR).arg("report").arg(&dir).output().unwrap();
+        assert!(o.status.success(), "{name}: {}", stderr(&o));
+        let rebuilt = summary(&dir);
+        assert_eq!(rebuilt["abort_reason"], "supervisor died", "{name}: rebuilt, not kept");
+        for key in ["equality_constraints", "joint_limit_margins_rad"] {
+            assert_eq!(rebuilt.get(key), original.get(key), "{name}: {key}");
+        }
+        assert!(
+            rebuilt.get("equality_constraints").is_some() || rebuilt.get("joint_limit_margins_rad").is_some()
+        );
+    }
+}
