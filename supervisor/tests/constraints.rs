@@ -89,14 +89,7 @@ fn summaries_give_each_equality_error_and_each_joint_margin() {
 fn a_short_realtime_run_tracks_its_equality() {
     let tmp = tempfile::tempdir().unwrap();
     let scenario = shortened("elbow", 1.0, tmp.path());
-    let mut out = tmp.path().join("rt");
-    let o = unless_halted_core_stall(
-        |attempt| {
-            out = tmp.path().join(format!("rt-{attempt}"));
-            start(&[scenario.to_str().unwrap()], &out)
-        },
-        |o| o,
-    );
+    let (o, out) = realtime_run(&scenario, tmp.path());
     assert!(o.status.success(), "{}", stderr(&o));
     let s = summary(&out);
     assert_eq!((s["mode"].as_str(), s["completed"].as_bool()), (Some("realtime"), Some(true)), "{s}");

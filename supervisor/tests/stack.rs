@@ -48,14 +48,7 @@ fn two_lockstep_runs_are_identical() {
 fn a_short_realtime_run_completes_with_latency_data() {
     let tmp = tempfile::tempdir().unwrap();
     let scenario = shortened("wrap", 0.5, tmp.path());
-    let mut out = tmp.path().join("rt");
-    let o = unless_halted_core_stall(
-        |attempt| {
-            out = tmp.path().join(format!("rt-{attempt}"));
-            start(&[scenario.to_str().unwrap()], &out)
-        },
-        |o| o,
-    );
+    let (o, out) = realtime_run(&scenario, tmp.path());
     assert!(o.status.success(), "{}", stderr(&o));
     let s = summary(&out);
     assert_eq!(s["mode"], "realtime");

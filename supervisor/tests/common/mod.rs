@@ -80,6 +80,18 @@ pub fn unless_halted_core_stall<T>(mut run: impl FnMut(u32) -> T, output: impl F
     }
 }
 
+/// `supervisor start SCENARIO` (realtime) into `tmp/rt-<attempt>`, unless a
+/// [`halted_core_stall`] ends it; its output and its directory.
+pub fn realtime_run(scenario: &Path, tmp: &Path) -> (Output, PathBuf) {
+    unless_halted_core_stall(
+        |attempt| {
+            let out = tmp.join(format!("rt-{attempt}"));
+            (start(&[scenario.to_str().unwrap()], &out), out)
+        },
+        |(o, _)| o,
+    )
+}
+
 /// A copy of a shipped scenario with its duration changed, in `dir`.
 pub fn shortened(name: &str, duration_s: f64, dir: &Path) -> PathBuf {
     let (text, _) = arm_model::scenario::Scenario::resolve_source(name).unwrap();
