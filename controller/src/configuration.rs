@@ -78,15 +78,12 @@ impl ControllerSettings {
 }
 
 impl<const N: usize> ConfigurationController<N> {
-    /// The controller a scenario describes; `N` must equal its link count.
-    /// Its equality constraints and joint limits with it.
+    /// The controller a scenario describes, with its equality constraints and joint
+    /// limits; `N` must equal its link count.
     pub fn from_scenario(s: &Scenario) -> Self {
         let settings = ControllerSettings::of(s.period_s, &s.controller, &s.avoidance);
-        let mut c = ConfigurationController::new(PlanarArm { lengths: s.lengths() }, s.desired, settings);
-        // A checked scenario has at most r < MAX_EQUALITIES of them.
-        c.equalities.extend(s.equality_tasks().take(MAX_EQUALITIES).map(|t| (t, AdaptiveLaw::new())));
-        c.limits = s.joint_limits();
-        c
+        ConfigurationController::new(PlanarArm { lengths: s.lengths() }, s.desired, settings)
+            .with_constraints(s.equality_tasks(), s.joint_limits())
     }
 }
 
@@ -95,10 +92,10 @@ impl<const N: usize> ConfigurationController<N, 3, SpatialArm<N>> {
     /// joint limits; `None` if `N` is not its joint count.
     pub fn from_spatial_scenario(s: &SpatialScenario) -> Option<Self> {
         let settings = ControllerSettings::of(s.period_s, &s.controller, &s.avoidance);
-        let mut c = ConfigurationController::new(s.spatial_arm::<N>()?, s.desired, settings);
-        c.equalities.extend(s.equality_tasks().take(MAX_EQUALITIES).map(|t| (t, AdaptiveLaw::new())));
-        c.limits = s.joint_limits();
-        Some(c)
+        Some(
+            ConfigurationController::new(s.spatial_arm::<N>()?, s.desired, settings)
+                .with_constraints(s.equality_tasks(), s.joint_limits()),
+        )
     }
 }
 
@@ -117,6 +114,18 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> ConfigurationControlle
             limit_law: [None; N],
             limit_side: [Side::Lower; N],
         }
+    }
+
+    /// A scenario's equality constraints (at most [`MAX_EQUALITIES`]; a checked scenario
+    /// has at most r of them) and joint limits.
+    fn with_constraints(
+        mut self,
+        tasks: impl Iterator<Item = EqualityTask>,
+        limits: Option<JointLimits<N>>,
+    ) -> Self {
+        self.equalities.extend(tasks.take(MAX_EQUALITIES).map(|t| (t, AdaptiveLaw::new())));
+        self.limits = limits;
+        self
     }
 
     /// Keeps every joint inside `limits`, as inequality constraints.

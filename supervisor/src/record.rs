@@ -11,7 +11,7 @@
 use crate::channels::{Cycle, CycleLatency, Encoder, Level};
 use crate::live::LiveFeed;
 use crate::obstacle_input::{AppliedInput, Rejection};
-use crate::results::{csv_header, csv_row, ConstraintStats, RunStats, WriteError, TRAJECTORY_CSV};
+use crate::results::{csv_header, csv_row, RunStats, WriteError, TRAJECTORY_CSV};
 use crate::run_mcap::RunMcap;
 use crate::safety::{AbortReason, Observation, SafetyMonitor};
 use arm_model::kinematics::Pose;
@@ -270,21 +270,16 @@ impl<const N: usize> Recorder<N> {
             }
             RecordTo::Nowhere => None,
         };
+        let monitor = SafetyMonitor::of_scenario(scenario);
         Ok(Recorder {
             lengths: scenario.lengths(),
             desired: scenario.desired,
-            monitor: SafetyMonitor::of_scenario(scenario),
             out: TrajectoryWriter::new(to, N)?,
             mcap,
             live,
             last_t: 0.0,
-            stats: RunStats {
-                constraints: ConstraintStats::new(
-                    scenario.equality_tasks().map(|e| e.function),
-                    if scenario.joint_limits.is_some() { N } else { 0 },
-                ),
-                ..RunStats::default()
-            },
+            stats: RunStats { constraints: monitor.constraint_stats(), ..RunStats::default() },
+            monitor,
         })
     }
 

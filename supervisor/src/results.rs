@@ -581,8 +581,7 @@ pub fn stats_of_csv(dir: &Path) -> Result<(RunStats, CsvScan), ReadError> {
 /// monitor of its scenario (`N` its link count), as the run's recorder kept them.
 fn constraint_stats_of_csv<const N: usize>(s: &Scenario, dir: &Path) -> Result<ConstraintStats, ReadError> {
     let mut monitor = SafetyMonitor::<N>::of_scenario(s);
-    let limited = if s.joint_limits.is_some() { N } else { 0 };
-    let mut stats = ConstraintStats::new(s.equality_tasks().map(|e| e.function), limited);
+    let mut stats = monitor.constraint_stats();
     let path = dir.join(TRAJECTORY_CSV);
     let file = std::fs::File::open(&path).map_err(|e| ReadError::at(&path, e.to_string()))?;
     read_trajectory(std::io::BufReader::new(file), |r| {

@@ -4,6 +4,7 @@
 //! It computes the active set from the state it sees with the same function the
 //! controller uses, so the two can never disagree about what "active" means.
 
+use crate::results::ConstraintStats;
 use arm_model::constraints::{
     active_count, link_clearances, link_obstacle_pairs, min_clearance, Inequality, Pairs, SoiGrowth,
 };
@@ -104,6 +105,12 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> SafetyMonitor<N, D, K>
 
     pub fn arm(&self) -> &K {
         &self.arm
+    }
+
+    /// An empty tally of what this monitor reports of its equalities and limits.
+    pub fn constraint_stats(&self) -> ConstraintStats {
+        let limited = if self.limits.is_some() { N } else { 0 };
+        ConstraintStats::new(self.equalities.iter().map(|(f, _)| *f), limited)
     }
 
     /// The state (q, qd) at time `t` as the policy sees it.
