@@ -1,6 +1,8 @@
 //! A counting global allocator for the no-allocation tests of the real-time path,
-//! shared by `controller/tests/no_allocation.rs`, `plant/tests/no_allocation.rs` and
-//! `benches/tests/no_allocation.rs` (each includes this file with `#[path]`).
+//! shared by `controller/tests/no_allocation.rs`, `plant/tests/no_allocation.rs`,
+//! `benches/tests/no_allocation.rs` and `transport/tests/wait.rs` (each crate's
+//! `tests/main.rs` includes this file with `#[path]`). It is the allocator of every test
+//! in that binary; each test reads only its own thread's count.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;

@@ -1,5 +1,5 @@
 //! Trajectories (paths in time) for the desired end-effector and for obstacles, in the
-//! plane or in space (`D` = 2 or 3), in three kinds (SPEC section 12): the paper's
+//! plane or in space (`D` = 2 or 3), in three kinds (README.md, "Scenarios"): the paper's
 //! `offset + a sin(wt) + b cos(wt)` per axis, constant velocity (`start + velocity t`),
 //! and piecewise-linear waypoints `[t, x, y(, z)]` that hold the last. Each gives exact
 //! position, velocity and acceleration for the controller's feedforward.

@@ -175,7 +175,7 @@ pub enum OnExpiry {
     Remove,
 }
 
-/// Obstacles from outside the run, on the obstacle input service (SPEC section 12).
+/// Obstacles from outside the run, on the obstacle input service (docs/obstacle-input.md).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObstacleInputSpec {
@@ -221,6 +221,35 @@ pub struct Scenario {
     /// Each joint's range, kept as inequality constraints.
     #[serde(default)]
     pub joint_limits: Option<JointLimitSpec>,
+    #[serde(default)]
+    pub safety: Safety,
+}
+
+/// The loosest miss tolerance a scenario may declare, cycles. It equals the wire
+/// contract's `ipc_types::contract::MAX_MISSED_LIMIT` (a supervisor test keeps them
+/// equal; this crate has no IPC in it).
+pub const MAX_MISSED_CYCLES: u32 = 100;
+
+/// `[safety]`: how the run treats a torque that does not come.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Safety {
+    /// The run's miss tolerance: the driver holds the last good torque for up to this
+    /// many cycles in a row, then makes a safe stop. `None`: the stack's default (or
+    /// `--max-missed`).
+    pub max_missed_cycles: Option<u32>,
+}
+
+impl Safety {
+    pub(crate) fn check(&self) -> Check {
+        match self.max_missed_cycles {
+            Some(n) if n > MAX_MISSED_CYCLES => bad(
+                "safety.max_missed_cycles".into(),
+                &format!("{n} cycles; at most {MAX_MISSED_CYCLES} (past it the heartbeat rule stops the arm anyway)"),
+            ),
+            _ => Ok(()),
+        }
+    }
 }
 
 fn default_period() -> f64 {
@@ -463,7 +492,7 @@ impl Scenario {
                 return ScenarioError::Invalid {
                     file: file.to_string(),
                     field: "arm.urdf".into(),
-                    problem: "names a URDF: this is a spatial arm's scenario (SPEC section 13); read it with \
+                    problem: "names a URDF: this is a spatial arm's scenario (docs/architecture.md, \"Spatial arms\"); read it with \
                               `SpatialScenario` (`supervisor start` and the stack's processes tell the two apart)"
                         .into(),
                 };
@@ -577,6 +606,7 @@ impl Scenario {
         self.desired_within_reach()?;
         self.controller.check()?;
         self.avoidance.check()?;
+        self.safety.check()?;
         if self.obstacle_count() > MAX_OBSTACLES {
             return bad(
                 "disk".into(),

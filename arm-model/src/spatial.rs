@@ -1,7 +1,8 @@
-//! Kinematics of a spatial serial arm of revolute joints (SPEC section 13, item 2):
-//! where any point of any link is, and its position Jacobian, for any n up to 8. The
-//! chain is described as URDF describes one: each joint sits at a fixed transform (its
-//! `<origin xyz rpy>`) in its parent link's frame and turns about its own `<axis>`.
+//! Kinematics of a spatial serial arm of revolute joints (docs/architecture.md,
+//! "Spatial arms", item 2): where any point of any link is, and its position Jacobian,
+//! for any n up to 8. The chain is described as URDF describes one: each joint sits at
+//! a fixed transform (its `<origin xyz rpy>`) in its parent link's frame and turns
+//! about its own `<axis>`.
 //!
 //! The planar arm of the paper is the special case of joints about z, each at the end
 //! of the link before ([`Chain::planar`]); the tests check that this module gives the

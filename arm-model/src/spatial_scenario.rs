@@ -1,8 +1,8 @@
-//! Scenario files of spatial arms (SPEC section 13): an arm from its URDF with a radius
-//! per link (capsules), gravity and whether the driver compensates it, a desired
-//! end-effector path in 3-D, spheres and axis-aligned boxes. The gains, the avoidance
-//! settings and every bound are those of planar scenarios ([`crate::scenario`]), checked
-//! by the same functions; a bad file names the field.
+//! Scenario files of spatial arms (docs/architecture.md, "Spatial arms", item 6): an arm
+//! from its URDF with a radius per link (capsules), gravity and whether the driver
+//! compensates it, a desired end-effector path in 3-D, spheres and axis-aligned boxes.
+//! The gains, the avoidance settings and every bound are those of planar scenarios
+//! ([`crate::scenario`]), checked by the same functions; a bad file names the field.
 //!
 //! ```toml
 //! [arm]
@@ -21,7 +21,8 @@ use crate::obstacle::{Obstacle, ObstacleList};
 use crate::path::Trajectory;
 use crate::scenario::{
     bad, check_guard, check_path, check_timing, nonneg, positive, symmetric, Avoidance, Ball, Check,
-    ControllerGains, Num, ScenarioError, MAX_BOUNDARY_LAYER_M, MAX_FRICTION_NMS, MAX_RECTANGLE_SIDE_M,
+    ControllerGains, Num, Safety, ScenarioError, MAX_BOUNDARY_LAYER_M, MAX_FRICTION_NMS,
+    MAX_RECTANGLE_SIDE_M,
 };
 use crate::spatial::{SpatialArm, Vec3};
 use crate::urdf::{UrdfArm, UrdfError};
@@ -61,7 +62,8 @@ pub struct SpatialArmSpec {
     #[serde(default)]
     pub gravity_m_s2: [f64; 3],
     /// Whether the driver adds its own gravity compensation to the commanded torque, as
-    /// torque-controlled research arms do (SPEC section 13). On unless switched off.
+    /// torque-controlled research arms do (docs/architecture.md, "Spatial arms", item 5).
+    /// On unless switched off.
     #[serde(default = "yes")]
     pub gravity_compensation: bool,
 }
@@ -107,6 +109,8 @@ struct SpatialFile {
     equality: Vec<EqualitySpec>,
     #[serde(default)]
     joint_limits: Option<JointLimitSpec>,
+    #[serde(default)]
+    safety: Safety,
 }
 
 fn default_period() -> f64 {
@@ -133,6 +137,7 @@ pub struct SpatialScenario {
     /// The boundary layer of the URDF's joint limits, which are always kept as
     /// constraints (the default layer if `None`).
     pub joint_limits: Option<JointLimitSpec>,
+    pub safety: Safety,
 }
 
 /// The spatial scenarios shipped in `scenarios/`, and the arms they name.
@@ -313,6 +318,7 @@ impl SpatialScenario {
             boxes: f.boxes,
             equality: f.equality,
             joint_limits: f.joint_limits,
+            safety: f.safety,
         };
         s.validate().map_err(invalid)?;
         Ok(s)
@@ -444,6 +450,7 @@ impl SpatialScenario {
         self.desired_within_reach()?;
         self.controller.check()?;
         self.avoidance.check()?;
+        self.safety.check()?;
         let obstacles = self.sphere.len() + self.boxes.len();
         if obstacles > MAX_OBSTACLES {
             return bad("sphere".into(), &format!("{obstacles} obstacles in all; at most {MAX_OBSTACLES}"));

@@ -1,8 +1,9 @@
-//! An arm from its URDF (SPEC section 13, item 1): the serial chain of revolute,
-//! continuous and fixed joints from the root link to a named tip link, with each moving
-//! link's inertial and each joint's limits. A fixed joint is folded into what follows
-//! it: its transform into the next joint's origin (or the tip's), its child link's
-//! inertial into the moving link it is fixed to (by the parallel-axis theorem).
+//! An arm from its URDF (docs/architecture.md, "Spatial arms", item 1): the serial
+//! chain of revolute, continuous and fixed joints from the root link to a named tip
+//! link, with each moving link's inertial and each joint's limits. A fixed joint is
+//! folded into what follows it: its transform into the next joint's origin (or the
+//! tip's), its child link's inertial into the moving link it is fixed to (by the
+//! parallel-axis theorem).
 
 use crate::spatial::{Chain, Revolute, Vec3};
 use nalgebra::{Isometry3, Matrix3, Translation3, Unit, UnitQuaternion};

@@ -1,5 +1,6 @@
 //! Scenario values that would hang a run or exhaust memory are errors that name the
-//! file and the field (SPEC section 7); values inside the bounds still load.
+//! file and the field (docs/architecture.md, "Faults and bad input"); values inside the
+//! bounds still load.
 
 use arm_model::scenario::{Scenario, ScenarioError, MAX_CYCLES, MAX_DURATION_S};
 
@@ -181,7 +182,7 @@ fn a_link_of_1e308_m_is_named_with_its_value_in_short() {
 
 const CLOSING: &str = include_str!("../../scenarios/closing-disks.toml");
 
-/// Bad paths of every kind name their field (SPEC section 12).
+/// Bad paths of every kind name their field (README.md, "Scenarios").
 #[test]
 fn bad_paths_name_their_field() {
     let first = "centre = { start = [0.5, 1.3], velocity = [0.0, -0.25] }";

@@ -1,5 +1,6 @@
-//! Spatial scenario files (SPEC section 13): the shipped ones load with their URDF, a
-//! file finds its URDF beside it, and each kind of bad value names the field.
+//! Spatial scenario files (docs/architecture.md, "Spatial arms", item 6): the shipped
+//! ones load with their URDF, a file finds its URDF beside it, and each kind of bad
+//! value names the field.
 
 use arm_model::scenario::{Scenario, ScenarioError};
 use arm_model::spatial_scenario::{builtin_spatial_names, SpatialScenario};

@@ -1,8 +1,9 @@
-//! SPEC section 10: one controller step (4 links, 2 active constraints; target median
-//! <= 1 us), one plant step, and a whole in-process `wrap` run (as a multiple of real
-//! time: 14 s of simulated time divided by the measured time). SPEC section 13: one
-//! controller step of a spatial arm (the Panda, 7 joints, 4 active constraints; target
-//! median <= 2 us) and its plant step (RK4 over Newton-Euler with gravity, compensated).
+//! The speed targets of docs/architecture.md, "Performance targets": one controller step
+//! (4 links, 2 active constraints; target median <= 1 us), one plant step, and a whole
+//! in-process `wrap` run (as a multiple of real time: 14 s of simulated time divided by
+//! the measured time); and one controller step of a spatial arm (the Panda, 7 joints, 4
+//! active constraints; target median <= 2 us) and its plant step (RK4 over Newton-Euler
+//! with gravity, compensated).
 //!
 //! `cargo bench -p benches --bench control_loop`
 

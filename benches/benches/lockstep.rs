@@ -1,10 +1,10 @@
-//! SPEC section 10: lockstep `wrap`, three processes, 14 000 cycles, the whole run from
-//! spawn to exit, pictures included; target at least 100x faster than real time
-//! (140 ms). Each sample is one `supervisor start wrap --mode lockstep` through the
-//! same library function the binary calls: spawning plant and controller, waiting for
-//! them, cycling, stopping them, cleaning up, and writing `trajectory.csv`,
-//! `summary.json`, the latency histograms, the SVG pictures and `index.html` into a
-//! fresh results directory.
+//! Lockstep `wrap`, three processes, 14 000 cycles, the whole run from spawn to exit,
+//! pictures included; target at least 100x faster than real time (140 ms;
+//! docs/architecture.md, "Performance targets"). Each sample is one
+//! `supervisor start wrap --mode lockstep` through the same library function the binary
+//! calls: spawning plant and controller, waiting for them, cycling, stopping them,
+//! cleaning up, and writing `trajectory.csv`, `summary.json`, the latency histograms,
+//! the SVG pictures and `index.html` into a fresh results directory.
 //!
 //! `cargo build --release && cargo bench -p benches --bench lockstep`
 //! (the bench starts the release `plant` and `controller` binaries).
@@ -43,6 +43,8 @@ fn lockstep_wrap(c: &mut Criterion) {
         notes_to_stderr: false,
         bin_dir: Some(release_dir()),
         live: None,
+        max_missed: None,
+        probe: false,
     };
     let mut last_notes = Vec::new();
     let mut group = c.benchmark_group("lockstep_three_processes");

@@ -1,6 +1,6 @@
-//! The floors of this machine, measured beside the stack in the same run (SPEC
-//! section 10): what a 1 ms loop and a ping-pong of the stack's own payloads cost with
-//! nothing else in them.
+//! The floors of this machine, measured beside the stack in the same run
+//! (docs/architecture.md, "Performance targets"): what a 1 ms loop and a ping-pong of
+//! the stack's own payloads cost with nothing else in them.
 //!
 //! Every floor is a periodic leader (core 0) on absolute 1 ms deadlines; the ping-pongs
 //! have a follower process (core 1) that answers each `JointState` with a
@@ -14,6 +14,7 @@ use std::time::Duration;
 use supervisor::cpu::{CpuWindow, PeerCpu};
 use supervisor::latency::{CycleSample, Series};
 use transport::clock::{now_ns, sleep_until_ns};
+use transport::host::{self, CoreTimes, SchedStat};
 use transport::wait::{EventWait, Plan};
 use transport::{ports, RunDomain};
 
@@ -33,6 +34,110 @@ pub struct Floor {
     pub cycles: Vec<CycleSample>,
     /// CPU time of the leader (this process) and the follower over the cycles.
     pub cpu: Vec<PeerCpu>,
+    /// What the host took over the cycles.
+    pub host: HostTaken,
+}
+
+/// The cores the floors' leader and follower are pinned to, as the stack's plant and
+/// controller are.
+pub const CORES: [usize; 2] = [0, 1];
+
+/// What the host took from a series over its cycling: steal on the pinned cores (the
+/// hypervisor ran something else there), and each process's time runnable but waiting
+/// for its CPU (this machine's other tasks had it). Where a stall came from, beside
+/// the latencies it caused.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct HostTaken {
+    /// [`CORES`]' busy, idle and steal time over the window.
+    pub cores: [CoreTimes; 2],
+    /// (process, ns waiting for its CPU), for each one whose schedstat could be read.
+    pub run_delay: Vec<(String, u64)>,
+}
+
+impl HostTaken {
+    /// Between two readings of `/proc/stat` (a missing core counts nothing).
+    pub fn cores_between(before: &[CoreTimes], after: &[CoreTimes]) -> [CoreTimes; 2] {
+        CORES.map(|c| match (after.get(c), before.get(c)) {
+            (Some(a), Some(b)) => a.since(b),
+            _ => CoreTimes::default(),
+        })
+    }
+
+    /// Adds the next slice of the same series.
+    pub fn merge(&mut self, other: &HostTaken) {
+        for (have, more) in self.cores.iter_mut().zip(&other.cores) {
+            have.busy_ns += more.busy_ns;
+            have.idle_ns += more.idle_ns;
+            have.steal_ns += more.steal_ns;
+        }
+        for (who, ns) in &other.run_delay {
+            match self.run_delay.iter_mut().find(|(w, _)| w == who) {
+                Some((_, have)) => *have += ns,
+                None => self.run_delay.push((who.clone(), *ns)),
+            }
+        }
+    }
+}
+
+/// Readings at the start of a floor's cycling, taken on the leader's thread (whose own
+/// schedstat is the leader's); [`HostSpan::end`], on the same thread, reads again.
+struct HostSpan {
+    cores: Vec<CoreTimes>,
+    leader: Option<SchedStat>,
+    follower: Option<(u32, SchedStat)>,
+}
+
+impl HostSpan {
+    fn start(follower: Option<u32>) -> HostSpan {
+        HostSpan {
+            cores: host::core_times().unwrap_or_default(),
+            leader: host::thread_sched_stat().ok(),
+            follower: follower.and_then(|pid| Some((pid, host::sched_stat(pid).ok()?))),
+        }
+    }
+
+    fn end(&self) -> HostTaken {
+        let cores = HostTaken::cores_between(&self.cores, &host::core_times().unwrap_or_default());
+        let mut run_delay = Vec::new();
+        if let (Some(from), Ok(to)) = (self.leader, host::thread_sched_stat()) {
+            run_delay.push(("leader".to_string(), to.since(&from).run_delay_ns));
+        }
+        if let Some((pid, from)) = self.follower {
+            if let Ok(to) = host::sched_stat(pid) {
+                run_delay.push(("follower".to_string(), to.since(&from).run_delay_ns));
+            }
+        }
+        HostTaken { cores, run_delay }
+    }
+}
+
+/// The longest stretch a periodic loop was away: between two consecutive cycles'
+/// wake-ups (due + wake lateness), the wall time and how much of it was beyond their
+/// due times' spacing (a period when no cycle was skipped).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Gap {
+    pub wall_ns: u64,
+    pub beyond_period_ns: u64,
+    /// The `seq` of the cycle that ended it.
+    pub cycle: u64,
+}
+
+/// The [`Gap`] of `cycles` longest beyond its period; `None` with fewer than two
+/// cycles on a schedule (lockstep's are due at 0).
+pub fn longest_gap(cycles: &[CycleSample]) -> Option<Gap> {
+    cycles
+        .windows(2)
+        .filter(|w| w[0].due_ns > 0 && w[1].due_ns > w[0].due_ns)
+        .map(|w| {
+            let woke = |c: &CycleSample| c.due_ns.saturating_add(c.wake_lateness_ns);
+            let wall_ns = woke(&w[1]).saturating_sub(woke(&w[0]));
+            Gap {
+                wall_ns,
+                beyond_period_ns: wall_ns.saturating_sub(w[1].due_ns - w[0].due_ns),
+                cycle: w[1].seq,
+            }
+        })
+        .max_by_key(|g| (g.beyond_period_ns, g.wall_ns))
 }
 
 /// The leader is this process; the follower, if any, the child that answers.
@@ -57,6 +162,7 @@ pub fn empty_loop(cycles: u64) -> Floor {
     let mut overruns = 0;
     let mut trace = Vec::with_capacity(cycles as usize);
     let cpu = cpu_window(None);
+    let host = HostSpan::start(None);
     let start = now_ns() + PERIOD_NS;
     for k in 0..cycles {
         let due = start + k * PERIOD_NS;
@@ -73,7 +179,14 @@ pub fn empty_loop(cycles: u64) -> Floor {
             ..Default::default()
         });
     }
-    Floor { rtt: None, wake_lateness: wake, misses: overruns, cycles: trace, cpu: cpu.end() }
+    Floor {
+        rtt: None,
+        wake_lateness: wake,
+        misses: overruns,
+        cycles: trace,
+        cpu: cpu.end(),
+        host: host.end(),
+    }
 }
 
 /// The periodic leader of every ping-pong: cycle k is due at start + k ms (absolute
@@ -89,6 +202,7 @@ fn ping_pong_leader(
     let mut misses = 0;
     let mut trace = Vec::with_capacity(cycles as usize);
     let cpu = cpu_window(follower);
+    let host = HostSpan::start(follower);
     let start = now_ns() + PERIOD_NS;
     for k in 1..=cycles {
         let due = start + k * PERIOD_NS;
@@ -114,7 +228,8 @@ fn ping_pong_leader(
             overrun: late >= PERIOD_NS,
         });
     }
-    Ok(Floor { rtt: Some(rtt), wake_lateness: wake, misses, cycles: trace, cpu: cpu.end() })
+    let (cpu, host) = (cpu.end(), host.end());
+    Ok(Floor { rtt: Some(rtt), wake_lateness: wake, misses, cycles: trace, cpu, host })
 }
 
 /// A follower's answer: the torque for the state's cycle, computing nothing.
@@ -271,5 +386,60 @@ pub fn uds_follower(path: &Path) -> anyhow::Result<()> {
             return Ok(());
         }
         sock.write_all(as_bytes(&answer(&s)))?;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cycle(seq: u64, due_ms: u64, late_us: u64) -> CycleSample {
+        CycleSample {
+            seq,
+            due_ns: due_ms * 1_000_000,
+            wake_lateness_ns: late_us * 1000,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn the_longest_gap_is_the_stall_beyond_the_period() {
+        // On time, then a 4.5 ms stall: cycle 3 wakes 4.5 ms late, 4 to 7 at once behind it.
+        let cycles = [
+            cycle(1, 10, 40),
+            cycle(2, 11, 40),
+            cycle(3, 12, 4500),
+            cycle(4, 13, 3510),
+            cycle(5, 14, 2520),
+            cycle(6, 15, 60),
+        ];
+        let g = longest_gap(&cycles).expect("cycles on a schedule");
+        assert_eq!(g, Gap { wall_ns: 5_460_000, beyond_period_ns: 4_460_000, cycle: 3 });
+        // A skipped seq (a cycle not traced) spaces its neighbours two periods apart.
+        let skipped = [cycle(1, 10, 40), cycle(3, 12, 50)];
+        assert_eq!(longest_gap(&skipped).map(|g| g.beyond_period_ns), Some(10_000));
+        assert_eq!(longest_gap(&cycles[..1]), None);
+        assert_eq!(longest_gap(&[cycle(0, 0, 0), cycle(1, 0, 0)]), None, "lockstep has no schedule");
+    }
+
+    #[test]
+    fn host_figures_of_slices_add_up() {
+        let core = |steal| CoreTimes { busy_ns: 10, idle_ns: 80, steal_ns: steal };
+        let mut a = HostTaken { cores: [core(10), core(0)], run_delay: vec![("leader".into(), 5)] };
+        let b = HostTaken {
+            cores: [core(10), core(10)],
+            run_delay: vec![("leader".into(), 7), ("follower".into(), 3)],
+        };
+        a.merge(&b);
+        assert_eq!(a.cores[0], CoreTimes { busy_ns: 20, idle_ns: 160, steal_ns: 20 });
+        assert_eq!(a.cores[0].steal_share(), Some(0.1));
+        assert_eq!(a.run_delay, vec![("leader".to_string(), 12), ("follower".to_string(), 3)]);
+        let before = [core(5), core(5)];
+        let after = [core(9)];
+        // Core 1 missing from the later reading (offline) counts nothing.
+        assert_eq!(
+            HostTaken::cores_between(&before, &after),
+            [CoreTimes { busy_ns: 0, idle_ns: 0, steal_ns: 4 }, CoreTimes::default()]
+        );
     }
 }

@@ -13,8 +13,9 @@ use arm_model::spatial::{SpatialArm, Vec3};
 use arm_model::{Joints, Vec2};
 use controller::{ConfigurationController, ControllerSettings};
 
-/// The controller-step case of SPEC section 10: 4 links, 2 active constraints. A
-/// straight arm with disks over links 2 and 3, the wrap scenario's gains.
+/// The planar controller-step case of docs/architecture.md, "Performance targets": 4
+/// links, 2 active constraints. A straight arm with disks over links 2 and 3, the wrap
+/// scenario's gains.
 pub fn two_constraint_case() -> (ConfigurationController<4>, Joints<4>, Joints<4>, [Obstacle; 2]) {
     let scenario = Scenario::resolve("wrap").expect("built-in scenario");
     let ctl = ConfigurationController::<4>::from_scenario(&scenario);
@@ -33,9 +34,10 @@ pub fn panda() -> SpatialArm<7> {
     SpatialArm::from_urdf(&urdf, [0.08, 0.08, 0.07, 0.07, 0.07, 0.06, 0.06]).expect("7 joints")
 }
 
-/// SPEC section 13's controller-step case: 7 joints, 4 active constraints. The Panda in
-/// its ready pose holding its tool centre point, with a sphere beside each of four links
-/// (inside their SOIs), the wrap scenario's gains.
+/// The spatial controller-step case of docs/architecture.md, "Performance targets": 7
+/// joints, 4 active constraints. The Panda in its ready pose holding its tool centre
+/// point, with a sphere beside each of four links (inside their SOIs), the wrap
+/// scenario's gains.
 pub fn four_constraint_case(
 ) -> (ConfigurationController<7, 3, SpatialArm<7>>, Joints<7>, Joints<7>, [Obstacle<3>; 4]) {
     let scenario = Scenario::resolve("wrap").expect("built-in scenario");

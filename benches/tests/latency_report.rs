@@ -51,6 +51,17 @@ fn a_short_latency_run_writes_the_full_report() {
         for who in *cpu {
             assert!(s["cpu_percent"][who].is_number(), "{name}: no cpu_percent of {who}");
         }
+        // What the host took beside each series' latencies: steal on both pinned cores,
+        // each process's run-queue wait, the leader's longest gap between cycles.
+        for core in ["core0", "core1"] {
+            assert!(s["steal"][core]["ms"].as_f64().is_some_and(|ms| ms >= 0.0), "{name}: steal of {core}");
+        }
+        assert!(s["run_delay_ms"].as_object().is_some_and(|m| m.values().all(Value::is_number)), "{name}");
+        let gap = &s["longest_gap"];
+        assert!(gap["ms"]
+            .as_f64()
+            .is_some_and(|ms| ms >= gap["beyond_period_ms"].as_f64().unwrap_or(f64::MAX)));
+        assert!(gap["round"].is_u64() && gap["cycle"].is_u64(), "{name}: {gap}");
         if name.starts_with("stack_") {
             assert_eq!(s["wait"], name.trim_start_matches("stack_"));
             assert!(s["aborted_runs"].is_array(), "{name}: aborted_runs");

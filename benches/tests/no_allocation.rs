@@ -1,9 +1,8 @@
 //! The control step allocates nothing, on the benchmarked cases themselves: a counting
-//! global allocator watches 1000 steps of each (SPEC sections 10 and 13).
+//! global allocator watches 1000 steps of each (docs/architecture.md,
+//! "Performance targets").
 
-#[path = "../../testing/counting_alloc.rs"]
-mod counting_alloc;
-use counting_alloc::allocations;
+use crate::counting_alloc::allocations;
 
 /// Runs `step` for 1000 cycles; the last active count and the allocations made.
 fn watched(mut step: impl FnMut(f64) -> usize) -> (usize, usize) {

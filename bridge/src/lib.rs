@@ -1,8 +1,8 @@
-//! A run beyond one machine, on Zenoh (SPEC section 12): the key expressions of a run,
-//! the Zenoh configuration every process here uses, and the messages, which are the
-//! wire types' own bytes (`docs/obstacle-input.md` and `docs/driver-guide.md` give their
-//! offsets), so a remote process in any language reads and writes them as a local one
-//! does.
+//! A run beyond one machine, on Zenoh (docs/obstacle-input.md,
+//! "Beyond one machine: the Zenoh bridge"): the key expressions of a run, the Zenoh
+//! configuration every process here uses, and the messages, which are the wire types'
+//! own bytes (`docs/obstacle-input.md` and `docs/driver-guide.md` give their offsets),
+//! so a remote process in any language reads and writes them as a local one does.
 //!
 //! The `bridge` binary carries obstacle input in and the run's joint state, status and
 //! summary out; `remote-obstacles` and `remote-monitor` are the remote ends, and

@@ -34,6 +34,16 @@ pub struct ControlOutput<const N: usize, const D: usize = 2> {
     pub x_d: SVector<f64, D>,
 }
 
+impl<const N: usize, const D: usize> ControlOutput<N, D> {
+    /// c > r: more constraints active than the arm has redundancy (r = n - m). The
+    /// torque cannot meet them all, so it is not applied: the controller brakes in this
+    /// very cycle, whoever else sees it and when (the supervisor's abort follows, from
+    /// its own count of the same state). Every mode then brakes at the same cycle.
+    pub fn over_redundancy(&self) -> bool {
+        self.active > N - D
+    }
+}
+
 /// The gains and timing of a controller, whatever arm it drives.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControllerSettings {

@@ -103,7 +103,7 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>>(
     let wake = ports::listener(&node, &domain, service::CONTROLLER_WAKE)?;
     let mut parent = ParentWatch::of_this_process();
     let wake = EventWait::new(&wake);
-    let inject = Injection::from_env("controller")?;
+    let mut inject = Injection::from_env("controller")?;
 
     let Setup { mut ctl, period_s, brake_damping_nms, torque_limit_nm } = setup;
     let mut feed = ObstacleFeed::<D>::default();
@@ -117,7 +117,7 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>>(
 
     let mut states = StateCheck::new(N, period_s, SeqRule::Increasing);
     let mut command_check = CommandCheck::default();
-    let mut heartbeat = HeartbeatWatch::default();
+    let mut heartbeat = HeartbeatWatch::new(lockstep);
     let mut pending: Option<(JointState, Option<SampleFault>)> = None;
     // When the next state is due (realtime, from the last valid state's `due_ns`).
     let mut next_due_ns: Option<u64> = None;
@@ -173,6 +173,7 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>>(
             }
         }
         let Some((state, invalid)) = pending else { continue };
+        inject.stall(state.seq);
         let received_ns = now_ns();
 
         let obstacles_ready = invalid.is_none()
@@ -196,18 +197,27 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>>(
             lockstep,
         });
         let qd = joints::<N>(&state.qd);
-        let tau = match action {
+        let brake = |qd: &Joints<N>| {
+            // A rate that is not finite cannot be damped: no torque on that joint.
+            let qd_safe = Joints::<N>::from_fn(|i, _| if qd[i].is_finite() { qd[i] } else { 0.0 });
+            braking_torque(&qd_safe, brake_damping_nms)
+        };
+        let (tau, braking) = match action {
             Action::Wait => continue,
             Action::Control => {
                 let out = ctl.step(state.sim_time_s, &joints::<N>(&state.q), &qd, &obstacles);
                 status.active = out.active as u32;
-                out.tau
+                if out.over_redundancy() {
+                    // Brake from this cycle on, as if the abort had come already.
+                    status.aborting = 1;
+                    (brake(&qd), true)
+                } else {
+                    (out.tau, false)
+                }
             }
             Action::Brake { faults } => {
                 status.faults |= faults;
-                // A rate that is not finite cannot be damped: no torque on that joint.
-                let qd_safe = Joints::<N>::from_fn(|i, _| if qd[i].is_finite() { qd[i] } else { 0.0 });
-                braking_torque(&qd_safe, brake_damping_nms)
+                (brake(&qd), true)
             }
         };
         let mut tau = to_wire(&tau);
@@ -223,7 +233,7 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>>(
             published_ns,
             tau,
             links: N as u32,
-            braking: u32::from(action != Action::Control),
+            braking: u32::from(braking),
         };
         torque_out.send_copy(torque).context("publishing the torque")?;
         wake_driver.notify().context("waking the driver")?;

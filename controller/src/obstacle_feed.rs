@@ -1,6 +1,7 @@
-//! The obstacle sets the controller has received, by the cycle they are for (SPEC
-//! section 3, step 5): in lockstep the set for the state's cycle exactly, so runs are
-//! deterministic; in realtime the newest set, extrapolated by its velocity.
+//! The obstacle sets the controller has received, by the cycle they are for
+//! (docs/architecture.md, "One cycle", step 5): in lockstep the set for the state's
+//! cycle exactly, so runs are deterministic; in realtime the newest set, extrapolated by
+//! its velocity.
 
 use arm_model::obstacle::Obstacle;
 pub use arm_model::obstacle::ObstacleList;

@@ -7,9 +7,7 @@ use arm_model::obstacle::Obstacle;
 use arm_model::Vec2;
 use controller::obstacle_feed::{ObstacleFeed, ObstacleList};
 
-#[path = "../../testing/counting_alloc.rs"]
-mod counting_alloc;
-use counting_alloc::allocations;
+use crate::counting_alloc::allocations;
 
 /// The rest of the controller's cycle without IPC: an obstacle set off the wire into the
 /// feed, the set for the state's cycle out of it, extrapolated in realtime.

@@ -48,20 +48,28 @@ TOPICS = [JOINT_STATE, JOINT_TORQUE, OBSTACLES, COMMAND, CONTROLLER_STATUS, HEAR
 
 # The contract's timing (ipc_types::contract).
 PERIOD_NS = 1_000_000
-HOLD_CYCLES = 3
+# The run's miss tolerance when it declares none, and the loosest it may declare; a
+# driver takes the run's own from the start command (RunCommand.max_missed).
+DEFAULT_MAX_MISSED = 20
+MAX_MISSED_LIMIT = 100
 HEARTBEAT_PERIOD_NS = 10_000_000
 HEARTBEAT_TIMEOUT_NS = 100_000_000
 NO_PROGRESS_NS = 2_000_000_000
+# In lockstep the arm moves no further than the obstacle sets the supervisor published
+# ahead while it is silent: the heartbeat rule waits as long as for a stuck peer.
+LOCKSTEP_HEARTBEAT_TIMEOUT_NS = NO_PROGRESS_NS
 # A braking arm is at rest once every joint is slower than this, rad/s, or once it has
 # braked MAX_BRAKING_S (sim time).
 AT_REST_RAD_S = 1e-3
 MAX_BRAKING_S = 10.0
 CONTRACT = {
     "PERIOD_NS": PERIOD_NS,
-    "HOLD_CYCLES": HOLD_CYCLES,
+    "DEFAULT_MAX_MISSED": DEFAULT_MAX_MISSED,
+    "MAX_MISSED_LIMIT": MAX_MISSED_LIMIT,
     "HEARTBEAT_PERIOD_NS": HEARTBEAT_PERIOD_NS,
     "HEARTBEAT_TIMEOUT_NS": HEARTBEAT_TIMEOUT_NS,
     "NO_PROGRESS_NS": NO_PROGRESS_NS,
+    "LOCKSTEP_HEARTBEAT_TIMEOUT_NS": LOCKSTEP_HEARTBEAT_TIMEOUT_NS,
     "AT_REST_RAD_S": AT_REST_RAD_S,
     "MAX_BRAKING_S": MAX_BRAKING_S,
 }
@@ -310,11 +318,13 @@ class RunCommand(ctypes.Structure):
         ("issued_ns", ctypes.c_uint64),
         ("command", ctypes.c_uint32),
         ("reason", ctypes.c_uint32),
+        ("max_missed", ctypes.c_uint32),
+        ("_pad", ctypes.c_uint32),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "ccs::RunCommand"
+        return "ccs::v2::RunCommand"
 
 
 class ControllerStatus(ctypes.Structure):

@@ -7,11 +7,12 @@ scenario file describes and honours the driver contract (docs/driver-guide.md).
 
 Per cycle k, on absolute 1 ms deadlines: publish JointState{seq k} and wake the
 controller; wait for JointTorque{seq k} until the deadline; apply it over the period
-(NaN, infinite or over-limit torques never); hold the last good torque for 3 missed
-cycles, then make a safe stop (no drive torque, joints braked by damping) until a start
-command; leave on the stop command.
+(NaN, infinite or over-limit torques never); hold the last good torque for up to the
+run's miss tolerance (the start command's max_missed) in a row, then make a safe stop
+(no drive torque, joints braked by damping) until a start command; leave on the stop
+command.
 
-How it waits, for cycle t_k and for the torque, is its wait strategy (SPEC section 3,
+How it waits, for cycle t_k and for the torque, is its wait strategy (docs/architecture.md, "One cycle";
 the Rust side's in transport/src/wait.rs): `sleep` sleeps to t_k and on the driver_wake
 event; `hybrid` (the default) sleeps to WAKE_EARLY_NS before t_k and polls the clock from
 there, then polls for the torque for TORQUE_POLL_NS (LOCKSTEP_POLL_NS in lockstep)
@@ -21,7 +22,8 @@ between looks. Every wait on the event ends at its deadline to within tens of
 microseconds: see EventWait.
 
 The heartbeat rule: from the start command on, a driver that hears no new heartbeat from
-the supervisor for HEARTBEAT_TIMEOUT_NS makes a safe stop (fault bit SUPERVISOR_TIMEOUT)
+the supervisor for HEARTBEAT_TIMEOUT_NS (LOCKSTEP_HEARTBEAT_TIMEOUT_NS in lockstep) makes a
+safe stop (fault bit SUPERVISOR_TIMEOUT)
 and holds it, whatever torques come; only a start command after heartbeats resume
 re-arms it. Silent for NO_PROGRESS_NS, with the arm braked to rest, it leaves (exit 1,
 named on stderr), so an orphaned driver never runs on forever. Every sample read is
@@ -46,7 +48,6 @@ import numpy as np
 import ccs_ports
 import ccs_wire as w
 
-HOLD_CYCLES = w.HOLD_CYCLES
 TORQUE_PTR = ctypes.POINTER(w.JointTorque)
 COMMAND_PTR = ctypes.POINTER(w.RunCommand)
 HEARTBEAT_PTR = ctypes.POINTER(w.Heartbeat)
@@ -142,9 +143,10 @@ class Arm:
 class HeartbeatWatch:
     """When the supervisor was last heard (as transport::heartbeat::HeartbeatWatch)."""
 
-    def __init__(self):
+    def __init__(self, lockstep):
         self.last_ns = None
         self.last_seq = None
+        self.timeout_ns = w.LOCKSTEP_HEARTBEAT_TIMEOUT_NS if lockstep else w.HEARTBEAT_TIMEOUT_NS
 
     def arm(self, now_ns):
         """The rule applies from now on: silence counts from here even if none comes."""
@@ -161,7 +163,7 @@ class HeartbeatWatch:
 
     def timed_out(self, now_ns):
         silent = self.silent_ns(now_ns)
-        return silent is not None and silent > w.HEARTBEAT_TIMEOUT_NS
+        return silent is not None and silent > self.timeout_ns
 
 
 def at_rest(qd):
@@ -208,23 +210,25 @@ class Ports:
         self.wake_controller.notify()
 
     def newest_command(self):
-        """The newest valid command (a w.CommandKind), or None. A command with an unknown
-        code or reason, or a seq that does not increase, is ignored and said once."""
-        last = None
+        """The newest valid command as (w.CommandKind, the run's miss tolerance), or
+        (None, None). A command with an unknown code or reason, a tolerance over the
+        contract's limit, or a seq that does not increase, is ignored and said once."""
+        last = (None, None)
         while True:
             sample = self.commands.receive()
             if sample is None:
                 return last
             c = ctypes.cast(sample.payload_ptr, COMMAND_PTR).contents
             kind = w.from_wire(w.CommandKind, c.command)
-            if kind is None or w.from_wire(w.Reason, c.reason) is None or c.seq <= self.last_command_seq:
+            if (kind is None or w.from_wire(w.Reason, c.reason) is None or c.max_missed > w.MAX_MISSED_LIMIT
+                    or c.seq <= self.last_command_seq):
                 if not self.reported_bad_command:
                     self.reported_bad_command = True
                     print(f"sim_driver: ignoring a command: seq {c.seq} (after {self.last_command_seq}), "
-                          f"command {c.command}, reason {c.reason}", file=sys.stderr)
+                          f"command {c.command}, reason {c.reason}, max_missed {c.max_missed}", file=sys.stderr)
                 continue
             self.last_command_seq = c.seq
-            last = kind
+            last = (kind, c.max_missed)
 
     def hear(self, watch, now_ns):
         """Feeds every heartbeat that came to `watch`."""
@@ -405,6 +409,12 @@ def drive(args):
 
     with open(args.scenario, "rb") as f:
         scenario = tomllib.load(f)
+    if "urdf" in scenario.get("arm", {}):
+        # A spatial arm needs rigid-body dynamics from its URDF, which this port of the
+        # planar plant does not have: refuse in one line rather than fail half-way.
+        print(f"sim_driver: {args.scenario} is a spatial arm's scenario (arm.urdf); this driver "
+              "simulates planar arms only: drive it with the Rust plant (--driver sim)", file=sys.stderr)
+        return 2
     arm = Arm(scenario["arm"]["links"])
     limit = float(scenario["arm"]["torque_limit_nm"])
     brake = float(scenario["arm"]["brake_damping_nms"])
@@ -419,14 +429,17 @@ def drive(args):
 
     # Ready until the start command. A supervisor that was heard and then fell silent for
     # NO_PROGRESS_NS is gone: leave (the arm is at rest).
-    watch = HeartbeatWatch()
+    watch = HeartbeatWatch(args.mode == "lockstep")
     while True:
         ports.publish(state)
         ports.wake.sleep_until(time.monotonic_ns() + READY_POLL_NS)
-        c = ports.newest_command()
+        c, tolerance = ports.newest_command()
         now = time.monotonic_ns()
         ports.hear(watch, now)
         if c == w.START:
+            # The run's miss tolerance: torques missing for more cycles than this in a
+            # row make a safe stop.
+            max_missed = tolerance
             break
         if c == w.STOP:
             return 0
@@ -470,7 +483,7 @@ def drive(args):
             due = 0
         woke = time.monotonic_ns()
         prev_start = woke
-        c = ports.newest_command()
+        c, tolerance = ports.newest_command()
         if c == w.STOP:
             state.status = w.STOPPED
             ports.publish(state)
@@ -480,6 +493,7 @@ def drive(args):
         # A start re-arms a safe stop; after a heartbeat timeout, only once they resumed.
         if c == w.START and safe_stop and alive:
             safe_stop, orphaned, misses_in_row, last_good = False, False, 0, [0.0] * n
+            max_missed = tolerance
         if not alive and not orphaned:
             orphaned = safe_stop = True
             faults |= w.SUPERVISOR_TIMEOUT
@@ -539,7 +553,7 @@ def drive(args):
 
         if not safe_stop and good is not None:
             last_good, misses_in_row, applied = good, 0, good
-        elif not safe_stop and misses_in_row < HOLD_CYCLES:
+        elif not safe_stop and misses_in_row < max_missed:
             misses_in_row += 1
             applied = last_good
         else:

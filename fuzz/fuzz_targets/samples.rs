@@ -38,7 +38,7 @@ fuzz_target!(|data: &[u8]| {
     // Planar (D = 2) and spatial (D = 3) runs read the same wire types.
     obstacles_pass_finite::<2>(data);
     obstacles_pass_finite::<3>(data);
-    let mut watch = HeartbeatWatch::default();
+    let mut watch = HeartbeatWatch::new(false);
     watch.heard(&from_bytes::<Heartbeat>(data), NOW);
 });
 

@@ -1,5 +1,6 @@
 //! Arbitrary bytes into the scenario parser: `Scenario::from_toml` must never panic,
-//! and whatever it accepts must be inside the documented bounds (SPEC section 7).
+//! and whatever it accepts must be inside the documented bounds (docs/architecture.md,
+//! "Faults and bad input").
 #![no_main]
 
 use arm_model::scenario::{Scenario, MAX_CYCLES};

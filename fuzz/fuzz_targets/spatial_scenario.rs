@@ -1,7 +1,8 @@
-//! Arbitrary bytes into the spatial scenario parser and the URDF reader (SPEC section
-//! 13): `SpatialScenario::from_toml` must never panic, and whatever it accepts must be an
-//! arm the stack can build and run: its joint count supported, every per-joint list as
-//! long as the chain, the start inside the joint limits, every torque limit positive.
+//! Arbitrary bytes into the spatial scenario parser and the URDF reader
+//! (docs/architecture.md, "Spatial arms"): `SpatialScenario::from_toml` must never
+//! panic, and whatever it accepts must be an arm the stack can build and run: its joint
+//! count supported, every per-joint list as long as the chain, the start inside the
+//! joint limits, every torque limit positive.
 //!
 //! The input is the scenario's TOML, then optionally a NUL byte and a URDF; without one
 //! the shipped Panda is read, so mutations of a scenario file alone go deep.

@@ -1,5 +1,5 @@
 //! The stack's wire types and service names: the whole driver contract's vocabulary
-//! (SPEC section 8).
+//! (docs/driver-guide.md).
 //!
 //! Every payload is `#[repr(C)]`, fixed size, with no padding the compiler chooses (the
 //! `_pad` fields are explicit), and a stable iceoryx2 type name, so a driver in C, C++
@@ -50,17 +50,40 @@ pub mod service {
 pub mod contract {
     /// The control period, ns (1 kHz).
     pub const PERIOD_NS: u64 = 1_000_000;
-    /// Cycles a driver bridges a missing or rejected torque with the last good one
-    /// before it makes a safe stop.
-    pub const HOLD_CYCLES: u32 = 3;
+    /// The run's miss tolerance when neither `--max-missed` nor the scenario's
+    /// `[safety] max_missed_cycles` gives one: the cycles a driver bridges a missing or
+    /// rejected torque with the last good one before it makes a safe stop. libfranka's
+    /// 1 kHz torque interface stops after 20 lost packets; README, "The miss tolerance",
+    /// gives the measurements behind this choice.
+    pub const DEFAULT_MAX_MISSED: u32 = 20;
+    /// The loosest tolerance a run may declare: 100 cycles is the heartbeat timeout, past
+    /// which a driver stops anyway.
+    pub const MAX_MISSED_LIMIT: u32 = 100;
     /// The supervisor publishes a heartbeat at least this often (100 Hz; the contract
     /// asks for 50 Hz or faster).
     pub const HEARTBEAT_PERIOD_NS: u64 = 10_000_000;
     /// A driver that hears no heartbeat for this long makes a safe stop and holds it;
-    /// the controller stops commanding.
+    /// the controller stops commanding. In realtime; lockstep waits longer
+    /// ([`LOCKSTEP_HEARTBEAT_TIMEOUT_NS`]).
     pub const HEARTBEAT_TIMEOUT_NS: u64 = 100_000_000;
     /// A run whose joint states make no progress for this long (wall time) ends.
     pub const NO_PROGRESS_NS: u64 = 2_000_000_000;
+    /// The heartbeat timeout in lockstep. There a silent supervisor lets the arm move no
+    /// further than the obstacle sets it published ahead (the controller waits for the
+    /// set of each cycle), and a braking arm only brakes: the rule need not guard a
+    /// moving arm, only tell a gone supervisor from one the host kept off the cores for
+    /// a while. It waits as long as the stack waits for a peer that makes no progress,
+    /// so that a loaded host cannot change a lockstep run's result.
+    pub const LOCKSTEP_HEARTBEAT_TIMEOUT_NS: u64 = NO_PROGRESS_NS;
+
+    /// The heartbeat timeout of a run in lockstep or in realtime.
+    pub const fn heartbeat_timeout_ns(lockstep: bool) -> u64 {
+        if lockstep {
+            LOCKSTEP_HEARTBEAT_TIMEOUT_NS
+        } else {
+            HEARTBEAT_TIMEOUT_NS
+        }
+    }
     /// A braking arm is at rest once every joint is slower than this, rad/s...
     pub const AT_REST_RAD_S: f64 = 1e-3;
     /// ...or once it has braked this long (sim time), s.
@@ -291,8 +314,9 @@ pub mod obstacle_kind {
 }
 
 /// One obstacle of a set. The obstacle types carry three coordinates since the spatial
-/// arms (SPEC section 13); their type names say `v2`, so a peer built against the
-/// planar-only layout is refused by iceoryx2 instead of misreading the samples.
+/// arms (docs/architecture.md, "Spatial arms", item 3); their type names say `v2`, so a
+/// peer built against the planar-only layout is refused by iceoryx2 instead of
+/// misreading the samples.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("ccs::v2::ObstacleSample")]
 #[repr(C)]
@@ -418,8 +442,11 @@ wire_code! {
     }
 }
 
+/// A command of the supervisor. A start command carries the run's miss tolerance, so
+/// every driver, spawned or external, learns it from the contract; its type name says
+/// `v2` since that field came, so a driver built for the old layout is refused.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("ccs::RunCommand")]
+#[type_name("ccs::v2::RunCommand")]
 #[repr(C)]
 pub struct RunCommand {
     pub seq: u64,
@@ -427,12 +454,17 @@ pub struct RunCommand {
     pub issued_ns: u64,
     pub command: u32,
     pub reason: u32,
+    /// The run's miss tolerance, cycles (at most [`contract::MAX_MISSED_LIMIT`]): a
+    /// driver holds the last good torque for up to this many cycles, then makes a safe
+    /// stop. Set in every command; a driver takes it from the start command.
+    pub max_missed: u32,
+    pub _pad: u32,
 }
 
 impl RunCommand {
-    /// A command of `kind` for `reason`.
-    pub fn new(seq: u64, issued_ns: u64, kind: CommandKind, reason: Reason) -> RunCommand {
-        RunCommand { seq, issued_ns, command: kind.wire(), reason: reason.wire() }
+    /// A command of `kind` for `reason`, in a run of tolerance `max_missed`.
+    pub fn new(seq: u64, issued_ns: u64, kind: CommandKind, reason: Reason, max_missed: u32) -> RunCommand {
+        RunCommand { seq, issued_ns, command: kind.wire(), reason: reason.wire(), max_missed, _pad: 0 }
     }
 
     /// The typed command; `None` for a value the contract does not know.
@@ -524,7 +556,7 @@ mod tests {
         assert_eq!(size_of::<JointTorque>(), 8 * 3 + 8 * MAX_JOINTS + 4 * 2);
         assert_eq!(size_of::<ObstacleSample>(), 4 * 2 + 8 * 3 * SPACE_DIM + 8 * 3);
         assert_eq!(size_of::<ObstacleSet>(), 8 * 2 + 4 * 2 + MAX_OBSTACLES * size_of::<ObstacleSample>());
-        assert_eq!(size_of::<RunCommand>(), 8 * 2 + 4 * 2);
+        assert_eq!(size_of::<RunCommand>(), 8 * 2 + 4 * 4);
         assert_eq!(size_of::<ControllerStatus>(), 8 * 2 + 4 * 6);
         assert_eq!(size_of::<Heartbeat>(), 8 * 2);
         assert_eq!(size_of::<InputObstacle>(), 4 * 2 + 8 * 3 * SPACE_DIM + 8 * 3);

@@ -45,7 +45,7 @@ fn rust_layouts() -> BTreeMap<&'static str, Layout> {
             layout!(ObstacleSample { kind, _pad, position, velocity, size, radius, soi, tip_exempt }),
         ),
         ("ccs::v2::ObstacleSet", layout!(ObstacleSet { seq, sim_time_s, count, _pad, obstacles })),
-        ("ccs::RunCommand", layout!(RunCommand { seq, issued_ns, command, reason })),
+        ("ccs::v2::RunCommand", layout!(RunCommand { seq, issued_ns, command, reason, max_missed, _pad })),
         (
             "ccs::ControllerStatus",
             layout!(ControllerStatus { seq, compute_ns, active, faults, ready, aborting, rt_granted, _pad }),
@@ -165,10 +165,12 @@ fn the_contract_timing_and_limits_equal_the_rust_ones() {
     let py = python();
     let contract = named!(contract {
         PERIOD_NS,
-        HOLD_CYCLES,
+        DEFAULT_MAX_MISSED,
+        MAX_MISSED_LIMIT,
         HEARTBEAT_PERIOD_NS,
         HEARTBEAT_TIMEOUT_NS,
-        NO_PROGRESS_NS
+        NO_PROGRESS_NS,
+        LOCKSTEP_HEARTBEAT_TIMEOUT_NS
     });
     let reals = BTreeMap::from([
         ("AT_REST_RAD_S".to_string(), contract::AT_REST_RAD_S),

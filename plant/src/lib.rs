@@ -1,8 +1,9 @@
-//! The simulated arm: one implementation of the driver contract (SPEC section 8).
+//! The simulated arm: one implementation of the driver contract (docs/driver-guide.md).
 //!
 //! [`dynamics`] derives the equations of motion (25) for any planar chain of thin rods;
-//! [`spatial_dynamics`] those of a spatial arm from its URDF, with gravity (SPEC section
-//! 13); [`simulator`] integrates either one control period at a time.
+//! [`spatial_dynamics`] those of a spatial arm from its URDF, with gravity
+//! (docs/architecture.md, "Spatial arms"); [`simulator`] integrates either one control
+//! period at a time.
 
 pub mod cycle;
 pub mod dynamics;

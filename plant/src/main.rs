@@ -1,4 +1,5 @@
-//! `plant`: the simulated arm behind the driver contract (SPEC sections 3 and 8).
+//! `plant`: the simulated arm behind the driver contract (docs/driver-guide.md; its
+//! cycle: docs/architecture.md, "One cycle").
 //!
 //! Per cycle k: publish the state at t_k and wake the controller; wait for the torque
 //! of the same seq until the deadline; let the watchdog decide what to apply; integrate
@@ -26,7 +27,7 @@ use transport::clock::{now_ns, sleep_until_ns};
 use transport::convert::to_wire;
 use transport::heartbeat::{HeartbeatWatch, ParentWatch};
 use transport::inject::{Fault, Injection};
-use transport::validate::CommandCheck;
+use transport::validate::{CheckedCommand, CommandCheck};
 use transport::wait::{self, EventWait, Plan, Policy};
 use transport::{ports, rt, RunDomain};
 
@@ -90,11 +91,11 @@ impl Ports {
 
     /// The newest valid command, if any arrived; invalid ones are dropped (the first
     /// is reported).
-    fn next_command(&self, check: &mut CommandCheck, reported: &mut bool) -> Result<Option<CommandKind>> {
+    fn next_command(&self, check: &mut CommandCheck, reported: &mut bool) -> Result<Option<CheckedCommand>> {
         let mut last = None;
         while let Some(c) = self.commands.receive().context("reading commands")? {
             match check.check(&c) {
-                Ok(c) => last = Some(c.kind),
+                Ok(c) => last = Some(c),
                 Err(e) if !*reported => {
                     *reported = true;
                     eprintln!("plant: ignoring a command: the supervisor published {e}");
@@ -120,7 +121,8 @@ impl Ports {
 }
 
 /// The simulated arm of a run: its dynamics at the initial state, the watchdog's
-/// limits, and whether the driver compensates gravity itself (SPEC section 13).
+/// limits, and whether the driver compensates gravity itself (docs/architecture.md,
+/// "Spatial arms", item 5).
 struct Arm<const N: usize, A> {
     sim: Simulator<N, A>,
     watchdog: Watchdog<N>,
@@ -179,7 +181,7 @@ fn run_n<const N: usize, A: Dynamics<N>>(args: &ProcessArgs, arm: Arm<N, A>) -> 
     };
     let mut parent = ParentWatch::of_this_process();
     let wake = EventWait::new(&ports.wake);
-    let inject = Injection::from_env("plant")?;
+    let mut inject = Injection::from_env("plant")?;
     let mut command_check = CommandCheck::default();
     let mut reported_bad_command = false;
 
@@ -195,9 +197,15 @@ fn run_n<const N: usize, A: Dynamics<N>>(args: &ProcessArgs, arm: Arm<N, A>) -> 
     loop {
         ports.publish(&mut state)?;
         ports.wake.timed_wait(|_| {}, IDLE_POLL).context("waiting for the start command")?;
-        match ports.next_command(&mut command_check, &mut reported_bad_command)? {
-            Some(CommandKind::Start) => break,
-            Some(CommandKind::Stop) => return Ok(()),
+        match ports
+            .next_command(&mut command_check, &mut reported_bad_command)?
+            .map(|c| (c.kind, c.max_missed))
+        {
+            Some((CommandKind::Start, max_missed)) => {
+                watchdog.start(max_missed);
+                break;
+            }
+            Some((CommandKind::Stop, _)) => return Ok(()),
             _ => {}
         }
         if parent.gone(now_ns()) {
@@ -206,7 +214,7 @@ fn run_n<const N: usize, A: Dynamics<N>>(args: &ProcessArgs, arm: Arm<N, A>) -> 
     }
 
     let start_ns = now_ns();
-    let mut heartbeat = HeartbeatWatch::default();
+    let mut heartbeat = HeartbeatWatch::new(!realtime);
     heartbeat.arm(start_ns);
     let mut orphaned: Option<(Orphaned, u64)> = None;
     let mut prev_start_ns = start_ns;
@@ -215,7 +223,7 @@ fn run_n<const N: usize, A: Dynamics<N>>(args: &ProcessArgs, arm: Arm<N, A>) -> 
     let mut applied = Joints::<N>::zeros();
     let mut overruns = 0u64;
     // A command read while waiting for a torque, for the next cycle to act on.
-    let mut carried: Option<CommandKind> = None;
+    let mut carried: Option<CheckedCommand> = None;
     for k in 0u64.. {
         let due_ns = match cycle::pacing(realtime, watchdog.is_safe_stopped(), cycle::at_rest(&sim.qd)) {
             Pacing::Schedule => {
@@ -229,14 +237,15 @@ fn run_n<const N: usize, A: Dynamics<N>>(args: &ProcessArgs, arm: Arm<N, A>) -> 
             }
             Pacing::AtOnce => 0,
         };
+        inject.stall(k);
         let woke_ns = now_ns();
         prev_start_ns = woke_ns;
         overruns += u64::from(cycle::is_overrun(realtime, woke_ns, due_ns, period_ns));
 
         match ports.next_command(&mut command_check, &mut reported_bad_command)?.or(carried.take()) {
-            Some(CommandKind::Stop) => return ports.stopped(&mut state),
-            Some(CommandKind::Start) if watchdog.is_safe_stopped() && orphaned.is_none() => {
-                watchdog.restart()
+            Some(c) if c.kind == CommandKind::Stop => return ports.stopped(&mut state),
+            Some(c) if c.kind == CommandKind::Start && watchdog.is_safe_stopped() && orphaned.is_none() => {
+                watchdog.start(c.max_missed)
             }
             _ => {}
         }
@@ -289,9 +298,9 @@ fn run_n<const N: usize, A: Dynamics<N>>(args: &ProcessArgs, arm: Arm<N, A>) -> 
             if let Some(c) = ports.next_command(&mut command_check, &mut reported_bad_command)? {
                 carried = Some(c);
             }
-            Ok(carried == Some(CommandKind::Stop))
+            Ok(carried.is_some_and(|c| c.kind == CommandKind::Stop))
         })?;
-        if torque.is_none() && carried == Some(CommandKind::Stop) {
+        if torque.is_none() && carried.is_some_and(|c| c.kind == CommandKind::Stop) {
             // The run is over; the controller, stopped too, will not answer (in
             // lockstep this wait would have run to its 250 ms timeout).
             return ports.stopped(&mut state);

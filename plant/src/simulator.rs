@@ -105,7 +105,8 @@ impl<const N: usize, D: Dynamics<N>> Simulator<N, D> {
     /// step that is not finite or beyond [`MAX_STATE_ABS`]. On a fault the state is left
     /// as it was before the step, so the caller can still brake from it.
     /// What a driver applies for the controller's `command`: the command, plus its own
-    /// gravity compensation G(q) when the run asks for it (SPEC section 13).
+    /// gravity compensation G(q) when the run asks for it (docs/architecture.md,
+    /// "Spatial arms", item 5).
     pub fn driven(&self, command: &Joints<N>, compensate_gravity: bool) -> Joints<N> {
         if compensate_gravity {
             command + self.arm.gravity_torque(&self.q)

@@ -1,6 +1,6 @@
-//! Equations of motion of a spatial serial arm of revolute joints (SPEC section 13):
-//! T = H(q) q'' + V(q, q') + G(q) + C q', for the chain and URDF inertials
-//! `arm_model::spatial` and `arm_model::urdf` give, with gravity.
+//! Equations of motion of a spatial serial arm of revolute joints (docs/architecture.md,
+//! "Spatial arms", item 4): T = H(q) q'' + V(q, q') + G(q) + C q', for the chain and
+//! URDF inertials `arm_model::spatial` and `arm_model::urdf` give, with gravity.
 //!
 //! Two independent computations of H: the composite-rigid-body algorithm (the one the
 //! simulator uses), and recursive Newton-Euler with unit accelerations (the one the

@@ -1,13 +1,11 @@
-//! The driver's watchdog, SPEC section 3 step 4: a missing or rejected torque is
-//! replaced by the last good one for a few cycles, then the arm makes a safe stop
-//! (no drive torque, joints braked by damping) that holds until the next start.
+//! The driver's watchdog (docs/driver-guide.md, "The cycle and the watchdog"): a
+//! missing or rejected torque is replaced by the last good one for up to the run's miss
+//! tolerance, then the arm makes a safe stop (no drive torque, joints braked by damping)
+//! that holds until the next start.
 
 use crate::guard::{check_torque, TorqueFault};
 use arm_model::Joints;
-use ipc_types::{driver_fault, DriverStatus};
-
-/// Cycles a missing torque is bridged with the last good one.
-pub use ipc_types::contract::HOLD_CYCLES;
+use ipc_types::{contract, driver_fault, DriverStatus};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Watchdog<const N: usize> {
@@ -15,6 +13,9 @@ pub struct Watchdog<const N: usize> {
     torque_limit: [f64; N],
     brake_damping: f64,
     last_good: Joints<N>,
+    /// The run's miss tolerance: cycles a missing torque is bridged with the last good
+    /// one. Each start command sets it.
+    max_missed: u32,
     misses_in_row: u32,
     safe_stop: bool,
     /// Sticky [`driver_fault`] bits.
@@ -54,6 +55,7 @@ impl<const N: usize> Watchdog<N> {
             torque_limit,
             brake_damping,
             last_good: Joints::zeros(),
+            max_missed: contract::DEFAULT_MAX_MISSED,
             misses_in_row: 0,
             safe_stop: false,
             faults: 0,
@@ -72,12 +74,19 @@ impl<const N: usize> Watchdog<N> {
         }
     }
 
+    /// The tolerance in force.
+    pub fn max_missed(&self) -> u32 {
+        self.max_missed
+    }
+
     pub fn is_safe_stopped(&self) -> bool {
         self.safe_stop
     }
 
-    /// A start command: leave a safe stop, with no torque to hold.
-    pub fn restart(&mut self) {
+    /// A start command: begin, or leave a safe stop, with no torque to hold and the
+    /// tolerance the command carries (capped at the contract's loosest).
+    pub fn start(&mut self, max_missed: u32) {
+        self.max_missed = max_missed.min(contract::MAX_MISSED_LIMIT);
         self.safe_stop = false;
         self.misses_in_row = 0;
         self.last_good = Joints::zeros();
@@ -132,7 +141,7 @@ impl<const N: usize> Watchdog<N> {
             }
             None => {
                 self.misses_in_row += 1;
-                if self.misses_in_row <= HOLD_CYCLES {
+                if self.misses_in_row <= self.max_missed {
                     Decision { tau: self.last_good, status: DriverStatus::Holding }
                 } else {
                     self.safe_stop = true;
@@ -166,26 +175,39 @@ mod tests {
 
     #[test]
     fn holds_the_last_good_torque_then_brakes() {
+        const HOLD: u32 = 5;
         let mut w = Watchdog::<2>::new(100.0, 10.0);
+        w.start(HOLD);
         let d = w.decide(Incoming::Torque(&[1.0, 2.0]), &qd());
         assert_eq!((d.tau.as_slice(), d.status), (&[1.0, 2.0][..], DriverStatus::Running));
-        for _ in 0..HOLD_CYCLES {
+        for _ in 0..HOLD {
             let d = w.decide(Incoming::Missing, &qd());
             assert_eq!((d.tau.as_slice(), d.status), (&[1.0, 2.0][..], DriverStatus::Holding));
         }
         let d = w.decide(Incoming::Missing, &qd());
         assert_eq!(d.status, DriverStatus::SafeStop);
         assert_eq!(d.tau.as_slice(), &[-5.0, 10.0]);
-        assert_eq!(w.deadline_misses, u64::from(HOLD_CYCLES) + 1);
+        assert_eq!(w.deadline_misses, u64::from(HOLD) + 1);
         assert_ne!(w.faults & driver_fault::CONTROLLER_TIMEOUT, 0);
         // No more deadline misses while stopped: no torque is expected.
         w.decide(Incoming::Missing, &qd());
-        assert_eq!(w.deadline_misses, u64::from(HOLD_CYCLES) + 1);
+        assert_eq!(w.deadline_misses, u64::from(HOLD) + 1);
         // Latched: a good torque does not end the safe stop...
         assert_eq!(w.decide(Incoming::Torque(&[1.0, 2.0]), &qd()).status, DriverStatus::SafeStop);
         // ...a restart does.
-        w.restart();
+        w.start(HOLD);
         assert_eq!(w.decide(Incoming::Torque(&[3.0, 4.0]), &qd()).tau.as_slice(), &[3.0, 4.0]);
+    }
+
+    #[test]
+    fn the_tolerance_is_the_start_commands_and_never_looser_than_the_contract() {
+        let mut w = Watchdog::<2>::new(100.0, 10.0);
+        assert_eq!(w.max_missed(), contract::DEFAULT_MAX_MISSED);
+        w.start(0);
+        w.decide(Incoming::Torque(&[1.0, 2.0]), &qd());
+        assert_eq!(w.decide(Incoming::Missing, &qd()).status, DriverStatus::SafeStop, "none tolerated");
+        w.start(u32::MAX);
+        assert_eq!(w.max_missed(), contract::MAX_MISSED_LIMIT);
     }
 
     #[test]

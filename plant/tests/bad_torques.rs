@@ -2,8 +2,7 @@
 //! NaN, infinite and over-limit torques between good ones: none of the bad ones is ever
 //! applied, and the good ones are.
 
-mod common;
-
+use crate::common;
 use ipc_types::{driver_fault, CommandKind, DriverStatus};
 use std::time::Duration;
 use transport::args::CycleMode;

@@ -6,9 +6,7 @@ use arm_model::Joints;
 use plant::watchdog::{Incoming, Watchdog};
 use plant::{ArmDynamics, Simulator};
 
-#[path = "../../testing/counting_alloc.rs"]
-mod counting_alloc;
-use counting_alloc::allocations;
+use crate::counting_alloc::allocations;
 
 #[test]
 fn a_plant_cycle_allocates_nothing() {
@@ -34,8 +32,9 @@ fn a_plant_cycle_allocates_nothing() {
     assert!(sim.qd.norm() > 0.0, "the arm moved");
 }
 
-/// The spatial arm's step (SPEC section 13): RK4 over the Panda's Newton-Euler and
-/// composite-rigid-body dynamics with gravity, and the driver's gravity compensation.
+/// The spatial arm's step (docs/architecture.md, "Spatial arms"): RK4 over the Panda's
+/// Newton-Euler and composite-rigid-body dynamics with gravity, and the driver's gravity
+/// compensation.
 #[test]
 fn a_spatial_plant_step_allocates_nothing() {
     let s = arm_model::spatial_scenario::SpatialScenario::resolve("panda-wrap").unwrap();

@@ -1,9 +1,9 @@
-//! An orphaned plant brakes the arm to rest before it leaves (SPEC sections 7 and 8):
-//! when the supervisor's heartbeat stops, the plant makes a safe stop that no torque
-//! ends, brakes, and exits once the arm is at rest, saying why.
+//! An orphaned plant brakes the arm to rest before it leaves (docs/driver-guide.md,
+//! "The cycle and the watchdog"): when the supervisor's heartbeat stops, the plant
+//! makes a safe stop that no torque ends, brakes, and exits once the arm is at rest,
+//! saying why.
 
-mod common;
-
+use crate::common;
 use ipc_types::{contract, driver_fault, DriverStatus, JointState};
 use std::time::{Duration, Instant};
 use transport::args::CycleMode;
@@ -12,11 +12,14 @@ fn rate(s: &JointState) -> f64 {
     s.qd[..4].iter().fold(0.0, |m, w| m.max(w.abs()))
 }
 
-/// The test, in `mode`; `false` when this VM stalled the test's own 1 kHz answers
-/// (the plant's safe stop named the controller, not the supervisor), so that it must
-/// run again: the plant was right, the stand-in controller was late.
-fn heartbeat_loss_brakes_the_arm_to_rest(mode: CycleMode) -> bool {
+/// The test, in `mode`. The test itself plays the controller, answering every state:
+/// its start command declares the loosest miss tolerance (100 cycles, the realtime
+/// heartbeat timeout), so that a moment this VM keeps the test off its core is bridged
+/// by the plant's hold, and a longer one silences the heartbeat first (it is sent
+/// before each torque), which is what is tested.
+fn heartbeat_loss_brakes_the_arm_to_rest(mode: CycleMode) {
     let mut bench = common::Bench::new(mode);
+    bench.max_missed = contract::MAX_MISSED_LIMIT;
     bench.start();
     let push = 30.0;
     // Move the arm, with the supervisor's heartbeat going.
@@ -43,17 +46,6 @@ fn heartbeat_loss_brakes_the_arm_to_rest(mode: CycleMode) -> bool {
             if stopped_after.is_none() {
                 stopped_after = Some(silent_from.elapsed());
                 let named = next.faults & driver_fault::SUPERVISOR_TIMEOUT != 0;
-                if !named
-                    && mode == CycleMode::Realtime
-                    && next.faults & driver_fault::CONTROLLER_TIMEOUT != 0
-                {
-                    eprintln!(
-                        "this VM held up the test's own answers (faults {:#x}); running again",
-                        next.faults
-                    );
-                    let _ = bench.wait();
-                    return false;
-                }
                 assert!(named, "the fault is named: {:#x}", next.faults);
             } else if next.tau_applied[0] == push {
                 applied_after_stop += 1;
@@ -62,9 +54,9 @@ fn heartbeat_loss_brakes_the_arm_to_rest(mode: CycleMode) -> bool {
         last = next;
     }
     let stopped_after = stopped_after.expect("a safe stop after the heartbeat stopped");
-    let timeout = Duration::from_nanos(contract::HEARTBEAT_TIMEOUT_NS);
+    let timeout = Duration::from_nanos(contract::heartbeat_timeout_ns(mode == CycleMode::Lockstep));
     assert!(stopped_after >= timeout, "stopped after {stopped_after:?}, before the timeout");
-    // Generous for a shared VM: the rule is 100 ms; the bound catches a plant that ignores it.
+    // Generous for a shared VM; the bound catches a plant that ignores the rule.
     assert!(stopped_after < timeout * 5, "stopped only after {stopped_after:?}");
     assert_eq!(applied_after_stop, 0, "no controller torque is applied once stopped");
     assert!(rate(&last) < 5e-3, "the arm was braked to rest before the plant left: {:?}", &last.qd[..4]);
@@ -74,7 +66,6 @@ fn heartbeat_loss_brakes_the_arm_to_rest(mode: CycleMode) -> bool {
         err.contains("no heartbeat from the supervisor") && err.contains("braked the arm to rest"),
         "{err}"
     );
-    true
 }
 
 /// The next state, or `None` once the plant has stopped publishing (it left).
@@ -94,14 +85,10 @@ fn next_state_or_exit(bench: &mut common::Bench) -> Option<JointState> {
 
 #[test]
 fn heartbeat_loss_brakes_the_arm_to_rest_in_lockstep() {
-    assert!(heartbeat_loss_brakes_the_arm_to_rest(CycleMode::Lockstep));
+    heartbeat_loss_brakes_the_arm_to_rest(CycleMode::Lockstep);
 }
 
 #[test]
 fn heartbeat_loss_brakes_the_arm_to_rest_in_realtime() {
-    // Up to three times, as the supervisor's realtime tests on this VM's stalls.
-    assert!(
-        (0..3).any(|_| heartbeat_loss_brakes_the_arm_to_rest(CycleMode::Realtime)),
-        "stalled three times"
-    );
+    heartbeat_loss_brakes_the_arm_to_rest(CycleMode::Realtime);
 }

@@ -92,6 +92,32 @@ fn key_figures(s: &Value) -> Vec<(&'static str, String)> {
     if let Some(m) = u("deadline_misses") {
         rows.push(("deadline misses / overruns", format!("{m} / {}", u("overruns").unwrap_or(0))));
     }
+    if let (Some(streak), Some(tolerance)) = (u("longest_miss_streak"), u("max_missed_cycles")) {
+        let mut text = format!("{streak} cycles in a row (tolerance {tolerance})");
+        if let Some(t) = f("longest_miss_streak_time_s") {
+            let _ = write!(text, " from t = {t:.3} s");
+        }
+        if let Some(rate) = f("worst_success_rate_100") {
+            let _ = write!(text, "; worst success rate over 100 cycles {:.0}%", rate * 100.0);
+        }
+        rows.push(("longest miss streak", text));
+    }
+    if let Some(cores) = s["host"]["cores"].as_array() {
+        let steal: Vec<String> = cores
+            .iter()
+            .filter_map(|c| {
+                Some(format!(
+                    "core {} ({}) {:.1}%",
+                    c["core"].as_u64()?,
+                    c["peer"].as_str()?,
+                    c["steal_share"].as_f64()? * 100.0
+                ))
+            })
+            .collect();
+        if !steal.is_empty() {
+            rows.push(("host steal", steal.join(", ")));
+        }
+    }
     for (series, label) in [("rtt", "rtt"), ("wake_lateness", "plant wake lateness")] {
         let p = &s["latency_us"][series];
         if let (Some(p50), Some(p99), Some(max)) = (p["p50"].as_f64(), p["p99"].as_f64(), p["max"].as_f64()) {
@@ -198,6 +224,9 @@ mod tests {
             "min_clearance_m": 0.0889, "min_clearance_link": 1, "min_clearance_time_s": 13.706,
             "max_active_constraints": 2, "redundancy": 2, "peak_torque_nm": 221.8,
             "deadline_misses": 3, "overruns": 12,
+            "longest_miss_streak": 2, "longest_miss_streak_time_s": 3.41, "max_missed_cycles": 20,
+            "worst_success_rate_100": 0.97,
+            "host": {"cores": [{"core": 0, "peer": "plant", "steal_share": 0.0}, {"core": 1, "peer": "controller", "steal_share": 0.221}]},
             "latency_us": {"rtt": {"p50": 5.239, "p99": 57.151, "max": 800.255}},
         });
         let rows = key_figures(&s);
@@ -206,6 +235,11 @@ mod tests {
         assert_eq!(get("min clearance"), "88.9 mm (link 1, at t = 13.71 s)");
         assert_eq!(get("active constraints c / r"), "at most 2 of r = 2");
         assert_eq!(get("deadline misses / overruns"), "3 / 12");
+        assert_eq!(
+            get("longest miss streak"),
+            "2 cycles in a row (tolerance 20) from t = 3.410 s; worst success rate over 100 cycles 97%"
+        );
+        assert_eq!(get("host steal"), "core 0 (plant) 0.0%, core 1 (controller) 22.1%");
         assert_eq!(get("rtt"), "p50 5.24 us, p99 57.2 us, max 800 us");
         assert!(rows.iter().all(|r| r.0 != "plant wake lateness"), "no row for what was not measured");
     }

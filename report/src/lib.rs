@@ -1,6 +1,6 @@
-//! Pictures of a run, SPEC section 9, drawn from its results directory alone
-//! (`scenario.toml`, `trajectory.csv`, `summary.json`, `latency/*.hgrm`), so a finished
-//! run can be redrawn at any time: `supervisor report DIR`.
+//! Pictures of a run (docs/architecture.md, "Results of a run"), drawn from its results
+//! directory alone (`scenario.toml`, `trajectory.csv`, `summary.json`, `latency/*.hgrm`),
+//! so a finished run can be redrawn at any time: `supervisor report DIR`.
 //!
 //! - `configurations.svg`: the arm every N cycles, light to dark, obstacles filled, SOIs
 //!   dashed, the desired path (the paper's Figures 4a-7a);

@@ -1,6 +1,7 @@
-//! The picture of a spatial arm's run (SPEC section 13, item 7): its configurations over
-//! time, seen from above (x-y) and from the side (x-z), with the obstacles and their
-//! SOIs and the desired end-effector path, like the planar configurations picture.
+//! The picture of a spatial arm's run (docs/architecture.md, "Spatial arms", item 7): its
+//! configurations over time, seen from above (x-y) and from the side (x-z), with the
+//! obstacles and their SOIs and the desired end-effector path, like the planar
+//! configurations picture.
 
 use crate::figures::{
     arm_color, circle, clipped_box, draw_err, legend, Bounds, DESIRED_STROKE, OBSTACLE_FILL, SOI_STROKE,

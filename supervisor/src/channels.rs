@@ -1,11 +1,13 @@
-//! The channels of a run as Foxglove sees them (SPEC section 11): the one place that
-//! turns a recorded cycle into messages, for `run.mcap` and the live server alike.
+//! The channels of a run as Foxglove sees them (docs/architecture.md,
+//! "Records, replay, live view"): the one place that turns a recorded cycle into
+//! messages, for `run.mcap` and the live server alike.
 //!
 //! Protobuf with Foxglove's well-known schemas where one fits (`foxglove.JointStates`,
 //! `foxglove.SceneUpdate`, `foxglove.Log`), and small protobuf messages of this project
 //! for the rest, their descriptors derived from the structs below; Foxglove and
 //! Lichtblick decode both with no plug-in. Every message is stamped with its sim time.
 
+use crate::host_watch::HostWindow;
 use crate::obstacle_input::AppliedInput;
 use crate::record::CycleRecord;
 use arm_model::nalgebra::SVector;
@@ -40,10 +42,13 @@ pub enum Topic {
     Summary,
     /// Each accepted outside obstacle input, as it was merged (JSON: replay reads it).
     ObstacleInput,
+    /// What the host took from the pinned cores and the peers every 10 ms (JSON;
+    /// realtime runs: `host_watch::HostWindow`).
+    Host,
 }
 
 impl Topic {
-    pub const ALL: [Topic; 7] = [
+    pub const ALL: [Topic; 8] = [
         Topic::JointStates,
         Topic::ControlState,
         Topic::Latency,
@@ -51,6 +56,7 @@ impl Topic {
         Topic::Commands,
         Topic::Summary,
         Topic::ObstacleInput,
+        Topic::Host,
     ];
 
     pub fn index(self) -> usize {
@@ -66,12 +72,13 @@ impl Topic {
             Topic::Commands => "/commands",
             Topic::Summary => "/summary",
             Topic::ObstacleInput => "/obstacle_input",
+            Topic::Host => "/host",
         }
     }
 
     pub fn message_encoding(self) -> String {
         match self {
-            Topic::Summary | Topic::ObstacleInput => "json".into(),
+            Topic::Summary | Topic::ObstacleInput | Topic::Host => "json".into(),
             _ => "protobuf".into(),
         }
     }
@@ -87,6 +94,7 @@ impl Topic {
             Topic::ObstacleInput => {
                 Some(Schema::new("ccs.ObstacleInput", "jsonschema", INPUT_SCHEMA.as_bytes()))
             }
+            Topic::Host => Some(Schema::new("ccs.HostWindow", "jsonschema", HOST_SCHEMA.as_bytes())),
         }
     }
 }
@@ -95,6 +103,9 @@ impl Topic {
 const SUMMARY_SCHEMA: &str = r#"{"type":"object","title":"summary.json of the run"}"#;
 /// An accepted outside input (`obstacle_input::AppliedInput`); docs/obstacle-input.md.
 const INPUT_SCHEMA: &str = r#"{"type":"object","title":"an accepted obstacle input, as merged"}"#;
+/// 10 ms of the host's doings (`host_watch::HostWindow`); README, "The miss tolerance".
+const HOST_SCHEMA: &str =
+    r#"{"type":"object","title":"steal on the pinned cores and the peers' CPU time over 10 ms"}"#;
 
 /// The scene is drawn at 50 Hz of sim time, smooth enough to watch: encoding one costs
 /// about as much as all the other messages of three cycles (nested protobuf).
@@ -102,7 +113,8 @@ pub const SCENE_PERIOD_NS: u64 = 20_000_000;
 
 /// `/control_state`: where the tip is and should be, and the abort policy's view of the
 /// cycle. One message rather than two: each message costs about 0.1 us to write, and the
-/// lockstep run has 10% to spend on its record (SPEC section 10).
+/// lockstep run has 10% to spend on its record (docs/architecture.md,
+/// "Performance targets").
 #[derive(Debug, Default, Clone, foxglove::Encode)]
 pub struct ControlState {
     pub t_s: f64,
@@ -251,7 +263,7 @@ impl Encoder {
         Encoder::of(scenario.links(), scenario.redundancy(), desired.collect(), false)
     }
 
-    /// A spatial arm's run (SPEC section 13).
+    /// A spatial arm's run (docs/architecture.md, "Spatial arms").
     pub fn spatial(scenario: &SpatialScenario) -> Self {
         let desired = (0..=DESIRED_POINTS).map(|i| {
             let p = scenario.desired.sample(scenario.duration_s * i as f64 / DESIRED_POINTS as f64).p;
@@ -413,6 +425,14 @@ impl Encoder {
         self.buf.clear();
         if serde_json::to_writer(&mut self.buf, input).is_ok() {
             out(Topic::ObstacleInput, time_ns(t_s), &self.buf);
+        }
+    }
+
+    /// What the host did over the last sample window, recorded at sim time `t_s`.
+    pub fn host(&mut self, t_s: f64, window: &HostWindow, out: &mut impl FnMut(Topic, u64, &[u8])) {
+        self.buf.clear();
+        if serde_json::to_writer(&mut self.buf, window).is_ok() {
+            out(Topic::Host, time_ns(t_s), &self.buf);
         }
     }
 

@@ -1,5 +1,6 @@
-//! `supervisor check-driver`: the duties every driver of the stack must meet (SPEC
-//! section 8), each checked against the running driver and reported pass or fail.
+//! `supervisor check-driver`: the duties every driver of the stack must meet
+//! (docs/driver-guide.md, "Checking a driver"), each checked against the running driver
+//! and reported pass or fail.
 //!
 //! The check plays controller and supervisor at once: it starts the driver, answers
 //! its states with torques it chooses, and watches what the driver reports applying.
@@ -27,6 +28,9 @@ const PERIOD_NS: f64 = contract::PERIOD_NS as f64;
 const MAX_WAIT: Duration = Duration::from_millis(2);
 /// How long the heartbeat duty stays silent.
 const SILENCE_NS: u64 = 300_000_000;
+/// The miss tolerance every command of the check carries: not the default, so a driver
+/// that ignores the start command's `max_missed` is caught holding the wrong count.
+pub const CHECK_TOLERANCE: u32 = 7;
 /// What the heartbeat duty allows past [`contract::HEARTBEAT_TIMEOUT_NS`]: a few cycles.
 const STOP_SLACK_NS: u64 = 10 * contract::PERIOD_NS;
 
@@ -70,6 +74,8 @@ struct Bench {
     /// Every state is validated as the supervisor would; the first failure is kept.
     check: StateCheck,
     first_invalid: Option<String>,
+    /// The duty (0-based) during which the first invalid state came.
+    invalid_in: Option<usize>,
 }
 
 /// What the driver reported while the check answered it.
@@ -103,7 +109,7 @@ impl Bench {
 
     fn command(&mut self, c: CommandKind) -> Result<(), CheckError> {
         self.command_seq += 1;
-        let cmd = RunCommand::new(self.command_seq, now_ns(), c, Reason::None);
+        let cmd = RunCommand::new(self.command_seq, now_ns(), c, Reason::None, CHECK_TOLERANCE);
         self.commands.send_copy(cmd).map_err(|e| CheckError::Ipc(format!("{e:?}")))?;
         let _ = self.wake_driver.notify();
         Ok(())
@@ -121,6 +127,14 @@ impl Bench {
         Ok(false)
     }
 
+    /// Adds a duty's outcome, noting whether an invalid state came during it.
+    fn record(&mut self, duties: &mut Vec<Duty>, duty: Duty) {
+        if self.first_invalid.is_some() && self.invalid_in.is_none() {
+            self.invalid_in = Some(duties.len());
+        }
+        duties.push(duty);
+    }
+
     /// For `cycles` states, answers each with `torque(state)` (none: stay silent).
     fn run(
         &mut self,
@@ -129,7 +143,9 @@ impl Bench {
     ) -> Result<Seen, CheckError> {
         let mut seen = Vec::with_capacity(cycles);
         let until = now_ns() + (cycles as u64 + 500) * 2_000_000;
-        while seen.len() < cycles && now_ns() < until {
+        // After an invalid state the stack would have ended the run: nothing after it
+        // is judged, and waiting for valid states would only stretch the verdict.
+        while seen.len() < cycles && now_ns() < until && self.first_invalid.is_none() {
             self.beat()?;
             let _ = self.woken.timed_wait(|_| {}, MAX_WAIT);
             while let Some(s) = self.states.receive().map_err(|e| CheckError::Ipc(format!("{e:?}")))? {
@@ -192,6 +208,7 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
         command_seq: 0,
         check: StateCheck::new(0, PERIOD_NS / 1e9, SeqRule::Next),
         first_invalid: None,
+        invalid_in: None,
     };
     let until = now_ns() + timeout.as_nanos() as u64;
     let ready = loop {
@@ -215,10 +232,13 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
 
     // 1. Cycle: increasing seq, increasing stamps, 1 ms apart.
     let seen = b.run(400, |_| Some([0.0; MAX_JOINTS]))?;
-    duties.push(Duty {
-        name: "publishes valid states at the cycle, seq increasing, stamps monotonic",
-        outcome: cycle_duty(&seen),
-    });
+    b.record(
+        &mut duties,
+        Duty {
+            name: "publishes valid states at the cycle, seq increasing, stamps monotonic",
+            outcome: cycle_duty(&seen),
+        },
+    );
 
     // 2. Response: a torque on joint 1 makes it turn that way.
     let rearmed = b.ensure_running()?;
@@ -238,15 +258,16 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
         }
         _ => Err(format!("only {} states in 300 cycles", seen.len())),
     };
-    duties.push(Duty { name: "the state responds to applied torque", outcome });
+    b.record(&mut duties, Duty { name: "the state responds to applied torque", outcome });
     // Slow the arm down again.
     b.run(400, |s| Some(core::array::from_fn(|i| -100.0 * s.qd[i])))?;
 
-    // 3. Watchdog: hold the last torque, then a safe stop.
+    // 3. Watchdog: hold the last torque for the tolerance the start command gave, then
+    // a safe stop.
     b.ensure_running()?;
     let last = 5.0;
     b.run(20, |_| Some(torque_on_joint_1(last)))?;
-    let seen = b.run(60, |_| None)?;
+    let seen = b.run(CHECK_TOLERANCE as usize + 40, |_| None)?;
     let held = seen
         .iter()
         .filter(|s| s.driver_status() == Some(DriverStatus::Holding) && s.tau_applied[0] == last)
@@ -255,15 +276,20 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
     let outcome = match stop_at {
         None => Err(format!("no safe stop within {} cycles without torque", seen.len())),
         Some(_) if held == 0 => Err("went to a safe stop without holding the last torque".into()),
+        Some(_) if held != CHECK_TOLERANCE as usize => Err(format!(
+            "held the last torque {held} cycles; the start command's tolerance (max_missed) was {CHECK_TOLERANCE}"
+        )),
         Some(k) if seen[k..].iter().skip(1).any(|s| s.tau_applied[0] == last) => {
             Err("still applies the last torque after its safe stop".into())
         }
         Some(k) if seen[k].faults & driver_fault::CONTROLLER_TIMEOUT == 0 => {
             Err("safe stop without the CONTROLLER_TIMEOUT fault bit".into())
         }
-        Some(k) => pass(format!("held {held} cycles, safe stop {k} cycles after the torques stopped")),
+        Some(k) => pass(format!(
+            "held {held} cycles (the start command's tolerance), safe stop {k} cycles after the torques stopped"
+        )),
     };
-    duties.push(Duty { name: "holds, then safe-stops, when torques stop", outcome });
+    b.record(&mut duties, Duty { name: "holds, then safe-stops, when torques stop", outcome });
 
     // 4. A new controller (new node, new publisher) and a start command: it runs again.
     let second = domain.node("check-driver-controller-2")?;
@@ -283,7 +309,7 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
     } else {
         Err(format!("applied the new controller's torque in only {resumed} of {} cycles", seen.len()))
     };
-    duties.push(Duty { name: "survives a controller restart", outcome });
+    b.record(&mut duties, Duty { name: "survives a controller restart", outcome });
 
     // 5. Bad torques, one at a time between good ones (within the hold time).
     let rearmed = b.ensure_running()?;
@@ -306,7 +332,7 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
     } else {
         pass(format!("none of {} bad torques applied; faults reported{}", seen.len() / 2, restarted(rearmed)))
     };
-    duties.push(Duty { name: "rejects NaN and over-limit torques", outcome });
+    b.record(&mut duties, Duty { name: "rejects NaN and over-limit torques", outcome });
 
     // 6. Heartbeat: torques keep coming but heartbeats stop. The driver must make a safe
     // stop with SUPERVISOR_TIMEOUT within the timeout and a few cycles, and hold it, even
@@ -317,7 +343,7 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
     b.beating = false;
     let last_beat = b.last_beat_ns;
     let mut during = Seen::new();
-    while now_ns() < last_beat + SILENCE_NS {
+    while now_ns() < last_beat + SILENCE_NS && b.first_invalid.is_none() {
         during.extend(b.run(10, |_| Some(torque_on_joint_1(push)))?);
     }
     b.beating = true;
@@ -326,7 +352,7 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
     let resumed = b.run(100, |_| Some(torque_on_joint_1(push)))?;
     let outcome =
         heartbeat_duty(&before, &during, &after, &resumed, last_beat, push).map(|d| d + restarted(rearmed));
-    duties.push(Duty { name: "safe-stops when the supervisor's heartbeat stops", outcome });
+    b.record(&mut duties, Duty { name: "safe-stops when the supervisor's heartbeat stops", outcome });
 
     // 7. Stop: the driver leaves, its node with it.
     b.command(CommandKind::Stop)?;
@@ -345,10 +371,16 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
     } else {
         Err(format!("{others} driver node(s) still alive 3 s after the stop command"))
     };
-    duties.push(Duty { name: "shuts down on the stop command", outcome });
+    b.record(&mut duties, Duty { name: "shuts down on the stop command", outcome });
 
-    // Throughout: every state passes the stack's validation (transport::validate).
+    // Throughout: every state passes the stack's validation (transport::validate). The
+    // duties after the one that met an invalid state had no states to judge.
     if let Some(why) = b.first_invalid {
+        let unjudged = b.invalid_in.map_or(duties.len(), |d| d + 1);
+        let last = duties.len().saturating_sub(1);
+        for duty in duties.iter_mut().take(last).skip(unjudged) {
+            duty.outcome = Err("not checked: the stack ends a run at its first invalid state (above)".into());
+        }
         if let Some(cycle) = duties.first_mut() {
             cycle.outcome = Err(format!("a state the stack would reject: {why}"));
         }

@@ -1,9 +1,10 @@
-//! CPU share of a process (SPEC section 10: plant and controller each at most 20% of a
-//! core): user + system time from `/proc/<pid>/stat` (fields 14 and 15, in clock ticks)
-//! over a stretch of wall time on the monotonic clock.
+//! CPU share of a process (docs/architecture.md, "Performance targets": plant and
+//! controller each at most 20% of a core): user + system time from `/proc/<pid>/stat`
+//! (fields 14 and 15, in clock ticks) over a stretch of wall time on the monotonic clock.
 
 use std::path::PathBuf;
 use transport::clock::now_ns;
+use transport::host::{parse_stat, ticks_per_second};
 
 #[derive(Debug, thiserror::Error)]
 pub enum CpuError {
@@ -20,25 +21,6 @@ pub struct CpuSample {
     pub cpu_ns: u64,
     /// Monotonic time of the reading, ns.
     pub at_ns: u64,
-}
-
-/// Clock ticks per second of `/proc` times (`sysconf(_SC_CLK_TCK)`, 100 nearly always).
-pub fn ticks_per_second() -> u64 {
-    // SAFETY: sysconf has no preconditions.
-    let t = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
-    u64::try_from(t).ok().filter(|t| *t > 0).unwrap_or(100)
-}
-
-/// User + system ticks from the text of a `/proc/<pid>/stat`. The command name (field
-/// 2) is in parentheses and may hold spaces or parentheses itself, so the fields are
-/// counted from the last `)`.
-pub fn parse_stat(text: &str) -> Option<(u64, u64)> {
-    let rest = &text[text.rfind(')')? + 1..];
-    // `rest` starts at field 3 (state): utime is field 14, stime field 15.
-    let mut fields = rest.split_ascii_whitespace().skip(14 - 3);
-    let utime = fields.next()?.parse().ok()?;
-    let stime = fields.next()?.parse().ok()?;
-    Some((utime, stime))
 }
 
 fn stat_path(pid: Option<u32>) -> PathBuf {
@@ -124,14 +106,6 @@ impl CpuWindow {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn fields_are_counted_from_the_last_parenthesis() {
-        let line = "4242 (a (b) c) S 1 4242 4242 0 -1 4194560 100 0 0 0 731 42 0 0 20 0 1 0 5 0 0";
-        assert_eq!(parse_stat(line), Some((731, 42)));
-        assert_eq!(parse_stat("4242 (x) S 1 2"), None);
-        assert_eq!(parse_stat("no parenthesis"), None);
-    }
 
     #[test]
     fn this_process_has_spent_some_cpu_time_and_its_share_is_a_percentage() {

@@ -1,22 +1,26 @@
-//! `--mode in-process`: plant, controller and supervisor logic in one loop, no IPC.
-//! The reference the three-process modes are checked against.
+//! `--mode in-process`: plant, controller and supervisor logic in one loop, no IPC,
+//! the same loop for a planar and a spatial arm. The reference the three-process modes
+//! are checked against.
 
 use crate::channels::Level;
 use crate::live::LiveFeed;
-use crate::record::{run_is_over, RecordTo, Recorded, Recorder};
+use crate::record::{run_is_over, RecordTo, Recorded, Recorder, RunRecord};
 use crate::results::{Outcome, WriteError};
-use crate::safety::AbortReason;
+use crate::safety::{AbortReason, SafetyMonitor};
 use crate::signals::Interrupt;
+use crate::spatial::{SpatialOutcome, SpatialRecorder, SpatialRunError, SpatialStartError};
+use crate::supervision::{rejected_torques, Row};
 use arm_model::kinematics::PlanarArm;
 use arm_model::links::Kinematics;
 use arm_model::obstacle::ObstacleList;
-use arm_model::scenario::Scenario;
+use arm_model::scenario::{Safety, Scenario};
 use arm_model::spatial::SpatialArm;
 use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::{with_links, Joints};
 use controller::{braking_torque, ConfigurationController};
 use plant::watchdog::{Incoming, Watchdog};
-use plant::{ArmDynamics, Simulator};
+use plant::{ArmDynamics, Dynamics, Simulator, SpatialDynamics};
+use std::path::Path;
 
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
@@ -26,8 +30,8 @@ pub enum RunError {
     Record(#[from] WriteError),
 }
 
-/// Runs a scenario to its end (or its abort and braking), recording every cycle to
-/// `to`. An interrupt aborts the task: the arm brakes to rest and the run ends.
+/// Runs a planar scenario to its end (or its abort and braking), recording every cycle
+/// to `to`. An interrupt aborts the task: the arm brakes to rest and the run ends.
 pub fn run(
     scenario: &Scenario,
     to: &RecordTo,
@@ -44,41 +48,136 @@ fn run_n<const N: usize>(
     interrupt: &Interrupt,
     live: Option<LiveFeed>,
 ) -> Result<(Outcome, Recorded), RunError> {
-    let period = scenario.period_s;
-    let planned = scenario.cycles();
-    let mut sim = Simulator::at_rest(
-        ArmDynamics::<N>::from_scenario(scenario),
-        Joints::<N>::from_column_slice(&scenario.arm.theta0),
-    );
-    let mut control = CycleControl::<N>::new(scenario);
+    let mut parts = Parts {
+        sim: Simulator::at_rest(
+            ArmDynamics::<N>::from_scenario(scenario),
+            Joints::<N>::from_column_slice(&scenario.arm.theta0),
+        ),
+        control: CycleControl::<N>::new(scenario),
+        monitor: SafetyMonitor::of_scenario(scenario),
+        compensate_gravity: false,
+        period_s: scenario.period_s,
+        planned: scenario.cycles(),
+    };
     let mut recorder = Recorder::<N>::new(scenario, to, live)?;
     recorder.command(0.0, Level::Info, &format!("start {} (in-process)", scenario.name));
-    let mut obstacles = ObstacleList::new();
-    let mut abort: Option<(AbortReason, f64)> = None;
+    let abort = cycles(&mut parts, |t, set| scenario.obstacles_at(t, set), &mut recorder, interrupt);
+    let outcome = outcome(&scenario.name, scenario.redundancy(), parts.planned, abort);
+    Ok((outcome, recorder.finish()))
+}
 
-    let mut tracking_was = true;
+/// Runs a spatial scenario in-process, into `record` (its files, or its numbers only),
+/// as [`run`] does a planar one.
+pub fn run_spatial(
+    s: &SpatialScenario,
+    dir: Option<&Path>,
+    interrupt: &Interrupt,
+    live: Option<LiveFeed>,
+) -> Result<SpatialOutcome, SpatialStartError> {
+    with_links!(s.joints(), N => {
+        let mut recorder = SpatialRecorder::<N>::new(s, dir, live)?;
+        let outcome = run_spatial_n::<N>(s, &mut recorder, interrupt)?;
+        recorder.finish().write(&outcome)
+    })
+    .unwrap_or(Err(SpatialRunError::Joints(s.joints()).into()))
+}
+
+/// [`run_spatial`] into `recorder`: the loop is the planar arm's, with the arm's
+/// URDF dynamics and the driver's gravity compensation, as the plant process has them.
+pub(crate) fn run_spatial_n<const N: usize>(
+    s: &SpatialScenario,
+    recorder: &mut impl RunRecord<N, 3>,
+    interrupt: &Interrupt,
+) -> Result<Outcome, SpatialRunError> {
+    let joints = SpatialRunError::Joints(s.joints());
+    let friction: [f64; N] = s.arm.friction_nms.clone().try_into().map_err(|_| joints.clone())?;
+    let dynamics = SpatialDynamics::<N>::from_urdf(&s.model, friction, s.gravity()).ok_or(joints.clone())?;
+    let mut parts = Parts {
+        sim: Simulator::at_rest(dynamics, s.theta0::<N>()),
+        control: CycleControl::<N, 3, SpatialArm<N>>::spatial(s).ok_or(joints.clone())?,
+        monitor: SafetyMonitor::of_spatial(s).ok_or(joints)?,
+        compensate_gravity: s.arm.gravity_compensation,
+        period_s: s.period_s,
+        planned: s.cycles(),
+    };
+    recorder.command(0.0, Level::Info, &format!("start {} (in-process)", s.name));
+    let abort = cycles(&mut parts, |t, set| s.obstacles_at(t, set), recorder, interrupt);
+    Ok(outcome(&s.name, s.redundancy(), parts.planned, abort))
+}
+
+/// An in-process run's outcome: its abort, if any; no IPC, so no latency or misses.
+fn outcome(name: &str, redundancy: usize, planned: u64, abort: Option<(AbortReason, f64)>) -> Outcome {
+    Outcome {
+        scenario: name.to_string(),
+        mode: "in-process".into(),
+        wait: None,
+        driver: "sim".into(),
+        redundancy,
+        planned_cycles: planned,
+        abort,
+        deadline_misses: 0,
+        overruns: 0,
+        latency: None,
+        run_id: None,
+        obstacle_input: None,
+        timing: None,
+    }
+}
+
+/// What the in-process loop drives, for either kind of arm: the plant's simulator, the
+/// controller's law behind the plant's guard, the supervisor's safety monitor.
+struct Parts<const N: usize, const D: usize, K, A> {
+    sim: Simulator<N, A>,
+    control: CycleControl<N, D, K>,
+    monitor: SafetyMonitor<N, D, K>,
+    /// The driver adds G(q) to each torque it applies (spatial arms in gravity).
+    compensate_gravity: bool,
+    period_s: f64,
+    planned: u64,
+}
+
+/// The in-process loop, one for every arm: each cycle the state is observed (active
+/// set, clearance, c > r), the torque decided (the law, or the brake after an abort)
+/// and guarded as the plant guards it, the row recorded, the arm stepped; until the
+/// run is over. Returns why and when the task was aborted, if it was.
+fn cycles<const N: usize, const D: usize, K: Kinematics<D, N>, A: Dynamics<N>>(
+    p: &mut Parts<N, D, K, A>,
+    obstacles_at: impl Fn(f64, &mut ObstacleList<D>),
+    recorder: &mut impl RunRecord<N, D>,
+    interrupt: &Interrupt,
+) -> Option<(AbortReason, f64)> {
+    let mut obstacles = ObstacleList::<D>::new();
+    let mut abort: Option<(AbortReason, f64)> = None;
     let mut k: u64 = 0;
     loop {
-        let t = k as f64 * period;
-        if run_is_over(k, planned, t, abort.as_ref().map(|a| a.1), sim.qd.amax()) {
+        let t = k as f64 * p.period_s;
+        if run_is_over(k, p.planned, t, abort.as_ref().map(|a| a.1), p.sim.qd.amax()) {
             break;
         }
-        scenario.obstacles_at(t, &mut obstacles);
-        let seen = recorder.observe(t, &sim.q, &sim.qd, &obstacles);
+        obstacles_at(t, &mut obstacles);
+        let seen = p.monitor.observe(t, &p.sim.q, &p.sim.qd, &obstacles);
+        let tracking_was = abort.is_none();
         if let (None, Some(signal)) = (&abort, interrupt.raised()) {
             abort = Some((AbortReason::Interrupted(signal), t));
         }
         if seen.over_redundancy && abort.is_none() {
-            abort = Some((recorder.too_many(), t));
+            abort = Some((p.monitor.too_many(), t));
+        }
+        let tau = p.control.torque(abort.is_none(), t, &p.sim.q, &p.sim.qd, &obstacles);
+        // A lockstep supervisor reads the plant's stop from the next state and marks
+        // this cycle, whose brake it applied, as not tracking: so does this loop.
+        if abort.is_none() {
+            abort = p.control.safe_stop().map(|why| (why, t));
         }
         let tracking = abort.is_none();
         if let (Some((why, at)), true) = (&abort, tracking_was) {
             recorder.command(*at, Level::Warning, &format!("abort: {why}"));
         }
-        tracking_was = tracking;
-        let tau = control.torque(tracking, t, &sim.q, &sim.qd, &obstacles);
-        recorder.push(t, &sim.q, &sim.qd, &tau, &seen, tracking, None, &obstacles);
-        if sim.try_step(&tau, period).is_err() {
+        let (q, qd) = (p.sim.q, p.sim.qd);
+        let row = Row { t, q, qd, tau, seen, tracking, latency: None, obstacles: obstacles.clone() };
+        recorder.push(&row);
+        let driven = p.sim.driven(&tau, p.compensate_gravity);
+        if p.sim.try_step(&driven, p.period_s).is_err() {
             // The arm cannot be simulated on: the run ends here, named.
             abort.get_or_insert((
                 AbortReason::DriverSafeStop { peer: "plant", cause: "its dynamics failed" },
@@ -88,21 +187,7 @@ fn run_n<const N: usize>(
         }
         k += 1;
     }
-    let outcome = Outcome {
-        scenario: scenario.name.clone(),
-        mode: "in-process".into(),
-        wait: None,
-        driver: "sim".into(),
-        redundancy: scenario.redundancy(),
-        planned_cycles: planned,
-        abort,
-        deadline_misses: 0,
-        overruns: 0,
-        latency: None,
-        run_id: None,
-        obstacle_input: None,
-    };
-    Ok((outcome, recorder.finish()))
+    abort
 }
 
 /// The torque of a cycle as the in-process loop takes it: the adaptive law while the
@@ -116,22 +201,36 @@ pub struct CycleControl<const N: usize, const D: usize = 2, K = PlanarArm<N>> {
 }
 
 impl<const N: usize> CycleControl<N> {
+    /// With the scenario's miss tolerance (`[safety]`, else the contract's default), as
+    /// a start command gives it to the plant process.
     pub fn new(scenario: &Scenario) -> Self {
+        let mut guard = Watchdog::<N>::new(scenario.arm.torque_limit_nm, scenario.arm.brake_damping_nms);
+        guard.start(tolerance(&scenario.safety));
         CycleControl {
             ctl: ConfigurationController::<N>::from_scenario(scenario),
-            guard: Watchdog::<N>::new(scenario.arm.torque_limit_nm, scenario.arm.brake_damping_nms),
+            guard,
             brake_damping_nms: scenario.arm.brake_damping_nms,
         }
     }
+}
+
+/// The miss tolerance a scenario asks for, else the contract's default: what the guard
+/// of an in-process run holds for, and what a start command carries unless the user
+/// chose (`StartOptions::max_missed`). `supervisor start` writes the user's choice into
+/// the scenario it runs, so that it comes first here too.
+pub(crate) fn tolerance(safety: &Safety) -> u32 {
+    safety.max_missed_cycles.unwrap_or(ipc_types::contract::DEFAULT_MAX_MISSED)
 }
 
 impl<const N: usize> CycleControl<N, 3, SpatialArm<N>> {
     /// A spatial arm's, with its per-joint torque limits; `None` if `N` is not its
     /// joint count.
     pub fn spatial(s: &SpatialScenario) -> Option<Self> {
+        let mut guard = Watchdog::<N>::per_joint(s.torque_limits::<N>(), s.arm.brake_damping_nms);
+        guard.start(tolerance(&s.safety));
         Some(CycleControl {
             ctl: ConfigurationController::<N, 3, _>::from_spatial_scenario(s)?,
-            guard: Watchdog::<N>::per_joint(s.torque_limits::<N>(), s.arm.brake_damping_nms),
+            guard,
             brake_damping_nms: s.arm.brake_damping_nms,
         })
     }
@@ -147,11 +246,23 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> CycleControl<N, D, K> 
         qd: &Joints<N>,
         obstacles: &ObstacleList<D>,
     ) -> Joints<N> {
-        let command = if tracking {
-            self.ctl.step(t, q, qd, obstacles).tau
-        } else {
-            braking_torque(qd, self.brake_damping_nms)
+        // As the controller process decides: c > r brakes in the cycle it is seen.
+        let law = tracking.then(|| self.ctl.step(t, q, qd, obstacles)).filter(|out| !out.over_redundancy());
+        let command = match law {
+            Some(out) => out.tau,
+            None => braking_torque(qd, self.brake_damping_nms),
         };
         self.guard.decide(Incoming::Torque(command.as_slice()), qd).tau
+    }
+
+    /// Why the guard has made a safe stop, if it has: the torques it rejected (the
+    /// plant process's watchdog, whose stop a lockstep supervisor reads from the state).
+    pub fn safe_stop(&self) -> Option<AbortReason> {
+        self.guard.is_safe_stopped().then(|| {
+            rejected_torques("plant", self.guard.faults).unwrap_or(AbortReason::DriverSafeStop {
+                peer: "plant",
+                cause: "its watchdog stopped the arm",
+            })
+        })
     }
 }

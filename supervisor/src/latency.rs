@@ -1,5 +1,6 @@
-//! Latency histograms of a run (SPEC section 6): rtt, compute and wake lateness, in
-//! nanoseconds, written as HdrHistogram percentile-distribution text (`.hgrm`).
+//! Latency histograms of a run (docs/architecture.md, "Results of a run"): rtt, compute
+//! and wake lateness, in nanoseconds, written as HdrHistogram percentile-distribution
+//! text (`.hgrm`).
 
 use crate::results::{Latency, Percentiles};
 use hdrhistogram::Histogram;

@@ -26,6 +26,8 @@ macro_rules! note {
 pub mod channels;
 pub mod conformance;
 pub mod cpu;
+pub mod doctor;
+pub mod host_watch;
 pub mod in_process;
 pub mod latency;
 pub mod live;
@@ -40,3 +42,4 @@ pub mod spatial;
 pub mod stack;
 pub mod start;
 pub mod supervision;
+pub mod timeliness;

@@ -1,5 +1,6 @@
 //! `--live [ADDR]`: the run's channels ([`crate::channels`]), served over the Foxglove
-//! WebSocket protocol while the run goes (SPEC section 11), by the Foxglove SDK's server.
+//! WebSocket protocol while the run goes, by the Foxglove SDK's server
+//! (docs/architecture.md, "Records, replay, live view").
 //!
 //! The supervisor never waits for a viewer: it offers each cycle to a bounded queue
 //! ([`LIVE_QUEUE`]) and goes on; when the queue is full the cycle is dropped and
@@ -123,7 +124,7 @@ impl LiveServer {
         LiveServer::with_encoder(addr, &scenario.name, Encoder::new(scenario))
     }
 
-    /// Serves a spatial arm's run (SPEC section 13): its scene in 3-D.
+    /// Serves a spatial arm's run (docs/architecture.md, "Spatial arms"): its scene in 3-D.
     pub fn start_spatial(addr: SocketAddr, scenario: &SpatialScenario) -> Result<LiveServer, LiveError> {
         LiveServer::with_encoder(addr, &scenario.name, Encoder::spatial(scenario))
     }

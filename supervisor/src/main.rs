@@ -1,6 +1,6 @@
 //! `supervisor`: starts a scenario, records it and writes its results.
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use arm_model::scenario::{builtin_names, Scenario};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::io::IsTerminal;
@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use supervisor::results::{self, Summary};
 use supervisor::signals::Interrupt;
 use supervisor::stack::Driver;
-use supervisor::start::{self, StartOptions, DEFAULT_EXTERNAL_RUN};
+use supervisor::start::{self, Mode, StartOptions, DEFAULT_EXTERNAL_RUN};
 use supervisor::{note, say};
 use transport::args::WaitMode;
 
@@ -43,13 +43,23 @@ enum Command {
         /// services where outside processes (the Zenoh bridge, a publisher) find them.
         #[arg(long)]
         run: Option<String>,
-        /// How the plant and the controller wait for their samples (SPEC section 3).
+        /// How the plant and the controller wait for their samples (README.md, "Modes").
         #[arg(long, value_enum, default_value_t = WaitMode::Hybrid)]
         wait: WaitMode,
         /// Serve the run's channels to Foxglove over its WebSocket protocol while it goes
         /// (open "ws://ADDR" in Foxglove or Lichtblick).
         #[arg(long, num_args = 0..=1, default_missing_value = supervisor::live::DEFAULT_ADDR, value_name = "ADDR")]
         live: Option<std::net::SocketAddr>,
+        /// The miss tolerance: cycles in a row the driver bridges a missing torque with
+        /// the last good one before it makes a safe stop (default: the scenario's
+        /// `[safety] max_missed_cycles`, else 20, as libfranka's 1 kHz interface; at
+        /// most 100).
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(0..=i64::from(ipc_types::contract::MAX_MISSED_LIMIT)))]
+        max_missed: Option<u32>,
+        /// Realtime: start at once, without first probing the cores for a second
+        /// (`supervisor doctor` is the long form of that probe).
+        #[arg(long)]
+        no_probe: bool,
     },
     /// List the built-in scenarios.
     List,
@@ -77,6 +87,23 @@ enum Command {
         #[arg(long, default_value_t = 30.0)]
         timeout: f64,
     },
+    /// What this machine gives a 1 ms loop right now: an empty loop on the realtime
+    /// cores, steal, idle policy and busy processes, and whether a realtime run is
+    /// likely to hold its cycle.
+    Doctor {
+        /// How long to measure, seconds.
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
+        /// The two cores to measure, e.g. `0,1` (default: the realtime runs' 0,1).
+        #[arg(long, value_parser = parse_cores)]
+        cores: Option<[usize; 2]>,
+        /// The miss tolerance to judge by (default 20, as `start`'s).
+        #[arg(long)]
+        max_missed: Option<u32>,
+        /// Print the figures and the verdict as JSON.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -89,13 +116,6 @@ enum ReplaySource {
 enum DriverKind {
     Sim,
     External,
-}
-
-#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum Mode {
-    Realtime,
-    Lockstep,
-    InProcess,
 }
 
 fn main() -> std::process::ExitCode {
@@ -144,6 +164,24 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             say!("check-driver: {} of {} duties met", duties.len() - failed, duties.len());
             Ok(if failed == 0 { std::process::ExitCode::SUCCESS } else { std::process::ExitCode::FAILURE })
         }
+        Command::Doctor { seconds, cores, max_missed, json } => {
+            use supervisor::doctor;
+            let window = std::time::Duration::try_from_secs_f64(seconds)
+                .ok()
+                .filter(|w| !w.is_zero())
+                .with_context(|| format!("--seconds must be a positive number of seconds; got {seconds}"))?;
+            let probe = doctor::probe(
+                window,
+                cores.unwrap_or(doctor::DEFAULT_CORES),
+                max_missed.unwrap_or(doctor::DEFAULT_MAX_MISSED),
+            )?;
+            if json {
+                say!("{}", serde_json::to_string_pretty(&probe.to_json())?);
+            } else {
+                say!("{}", probe.table().trim_end());
+            }
+            Ok(std::process::ExitCode::SUCCESS)
+        }
         Command::Replay { dir, out, from } => {
             use supervisor::replay::Source;
             let source = match from {
@@ -176,6 +214,15 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             Ok(std::process::ExitCode::SUCCESS)
         }
         Command::Report { dir } => {
+            let copy = dir.join("scenario.toml");
+            if arm_model::spatial_scenario::is_spatial(&copy.to_string_lossy()) {
+                // Its pictures come from the spatial recorder at the end of the run; the
+                // redraw reads planar rows only (README, "What works for which arm").
+                bail!(
+                    "{}: a spatial arm's run: its configurations.svg is drawn when the run ends, and `report` redraws planar runs only",
+                    dir.display()
+                );
+            }
             if dir.join(results::SUMMARY_JSON).exists() {
                 say!("{}: summary.json is there; redrawing the pictures", dir.display());
             } else {
@@ -194,16 +241,24 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             }
             Ok(std::process::ExitCode::SUCCESS)
         }
-        Command::Start { scenario, mode, out, cores, driver, driver_timeout, run, wait, live } => {
+        Command::Start {
+            scenario,
+            mode,
+            out,
+            cores,
+            driver,
+            driver_timeout,
+            run,
+            wait,
+            live,
+            max_missed,
+            no_probe,
+        } => {
             let spatial = arm_model::spatial_scenario::is_spatial(&scenario);
             // Before the first cycle: a signal from here on ends the run in order.
             let interrupt = Interrupt::install().context("installing the signal handlers")?;
             let opts = StartOptions {
-                mode: match mode {
-                    Mode::Realtime => start::Mode::Realtime,
-                    Mode::Lockstep => start::Mode::Lockstep,
-                    Mode::InProcess => start::Mode::InProcess,
-                },
+                mode,
                 wait,
                 cores,
                 driver: match driver {
@@ -219,6 +274,8 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                 notes_to_stderr: true,
                 bin_dir: None,
                 live,
+                max_missed,
+                probe: !no_probe,
             };
             if spatial {
                 return report_spatial(&start::run_spatial(&scenario, &opts)?);
@@ -240,8 +297,8 @@ fn parse_cores(s: &str) -> Result<[usize; 2], String> {
     }
 }
 
-/// One line on stdout for a spatial run (SPEC section 13) that completed; the reason on
-/// stderr and a non-zero exit code otherwise.
+/// One line on stdout for a spatial run (docs/architecture.md, "Spatial arms") that
+/// completed; the reason on stderr and a non-zero exit code otherwise.
 fn report_spatial(started: &start::StartedSpatial) -> Result<std::process::ExitCode> {
     let o = &started.outcome;
     say!(

@@ -1,4 +1,4 @@
-//! Obstacles from outside the run (SPEC section 12): what perception, a script or the
+//! Obstacles from outside the run (docs/obstacle-input.md): what perception, a script or the
 //! Zenoh bridge publishes on the obstacle input service, checked, merged with the
 //! scenario's obstacles into the set of each cycle, and timed out.
 //!

@@ -6,16 +6,18 @@
 //! Memory does not grow with duration: a row is formatted into one reused line and
 //! appended to a fixed-size buffer, which is flushed to the file at least every
 //! [`FLUSH_ROWS`] rows and every [`FLUSH_INTERVAL`] of wall time, so a killed
-//! supervisor leaves every row up to its last flush (SPEC section 7).
+//! supervisor leaves every row up to its last flush (docs/architecture.md,
+//! "Faults and bad input").
 
-use crate::channels::{Cycle, CycleLatency, Encoder, Level};
+use crate::channels::{Cycle, Encoder, Level};
+use crate::host_watch::HostWindow;
 use crate::live::LiveFeed;
 use crate::obstacle_input::{AppliedInput, Rejection};
-use crate::results::{csv_header, csv_row, RunStats, WriteError, TRAJECTORY_CSV};
+use crate::results::{csv_header, csv_row, Outcome, RunStats, Summary, WriteError, TRAJECTORY_CSV};
 use crate::run_mcap::RunMcap;
-use crate::safety::{AbortReason, Observation, SafetyMonitor};
+use crate::safety::SafetyMonitor;
+use crate::supervision::Row;
 use arm_model::kinematics::Pose;
-use arm_model::obstacle::Obstacle;
 use arm_model::path::Trajectory;
 use arm_model::scenario::Scenario;
 use arm_model::{Joints, MAX_LINKS};
@@ -232,13 +234,12 @@ impl OpenMcap {
     }
 }
 
-/// Observes each cycle with the supervisor's own safety monitor and records its row:
-/// appended to `trajectory.csv` and `run.mcap`, offered to the live view, and folded
-/// into the summary's [`RunStats`]. Holds no row after it is written.
+/// Records each cycle's row (observed by whichever loop made it): appended to
+/// `trajectory.csv` and `run.mcap`, offered to the live view, and folded into the
+/// summary's [`RunStats`]. Holds no row after it is written.
 pub struct Recorder<const N: usize> {
     lengths: [f64; N],
     desired: Trajectory,
-    monitor: SafetyMonitor<N>,
     out: TrajectoryWriter,
     mcap: Option<(RunMcap, Encoder)>,
     live: Option<LiveFeed>,
@@ -270,7 +271,8 @@ impl<const N: usize> Recorder<N> {
             }
             RecordTo::Nowhere => None,
         };
-        let monitor = SafetyMonitor::of_scenario(scenario);
+        // The constraints the summary reports on, as the safety monitor knows them.
+        let constraints = SafetyMonitor::<N>::of_scenario(scenario).constraint_stats();
         Ok(Recorder {
             lengths: scenario.lengths(),
             desired: scenario.desired,
@@ -278,36 +280,15 @@ impl<const N: usize> Recorder<N> {
             mcap,
             live,
             last_t: 0.0,
-            stats: RunStats { constraints: monitor.constraint_stats(), ..RunStats::default() },
-            monitor,
+            stats: RunStats { constraints, ..RunStats::default() },
         })
-    }
-
-    /// The active set and clearance of the state (q, qd) at time t.
-    pub fn observe(&mut self, t: f64, q: &Joints<N>, qd: &Joints<N>, obstacles: &[Obstacle]) -> Observation {
-        self.monitor.observe(t, q, qd, obstacles)
-    }
-
-    /// Why the run aborts after an observation with c > r, the constraints named.
-    pub fn too_many(&self) -> AbortReason {
-        self.monitor.too_many()
     }
 
     /// Records the row of cycle k: the state at t_k and the torque applied after it,
     /// with the latency its driver reported (three-process modes). Flushes the files
     /// when [`FLUSH_ROWS`] rows or [`FLUSH_INTERVAL`] have passed.
-    #[allow(clippy::too_many_arguments)]
-    pub fn push(
-        &mut self,
-        t: f64,
-        q: &Joints<N>,
-        qd: &Joints<N>,
-        tau: &Joints<N>,
-        seen: &Observation,
-        tracking: bool,
-        latency: Option<CycleLatency>,
-        obstacles: &[Obstacle],
-    ) {
+    pub fn push(&mut self, row: &Row<N>) {
+        let Row { t, ref q, ref qd, ref tau, ref seen, tracking, latency, ref obstacles } = *row;
         let (clearance, link) = seen.min_clearance.unwrap_or((f64::INFINITY, 0));
         let pose = Pose::new(&self.lengths, q);
         let row = CycleRecord {
@@ -375,6 +356,14 @@ impl<const N: usize> Recorder<N> {
         }
     }
 
+    /// Records a window of the host watch (`run.mcap`'s `/host`), at the latest row's time.
+    pub fn host(&mut self, window: &crate::host_watch::HostWindow) {
+        let t = self.last_t;
+        if let Some((file, encoder)) = self.mcap.as_mut() {
+            encoder.host(t, window, &mut |topic, ns, bytes| file.write(topic, ns, bytes));
+        }
+    }
+
     /// Logs a refused outside input on `/commands`: the first ten, then every tenfold
     /// count, so a publisher gone wrong cannot flood the record.
     pub fn input_rejected(&mut self, t: f64, why: &Rejection, count: u64) {
@@ -423,5 +412,47 @@ pub fn run_is_over(k: u64, planned: u64, t: f64, aborted_at: Option<f64>, qd_max
     match aborted_at {
         None => k >= planned,
         Some(at) => qd_max < AT_REST_RAD_S || t - at > MAX_BRAKING_S,
+    }
+}
+
+/// Where a run's rows and events go: `Recorder` for a planar arm (`trajectory.csv`,
+/// `run.mcap`, the live view), `SpatialRecorder` for a spatial one.
+pub trait RunRecord<const N: usize, const D: usize> {
+    fn push(&mut self, row: &Row<N, D>);
+    fn command(&mut self, t: f64, level: Level, text: &str);
+    fn input(&mut self, input: &AppliedInput);
+    fn input_rejected(&mut self, t: f64, why: &Rejection, count: u64);
+    /// What the host did over a window of the watch (`run.mcap`'s `/host`).
+    fn host(&mut self, window: &HostWindow);
+    fn flush_if_due(&mut self, now: std::time::Instant);
+    fn rows(&self) -> u64;
+    /// `summary.json` of the run that ended as `outcome`, for the summary service.
+    fn summary_json(&self, outcome: &Outcome, period_s: f64) -> Option<String>;
+}
+
+impl<const N: usize> RunRecord<N, 2> for Recorder<N> {
+    fn push(&mut self, row: &Row<N>) {
+        Recorder::push(self, row)
+    }
+    fn command(&mut self, t: f64, level: Level, text: &str) {
+        Recorder::command(self, t, level, text)
+    }
+    fn input(&mut self, input: &AppliedInput) {
+        Recorder::input(self, input)
+    }
+    fn input_rejected(&mut self, t: f64, why: &Rejection, count: u64) {
+        Recorder::input_rejected(self, t, why, count)
+    }
+    fn host(&mut self, window: &HostWindow) {
+        Recorder::host(self, window)
+    }
+    fn flush_if_due(&mut self, now: std::time::Instant) {
+        Recorder::flush_if_due(self, now)
+    }
+    fn rows(&self) -> u64 {
+        Recorder::rows(self)
+    }
+    fn summary_json(&self, outcome: &Outcome, period_s: f64) -> Option<String> {
+        serde_json::to_string(&Summary::new(outcome, self.stats(), period_s)).ok()
     }
 }

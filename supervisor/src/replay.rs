@@ -197,8 +197,9 @@ fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path, mcap: bool) -> Resu
     Ok(out)
 }
 
-/// A spatial run (SPEC section 13) from its `trajectory.csv`, its obstacles those of its
-/// scenario, through this build's 3-D controller, as in-process mode takes each cycle.
+/// A spatial run (docs/architecture.md, "Spatial arms") from its `trajectory.csv`, its
+/// obstacles those of its scenario, through this build's 3-D controller, as in-process
+/// mode takes each cycle.
 fn replay_spatial<const N: usize>(s: &SpatialScenario, dir: &Path) -> Result<Replay, ReplayError> {
     let file = dir.join(TRAJECTORY_CSV);
     let read_err = |message: String| ReplayError::Read { file: file.clone(), message };

@@ -1,11 +1,14 @@
-//! The results of a run, SPEC sections 6 and 7: `run.json` (written at the start),
+//! The results of a run (docs/architecture.md, "Results of a run", and for a supervisor
+//! that died, "Faults and bad input"): `run.json` (written at the start),
 //! `trajectory.csv` (streamed by [`crate::record::Recorder`]), and `summary.json`
 //! (from a [`RunStats`] accumulated row by row, so it can be rebuilt from the CSV
 //! alone when the supervisor died).
 
+use crate::host_watch::HostReport;
 use crate::obstacle_input::InputStats;
 use crate::record::CycleRecord;
 use crate::safety::{AbortReason, Observation, SafetyMonitor};
+use crate::timeliness::Timeliness;
 use arm_model::equality::{KinematicFunction, MAX_EQUALITIES};
 use arm_model::scenario::Scenario;
 use arm_model::{with_links, Joints, MAX_LINKS};
@@ -59,9 +62,25 @@ pub struct Outcome {
     pub run_id: Option<String>,
     /// What the obstacle input service brought, if the scenario declares one.
     pub obstacle_input: Option<InputStats>,
+    /// The tolerance, the missed streaks, the host (three-process runs).
+    pub timing: Option<StackTiming>,
 }
 
-/// `summary.json`: the keys of SPEC section 6, with these names.
+/// What a three-process run's summary.json says of its timeliness and its host.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StackTiming {
+    /// The run's miss tolerance, cycles.
+    pub max_missed_cycles: u32,
+    /// The longest streak of missed cycles, the worst success rate over 100 cycles, the
+    /// peers' longest waits.
+    #[serde(flatten)]
+    pub timeliness: Timeliness,
+    /// Steal on the pinned cores and the peers' time kept off them: realtime runs only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub host: Option<HostReport>,
+}
+
+/// `summary.json`: the keys of docs/architecture.md, "Results of a run", with these names.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Summary {
     pub scenario: String,
@@ -101,6 +120,9 @@ pub struct Summary {
     /// Each joint's smallest margin to its limits, rad: only for an arm with limits.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub joint_limit_margins_rad: Option<Vec<f64>>,
+    /// Three-process runs only: the tolerance, the missed streaks, the host.
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    pub timing: Option<StackTiming>,
 }
 
 impl Summary {
@@ -124,6 +146,7 @@ impl Summary {
             latency_us: outcome.latency,
             run_id: outcome.run_id.clone(),
             obstacle_input: outcome.obstacle_input.clone(),
+            timing: outcome.timing.clone(),
             ..Summary::of_rows(stats, outcome.redundancy)
         }
     }
@@ -179,6 +202,7 @@ impl Summary {
             obstacle_input: None,
             equality_constraints: stats.constraints.equalities(),
             joint_limit_margins_rad: stats.constraints.margins(),
+            timing: None,
         }
     }
 
@@ -230,9 +254,9 @@ pub struct Closest {
 
 /// What `summary.json` says about the rows, accumulated one row at a time: bounded
 /// memory for any duration, and the same accumulator serves a run in progress and a
-/// CSV read back from disk. The definitions are those of SPEC section 6: tracking
-/// error over the rows where the task ran, the first smallest finite clearance, the
-/// largest active count and absolute torque over all rows.
+/// CSV read back from disk. The definitions are those of docs/architecture.md,
+/// "Results of a run": tracking error over the rows where the task ran, the first
+/// smallest finite clearance, the largest active count and absolute torque over all rows.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct RunStats {
     pub cycles: u64,
@@ -386,6 +410,9 @@ pub struct RunInfo {
     pub planned_cycles: u64,
     pub period_s: f64,
     pub links: usize,
+    /// The run's miss tolerance, cycles (three-process runs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_missed_cycles: Option<u32>,
 }
 
 impl RunInfo {

@@ -1,7 +1,8 @@
 //! `run.mcap`: every channel of a run ([`crate::channels`]) in MCAP, the format ROS 2
-//! records in and Foxglove opens, written beside `trajectory.csv` as the run goes (SPEC
-//! section 11). Chunked and indexed; a chunk is closed at every flush of the CSV, so a
-//! run whose supervisor was killed reads back up to its last flush.
+//! records in and Foxglove opens, written beside `trajectory.csv` as the run goes
+//! (docs/architecture.md, "Records, replay, live view"). Chunked and indexed; a chunk is
+//! closed at every flush of the CSV, so a run whose supervisor was killed reads back up
+//! to its last flush.
 //!
 //! It is written on the supervisor's own thread: encoding and writing a cycle costs
 //! about half a microsecond, less than handing it to another thread on two cores.

@@ -1,7 +1,7 @@
-//! SIGINT, SIGTERM and SIGHUP end a run in order (SPEC section 7): the handler only
-//! notes which signal came; the run's loop sees it through [`Interrupt::raised`],
-//! brakes the arm, and the supervisor writes its summary and pictures as after any
-//! abort.
+//! SIGINT, SIGTERM and SIGHUP end a run in order (docs/architecture.md,
+//! "Faults and bad input"): the handler only notes which signal came; the run's loop
+//! sees it through [`Interrupt::raised`], brakes the arm, and the supervisor writes its
+//! summary and pictures as after any abort.
 
 use std::sync::atomic::{AtomicI32, Ordering};
 use std::sync::Arc;

@@ -1,35 +1,33 @@
-//! A spatial scenario (SPEC section 13) run in one process: the adaptive configuration
-//! controller of a spatial arm, the simulated arm with its driver's gravity compensation,
-//! and the supervisor's c <= r policy with r = n - 3, as `--mode in-process` runs the
-//! planar ones; and what every mode writes of a spatial run.
+//! What every mode writes of a spatial scenario's run (docs/architecture.md, "Spatial
+//! arms"): its rows, tally, `trajectory.csv`, `summary.json` and pictures. The run
+//! itself is the planar arm's: in-process the one loop of `in_process.rs`, in the
+//! three-process modes the one stack.
 //!
-//! The three-process modes record through [`SpatialRecorder`], which makes its rows with
-//! the same [`RowMaker`] and tallies them with the same [`SpatialTally`] as the loop
-//! here: a lockstep run's `trajectory.csv` is this one's, byte for byte. Both write
-//! `run.mcap` and offer each cycle to the live view with the planar runs' [`Encoder`],
-//! its scene in 3-D.
+//! Every mode records through [`SpatialRecorder`], which makes its rows with one
+//! [`RowMaker`] and tallies them with one [`SpatialTally`]: a lockstep run's
+//! `trajectory.csv` is the in-process one's, byte for byte. Both write `run.mcap` and
+//! offer each cycle to the live view with the planar runs' [`Encoder`], its scene in
+//! 3-D.
 
 use crate::channels::{Cycle, CycleLatency, Encoder, Level};
-use crate::in_process::CycleControl;
+use crate::host_watch::HostWindow;
 use crate::live::LiveFeed;
 use crate::obstacle_input::{AppliedInput, Rejection};
-use crate::record::run_is_over;
-use crate::record::CycleRecord;
+use crate::record::{CycleRecord, RunRecord};
 use crate::results::{ConstraintStats, Outcome};
 use crate::run_mcap::RunMcap;
 use crate::safety::{AbortReason, Observation, SafetyMonitor};
+use crate::signals::Interrupt;
 use crate::supervision::Row;
 use arm_model::equality::MAX_EQUALITIES;
 use arm_model::links::Kinematics;
-use arm_model::obstacle::Obstacle;
-use arm_model::obstacle::ObstacleList;
+use arm_model::obstacle::{Obstacle, ObstacleList};
 use arm_model::path::Trajectory;
 use arm_model::spatial::SpatialArm;
 use arm_model::spatial::Vec3;
 use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::MAX_LINKS;
 use arm_model::{with_links, Joints};
-use plant::{Simulator, SpatialDynamics};
 use report::spatial_figures::SpatialPicture;
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -67,7 +65,7 @@ pub struct SpatialOutcome {
     pub constraints: ConstraintStats,
 }
 
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, Clone, thiserror::Error)]
 pub enum SpatialRunError {
     #[error("{0} joints are not supported (4 to 8)")]
     Joints(usize),
@@ -102,8 +100,9 @@ pub struct SpatialRow<'a> {
     pub seen: &'a Observation,
 }
 
-/// Runs a spatial scenario to its end, or to its abort and the arm braked to rest.
-pub fn simulate(s: &SpatialScenario) -> Result<SpatialOutcome, SpatialRunError> {
+/// Runs a spatial scenario to its end, or to its abort and the arm braked to rest: the
+/// in-process loop (`in_process.rs`, the planar arm's), its numbers only.
+pub fn simulate(s: &SpatialScenario) -> Result<SpatialOutcome, SpatialStartError> {
     simulate_with(s, |_| {})
 }
 
@@ -111,56 +110,51 @@ pub fn simulate(s: &SpatialScenario) -> Result<SpatialOutcome, SpatialRunError> 
 pub fn simulate_with(
     s: &SpatialScenario,
     mut on_row: impl FnMut(&SpatialRow),
-) -> Result<SpatialOutcome, SpatialRunError> {
+) -> Result<SpatialOutcome, SpatialStartError> {
     with_links!(s.joints(), N => simulate_n::<N>(s, &mut on_row))
-        .flatten()
-        .ok_or(SpatialRunError::Joints(s.joints()))
+        .unwrap_or(Err(SpatialRunError::Joints(s.joints()).into()))
 }
 
 fn simulate_n<const N: usize>(
     s: &SpatialScenario,
     on_row: &mut dyn FnMut(&SpatialRow),
-) -> Option<SpatialOutcome> {
-    let friction: [f64; N] = s.arm.friction_nms.clone().try_into().ok()?;
-    let dynamics = SpatialDynamics::<N>::from_urdf(&s.model, friction, s.gravity())?;
-    // The torque of each cycle as replay takes it too: the law, or the brake, guarded.
-    let mut control = CycleControl::<N, 3, SpatialArm<N>>::spatial(s)?;
-    let mut sim = Simulator::at_rest(dynamics, s.theta0::<N>());
-    let (period, planned) = (s.period_s, s.cycles());
-    // What the supervisor of a three-process run sees of each cycle, seen the same way.
-    let mut rows = RowMaker::<N>::new(s)?;
-    let mut tally = SpatialTally::new(s);
-    let mut obstacles = ObstacleList::<3>::new();
-    let mut abort: Option<(AbortReason, f64)> = None;
-    let mut k: u64 = 0;
-    loop {
-        let t = k as f64 * period;
-        if run_is_over(k, planned, t, abort.as_ref().map(|a| a.1), sim.qd.amax()) {
-            break;
-        }
-        s.obstacles_at(t, &mut obstacles);
-        let seen = rows.monitor.observe(t, &sim.q, &sim.qd, &obstacles);
-        if abort.is_none() && seen.over_redundancy {
-            // As in-process mode: the cycle that finds c > r already brakes.
-            abort = Some((rows.monitor.too_many(), t));
-        }
-        let tracking = abort.is_none();
-        let tau = control.torque(tracking, t, &sim.q, &sim.qd, &obstacles);
-        rows.show(t, &sim.q, &sim.qd, &tau, &seen, tracking, &obstacles, None, |row| {
-            tally.add(row);
-            on_row(row);
-        });
-        if sim.try_step(&sim.driven(&tau, s.arm.gravity_compensation), period).is_err() {
-            abort.get_or_insert((
-                AbortReason::DriverSafeStop { peer: "plant", cause: "its dynamics failed" },
-                t,
-            ));
-            break;
-        }
-        k += 1;
+) -> Result<SpatialOutcome, SpatialStartError> {
+    let mut shown = Shown { recorder: SpatialRecorder::<N>::new(s, None, None)?, on_row };
+    let outcome = crate::in_process::run_spatial_n::<N>(s, &mut shown, &Interrupt::manual())?;
+    shown.recorder.finish().write(&outcome)
+}
+
+/// A spatial recorder that shows each row to a caller as well.
+struct Shown<'a, const N: usize> {
+    recorder: SpatialRecorder<N>,
+    on_row: &'a mut dyn FnMut(&SpatialRow),
+}
+
+impl<const N: usize> RunRecord<N, 3> for Shown<'_, N> {
+    fn push(&mut self, row: &Row<N, 3>) {
+        self.recorder.push_showing(row, self.on_row);
     }
-    let completed = abort.is_none() && k >= planned;
-    Some(tally.outcome(completed, abort))
+    fn command(&mut self, t: f64, level: Level, text: &str) {
+        self.recorder.command(t, level, text);
+    }
+    fn input(&mut self, input: &AppliedInput) {
+        self.recorder.input(input);
+    }
+    fn input_rejected(&mut self, t: f64, why: &Rejection, count: u64) {
+        self.recorder.input_rejected(t, why, count);
+    }
+    fn host(&mut self, window: &HostWindow) {
+        self.recorder.host(window);
+    }
+    fn flush_if_due(&mut self, now: Instant) {
+        self.recorder.flush_if_due(now);
+    }
+    fn rows(&self) -> u64 {
+        self.recorder.rows()
+    }
+    fn summary_json(&self, outcome: &Outcome, period_s: f64) -> Option<String> {
+        self.recorder.summary_json(outcome, period_s)
+    }
 }
 
 /// A cycle as a [`SpatialRow`]: the end-effector and its desired position, and what
@@ -176,39 +170,28 @@ impl<const N: usize> RowMaker<N> {
         Some(RowMaker { monitor: SafetyMonitor::of_spatial(s)?, desired: s.desired })
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn show(
-        &self,
-        t: f64,
-        q: &Joints<N>,
-        qd: &Joints<N>,
-        tau: &Joints<N>,
-        seen: &Observation,
-        tracking: bool,
-        obstacles: &[Obstacle<3>],
-        latency: Option<CycleLatency>,
-        on_row: impl FnOnce(&SpatialRow),
-    ) {
+    fn show(&self, row: &Row<N, 3>, on_row: impl FnOnce(&SpatialRow)) {
+        let Row { t, q, qd, tau, seen, tracking, latency, obstacles } = row;
         let pose = self.monitor.arm().pose(q);
         let mut points = [[0.0; 3]; MAX_LINKS + 1];
         for (p, o) in points.iter_mut().zip(pose.origin.iter().chain([&pose.tip])) {
             *p = (*o).into();
         }
         on_row(&SpatialRow {
-            t,
+            t: *t,
             q: q.as_slice(),
             qd: qd.as_slice(),
             tau: tau.as_slice(),
             points: &points[..=N],
             link_clearance: &seen.link_clearance[..N],
             obstacles,
-            latency,
+            latency: *latency,
             x: pose.tip.into(),
-            x_d: self.desired.sample(t).p.into(),
+            x_d: self.desired.sample(*t).p.into(),
             active: seen.active,
             min_clearance: seen.min_clearance.map_or(f64::INFINITY, |c| c.0),
             min_clearance_link: seen.min_clearance.map_or(0, |c| c.1 + 1),
-            tracking,
+            tracking: *tracking,
             seen,
         });
     }
@@ -298,27 +281,9 @@ impl SpatialTally {
     }
 }
 
-/// What `supervisor start` writes for a spatial scenario run in-process:
-/// `summary.json`, `trajectory.csv` (one row per cycle) and `configurations.svg` (the
-/// arm from above and from the side).
-pub fn run_to_dir(
-    s: &SpatialScenario,
-    dir: &Path,
-    live: Option<LiveFeed>,
-) -> Result<SpatialOutcome, SpatialStartError> {
-    let mut files = SpatialFiles::create(s, dir, live)?;
-    files.command(0.0, Level::Info, &format!("start {} (in-process)", s.name));
-    let outcome = simulate_with(s, |r| files.row(r))?;
-    if let Some((why, at)) = &outcome.abort {
-        files.command(*at, Level::Warning, &format!("abort: {why}"));
-    }
-    files.finish(s, &outcome, None)?;
-    Ok(outcome)
-}
-
-/// A spatial run's rows on the three-process stack, as its supervisor completes them:
-/// made by the same [`RowMaker`] and tallied by the same [`SpatialTally`] as in-process
-/// mode's, written to the same files.
+/// A spatial run's rows as they are completed, in-process or by the three-process
+/// stack's supervisor: made by one [`RowMaker`], tallied by one [`SpatialTally`],
+/// written to the same files.
 pub struct SpatialRecorder<const N: usize> {
     scenario: SpatialScenario,
     rows: RowMaker<N>,
@@ -359,6 +324,18 @@ impl<const N: usize> SpatialRecorder<N> {
     pub fn finish(self) -> SpatialRecorded {
         SpatialRecorded { scenario: self.scenario, tally: self.tally, files: self.files }
     }
+
+    /// Records a row, and shows it to `on_row`.
+    fn push_showing(&mut self, row: &Row<N, 3>, on_row: &mut dyn FnMut(&SpatialRow)) {
+        let (tally, files) = (&mut self.tally, &mut self.files);
+        self.rows.show(row, |r| {
+            tally.add(r);
+            if let Some(f) = files {
+                f.row(r);
+            }
+            on_row(r);
+        });
+    }
 }
 
 impl SpatialRecorded {
@@ -373,30 +350,19 @@ impl SpatialRecorded {
     }
 }
 
-impl<const N: usize> crate::stack::RunRecord<N, 3> for SpatialRecorder<N> {
+impl<const N: usize> RunRecord<N, 3> for SpatialRecorder<N> {
     fn push(&mut self, row: &Row<N, 3>) {
-        let (tally, files) = (&mut self.tally, &mut self.files);
-        let latency = Some(row.latency);
-        self.rows.show(
-            row.t,
-            &row.q,
-            &row.qd,
-            &row.tau,
-            &row.seen,
-            row.tracking,
-            &row.obstacles,
-            latency,
-            |r| {
-                tally.add(r);
-                if let Some(f) = files {
-                    f.row(r);
-                }
-            },
-        );
+        self.push_showing(row, &mut |_| {});
     }
     fn command(&mut self, t: f64, level: Level, text: &str) {
         if let Some(f) = &mut self.files {
             f.command(t, level, text);
+        }
+    }
+    fn host(&mut self, window: &HostWindow) {
+        if let Some(f) = &mut self.files {
+            let mcap = &mut f.mcap;
+            f.encoder.host(f.last_t, window, &mut |topic, ns, bytes| mcap.write(topic, ns, bytes));
         }
     }
     // Spatial scenarios declare no outside obstacles: the supervisor refuses them all.
@@ -432,7 +398,7 @@ struct SpatialFiles {
     last: Option<(f64, Vec<f64>)>,
     /// Sim time of the last row.
     last_t: f64,
-    /// `run.mcap`, its channels those of a planar run's (SPEC section 11).
+    /// `run.mcap`, its channels those of a planar run's (docs/architecture.md, "Records, replay, live view").
     mcap: RunMcap,
     encoder: Encoder,
     live: Option<LiveFeed>,
@@ -735,7 +701,7 @@ fn joint_points(s: &SpatialScenario, q: &[f64]) -> Vec<Vec3> {
 /// and what only a spatial run has (the first second's error, the limit margin).
 fn summary_json(s: &SpatialScenario, o: &SpatialOutcome, stack: Option<&Outcome>) -> String {
     let finite = |v: f64| if v.is_finite() { serde_json::json!(v) } else { serde_json::Value::Null };
-    let value = serde_json::json!({
+    let mut value = serde_json::json!({
         "scenario": s.name,
         "mode": stack.map_or("in-process", |r| r.mode.as_str()),
         "wait": stack.and_then(|r| r.wait.clone()),
@@ -768,6 +734,11 @@ fn summary_json(s: &SpatialScenario, o: &SpatialOutcome, stack: Option<&Outcome>
         "overruns": stack.map_or(0, |r| r.overruns),
         "latency_us": stack.and_then(|r| r.latency.as_ref()),
     });
+    // A three-process run's tolerance, missed streaks and host, as a planar run has them.
+    let timing = stack.and_then(|r| r.timing.as_ref()).and_then(|t| serde_json::to_value(t).ok());
+    if let (Some(serde_json::Value::Object(extra)), Some(map)) = (timing, value.as_object_mut()) {
+        map.extend(extra);
+    }
     let mut text = serde_json::to_string_pretty(&value).unwrap_or_default();
     text.push('\n');
     text

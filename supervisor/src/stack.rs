@@ -8,15 +8,15 @@
 
 use crate::channels::Level;
 use crate::cpu::{CpuWindow, PeerCpu};
+use crate::host_watch::{HostRecord, HostWatch};
 use crate::latency::LatencyRecorder;
 use crate::live::LiveFeed;
-use crate::obstacle_input::{AppliedInput, Rejection};
-use crate::record::{RecordTo, Recorded, Recorder};
-use crate::results::{Outcome, Summary, WriteError};
+use crate::record::{RecordTo, Recorded, Recorder, RunRecord};
+use crate::results::{Outcome, StackTiming, WriteError};
 use crate::safety::AbortReason;
 use crate::signals::Interrupt;
 use crate::spatial::{SpatialRecorded, SpatialRecorder};
-use crate::supervision::{Row, RunFacts, Supervision};
+use crate::supervision::{RunFacts, Supervision};
 use arm_model::links::Kinematics;
 use arm_model::obstacle::ObstacleList;
 use arm_model::scenario::Scenario;
@@ -86,6 +86,8 @@ pub struct StackOptions {
     /// Keep every cycle's latency figures in [`LatencyRecorder::trace`] (the latency
     /// tool); off for normal runs.
     pub trace_cycles: bool,
+    /// The run's miss tolerance, cycles: sent to the driver in the start command.
+    pub max_missed: u32,
 }
 
 /// What a three-process run produced.
@@ -152,9 +154,9 @@ pub fn run(scenario: &Scenario, opts: &StackOptions) -> Result<StackRun, StackEr
     })
 }
 
-/// A spatial arm's run (SPEC section 13) on the three-process stack: the same
-/// supervision, with the arm's capsules and spheres and boxes in 3-D; its rows go to
-/// `record`, the spatial run's own files.
+/// A spatial arm's run (docs/architecture.md, "Spatial arms") on the three-process
+/// stack: the same supervision, with the arm's capsules and spheres and boxes in 3-D;
+/// its rows go to `record`, the spatial run's own files.
 pub fn run_spatial(
     scenario: &SpatialScenario,
     record: Option<&Path>,
@@ -217,53 +219,6 @@ struct Plan<'a> {
     redundancy: usize,
     /// The outside obstacles' ids the scenario declares, if it takes any.
     input_ids: Option<Vec<u32>>,
-}
-
-/// Where a run's rows and events go: `Recorder` for a planar arm (`trajectory.csv`,
-/// `run.mcap`, the live view), `SpatialRecorder` for a spatial one.
-pub trait RunRecord<const N: usize, const D: usize> {
-    fn push(&mut self, row: &Row<N, D>);
-    fn command(&mut self, t: f64, level: Level, text: &str);
-    fn input(&mut self, input: &AppliedInput);
-    fn input_rejected(&mut self, t: f64, why: &Rejection, count: u64);
-    fn flush_if_due(&mut self, now: std::time::Instant);
-    fn rows(&self) -> u64;
-    /// `summary.json` of the run that ended as `outcome`, for the summary service.
-    fn summary_json(&self, outcome: &Outcome, period_s: f64) -> Option<String>;
-}
-
-impl<const N: usize> RunRecord<N, 2> for Recorder<N> {
-    fn push(&mut self, row: &Row<N>) {
-        Recorder::push(
-            self,
-            row.t,
-            &row.q,
-            &row.qd,
-            &row.tau,
-            &row.seen,
-            row.tracking,
-            Some(row.latency),
-            &row.obstacles,
-        );
-    }
-    fn command(&mut self, t: f64, level: Level, text: &str) {
-        Recorder::command(self, t, level, text)
-    }
-    fn input(&mut self, input: &AppliedInput) {
-        Recorder::input(self, input)
-    }
-    fn input_rejected(&mut self, t: f64, why: &Rejection, count: u64) {
-        Recorder::input_rejected(self, t, why, count)
-    }
-    fn flush_if_due(&mut self, now: std::time::Instant) {
-        Recorder::flush_if_due(self, now)
-    }
-    fn rows(&self) -> u64 {
-        Recorder::rows(self)
-    }
-    fn summary_json(&self, outcome: &Outcome, period_s: f64) -> Option<String> {
-        serde_json::to_string(&Summary::new(outcome, self.stats(), period_s)).ok()
-    }
 }
 
 /// A spawned peer, killed if the supervisor leaves before it does.
@@ -344,12 +299,13 @@ struct Commands {
     wake_driver: Notifier<ipc::Service>,
     wake_controller: Notifier<ipc::Service>,
     seq: u64,
+    max_missed: u32,
 }
 
 impl Commands {
     fn send(&mut self, command: CommandKind, reason: Reason) -> Result<(), StackError> {
         self.seq += 1;
-        let c = RunCommand::new(self.seq, now_ns(), command, reason);
+        let c = RunCommand::new(self.seq, now_ns(), command, reason, self.max_missed);
         self.out.send_copy(c).map_err(ipc("sending a command"))?;
         // A peer that is gone cannot be woken; that is not an error here.
         let _ = self.wake_driver.notify();
@@ -358,9 +314,9 @@ impl Commands {
     }
 }
 
-/// The supervisor's keep-alive (SPEC section 8): one heartbeat every
-/// [`contract::HEARTBEAT_PERIOD_NS`], sent from the supervision loop, so a supervisor
-/// that dies or hangs falls silent and its driver brakes.
+/// The supervisor's keep-alive (the heartbeat rule of docs/driver-guide.md): one
+/// heartbeat every [`contract::HEARTBEAT_PERIOD_NS`], sent from the supervision loop, so
+/// a supervisor that dies or hangs falls silent and its driver brakes.
 struct Heartbeats {
     out: Publisher<ipc::Service, Heartbeat, ()>,
     seq: u64,
@@ -489,6 +445,7 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>, R: RunRecord<N, D>
         wake_driver: ports::notifier_on(&driver_wake, service::DRIVER_WAKE)?,
         wake_controller: ports::notifier_on(&controller_wake, service::CONTROLLER_WAKE)?,
         seq: 0,
+        max_missed: opts.max_missed,
     };
     let mut sets = ObstacleSets {
         out: ports::publisher_on(&obstacles_topic, service::OBSTACLES)?,
@@ -558,18 +515,25 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>, R: RunRecord<N, D>
         &controller_args.rt_request(),
         controller_rt.unwrap_or(0),
     ));
-    if realtime {
-        notes.extend(rt::idle_warning());
-    }
 
     // The obstacle sets run ahead of the plant: far in lockstep (the controller waits
     // for the exact set of each cycle), a cycle or two in realtime (it extrapolates).
     let window: u64 = if realtime { 2 } else { 192 };
-    let mut sup = supervision(RunFacts { driver: driver_name, realtime }, now_ns())?;
+    let facts = RunFacts { driver: driver_name, realtime, max_missed: opts.max_missed };
+    let mut sup = supervision(facts, now_ns())?;
     sets.publish_until(window, &mut sup, &commands.wake_controller)?;
     heartbeats.tick(now_ns())?;
     let peers = plant.iter().chain([&controller]).map(|p| (p.name, p.pid()));
     let cpu_window = CpuWindow::start(peers.collect::<Vec<_>>());
+    // Realtime: the host is watched on the pinned cores, to judge a stop on evidence.
+    let host_watch = realtime.then(|| {
+        let cores = cores.map_or([None, None], |c| [Some(c[0]), Some(c[1])]);
+        HostWatch::start(
+            cores,
+            [driver_name, "controller"],
+            [plant.as_ref().map(Peer::pid), Some(controller.pid())],
+        )
+    });
     let mut recorder = recorder()?;
     commands.send(CommandKind::Start, Reason::None)?;
     recorder.command(0.0, Level::Info, &format!("start {} ({})", plan.name, opts.mode.as_str()));
@@ -592,6 +556,9 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>, R: RunRecord<N, D>
         std::thread::sleep(poll);
         let now = now_ns();
         heartbeats.tick(now)?;
+        if let Some(w) = &host_watch {
+            w.drain(|window| recorder.host(window));
+        }
         recorder.flush_if_due(std::time::Instant::now());
         let mut aborts: [Option<Reason>; 6] = [None; 6];
         // First: had this process itself stopped running (SIGSTOP, starved)?
@@ -645,15 +612,19 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>, R: RunRecord<N, D>
             next_progress_ns = now + 250_000_000;
             // A closed terminal (SIGHUP) must not end the run: progress is best effort.
             use std::io::Write as _;
+            let t = sup.timeliness();
             let _ = write!(
                 std::io::stderr(),
-                "\r{}: t = {:6.2} s / {:.2} s  active = {}  rtt p99 = {:.0} us  misses = {}  overruns = {}   ",
+                "\r{}: t = {:6.2} s / {:.2} s  active = {}  rtt p99 = {:.0} us  misses = {} (longest {} of {} tolerated, worst 100-cycle rate {:.0}%)  overruns = {}   ",
                 plan.name,
                 sup.sim_time_s(),
                 plan.duration_s,
                 sup.latest_active(),
                 latency.rtt.percentiles().p99,
                 sup.deadline_misses(),
+                t.longest_miss_streak,
+                opts.max_missed,
+                t.worst_success_rate_100 * 100.0,
                 sup.overruns()
             );
         }
@@ -663,6 +634,10 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>, R: RunRecord<N, D>
         let _ = writeln!(std::io::stderr());
     }
     let cpu = cpu_window.end();
+    let host = host_watch.map(HostWatch::finish);
+    if let Some(h) = &host {
+        sup.explain(h);
+    }
     let wall_s = (now_ns() - started_ns) as f64 / 1e9;
     let rows = recorder.rows();
     notes.push(format!(
@@ -677,10 +652,12 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>, R: RunRecord<N, D>
     // time to leave in order.
     let hung = match sup.abort() {
         Some((AbortReason::PeerHung { peer, .. }, _)) => Some(*peer),
+        // A controller whose core was not taken from it and still did not answer.
+        Some((AbortReason::TorqueTimeout(t), _)) if !t.host_kept_it_off() => Some("controller"),
         _ => None,
     };
     let grace = |name: &str| if hung == Some(name) { Duration::ZERO } else { Duration::from_secs(2) };
-    let (deadline_misses, overruns) = (sup.deadline_misses(), sup.overruns());
+    let (deadline_misses, overruns, timeliness) = (sup.deadline_misses(), sup.overruns(), sup.timeliness());
     let obstacle_input = plan.input_ids.is_some().then(|| sup.input_stats().clone());
     let outcome = Outcome {
         scenario: plan.name.to_string(),
@@ -695,6 +672,11 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>, R: RunRecord<N, D>
         latency: Some(latency.summary()),
         run_id: Some(domain.run_id().to_string()),
         obstacle_input,
+        timing: Some(StackTiming {
+            max_missed_cycles: opts.max_missed,
+            timeliness,
+            host: host.as_ref().map(HostRecord::report),
+        }),
     };
     // The summary goes out while the peers leave, so a subscriber (the Zenoh bridge)
     // has the time they take to read it.

@@ -1,13 +1,14 @@
 //! `supervisor start`: one run from its scenario to its pictures, in any mode. The
-//! binary and the lockstep benchmark (SPEC section 10: the whole run, pictures
-//! included) both go through [`run`], so the benchmark times what a user waits for.
+//! binary and the lockstep benchmark (docs/architecture.md, "Performance targets": the
+//! whole run, pictures included) both go through [`run`], so the benchmark times what a
+//! user waits for.
 
 use crate::live::{LiveError, LiveServer};
 use crate::record::RecordTo;
 use crate::results::{RunInfo, Summary, WriteError};
 use crate::signals::Interrupt;
 use crate::stack::{Driver, StackError, StackOptions, StackRun};
-use arm_model::scenario::{Scenario, ScenarioError};
+use arm_model::scenario::{Safety, Scenario, ScenarioError};
 use arm_model::spatial_scenario::{SpatialScenario, RUN_URDF};
 use std::path::{Path, PathBuf};
 use transport::args::{CycleMode, WaitMode};
@@ -16,8 +17,9 @@ use transport::domain::DomainError;
 /// The run id an external driver uses when none is given (see docs/driver-guide.md).
 pub const DEFAULT_EXTERNAL_RUN: &str = "000000000001";
 
-/// How the run cycles.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// How the run cycles (`--mode`; the plant's and controller's own, of the two
+/// three-process modes, is `transport::args::CycleMode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Mode {
     Realtime,
     Lockstep,
@@ -46,6 +48,19 @@ pub struct StartOptions {
     pub bin_dir: Option<PathBuf>,
     /// Serve the run's channels to Foxglove on this address while it goes.
     pub live: Option<std::net::SocketAddr>,
+    /// The miss tolerance, cycles (`--max-missed`): over the scenario's
+    /// `[safety] max_missed_cycles`, which is over the contract's default.
+    pub max_missed: Option<u32>,
+    /// Realtime: probe the pinned cores for a second first, say the verdict, and wait
+    /// (bounded) for a noisy host to settle (`--no-probe` turns it off).
+    pub probe: bool,
+}
+
+impl StartOptions {
+    /// The run's miss tolerance: the user's, else the scenario's, else the default.
+    pub fn max_missed(&self, scenario: &Safety) -> u32 {
+        self.max_missed.unwrap_or_else(|| crate::in_process::tolerance(scenario))
+    }
 }
 
 /// A run whose results are all written.
@@ -100,7 +115,10 @@ fn io<'a>(what: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> 
 /// `summary.json`, the latency histograms, the pictures and `index.html`.
 pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
     let (text, file) = Scenario::resolve_source(scenario)?;
-    let s = Scenario::from_toml(&text, &file)?;
+    let mut s = Scenario::from_toml(&text, &file)?;
+    // The run's tolerance, resolved once (user > scenario > contract): an in-process
+    // run's guard reads it from here.
+    s.safety.max_missed_cycles = Some(opts.max_missed(&s.safety));
     if s.obstacle_input.is_some() && opts.mode != Mode::Realtime {
         return Err(StartError::InputNeedsRealtime(file));
     }
@@ -130,6 +148,7 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
         planned_cycles: s.cycles(),
         period_s: s.period_s,
         links: s.links(),
+        max_missed_cycles: three_process.then(|| opts.max_missed(&s.safety)),
     };
     info.write(&dir).map_err(StartError::RunInfo)?;
     let record = RecordTo::Dir(dir.clone());
@@ -138,9 +157,9 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
     let (outcome, mut recorded) = match opts.mode {
         Mode::InProcess => crate::in_process::run(&s, &record, &opts.interrupt, feed)?,
         Mode::Realtime | Mode::Lockstep => {
-            let run = on_stack(opts, &scenario_file, &dir, record, run_id, feed, |stack| {
-                crate::stack::run(&s, stack)
-            })?;
+            let tolerance = opts.max_missed(&s.safety);
+            let run =
+                on_stack(opts, &dir, record, run_id, feed, tolerance, |stack| crate::stack::run(&s, stack))?;
             notes = run.notes;
             (run.outcome, run.recorded)
         }
@@ -169,10 +188,10 @@ pub struct StartedSpatial {
     pub notes: Vec<String>,
 }
 
-/// Runs a spatial scenario (SPEC section 13; a built-in name or a TOML file) in any
-/// mode with the simulated arm, and writes `scenario.toml` with its URDF beside it (what
-/// the processes load), `trajectory.csv`, `summary.json`, `configurations.svg` and, in
-/// the three-process modes, the latency histograms.
+/// Runs a spatial scenario (docs/architecture.md, "Spatial arms"; a built-in name or a
+/// TOML file) in any mode with the simulated arm, and writes `scenario.toml` with its
+/// URDF beside it (what the processes load), `trajectory.csv`, `summary.json`,
+/// `configurations.svg` and, in the three-process modes, the latency histograms.
 pub fn run_spatial(scenario: &str, opts: &StartOptions) -> Result<StartedSpatial, StartError> {
     let copy = SpatialScenario::run_copy(scenario)?;
     let named = SpatialScenario::resolve(scenario)?;
@@ -186,14 +205,16 @@ pub fn run_spatial(scenario: &str, opts: &StartOptions) -> Result<StartedSpatial
     let urdf_file = dir.join(RUN_URDF);
     std::fs::write(&urdf_file, &copy.urdf).map_err(io("writing", &urdf_file))?;
     // The supervisor reads what its peers read.
-    let s = SpatialScenario::load(&scenario_file)?;
+    let mut s = SpatialScenario::load(&scenario_file)?;
+    s.safety.max_missed_cycles = Some(opts.max_missed(&s.safety));
     let mut notes = Vec::new();
     let outcome = match opts.mode {
-        Mode::InProcess => crate::spatial::run_to_dir(&s, &dir, feed)?,
+        Mode::InProcess => crate::in_process::run_spatial(&s, Some(&dir), &opts.interrupt, feed)?,
         Mode::Realtime | Mode::Lockstep => {
             // The spatial recorder writes the run's files itself.
             let run_id = Some(stack_run_id(opts));
-            let run = on_stack(opts, &scenario_file, &dir, RecordTo::Nowhere, run_id, feed, |stack| {
+            let tolerance = opts.max_missed(&s.safety);
+            let run = on_stack(opts, &dir, RecordTo::Nowhere, run_id, feed, tolerance, |stack| {
                 crate::stack::run_spatial(&s, Some(&dir), stack)
             })?;
             notes = run.notes;
@@ -259,14 +280,16 @@ fn stack_run_id(opts: &StartOptions) -> String {
 /// written into `dir`.
 fn on_stack<Rec>(
     opts: &StartOptions,
-    scenario_file: &Path,
     dir: &Path,
     record: RecordTo,
     run_id: Option<String>,
     live: Option<crate::live::LiveFeed>,
+    max_missed: u32,
     run: impl FnOnce(&StackOptions) -> Result<StackRun<Rec>, StackError>,
 ) -> Result<StackRun<Rec>, StartError> {
     let realtime = opts.mode == Mode::Realtime;
+    // The run's own copy of its scenario, which the processes load.
+    let scenario_file = &dir.join(crate::results::SCENARIO_TOML);
     let stack = StackOptions {
         mode: if realtime { CycleMode::Realtime } else { CycleMode::Lockstep },
         wait: opts.wait,
@@ -282,9 +305,13 @@ fn on_stack<Rec>(
         trace_cycles: false,
         // A run the user named is one others may look for (a bridge, a publisher).
         findable: opts.run.is_some(),
+        max_missed,
     };
     let _cores =
         if realtime { Some(transport::rt::CoreLock::acquire().map_err(StartError::CoreLock)?) } else { None };
+    if let (Some(lock), true) = (&_cores, opts.probe) {
+        probe_first(lock, opts, max_missed);
+    }
     let run = run(&stack)?;
     if opts.notes_to_stderr {
         for note in &run.notes {
@@ -295,6 +322,32 @@ fn on_stack<Rec>(
         .write(dir)
         .map_err(|source| StartError::Latency { dir: dir.display().to_string(), source })?;
     Ok(run)
+}
+
+/// How long a realtime start probes the host, and how long at most it waits for a
+/// noisy one to settle: a multi-minute build just before (the README's own first
+/// command) leaves this VM's host taking a fifth of the cores for a while.
+const PROBE_WINDOW: std::time::Duration = std::time::Duration::from_secs(1);
+const SETTLE_AT_MOST: std::time::Duration = std::time::Duration::from_secs(15);
+
+/// Probes the cores the run will take (holding their lock), waits for steal to fall if
+/// the host is noisy, and says what it found. A probe that cannot run is said too,
+/// and the run goes on: it is advice, not a gate.
+fn probe_first(lock: &transport::rt::CoreLock, opts: &StartOptions, max_missed: u32) {
+    use crate::doctor::{Probe, NOISY_STEAL};
+    let cores = opts.cores.unwrap_or(crate::doctor::DEFAULT_CORES);
+    match Probe::settle(lock, PROBE_WINDOW, cores, max_missed, SETTLE_AT_MOST, NOISY_STEAL) {
+        Ok(settled) => {
+            let verdict = settled.probe.verdict();
+            note!("supervisor: probe: {}; {}", settled.note(), verdict.sentence);
+            if !verdict.likely {
+                for advice in &verdict.advice {
+                    note!("supervisor: probe: {advice}");
+                }
+            }
+        }
+        Err(e) => note!("supervisor: probe: not run ({e}); `supervisor doctor` says more"),
+    }
 }
 
 /// `runs/<scenario>-<UTC time>/`.
@@ -324,5 +377,32 @@ mod tests {
     fn utc_stamp_formats_known_instants() {
         assert_eq!(super::utc_stamp(0), "19700101T000000Z");
         assert_eq!(super::utc_stamp(1_797_033_600), "20261212T000000Z");
+    }
+
+    #[test]
+    fn the_tolerance_is_the_users_then_the_scenarios_then_the_contracts() {
+        use arm_model::scenario::{Safety, MAX_MISSED_CYCLES};
+        use ipc_types::contract::{DEFAULT_MAX_MISSED, MAX_MISSED_LIMIT};
+        // The scenario file and the wire contract bound it alike (two crates, one number).
+        assert_eq!(MAX_MISSED_CYCLES, MAX_MISSED_LIMIT);
+        let opts = |max_missed| super::StartOptions {
+            mode: super::Mode::Lockstep,
+            wait: Default::default(),
+            cores: None,
+            driver: crate::stack::Driver::Sim,
+            run: None,
+            out: None,
+            interrupt: crate::signals::Interrupt::manual(),
+            progress: false,
+            notes_to_stderr: false,
+            bin_dir: None,
+            live: None,
+            max_missed,
+            probe: false,
+        };
+        let file = Safety { max_missed_cycles: Some(5) };
+        assert_eq!(opts(Some(40)).max_missed(&file), 40);
+        assert_eq!(opts(None).max_missed(&file), 5);
+        assert_eq!(opts(None).max_missed(&Safety::default()), DEFAULT_MAX_MISSED);
     }
 }

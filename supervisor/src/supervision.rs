@@ -1,5 +1,5 @@
 //! The supervisor's decisions over a three-process run, as a state machine fed samples,
-//! peer exits, signals and clock ticks (SPEC sections 3 and 7). It owns no port and no
+//! peer exits, signals and clock ticks (docs/architecture.md, "One cycle" and "Faults and bad input"). It owns no port and no
 //! file: `stack.rs` feeds it what it reads and carries out what it returns, and the
 //! tests feed it recorded and fuzzed sample streams.
 //!
@@ -9,10 +9,12 @@
 //! as hung, and when the run is over.
 
 use crate::channels::CycleLatency;
+use crate::host_watch::HostRecord;
 use crate::obstacle_input::{AppliedInput, InputStats, ObstacleFeed, Rejection};
 use crate::record::run_is_over;
-use crate::safety::{AbortReason, Observation, SafetyMonitor};
+use crate::safety::{AbortReason, GapSeen, Observation, SafetyMonitor, TorqueTimeout};
 use crate::signals::Signal;
+use crate::timeliness::{StateTiming, Timeliness, TimelinessTracker};
 use arm_model::kinematics::PlanarArm;
 use arm_model::links::Kinematics;
 use arm_model::obstacle::ObstacleList;
@@ -43,7 +45,9 @@ pub struct Row<const N: usize, const D: usize = 2> {
     pub seen: Observation,
     /// The task was running (false while braking after an abort or a fault).
     pub tracking: bool,
-    pub latency: CycleLatency,
+    /// What the driver reported of the cycle's timing (three-process modes; none
+    /// in-process).
+    pub latency: Option<CycleLatency>,
     /// The obstacle set of cycle k, as the controller was given it.
     pub obstacles: ObstacleList<D>,
 }
@@ -71,12 +75,15 @@ pub struct RunFacts {
     /// `plant` (spawned simulator) or `driver` (external).
     pub driver: &'static str,
     pub realtime: bool,
+    /// The run's miss tolerance, cycles.
+    pub max_missed: u32,
 }
 
 /// The supervision of a planar arm's run (`D = 2`, the default) or a spatial one's.
 pub struct Supervision<const N: usize, const D: usize = 2, K = PlanarArm<N>> {
     facts: RunFacts,
     planned: u64,
+    period_s: f64,
     states: StateCheck,
     statuses: StatusCheck,
     monitor: SafetyMonitor<N, D, K>,
@@ -89,6 +96,7 @@ pub struct Supervision<const N: usize, const D: usize = 2, K = PlanarArm<N>> {
     latest_active: usize,
     deadline_misses: u64,
     overruns: u64,
+    timing: TimelinessTracker,
     rows: u64,
     last_state_ns: u64,
     bad_sample_ns: Option<u64>,
@@ -126,6 +134,7 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> Supervision<N, D, K> {
     ) -> Self {
         Supervision {
             planned,
+            period_s,
             states: StateCheck::new(N, period_s, SeqRule::Next),
             statuses: StatusCheck::new(N * MAX_OBSTACLES),
             monitor,
@@ -137,6 +146,7 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> Supervision<N, D, K> {
             latest_active: 0,
             deadline_misses: 0,
             overruns: 0,
+            timing: TimelinessTracker::default(),
             rows: 0,
             last_state_ns: now_ns,
             bad_sample_ns: None,
@@ -155,10 +165,13 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> Supervision<N, D, K> {
                 true
             }
             Some((current, _)) => {
-                if let (AbortReason::PeerHung { peer, .. }, AbortReason::PeerDied { peer: dead, .. }) =
-                    (&*current, &reason)
-                {
-                    if peer == dead {
+                let hung = match &*current {
+                    AbortReason::PeerHung { peer, .. } => Some(*peer),
+                    AbortReason::TorqueTimeout(_) => Some("controller"),
+                    _ => None,
+                };
+                if let (Some(peer), AbortReason::PeerDied { peer: dead, .. }) = (hung, &reason) {
+                    if peer == *dead {
                         *current = reason;
                     }
                 }
@@ -198,6 +211,13 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> Supervision<N, D, K> {
         self.feed.on_cycle(s.due_ns, s.sim_time_s);
         self.deadline_misses = s.deadline_misses;
         self.overruns = s.overruns;
+        let timing = StateTiming {
+            deadline_misses: s.deadline_misses,
+            wake_lateness_ns: s.wake_lateness_ns,
+            prev_rtt_ns: s.prev_rtt_ns,
+            period_s: self.period_s,
+        };
+        self.timing.on_state(s.seq, s.sim_time_s, s.published_ns, timing);
         let mut decision = Decision { accepted: true, ..Default::default() };
         if status == DriverStatus::SafeStop {
             if let Some(reason) = self.safe_stop_reason(s) {
@@ -227,7 +247,7 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> Supervision<N, D, K> {
                 tau: joints::<N>(&s.tau_applied),
                 seen,
                 tracking,
-                latency,
+                latency: Some(latency),
                 obstacles,
             });
             self.rows += 1;
@@ -252,27 +272,32 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> Supervision<N, D, K> {
         if s.faults & driver_fault::CONTROLLER_TIMEOUT == 0 {
             return None;
         }
-        // Torques came but were rejected: say what was wrong with them.
-        let rejected = [
-            (driver_fault::TORQUE_NOT_FINITE, "torques that are not finite"),
-            (driver_fault::TORQUE_OVER_LIMIT, "torques over the limit"),
-            (driver_fault::TORQUE_MALFORMED, "malformed torques"),
-        ];
-        if let Some((_, what)) = rejected.iter().find(|(bit, _)| s.faults & bit != 0) {
-            let detail = format!("{driver} rejected {what} and made a safe stop");
-            return Some(AbortReason::Misbehaved { peer: "controller", detail });
+        if let Some(reason) = rejected_torques(driver, s.faults) {
+            return Some(reason);
         }
         // Who is to blame: if the controller had answered the cycles before the stop,
         // the torques were there and the driver fell behind.
-        let missed = u64::from(contract::HOLD_CYCLES) + 1;
+        let missed = u64::from(self.facts.max_missed) + 1;
         Some(if self.controller_answered.is_some_and(|a| a + 1 >= s.seq) {
             let detail = format!(
                 "missed {missed} deadlines in a row although the controller answered each state; it made a safe stop"
             );
             AbortReason::PeerHung { peer: driver, detail }
         } else {
-            let detail = format!("no valid torque for {missed} cycles; the driver made a safe stop");
-            AbortReason::PeerHung { peer: "controller", detail }
+            // The controller's silence runs from the first state it left unanswered;
+            // the host's part in it is judged at the end of the run (`explain`).
+            let first = self.controller_answered.map_or(0, |a| a + 1);
+            let gap = self.timing.publication(first).map(|(from_ns, at_s)| GapSeen {
+                from_ns,
+                to_ns: s.published_ns,
+                at_s,
+            });
+            AbortReason::TorqueTimeout(Box::new(TorqueTimeout {
+                driver,
+                tolerance: self.facts.max_missed,
+                gap,
+                evidence: None,
+            }))
         })
     }
 
@@ -313,6 +338,7 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> Supervision<N, D, K> {
                 // The readiness announcement carries no torque: seq 0 and no compute time.
                 if s.seq > 0 || s.compute_ns > 0 {
                     self.controller_answered = Some(self.controller_answered.map_or(s.seq, |a| a.max(s.seq)));
+                    self.timing.on_answer(s.seq);
                 }
                 Decision::default()
             }
@@ -339,10 +365,10 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> Supervision<N, D, K> {
     }
 
     /// The supervision loop ran again after `gap_ns`: a gap longer than the heartbeat
-    /// may pause means the peers have given the supervisor up, and whatever they did
-    /// next (brake and leave) follows from that.
+    /// may pause (in this run's mode) means the peers have given the supervisor up, and
+    /// whatever they did next (brake and leave) follows from that.
     pub fn on_loop_gap(&mut self, gap_ns: u64) -> Option<Reason> {
-        if gap_ns <= contract::HEARTBEAT_TIMEOUT_NS {
+        if gap_ns <= contract::heartbeat_timeout_ns(!self.facts.realtime) {
             return None;
         }
         self.fault(AbortReason::SupervisorStalled { ms: gap_ns / 1_000_000 }).then_some(Reason::PeerFault)
@@ -380,6 +406,21 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> Supervision<N, D, K> {
         self.abort.as_ref()
     }
 
+    /// Completes a stop for missing torques with what the host did to the controller
+    /// while its answers were due (a realtime run's watch).
+    pub fn explain(&mut self, host: &HostRecord) {
+        if let Some((AbortReason::TorqueTimeout(t), _)) = &mut self.abort {
+            if let Some(gap) = t.gap {
+                t.evidence = host.evidence(1, gap.from_ns, gap.to_ns);
+            }
+        }
+    }
+
+    /// The run's timeliness so far.
+    pub fn timeliness(&self) -> Timeliness {
+        self.timing.summary()
+    }
+
     pub fn into_abort(self) -> Option<(AbortReason, f64)> {
         self.abort
     }
@@ -413,6 +454,20 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> Supervision<N, D, K> {
     pub fn driver_gone(&self) -> bool {
         self.driver_gone
     }
+}
+
+/// A driver's safe stop for torques it rejected (its watchdog ran out of tolerance on
+/// them): what was wrong with them, blamed on the controller. In-process runs judge
+/// their guard's stop with this too, so that every mode names it alike.
+pub fn rejected_torques(driver: &'static str, faults: u32) -> Option<AbortReason> {
+    let rejected = [
+        (driver_fault::TORQUE_NOT_FINITE, "torques that are not finite"),
+        (driver_fault::TORQUE_OVER_LIMIT, "torques over the limit"),
+        (driver_fault::TORQUE_MALFORMED, "malformed torques"),
+    ];
+    let (_, what) = rejected.iter().find(|(bit, _)| faults & bit != 0)?;
+    let detail = format!("{driver} rejected {what} and made a safe stop");
+    Some(AbortReason::Misbehaved { peer: "controller", detail })
 }
 
 #[cfg(test)]
@@ -474,7 +529,7 @@ mod tests {
     }
 
     fn facts() -> RunFacts {
-        RunFacts { driver: "driver", realtime: false }
+        RunFacts { driver: "driver", realtime: false, max_missed: 3 }
     }
 
     /// Feeds `states`; returns the rows and every abort command asked for.
@@ -551,7 +606,11 @@ mod tests {
     fn a_silent_driver_is_hung_and_a_dead_one_said_to_have_died() {
         let scenario = short("wrap", 1.0);
         let states = stream(&scenario, 10);
-        let mut sup = Supervision::<4>::new(&scenario, RunFacts { driver: "plant", realtime: true }, NOW);
+        let mut sup = Supervision::<4>::new(
+            &scenario,
+            RunFacts { driver: "plant", realtime: true, max_missed: 3 },
+            NOW,
+        );
         feed(&mut sup, &states);
         assert_eq!(sup.on_tick(NOW + 150 * MS), None);
         assert_eq!(sup.on_tick(NOW + 250 * MS), Some(Reason::PeerFault));
@@ -573,6 +632,19 @@ mod tests {
     }
 
     #[test]
+    fn in_lockstep_the_supervisor_may_pause_as_long_as_its_peers_wait_for_it() {
+        let scenario = short("wrap", 1.0);
+        let mut lockstep = Supervision::<4>::new(&scenario, facts(), NOW);
+        assert_eq!(lockstep.on_loop_gap(500 * MS), None, "a host's pause of half a second");
+        assert_eq!(
+            lockstep.on_loop_gap(contract::LOCKSTEP_HEARTBEAT_TIMEOUT_NS + 1),
+            Some(Reason::PeerFault)
+        );
+        let mut realtime = Supervision::<4>::new(&scenario, RunFacts { realtime: true, ..facts() }, NOW);
+        assert_eq!(realtime.on_loop_gap(contract::HEARTBEAT_TIMEOUT_NS + 1), Some(Reason::PeerFault));
+    }
+
+    #[test]
     fn a_safe_stop_is_blamed_on_whoever_was_late() {
         let scenario = short("wrap", 1.0);
         let mut states = stream(&scenario, 101);
@@ -584,7 +656,15 @@ mod tests {
         let mut sup = Supervision::<4>::new(&scenario, facts(), NOW);
         sup.on_status(&ControllerStatus { seq: 95, compute_ns: 1, ..Default::default() });
         feed(&mut sup, &states);
-        assert!(matches!(sup.abort().unwrap().0, AbortReason::PeerHung { peer: "controller", .. }));
+        let r = sup.abort().unwrap().0.to_string();
+        assert!(matches!(sup.abort().unwrap().0, AbortReason::TorqueTimeout(_)), "{r}");
+        assert!(
+            r.starts_with("controller stopped answering for 4.0 ms at t = 0.096 s")
+                && r.ends_with(
+                    "no valid torque for 4 cycles, over the tolerance of 3; the driver made a safe stop"
+                ),
+            "{r}"
+        );
         // It had answered up to the state before the stop: the driver fell behind.
         let mut sup = Supervision::<4>::new(&scenario, facts(), NOW);
         sup.on_status(&ControllerStatus { seq: 99, compute_ns: 1, ..Default::default() });

@@ -3,9 +3,7 @@
 //! for bit, their errors and margins in `summary.json`, and an abort that names an
 //! equality constraint among the active set.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use std::process::Command;
 
 const SCENARIOS: [&str; 3] = ["wrap-oriented", "elbow", "limits"];

@@ -109,6 +109,24 @@ fn a_python_with_the_pinned_packages_is_provided() {
     assert_eq!(String::from_utf8_lossy(&o.stdout).trim(), "0.10.0", "the Rust crate's iceoryx2 version");
 }
 
+/// Given a spatial arm's scenario, the Python driver (planar only) says so in one line
+/// and exits, before it opens any port: no traceback, nothing left behind.
+#[test]
+fn the_python_driver_refuses_a_spatial_scenario_in_one_line() {
+    let run = fresh_run();
+    let o = Command::new(python::interpreter())
+        .arg(repo().join("drivers/python/sim_driver.py"))
+        .args(["--run", &run, "--mode", "lockstep", "--scenario"])
+        .arg(repo().join("scenarios/panda-wrap.toml"))
+        .output()
+        .unwrap();
+    let said = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{said}");
+    assert_eq!(said.lines().count(), 1, "{said}");
+    assert!(said.contains("is a spatial arm's scenario (arm.urdf)") && said.contains("Rust plant"), "{said}");
+    assert!(shm_files_of(&run).is_empty());
+}
+
 fn check_driver(run: &str) -> Output {
     Command::new(SUPERVISOR).args(["check-driver", "--run", run, "--timeout", "20"]).output().unwrap()
 }
@@ -158,6 +176,11 @@ fn check_driver_rejects_a_driver_whose_seq_jumps() {
             && first.contains("a state the stack would reject: published seq 1000000000200 after 199"),
         "{out}"
     );
+    // What needs valid states is not judged after it (nor waited for); the stop still is.
+    let duties: Vec<&str> = out.lines().filter(|l| l.starts_with("FAIL") || l.starts_with("PASS")).collect();
+    assert_eq!(duties.len(), 7, "{out}");
+    assert!(duties[1..6].iter().all(|l| l.contains("not checked: the stack ends a run")), "{out}");
+    assert!(duties[6].starts_with("PASS") && duties[6].contains("shuts down on the stop command"), "{out}");
 }
 
 #[test]
@@ -221,7 +244,14 @@ fn the_python_driver_validates_what_it_reads_and_leaves_when_orphaned() {
     };
     let send = |seq: u64, command: u32| {
         commands
-            .send_copy(RunCommand { seq, issued_ns: now_ns(), command, reason: Reason::None.wire() })
+            .send_copy(RunCommand {
+                seq,
+                issued_ns: now_ns(),
+                command,
+                reason: Reason::None.wire(),
+                max_missed: ipc_types::contract::DEFAULT_MAX_MISSED,
+                _pad: 0,
+            })
             .unwrap();
         let _ = wake.notify();
     };
@@ -288,7 +318,8 @@ fn a_safe_stopped_lockstep_python_driver_keeps_no_schedule() {
     let played = PlayedSupervisor::open(&run);
     let PlayedSupervisor { states, commands, heartbeat, torque, wake, .. } = &played;
     let send = |seq: u64, command: CommandKind| {
-        let c = RunCommand { seq, issued_ns: now_ns(), command: command.wire(), reason: Reason::None.wire() };
+        // A tolerance of 3: four lockstep timeouts (1 s) make the safe stop.
+        let c = RunCommand::new(seq, now_ns(), command, Reason::None, 3);
         commands.send_copy(c).unwrap();
         let _ = wake.notify();
     };
@@ -381,20 +412,11 @@ fn the_python_driver_completes_a_short_run_with_each_wait_strategy() {
     for (mode, wait) in
         [("lockstep", "sleep"), ("lockstep", "hybrid"), ("lockstep", "spin"), ("realtime", "hybrid")]
     {
-        // A realtime run that meets this VM's halted-core stall runs again (and says so).
-        let mut attempt = 0;
-        let (run, mut driver, out, o, s) = loop {
-            let run = fresh_run();
-            let mut driver = python_driver(&run, &scenario, mode, wait);
-            let out = tmp.path().join(format!("{mode}-{wait}-{attempt}"));
-            let (o, s) = external_run(&scenario, &run, mode, &out);
-            if mode == "realtime" && attempt + 1 < HALTED_CORE_ATTEMPTS && halted_core_stall(&o) {
-                let _ = driver.0.wait();
-                attempt += 1;
-                continue;
-            }
-            break (run, driver, out, o, s);
-        };
+        // Realtime runs once, with the default miss tolerance bridging the host's pauses.
+        let run = fresh_run();
+        let mut driver = python_driver(&run, &scenario, mode, wait);
+        let out = tmp.path().join(format!("{mode}-{wait}"));
+        let (o, s) = external_run(&scenario, &run, mode, &out);
         assert!(o.status.success(), "{mode} --wait {wait}: {}", stderr(&o));
         assert_eq!(
             (s["completed"].as_bool(), s["aborted"].as_bool(), s["cycles"].as_u64()),
@@ -456,4 +478,36 @@ fn no_driver_is_a_clear_error() {
         stderr(&o)
     );
     assert!(shm_files_of(&run).is_empty());
+}
+
+/// The Python driver takes the run's miss tolerance from the start command: a
+/// controller stalled for less than it is bridged, for more the driver makes the safe
+/// stop and the supervisor names the gap (injected stalls, realtime).
+#[test]
+fn the_python_driver_holds_for_the_runs_tolerance_then_stops() {
+    let _turn = one_driver_at_a_time();
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = shortened("wrap", 1.0, tmp.path());
+    for (stall_ms, completes) in [(4, true), (40, false)] {
+        let run = fresh_run();
+        let mut driver = python_driver(&run, &scenario, "realtime", "hybrid");
+        let out = tmp.path().join(format!("stall-{stall_ms}"));
+        let inject = format!("controller:stall-{stall_ms}@400");
+        let args = [scenario.to_str().unwrap(), "--driver", "external", "--run", &run, "--max-missed", "10"];
+        let o = start_with_env(&args, &[("CCS_INJECT", &inject)], &out);
+        let s = summary(&out);
+        assert_eq!(o.status.success(), completes, "a {stall_ms} ms stall, tolerance 10: {}", stderr(&o));
+        let streak = s["longest_miss_streak"].as_u64().unwrap();
+        if completes {
+            assert!((1..=10).contains(&streak), "{stall_ms} ms held: {s}");
+        } else {
+            assert_eq!(streak, 11, "{s}");
+            let reason = s["abort_reason"].as_str().unwrap();
+            assert!(reason.contains(" ms at t = 0.40"), "timed from the first state left: {reason}");
+            let stop = "no valid torque for 11 cycles, over the tolerance of 10; the driver made a safe stop";
+            assert!(reason.ends_with(stop), "{reason}");
+        }
+        assert!(driver.0.wait().unwrap().success(), "the driver left on the stop command");
+        assert!(shm_files_of(&run).is_empty(), "{:?}", shm_files_of(&run));
+    }
 }

@@ -3,9 +3,7 @@
 //! receives the channel advertisements, subscribes to every channel and receives more
 //! than a second of the run's messages, decoded with the advertised schemas' types.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use foxglove::schemas::JointStates;
 use foxglove::Decode;
 use serde_json::{json, Value};
@@ -51,7 +49,7 @@ struct Watched {
 fn a_foxglove_client_receives_the_advertised_channels_of_a_live_run() {
     let tmp = tempfile::tempdir().unwrap();
     let scenario = shortened("moving-obstacle", 3.0, tmp.path());
-    let w = unless_halted_core_stall(|_| watch_a_live_run(&scenario, "moving-obstacle"), |w| &w.output);
+    let w = watch_a_live_run(&scenario, "moving-obstacle");
     let err = stderr(&w.output);
     assert!(w.output.status.success(), "{err}");
     let states = &w.by_topic["/joint_states"];
@@ -65,13 +63,13 @@ fn a_foxglove_client_receives_the_advertised_channels_of_a_live_run() {
     assert!(note.contains("0 cycles dropped"), "{note}");
 }
 
-/// A spatial arm's run (SPEC section 13) is served live too: its seven joints, its 3-D
-/// scene, its summary.
+/// A spatial arm's run (docs/architecture.md, "Spatial arms") is served live too: its
+/// seven joints, its 3-D scene, its summary.
 #[test]
 fn a_foxglove_client_watches_a_spatial_run_live() {
     let tmp = tempfile::tempdir().unwrap();
     let scenario = shortened("panda-sweep", 3.0, tmp.path());
-    let w = unless_halted_core_stall(|_| watch_a_live_run(&scenario, "panda-sweep"), |w| &w.output);
+    let w = watch_a_live_run(&scenario, "panda-sweep");
     assert!(w.output.status.success(), "{}", stderr(&w.output));
     assert_eq!(
         w.last_positions.len(),
@@ -87,8 +85,14 @@ fn a_foxglove_client_watches_a_spatial_run_live() {
 /// Foxglove client would, to its end.
 fn watch_a_live_run(scenario: &std::path::Path, name: &str) -> Watched {
     let dir = scenario.with_extension("run");
-    let mut child =
-        spawn_start(&[scenario.to_str().unwrap(), "--mode", "realtime", "--live", "127.0.0.1:0"], &dir);
+    let mut child = spawn_start(
+        &[
+            &[scenario.to_str().unwrap(), "--mode", "realtime", "--live", "127.0.0.1:0"][..],
+            &LOOSEST_TOLERANCE,
+        ]
+        .concat(),
+        &dir,
+    );
     let mut err_lines = BufReader::new(child.stderr.take().unwrap()).lines().map_while(Result::ok);
     let (addr, before) = live_addr(&mut err_lines);
     // The rest of stderr is kept for the end, read on a thread so the pipe never fills.

@@ -3,26 +3,24 @@
 //! `trajectory.csv`'s, and a file cut short (a killed supervisor) readable up to its
 //! last complete chunk; and read again by Python's `mcap` package, an independent reader.
 
-mod common;
-#[path = "common/python.rs"]
-mod python;
-#[path = "../../testing/rng.rs"]
-mod rng;
-
-use common::*;
+use crate::common::*;
+use crate::python;
+use crate::rng;
 use foxglove::schemas::JointStates;
 use foxglove::Decode;
 use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Topic, schema name, message encoding: what a viewer is promised.
-const CHANNELS: [(&str, &str, &str); 6] = [
+const CHANNELS: [(&str, &str, &str); 7] = [
     ("/joint_states", "foxglove.JointStates", "protobuf"),
     ("/control_state", "controlstate.ControlState", "protobuf"),
     ("/latency", "cyclelatency.CycleLatency", "protobuf"),
     ("/scene", "foxglove.SceneUpdate", "protobuf"),
     ("/commands", "foxglove.Log", "protobuf"),
     ("/summary", "ccs.Summary", "json"),
+    // Realtime runs only: what the host took, every 10 ms (tolerance.rs reads it).
+    ("/host", "ccs.HostWindow", "json"),
 ];
 
 /// topic -> (log time, payload) of the readable part of `bytes`, in file order.
@@ -107,8 +105,8 @@ fn every_cycle_of_an_in_process_and_a_lockstep_run_is_in_run_mcap() {
     }
 }
 
-/// A spatial arm's run (SPEC section 13) has the same channels, its scene in 3-D: the
-/// Panda's joints off the floor, its sphere a sphere.
+/// A spatial arm's run (docs/architecture.md, "Spatial arms") has the same channels,
+/// its scene in 3-D: the Panda's joints off the floor, its sphere a sphere.
 #[test]
 fn every_cycle_of_a_spatial_run_is_in_run_mcap_with_its_scene_in_3d() {
     let tmp = tempfile::tempdir().unwrap();

@@ -1,14 +1,11 @@
-//! Obstacles from outside the run, end to end (SPEC section 12): real publishers in
+//! Obstacles from outside the run, end to end (docs/obstacle-input.md): real publishers in
 //! processes of their own (the shipped Python publisher; this test's own iceoryx2
 //! publisher) feed a realtime run's obstacle input service; the supervisor merges what
 //! it can trust, refuses and counts the rest, and aborts, named, for c > r and for an
 //! input left unrefreshed.
 
-mod common;
-#[path = "common/python.rs"]
-mod python;
-
-use common::*;
+use crate::common::*;
+use crate::python;
 use ipc_types::{obstacle_kind, service, InputObstacle, ObstacleInput};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -46,24 +43,20 @@ fn python_publisher(run: &str, args: &[&str]) -> Publisher {
 }
 
 /// A realtime run of `scenario` on a fresh run id, fed by `publisher(run, dir)` once
-/// it cycles (realtime runs take turns: one may wait for another); again on this VM's
-/// halted-core stall. Returns the run's output and directory.
+/// it cycles (realtime runs take turns: one may wait for another). Returns the run's
+/// output and directory.
 fn run_fed(
     scenario: &Path,
     tmp: &Path,
     publisher: impl Fn(&str, &Path) -> Option<Publisher>,
 ) -> (Output, PathBuf) {
-    unless_halted_core_stall(
-        |attempt| {
-            let (run, dir) = (fresh_run(), tmp.join(format!("run-{attempt}")));
-            let sup = spawn_start(&[scenario.to_str().unwrap(), "--run", &run], &dir);
-            assert!(wait_for_rows(&dir, Duration::from_secs(60)), "the run did not start");
-            let _publisher = publisher(&run, &dir);
-            let output = sup.wait_with_output().unwrap();
-            (output, dir)
-        },
-        |(o, _)| o,
-    )
+    let (run, dir) = (fresh_run(), tmp.join("run"));
+    let sup =
+        spawn_start(&[&[scenario.to_str().unwrap(), "--run", &run][..], &LOOSEST_TOLERANCE].concat(), &dir);
+    assert!(wait_for_rows(&dir, Duration::from_secs(60)), "the run did not start");
+    let _publisher = publisher(&run, &dir);
+    let output = sup.wait_with_output().unwrap();
+    (output, dir)
 }
 
 /// The accepted inputs that run.mcap recorded.

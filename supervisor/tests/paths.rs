@@ -1,24 +1,16 @@
-//! Obstacles on constant-velocity paths, end to end (SPEC section 12): `closing-disks`
+//! Obstacles on constant-velocity paths, end to end (README.md, "Scenarios"): `closing-disks`
 //! drives three small disks onto links 1-3 until c = 3 > r = 2, and every mode aborts
 //! at the very cycle of its trajectory where that first holds, the arm then braking.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 
 #[test]
 fn closing_disks_abort_at_the_cycle_c_exceeds_r_in_every_mode() {
     let tmp = tempfile::tempdir().unwrap();
     let mut abort_at = Vec::new();
     for mode in ["in-process", "lockstep", "realtime"] {
-        let mut dir = tmp.path().join(mode);
-        let o = unless_halted_core_stall(
-            |attempt| {
-                dir = tmp.path().join(format!("{mode}-{attempt}"));
-                start(&["closing-disks", "--mode", mode], &dir)
-            },
-            |o| o,
-        );
+        let dir = tmp.path().join(mode);
+        let o = start(&["closing-disks", "--mode", mode], &dir);
         let err = stderr(&o);
         assert!(!o.status.success(), "{mode}: an abort exits non-zero");
         assert!(err.contains("c > r: 3 active constraints exceed the redundancy r = 2"), "{mode}: {err}");

@@ -1,8 +1,6 @@
 //! Every run draws its pictures: each SVG parses and holds what it should.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use report::figures::{arm_color, drawn_rows, OBSTACLE_FILL};
 use report::RunData;
 use std::path::Path;

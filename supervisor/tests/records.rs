@@ -1,13 +1,11 @@
-//! Crash-safe records (SPEC section 7): rows stream to disk as the run goes, a killed
-//! supervisor leaves every row up to its last flush and `supervisor report` rebuilds
-//! the summary from them, SIGTERM and SIGHUP take the orderly path, and memory does
-//! not grow with duration. Real processes and real files.
+//! Crash-safe records (docs/architecture.md, "Faults and bad input"): rows stream to
+//! disk as the run goes, a killed supervisor leaves every row up to its last flush and
+//! `supervisor report` rebuilds the summary from them, SIGTERM and SIGHUP take the
+//! orderly path, and memory does not grow with duration. Real processes and real files.
 
-mod common;
-
+use crate::common::*;
 use arm_model::scenario::Scenario;
 use arm_model::{Joints, MAX_LINKS};
-use common::*;
 use std::path::Path;
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
@@ -212,21 +210,31 @@ fn the_recorder_flushes_by_rows_and_by_time_and_keeps_no_rows() {
     assert_eq!(data_lines(&file), 0, "the header is on disk at once");
     let q = Joints::<4>::from_column_slice(&scenario.arm.theta0);
     let qd = Joints::<4>::zeros();
-    let seen = rec.observe(0.0, &q, &qd, &[]);
+    let seen = supervisor::safety::SafetyMonitor::of_scenario(&scenario).observe(0.0, &q, &qd, &[]);
+    let row = |t: f64, tracking: bool| supervisor::supervision::Row {
+        t,
+        q,
+        qd,
+        tau: qd,
+        seen,
+        tracking,
+        latency: None,
+        obstacles: Default::default(),
+    };
     let started = Instant::now();
     for k in 0..FLUSH_ROWS {
-        rec.push(f64::from(k) * 1e-3, &q, &qd, &qd, &seen, true, None, &[]);
+        rec.push(&row(f64::from(k) * 1e-3, true));
     }
     if started.elapsed() < FLUSH_INTERVAL {
         assert_eq!(data_lines(&file), FLUSH_ROWS as usize, "flushed at {FLUSH_ROWS} rows");
     }
     // One more row, then nothing arrives: the loop's tick flushes it once it is due.
-    rec.push(1.0, &q, &qd, &qd, &seen, true, None, &[]);
+    rec.push(&row(1.0, true));
     rec.flush_if_due(Instant::now() + FLUSH_INTERVAL);
     assert_eq!(data_lines(&file), FLUSH_ROWS as usize + 1);
     assert_eq!(rec.rows(), u64::from(FLUSH_ROWS) + 1);
     for k in 0..10 * FLUSH_ROWS {
-        rec.push(2.0 + f64::from(k) * 1e-3, &q, &qd, &qd, &seen, false, None, &[]);
+        rec.push(&row(2.0 + f64::from(k) * 1e-3, false));
     }
     let recorded = rec.finish();
     assert!(recorded.error.is_none());

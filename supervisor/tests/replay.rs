@@ -2,9 +2,7 @@
 //! its run.mcap and from its trajectory.csv, a torque that differs is found at its cycle
 //! and joint, and a run.mcap cut short replays up to where it ends.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use serde_json::Value;
 use std::path::Path;
 use std::process::{Command, Output};

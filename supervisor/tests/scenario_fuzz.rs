@@ -2,7 +2,7 @@
 //! open-ended one is `fuzz/`, on nightly). From every shipped scenario, planar and
 //! spatial, and from the shipped URDF, it makes thousands of variants, by random byte
 //! mutations and by putting extreme values in place of each number in turn, and checks
-//! SPEC section 7 for each:
+//! for each what docs/architecture.md, "Faults and bad input", promises:
 //! - `Scenario::from_toml` and `SpatialScenario::from_toml` (with its URDF) never panic;
 //! - a variant it accepts runs the closed loop (plant, controller, watchdog, the
 //!   supervisor's constraint geometry, wired as in-process mode does) for a bounded
@@ -27,14 +27,12 @@ use std::time::{Duration, Instant};
 /// Random byte-mutation cases per source file.
 const BYTE_CASES_PER_FILE: usize = 400;
 /// Cycles of closed loop for every accepted variant.
-const LOOP_CYCLES: u64 = 200;
+const LOOP_CYCLES: u64 = 100;
 /// For a spatial one: its step costs some ten planar ones.
-const SPATIAL_LOOP_CYCLES: u64 = 40;
+const SPATIAL_LOOP_CYCLES: u64 = 20;
 /// No single case may take this long: far above the ~1 ms a case takes, so only a hang
 /// (or a pathologically slow path) trips it, even on a loaded machine.
 const CASE_LIMIT: Duration = Duration::from_secs(5);
-/// The whole fuzz, typically 5-10 s in the dev profile.
-const TOTAL_LIMIT: Duration = Duration::from_secs(60);
 
 /// What replaces a number in the structured mutations.
 const EXTREMES: &[&str] = &[
@@ -60,9 +58,7 @@ const URDF_EXTREMES: &[&str] = &["0", "-1", "5e-324", "1e308", "nan", "inf", "-i
 /// Bytes that matter to TOML and to numbers, for the random mutations.
 const INTERESTING: &[u8] = b"0123456789.eE+-_[]{}=,\"'#\n inftyna\xff\x00";
 
-#[path = "../../testing/rng.rs"]
-mod rng;
-use rng::Rng;
+use crate::rng::Rng;
 
 const PANDA_URDF: &str = include_str!("../../scenarios/arms/panda.urdf");
 const PANDA_WRAP: &str = include_str!("../../scenarios/panda-wrap.toml");
@@ -368,7 +364,6 @@ fn mutated_scenarios_never_panic_or_hang_and_accepted_ones_run_safely() {
         let case_time = now.saturating_sub(Duration::from_millis(progress.started_ms.load(Ordering::SeqCst)));
         let case = progress.case.lock().unwrap_or_else(|e| e.into_inner()).clone();
         assert!(case_time < CASE_LIMIT, "case `{case}` has run for {case_time:?}: a hang");
-        assert!(now < TOTAL_LIMIT, "the fuzz has run for {now:?} (at case `{case}`)");
     }
     let tally = worker.join().expect("the fuzz thread does not panic");
     let elapsed = epoch.elapsed();

@@ -1,7 +1,7 @@
-//! The shipped spatial scenarios (SPEC section 13, issue 13 item 6) against their
-//! targets, run in one process: completed, every capsule clear of every obstacle,
-//! tracking error at most 0.05 m after the first second; and what gravity does when the
-//! driver does not compensate it.
+//! The shipped spatial scenarios (docs/architecture.md, "Spatial arms"; issue 13 item 6)
+//! against their targets, run in one process: completed, every capsule clear of every
+//! obstacle, tracking error at most 0.05 m after the first second; and what gravity does
+//! when the driver does not compensate it.
 
 use arm_model::spatial_scenario::{builtin_spatial_names, SpatialScenario};
 use supervisor::spatial::{simulate, SpatialOutcome};
@@ -35,9 +35,10 @@ fn every_spatial_scenario_completes_clear_of_its_obstacles_and_on_its_path() {
     }
 }
 
-/// SPEC section 13: the paper's law alone picks up the end-effector's share of gravity,
-/// but T = J_e' F_e + J_c' F_c cannot hold the self-motion against it: with the driver's
-/// compensation off, the Panda's joints run past their limits.
+/// docs/architecture.md, "Spatial arms", item 5: the paper's law alone picks up the
+/// end-effector's share of gravity, but T = J_e' F_e + J_c' F_c cannot hold the
+/// self-motion against it: with the driver's compensation off, the Panda's joints run
+/// past their limits.
 #[test]
 fn without_the_drivers_gravity_compensation_the_self_motion_falls_past_the_limits() {
     let text = include_str!("../../scenarios/panda-wrap.toml")
@@ -94,6 +95,12 @@ fn supervisor_start_runs_a_spatial_scenario_in_process_and_replay_reads_its_rows
     assert!(!refused.status.success());
     let said = String::from_utf8_lossy(&refused.stderr);
     assert!(said.contains("replay its trajectory.csv"), "{said}");
+    // `report` redraws planar runs only, and says so in one line, the picture kept.
+    let report = std::process::Command::new(supervisor).arg("report").arg(&out).output().unwrap();
+    let said = String::from_utf8_lossy(&report.stderr);
+    assert!(!report.status.success() && said.lines().count() == 1, "{said}");
+    assert!(said.contains("a spatial arm's run") && said.contains("redraws planar runs only"), "{said}");
+    assert_eq!(std::fs::read_to_string(out.join("configurations.svg")).unwrap(), svg);
 }
 
 /// `panda-wrap` with five spheres on five of its links (r = 4): c > r at once.
@@ -127,4 +134,41 @@ fn more_active_constraints_than_the_redundancy_abort_a_spatial_run() {
     assert_eq!(at, 0.0, "at the first cycle");
     assert!(out.max_active_constraints > 4, "{out:?}");
     assert!(out.cycles < s.cycles(), "braked to rest, not run to its end");
+}
+
+/// A spatial in-process run ends in order on SIGTERM, as a planar one does (one loop
+/// serves both): the task aborted, named, the arm braked to rest, the files written.
+#[test]
+fn sigterm_ends_a_spatial_in_process_run_in_order() {
+    use crate::common::{complete_lines, spawn_start, stderr, summary, wait_for_rows};
+    use std::time::Duration;
+    let tmp = tempfile::tempdir().unwrap();
+    let long = crate::common::shortened("panda-wrap", 600.0, tmp.path());
+    let dir = tmp.path().join("run");
+    let sup = spawn_start(&[long.to_str().unwrap(), "--mode", "in-process"], &dir);
+    assert!(wait_for_rows(&dir, Duration::from_secs(60)), "no rows on disk");
+    std::thread::sleep(Duration::from_millis(300));
+    // SAFETY: plain kill(2) of a process this test spawned and has not reaped.
+    assert_eq!(unsafe { libc::kill(sup.id() as i32, libc::SIGTERM) }, 0);
+    let o = sup.wait_with_output().unwrap();
+    assert!(!o.status.success(), "{}", stderr(&o));
+    let s = summary(&dir);
+    assert_eq!(s["abort_reason"], "interrupted by SIGTERM", "{s}");
+    assert_eq!(s["completed"], false);
+    let lines = complete_lines(&dir);
+    assert_eq!(lines.len() as u64 - 1, s["cycles"].as_u64().unwrap());
+    let header: Vec<&str> = lines[0].split(',').collect();
+    let last: Vec<&str> = lines[lines.len() - 1].split(',').collect();
+    let column = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("{name}"));
+    let value = |name: &str| last[column(name)].parse::<f64>().unwrap();
+    assert_eq!(value("tracking"), 0.0, "the last row is braking, not tracking");
+    // At rest, not at the end of the longest braking time: a brake the wrist can take
+    // in one period (scenarios/panda-wrap.toml, brake_damping_nms).
+    for j in 1..=7 {
+        let rate = value(&format!("theta_dot_{j}"));
+        assert!(rate.abs() < 2e-3, "joint {j} not at rest: {rate}");
+    }
+    let braked = value("t") - s["abort_time_s"].as_f64().unwrap();
+    assert!(braked < 5.0, "braked {braked} s");
+    assert!(dir.join("configurations.svg").exists());
 }

@@ -1,12 +1,11 @@
-//! Spatial arms on the three-process stack (SPEC section 13, issue 13): the plant with
-//! the Panda's URDF dynamics and the controller with its capsules, over real iceoryx2
-//! shared memory, with spheres and boxes in 3-D on the wire. Lockstep runs equal
-//! in-process ones row for row; a realtime run meets the targets; c > r aborts with the
-//! arm braked; nothing is left in the shared-memory directory.
+//! Spatial arms on the three-process stack (docs/architecture.md, "Spatial arms";
+//! issue 13): the plant with the Panda's URDF dynamics and the controller with its
+//! capsules, over real iceoryx2 shared memory, with spheres and boxes in 3-D on the
+//! wire. Lockstep runs equal in-process ones row for row; a realtime run meets the
+//! targets; c > r aborts with the arm braked; nothing is left in the shared-memory
+//! directory.
 
-mod common;
-
-use common::{start, stderr, summary, unless_halted_core_stall};
+use crate::common::{self, start, stderr, summary, LOOSEST_TOLERANCE};
 use std::path::Path;
 
 fn rows(dir: &Path) -> String {
@@ -22,24 +21,25 @@ fn scenario_file(dir: &Path, name: &str, duration_s: f64, edit: impl Fn(String) 
 }
 
 #[test]
-fn lockstep_runs_of_every_spatial_scenario_equal_in_process_row_for_row() {
+fn a_spatial_lockstep_run_equals_in_process_row_for_row_and_replays() {
     let dir = tempfile::tempdir().unwrap();
-    for name in ["panda-wrap", "panda-sweep", "panda-gap"] {
-        let (ip, ls) = (dir.path().join(format!("{name}-ip")), dir.path().join(format!("{name}-ls")));
-        let o = start(&[name, "--mode", "in-process"], &ip);
-        assert!(o.status.success(), "{name}: {}", stderr(&o));
-        let o = start(&[name, "--mode", "lockstep"], &ls);
-        assert!(o.status.success(), "{name}: {}", stderr(&o));
-        let (a, b) = (rows(&ip), rows(&ls));
-        assert!(a.lines().count() > 10_000, "{name}: {} rows", a.lines().count());
-        assert!(a == b, "{name}: the lockstep rows differ from the in-process ones");
-        let s = summary(&ls);
-        assert_eq!((s["mode"].as_str(), s["completed"].as_bool()), (Some("lockstep"), Some(true)), "{name}");
-        assert!(s["latency_us"]["rtt"]["count"].as_u64() >= Some(10_000), "{name}: {}", s["latency_us"]);
-        // The run's copy holds what its processes loaded: the scenario and its arm.
-        assert!(std::fs::read_to_string(ls.join("scenario.toml")).unwrap().contains("urdf = \"arm.urdf\""));
-        assert!(ls.join("arm.urdf").exists() && ls.join("configurations.svg").exists());
-    }
+    // Every shipped scenario's rows are compared in `golden.rs`; here, what a spatial
+    // lockstep run adds, and its replay.
+    let name = "panda-gap";
+    let (ip, ls) = (dir.path().join(format!("{name}-ip")), dir.path().join(format!("{name}-ls")));
+    let o = start(&[name, "--mode", "in-process"], &ip);
+    assert!(o.status.success(), "{name}: {}", stderr(&o));
+    let o = start(&[name, "--mode", "lockstep"], &ls);
+    assert!(o.status.success(), "{name}: {}", stderr(&o));
+    let (a, b) = (rows(&ip), rows(&ls));
+    assert!(a.lines().count() > 10_000, "{name}: {} rows", a.lines().count());
+    assert!(a == b, "{name}: the lockstep rows differ from the in-process ones");
+    let s = summary(&ls);
+    assert_eq!((s["mode"].as_str(), s["completed"].as_bool()), (Some("lockstep"), Some(true)), "{name}");
+    assert!(s["latency_us"]["rtt"]["count"].as_u64() >= Some(10_000), "{name}: {}", s["latency_us"]);
+    // The run's copy holds what its processes loaded: the scenario and its arm.
+    assert!(std::fs::read_to_string(ls.join("scenario.toml")).unwrap().contains("urdf = \"arm.urdf\""));
+    assert!(ls.join("arm.urdf").exists() && ls.join("configurations.svg").exists());
     // A recorded run's states through this build's controller: every torque as recorded.
     let ls = dir.path().join("panda-gap-ls");
     let replay = replay(&ls);
@@ -96,7 +96,7 @@ fn a_realtime_spatial_run_tracks_clear_of_its_obstacles() {
     // Four seconds of panda-gap: the forearm in the gap from about 1.5 s on.
     let file = scenario_file(dir.path(), "panda-gap", 4.0, |t| t);
     let out = dir.path().join("rt");
-    let o = unless_halted_core_stall(|_| start(&[&file, "--mode", "realtime"], &out), |o| o);
+    let o = start(&[&[&file[..], "--mode", "realtime"][..], &LOOSEST_TOLERANCE].concat(), &out);
     assert!(o.status.success(), "{}", stderr(&o));
     let s = summary(&out);
     println!("{s}");

@@ -1,34 +1,29 @@
 //! The three-process stack: real plant, controller and supervisor processes over real
 //! iceoryx2 shared memory, each test in its own run domain.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// Lockstep is deterministic and runs the same math as in-process: the trajectories
-/// must be the same to the last bit (the CSV prints floats in round-trip form).
+/// must be the same to the last bit (the CSV prints floats in round-trip form). Every
+/// shipped scenario is compared in `golden.rs`; here, what a lockstep run adds.
 #[test]
 fn lockstep_trajectories_are_bit_identical_to_in_process() {
     let tmp = tempfile::tempdir().unwrap();
-    for name in ["wrap", "two-obstacles", "moving-obstacle", "rectangle"] {
-        let (a, b) =
-            (tmp.path().join(format!("{name}-lockstep")), tmp.path().join(format!("{name}-in-process")));
-        let lockstep = start(&[name, "--mode", "lockstep"], &a);
-        assert!(lockstep.status.success(), "{name}: {}", stderr(&lockstep));
-        assert!(start(&[name, "--mode", "in-process"], &b).status.success());
-        let (ta, tb) = (
-            std::fs::read(a.join("trajectory.csv")).unwrap(),
-            std::fs::read(b.join("trajectory.csv")).unwrap(),
-        );
-        assert!(ta == tb, "{name}: lockstep and in-process trajectories differ");
-        let s = summary(&a);
-        assert_eq!(s["mode"], "lockstep");
-        assert_eq!(s["completed"], true);
-        assert!(s["latency_us"]["rtt"]["count"].as_u64().unwrap() > 1000);
-        assert!(shm_files_of(s["run_id"].as_str().unwrap()).is_empty(), "{name} left files in /dev/shm");
-    }
+    let name = "wrap";
+    let (a, b) = (tmp.path().join(format!("{name}-lockstep")), tmp.path().join(format!("{name}-in-process")));
+    let lockstep = start(&[name, "--mode", "lockstep"], &a);
+    assert!(lockstep.status.success(), "{name}: {}", stderr(&lockstep));
+    assert!(start(&[name, "--mode", "in-process"], &b).status.success());
+    let (ta, tb) =
+        (std::fs::read(a.join("trajectory.csv")).unwrap(), std::fs::read(b.join("trajectory.csv")).unwrap());
+    assert!(ta == tb, "{name}: lockstep and in-process trajectories differ");
+    let s = summary(&a);
+    assert_eq!(s["mode"], "lockstep");
+    assert_eq!(s["completed"], true);
+    assert!(s["latency_us"]["rtt"]["count"].as_u64().unwrap() > 1000);
+    assert!(shm_files_of(s["run_id"].as_str().unwrap()).is_empty(), "{name} left files in /dev/shm");
 }
 
 #[test]
@@ -120,28 +115,20 @@ fn signal_mid_run(
     out: &std::path::Path,
 ) -> (std::process::ExitStatus, String, serde_json::Value) {
     require_peers();
-    for attempt in 0..HALTED_CORE_ATTEMPTS {
-        let sup = Command::new(SUPERVISOR)
-            .args(["start", "wrap", "--out"])
-            .arg(out)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let pid = child_pid(sup.id(), victim, Duration::from_secs(10)).expect("the supervisor spawned it");
-        std::thread::sleep(Duration::from_millis(700));
-        // SAFETY: plain kill(2) of a process this test's supervisor spawned (if it has
-        // left already, kill fails and the run's own ending is what the test sees).
-        unsafe { libc::kill(pid, signal) };
-        let o = sup.wait_with_output().unwrap();
-        // This VM's halted-core stall ended the run before the signal: run it again.
-        if attempt + 1 < HALTED_CORE_ATTEMPTS && halted_core_stall(&o) {
-            std::fs::remove_dir_all(out).unwrap();
-            continue;
-        }
-        return (o.status, stderr(&o), summary(out));
-    }
-    unreachable!("the last attempt returns")
+    let sup = Command::new(SUPERVISOR)
+        .args(["start", "--no-probe", "wrap", "--out"])
+        .arg(out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child_pid(sup.id(), victim, Duration::from_secs(10)).expect("the supervisor spawned it");
+    std::thread::sleep(Duration::from_millis(700));
+    // SAFETY: plain kill(2) of a process this test's supervisor spawned (if it has
+    // left already, kill fails and the run's own ending is what the test sees).
+    unsafe { libc::kill(pid, signal) };
+    let o = sup.wait_with_output().unwrap();
+    (o.status, stderr(&o), summary(out))
 }
 
 #[test]

@@ -1,11 +1,10 @@
-//! Untrusted peers and the stack's own survival (SPEC sections 7 and 8), with real
-//! processes over real iceoryx2 shared memory: a driver or controller that misbehaves
-//! is caught within a cycle and named; a dead or hung supervisor leaves no arm moving
-//! and no process running; one owner per run.
+//! Untrusted peers and the stack's own survival (docs/architecture.md,
+//! "Faults and bad input", and docs/driver-guide.md), with real processes over real
+//! iceoryx2 shared memory: a driver or controller that misbehaves is caught within a
+//! cycle and named; a dead or hung supervisor leaves no arm moving and no process
+//! running; one owner per run.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -180,30 +179,24 @@ fn a_killed_controller_in_lockstep_brakes_to_rest_on_record() {
 /// the cycles behind it late: each is counted as an overrun, so the stall shows.
 #[test]
 fn a_stalled_plant_counts_its_overruns() {
-    for attempt in 0.. {
-        let tmp = tempfile::tempdir().unwrap();
-        let scenario = shortened("wrap", 2.0, tmp.path());
-        let dir = tmp.path().join("run");
-        let sup = spawn_start(&[scenario.to_str().unwrap()], &dir);
-        let plant = children_named(sup.id(), "plant", Duration::from_secs(20));
-        assert!(wait_for_rows(&dir, Duration::from_secs(20)));
-        std::thread::sleep(Duration::from_millis(300));
-        // SAFETY: plain kill(2) of the plant this test's supervisor spawned.
-        unsafe { libc::kill(plant[0], libc::SIGSTOP) };
-        std::thread::sleep(Duration::from_millis(100));
-        // SAFETY: as above.
-        unsafe { libc::kill(plant[0], libc::SIGCONT) };
-        let o = sup.wait_with_output().unwrap();
-        // The controller slept through the stall, and the first late state must wake
-        // its core: on this VM that is where a halted core's stall bites most.
-        if attempt + 1 < HALTED_CORE_ATTEMPTS && halted_core_stall(&o) {
-            continue;
-        }
-        let s = summary(&dir);
-        assert!(o.status.success(), "{}", stderr(&o));
-        assert!(s["overruns"].as_u64().unwrap() >= 50, "a 100 ms stall shows as overruns: {s}");
-        break;
-    }
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = shortened("wrap", 2.0, tmp.path());
+    let dir = tmp.path().join("run");
+    let sup = spawn_start(&[scenario.to_str().unwrap()], &dir);
+    let plant = children_named(sup.id(), "plant", Duration::from_secs(20));
+    assert!(wait_for_rows(&dir, Duration::from_secs(20)));
+    std::thread::sleep(Duration::from_millis(300));
+    // SAFETY: plain kill(2) of the plant this test's supervisor spawned.
+    unsafe { libc::kill(plant[0], libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(100));
+    // SAFETY: as above.
+    unsafe { libc::kill(plant[0], libc::SIGCONT) };
+    let o = sup.wait_with_output().unwrap();
+    let s = summary(&dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(s["overruns"].as_u64().unwrap() >= 50, "a 100 ms stall shows as overruns: {s}");
+    // The plant's own lateness is what the summary names as its longest.
+    assert!(s["driver_longest_late_ms"].as_f64().unwrap() >= 90.0, "{s}");
 }
 
 // --- A supervisor that dies or hangs ------------------------------------------------

@@ -21,8 +21,8 @@ impl CycleMode {
     }
 }
 
-/// How the plant and the controller wait for the samples of a cycle (SPEC section 3;
-/// the constants of each are in [`crate::wait`]).
+/// How the plant and the controller wait for the samples of a cycle
+/// (docs/architecture.md, "One cycle"; the constants of each are in [`crate::wait`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum WaitMode {
     /// Block on the iceoryx2 event: least CPU, and on a VM the slowest wake-up.

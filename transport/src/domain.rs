@@ -292,6 +292,9 @@ pub struct CleanupReport {
 pub fn clean_stale_runs() -> CleanupReport {
     let mut report = CleanupReport::default();
     for prefix in stale_prefix_candidates() {
+        if is_newborn(&prefix) {
+            continue;
+        }
         let (alive, dead) = reap_dead_nodes(&prefix);
         report.dead_nodes += dead;
         // A dead run's survivors may have removed its dead nodes already (iceoryx2
@@ -301,6 +304,22 @@ pub fn clean_stale_runs() -> CleanupReport {
         }
     }
     report
+}
+
+/// A run's files exist a moment before its first node does: a domain younger than this
+/// may be one being born (another supervisor starting at the same time), so it is left
+/// to a later start. A dead run's files are older by the time anyone looks.
+const BIRTH_GRACE: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// Whether any of the domain's files in shared memory was made or changed within
+/// [`BIRTH_GRACE`].
+fn is_newborn(prefix: &str) -> bool {
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else { return false };
+    entries
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(prefix))
+        .filter_map(|e| e.metadata().ok()?.modified().ok()?.elapsed().ok())
+        .any(|age| age < BIRTH_GRACE)
 }
 
 /// Prefixes of the stack's domains that have files in shared memory or in the

@@ -1,19 +1,26 @@
-//! The heartbeat rule of the driver contract (SPEC section 8), for the processes that
-//! listen: the supervisor publishes a [`Heartbeat`] every
-//! [`contract::HEARTBEAT_PERIOD_NS`]; a listener that hears none for
-//! [`contract::HEARTBEAT_TIMEOUT_NS`] treats the supervisor as gone or hung.
+//! The heartbeat rule of the driver contract (docs/driver-guide.md,
+//! "The cycle and the watchdog"), for the processes that listen: the supervisor
+//! publishes a [`Heartbeat`] every [`contract::HEARTBEAT_PERIOD_NS`]; a listener that
+//! hears none for the run's timeout ([`contract::heartbeat_timeout_ns`]: 100 ms in
+//! realtime, 2 s in lockstep) treats the supervisor as gone or hung.
 
 use ipc_types::{contract, Heartbeat};
 
 /// When the supervisor was last heard. Plain data: fed heartbeats and clock readings.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct HeartbeatWatch {
     /// When the rule started to apply, or the last heartbeat came (monotonic ns).
     last_ns: Option<u64>,
     last_seq: Option<u64>,
+    timeout_ns: u64,
 }
 
 impl HeartbeatWatch {
+    /// The rule of a run in lockstep or in realtime.
+    pub fn new(lockstep: bool) -> Self {
+        HeartbeatWatch { last_ns: None, last_seq: None, timeout_ns: contract::heartbeat_timeout_ns(lockstep) }
+    }
+
     /// The rule applies from `now_ns` on (the start of the run): silence is counted
     /// from here even if no heartbeat ever comes. Only the first call counts: the
     /// controller arms on every state it takes, and a state is no heartbeat.
@@ -35,9 +42,9 @@ impl HeartbeatWatch {
         self.last_ns.map(|t| now_ns.saturating_sub(t))
     }
 
-    /// Silent for longer than the contract allows.
+    /// Silent for longer than the contract allows in this run's mode.
     pub fn timed_out(&self, now_ns: u64) -> bool {
-        self.silent_ns(now_ns).is_some_and(|s| s > contract::HEARTBEAT_TIMEOUT_NS)
+        self.silent_ns(now_ns).is_some_and(|s| s > self.timeout_ns)
     }
 }
 
@@ -89,7 +96,7 @@ mod tests {
 
     #[test]
     fn silence_counts_from_arming_and_from_each_new_heartbeat() {
-        let mut w = HeartbeatWatch::default();
+        let mut w = HeartbeatWatch::new(false);
         assert!(!w.timed_out(u64::MAX), "not armed: no rule yet");
         w.arm(1000 * MS);
         assert!(!w.timed_out(1100 * MS));
@@ -101,5 +108,13 @@ mod tests {
         w.heard(&Heartbeat { seq: 1, issued_ns: 0 }, 1180 * MS);
         assert!(w.timed_out(1191 * MS));
         assert_eq!(w.silent_ns(1191 * MS), Some(101 * MS));
+    }
+
+    #[test]
+    fn lockstep_waits_for_the_supervisor_as_long_as_for_a_peer_without_progress() {
+        let mut w = HeartbeatWatch::new(true);
+        w.arm(0);
+        assert!(!w.timed_out(contract::NO_PROGRESS_NS));
+        assert!(w.timed_out(contract::NO_PROGRESS_NS + 1));
     }
 }

@@ -4,8 +4,14 @@
 //!
 //! `CCS_INJECT=<process>:<fault>@<cycle>[,...]`, read once at start; children inherit
 //! it from the supervisor. Faults: `plant:seq-jump` (publishes seq k + 10^12),
-//! `plant:nan-state` (theta_1 = NaN), `controller:nan-torque`, `controller:over-limit-torque`.
+//! `plant:nan-state` (theta_1 = NaN), `controller:nan-torque`, `controller:over-limit-torque`,
+//! each from that cycle on; and `plant:stall-<D>` or `controller:stall-<D>`, once: the
+//! process is kept off its work for D ms at that cycle (it sleeps, as a process the
+//! host or the kernel held off its core would), so the miss tolerance, the safe stop
+//! and their naming can be tested without waiting for a noisy host.
 //! Unset, nothing changes and the loop pays one comparison per cycle.
+
+use std::time::Duration;
 
 /// The environment variable.
 pub const VAR: &str = "CCS_INJECT";
@@ -16,13 +22,23 @@ pub enum Fault {
     NanState,
     NanTorque,
     OverLimitTorque,
+    /// Off work for this many ms, once.
+    Stall {
+        ms: u64,
+    },
 }
 
 /// The fault this process injects, and from which cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Injection {
     fault: Option<(Fault, u64)>,
+    /// A stall happens once: set when it did.
+    stalled: bool,
 }
+
+/// The longest stall a test may inject: past the heartbeat and no-progress limits
+/// nothing more is learnt.
+const MAX_STALL_MS: u64 = 10_000;
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{VAR}: `{0}` is not <process>:<fault>@<cycle> with a fault that process knows")]
@@ -44,11 +60,13 @@ impl Injection {
             let (who, rest) = item.split_once(':').ok_or_else(bad)?;
             let (name, at) = rest.split_once('@').ok_or_else(bad)?;
             let cycle: u64 = at.parse().map_err(|_| bad())?;
-            let fault = match (who, name) {
-                ("plant", "seq-jump") => Fault::SeqJump,
-                ("plant", "nan-state") => Fault::NanState,
-                ("controller", "nan-torque") => Fault::NanTorque,
-                ("controller", "over-limit-torque") => Fault::OverLimitTorque,
+            let stall_ms = name.strip_prefix("stall-").map(|ms| ms.parse::<u64>());
+            let fault = match (who, name, stall_ms) {
+                ("plant", "seq-jump", _) => Fault::SeqJump,
+                ("plant", "nan-state", _) => Fault::NanState,
+                ("controller", "nan-torque", _) => Fault::NanTorque,
+                ("controller", "over-limit-torque", _) => Fault::OverLimitTorque,
+                ("plant" | "controller", _, Some(Ok(ms))) if ms <= MAX_STALL_MS => Fault::Stall { ms },
                 _ => return Err(bad()),
             };
             if who == process {
@@ -58,11 +76,27 @@ impl Injection {
         Ok(out)
     }
 
-    /// The fault to inject at cycle `k`, if any.
+    /// The fault to inject at cycle `k`, if any (stalls are [`Injection::stall`]'s).
     #[inline]
     pub fn at(&self, k: u64) -> Option<Fault> {
         match self.fault {
+            Some((Fault::Stall { .. }, _)) => None,
             Some((f, from)) if k >= from => Some(f),
+            _ => None,
+        }
+    }
+
+    /// Keeps this process off its work for the injected stall, once, at the first cycle
+    /// at or past the one named (a controller may skip cycles). Returns how long.
+    #[inline]
+    pub fn stall(&mut self, k: u64) -> Option<Duration> {
+        match self.fault {
+            Some((Fault::Stall { ms }, from)) if k >= from && !self.stalled => {
+                self.stalled = true;
+                let d = Duration::from_millis(ms);
+                std::thread::sleep(d);
+                Some(d)
+            }
             _ => None,
         }
     }
@@ -81,5 +115,18 @@ mod tests {
         assert_eq!(Injection::parse("", "plant").unwrap().at(u64::MAX), None);
         assert!(Injection::parse("plant:nan-torque@1", "plant").is_err());
         assert!(Injection::parse("plant:seq-jump", "plant").is_err());
+    }
+
+    #[test]
+    fn a_stall_happens_once_at_or_past_its_cycle() {
+        let mut c = Injection::parse("controller:stall-2@10", "controller").unwrap();
+        assert_eq!(c.at(10), None, "a stall is not a fault of every cycle");
+        assert_eq!(c.stall(9), None);
+        assert_eq!(c.stall(12), Some(Duration::from_millis(2)));
+        assert_eq!(c.stall(13), None);
+        assert_eq!(Injection::parse("controller:stall-2@10", "plant").unwrap().stall(10), None);
+        for bad in ["plant:stall-@1", "plant:stall-x@1", "plant:stall-10001@1", "supervisor:stall-1@1"] {
+            assert!(Injection::parse(bad, "plant").is_err(), "{bad}");
+        }
     }
 }

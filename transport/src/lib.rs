@@ -8,6 +8,7 @@ pub mod clock;
 pub mod convert;
 pub mod domain;
 pub mod heartbeat;
+pub mod host;
 pub mod inject;
 pub mod ports;
 pub mod rt;

@@ -85,29 +85,6 @@ pub fn describe(req: &RtRequest, granted: u32) -> String {
     }
 }
 
-/// A warning when this machine idles its cores in a way that costs a real-time loop:
-/// on a VM whose idle cores halt at once (the `haltpoll` cpuidle driver with
-/// `guest_halt_poll_ns` = 0), the host wakes a halted core late now and then, its timer
-/// and its wake-ups alike (traced on this project's VM: 4-7 ms, in every wait strategy),
-/// and four cycles without a torque make a safe stop. `None` where that is not so or
-/// cannot be read.
-pub fn idle_warning() -> Option<String> {
-    let read = |p: &str| std::fs::read_to_string(p).ok();
-    let driver = read("/sys/devices/system/cpu/cpuidle/current_driver")?;
-    idle_warning_from(driver.trim(), read("/sys/module/haltpoll/parameters/guest_halt_poll_ns").as_deref())
-}
-
-/// [`idle_warning`] from what the kernel said: the cpuidle driver's name and the halt
-/// poll time in ns.
-pub fn idle_warning_from(driver: &str, guest_halt_poll_ns: Option<&str>) -> Option<String> {
-    let poll_ns = guest_halt_poll_ns?.trim().parse::<u64>().ok()?;
-    (driver == "haltpoll" && poll_ns == 0).then(|| {
-        "idle cores halt at once (cpuidle haltpoll, guest_halt_poll_ns = 0): on this VM a halted \
-         core may wake milliseconds late, and a run may end in a safe stop (README, Latency)"
-            .to_string()
-    })
-}
-
 /// Realtime runs pin to the same cores at SCHED_FIFO: two at once would take each
 /// other's deadlines (and spoil each other's measurements). Whoever starts one holds
 /// this machine-wide lock for its duration; a second waits, and says so.
@@ -131,19 +108,5 @@ impl CoreLock {
             }
         }
         Ok(CoreLock(file))
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn warns_only_of_a_haltpoll_vm_that_never_polls() {
-        assert!(idle_warning_from("haltpoll", Some("0\n")).is_some());
-        assert!(idle_warning_from("haltpoll", Some("200000\n")).is_none());
-        assert!(idle_warning_from("intel_idle", Some("0")).is_none());
-        assert!(idle_warning_from("haltpoll", None).is_none());
-        assert!(idle_warning_from("haltpoll", Some("garbage")).is_none());
     }
 }

@@ -1,7 +1,7 @@
-//! Every sample from another process is untrusted input (SPEC section 7), whoever
-//! wrote that process: a hardware driver, a script, a stale run. These checks turn a
-//! wire sample into a typed, trusted one, or into a [`SampleFault`] that names the
-//! field, the value and what is wrong with it.
+//! Every sample from another process is untrusted input (docs/architecture.md,
+//! "Faults and bad input"), whoever wrote that process: a hardware driver, a script, a
+//! stale run. These checks turn a wire sample into a typed, trusted one, or into a
+//! [`SampleFault`] that names the field, the value and what is wrong with it.
 //!
 //! The checks are plain functions of the sample and what was seen before it: no IPC,
 //! no allocation, bounded work whatever the content, so they can be fuzzed and run on
@@ -38,6 +38,8 @@ pub enum SampleFault {
     Misses { field: &'static str, got: u64, prev: u64 },
     #[error("{field} = {value}, not 0 or 1")]
     Flag { field: &'static str, value: u32 },
+    #[error("{field} = {value}, over the contract's {max}")]
+    OverLimit { field: &'static str, value: u32, max: u32 },
 }
 
 /// A stamp may be this far ahead of the reader's clock (one clock, but the reader
@@ -202,9 +204,12 @@ pub struct CheckedCommand {
     pub seq: u64,
     pub kind: CommandKind,
     pub reason: Reason,
+    /// The run's miss tolerance, cycles.
+    pub max_missed: u32,
 }
 
-/// The checks of the supervisor's command stream: known codes, seq increasing.
+/// The checks of the supervisor's command stream: known codes, a tolerance the contract
+/// allows, seq increasing.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct CommandCheck {
     last_seq: u64,
@@ -216,11 +221,15 @@ impl CommandCheck {
             .ok_or(SampleFault::UnknownCode { field: "command", value: c.command })?;
         let reason = Reason::from_wire(c.reason)
             .ok_or(SampleFault::UnknownCode { field: "reason", value: c.reason })?;
+        if c.max_missed > contract::MAX_MISSED_LIMIT {
+            let (value, max) = (c.max_missed, contract::MAX_MISSED_LIMIT);
+            return Err(SampleFault::OverLimit { field: "max_missed", value, max });
+        }
         if c.seq <= self.last_seq {
             return Err(SampleFault::Seq { got: c.seq, after: self.last_seq });
         }
         self.last_seq = c.seq;
-        Ok(CheckedCommand { seq: c.seq, kind, reason })
+        Ok(CheckedCommand { seq: c.seq, kind, reason, max_missed: c.max_missed })
     }
 }
 
@@ -454,10 +463,12 @@ mod tests {
         assert!(check_torque(&JointTorque { received_ns: 7, ..t }, 4, NOW).is_err());
 
         let mut cc = CommandCheck::default();
-        let start = RunCommand::new(1, 0, CommandKind::Start, Reason::None);
-        assert_eq!(cc.check(&start).map(|c| c.kind), Ok(CommandKind::Start));
+        let start = RunCommand::new(1, 0, CommandKind::Start, Reason::None, 7);
+        assert_eq!(cc.check(&start).map(|c| (c.kind, c.max_missed)), Ok((CommandKind::Start, 7)));
         assert!(cc.check(&start).is_err(), "a repeated command seq");
-        assert!(cc.check(&RunCommand { seq: 2, issued_ns: 0, command: 42, reason: 0 }).is_err());
+        assert!(cc.check(&RunCommand { seq: 2, command: 42, ..start }).is_err());
+        let loose = RunCommand { seq: 3, max_missed: contract::MAX_MISSED_LIMIT + 1, ..start };
+        assert!(matches!(cc.check(&loose), Err(SampleFault::OverLimit { field: "max_missed", .. })));
 
         let mut sc = StatusCheck::new(32);
         let s = ControllerStatus { seq: 4, active: 2, ready: 1, ..Default::default() };

@@ -1,7 +1,7 @@
-//! How the plant and the controller wait for what a cycle needs (SPEC section 3): the
-//! wait strategy's timing as plain functions ([`Policy`]), and the two primitives every
-//! wait is made of: polling a predicate, and sleeping on an iceoryx2 event with a
-//! nanosecond deadline ([`EventWait`]).
+//! How the plant and the controller wait for what a cycle needs (docs/architecture.md,
+//! "One cycle"): the wait strategy's timing as plain functions ([`Policy`]), and the
+//! two primitives every wait is made of: polling a predicate, and sleeping on an
+//! iceoryx2 event with a nanosecond deadline ([`EventWait`]).
 //!
 //! Why `hybrid` looks the way it does (measured on this project's 2-core VM; see the
 //! README's latency section): waking an idle core from an event or a timer costs tens of

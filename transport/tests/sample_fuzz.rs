@@ -3,16 +3,13 @@
 //! with one field spoiled at a time. Never a panic, bounded time, and a spoiled field
 //! that the contract forbids is always caught.
 
-#[path = "../../testing/rng.rs"]
-mod rng;
-
+use crate::rng::Rng;
 use arm_model::obstacle::Obstacle;
 use arm_model::MAX_OBSTACLES;
 use ipc_types::{
     ControllerStatus, DriverStatus, Heartbeat, JointState, JointTorque, ObstacleInput, ObstacleSet,
     RunCommand,
 };
-use rng::Rng;
 use std::time::{Duration, Instant};
 use transport::convert::{input_from_wire, set_from_wire, Sighting};
 use transport::heartbeat::HeartbeatWatch;
@@ -46,7 +43,7 @@ fn random_bytes_as_any_sample_never_panic() {
     let mut obstacles_3d = arrayvec::ArrayVec::<Obstacle<3>, MAX_OBSTACLES>::new();
     let (mut sightings, mut accepted_inputs) = (arrayvec::ArrayVec::<Sighting<2>, MAX_OBSTACLES>::new(), 0);
     let mut sightings_3d = arrayvec::ArrayVec::<Sighting<3>, MAX_OBSTACLES>::new();
-    let (mut accepted_states, mut watch) = (0, HeartbeatWatch::default());
+    let (mut accepted_states, mut watch) = (0, HeartbeatWatch::new(false));
     watch.arm(0);
     for _ in 0..CASES {
         let len = rng.below(buf.len());
@@ -57,7 +54,10 @@ fn random_bytes_as_any_sample_never_panic() {
             accepted_states += 1;
         }
         let _ = check_torque(&from_bytes::<JointTorque>(bytes), 4, NOW);
-        let _ = CommandCheck::default().check(&from_bytes::<RunCommand>(bytes));
+        if let Ok(c) = CommandCheck::default().check(&from_bytes::<RunCommand>(bytes)) {
+            // No bytes make a driver hold a torque longer than the contract allows.
+            assert!(c.max_missed <= ipc_types::contract::MAX_MISSED_LIMIT, "{c:?}");
+        }
         let _ = StatusCheck::new(32).check(&from_bytes::<ControllerStatus>(bytes));
         let _ = set_from_wire(&from_bytes::<ObstacleSet>(bytes), &mut obstacles);
         let _ = set_from_wire(&from_bytes::<ObstacleSet>(bytes), &mut obstacles_3d);

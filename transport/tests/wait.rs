@@ -5,9 +5,7 @@
 use ipc_types::{service, JointState};
 use std::time::Duration;
 
-#[path = "../../testing/counting_alloc.rs"]
-mod counting_alloc;
-use counting_alloc::allocations;
+use crate::counting_alloc::allocations;
 use transport::clock::now_ns;
 use transport::wait::{EventWait, Plan};
 use transport::{ports, RunDomain};

@@ -11,14 +11,16 @@
 //! Each series is measured in `--rounds` slices taken round-robin with the others and
 //! merged, so the machine's own stalls fall on all of them alike. It prints a table and
 //! writes `DIR/latency.json` (percentiles, misses, CPU share of every pinned process,
-//! the ratios and targets of SPEC section 10), one `.hgrm` per series and metric,
+//! what the host took: steal on the pinned cores, each process's time waiting for its
+//! CPU and the leader's longest gap between cycles; the ratios and targets of
+//! docs/architecture.md, "Performance targets"), one `.hgrm` per series and metric,
 //! `DIR/<series>-cycles.csv` (every cycle), `DIR/latency.svg` (distributions) and
 //! `DIR/latency-timeline.svg` (every cycle against time).
 
 use anyhow::{Context, Result};
 use arm_model::scenario::Scenario;
 use benches::conditions::Conditions;
-use benches::floors::{self, Floor, Waiting};
+use benches::floors::{self, Floor, HostTaken, Waiting};
 use clap::Parser;
 use serde_json::{json, Map, Value};
 use std::io::Write as _;
@@ -28,6 +30,7 @@ use supervisor::cpu::PeerCpu;
 use supervisor::latency::{CycleSample, Series};
 use supervisor::stack::{self, Driver, StackOptions};
 use transport::args::{CycleMode, WaitMode};
+use transport::host;
 use transport::rt::{self, CoreLock, RtRequest};
 use transport::RunDomain;
 
@@ -81,7 +84,10 @@ fn main() -> Result<()> {
 
         for &wait in &waits {
             let name = format!("stack_{}", wait.as_str());
+            let before = host::core_times().unwrap_or_default();
             let run = stack_run(&cli.out, cycles, wait)?;
+            let after = host::core_times().unwrap_or_default();
+            let taken = stack_host(&run, &before, &after);
             if first {
                 got.granted
                     .extend(run.notes.iter().filter(|n| n.contains("(pid")).map(|n| format!("{name} {n}")));
@@ -101,6 +107,7 @@ fn main() -> Result<()> {
             s.add("compute", run.latency.compute);
             s.add("wake_lateness", run.latency.wake_lateness);
             s.add_cpu(&run.cpu);
+            s.host.merge(&taken);
             s.cycles.push((round, run.latency.trace.cycles));
         }
 
@@ -167,6 +174,8 @@ struct Measured {
     cycles: Vec<(u64, Vec<CycleSample>)>,
     /// The stack only: slices whose run ended before its last cycle, and why.
     aborted: Vec<Value>,
+    /// Steal on the pinned cores and each process's wait for its CPU, summed over rounds.
+    host: HostTaken,
 }
 
 impl Measured {
@@ -216,6 +225,7 @@ impl Collected {
                     cpu: Vec::new(),
                     cycles: Vec::new(),
                     aborted: Vec::new(),
+                    host: HostTaken::default(),
                 });
                 self.all.len() - 1
             }
@@ -231,6 +241,7 @@ impl Collected {
         }
         s.add("wake_lateness", floor.wake_lateness);
         s.add_cpu(&floor.cpu);
+        s.host.merge(&floor.host);
         s.cycles.push((round, floor.cycles));
     }
 }
@@ -324,11 +335,57 @@ fn stack_run(out: &Path, cycles: u64, wait: WaitMode) -> Result<stack::StackRun>
         run_id: None,
         live: None,
         trace_cycles: true,
+        max_missed: ipc_types::contract::DEFAULT_MAX_MISSED,
         findable: false,
     };
     // A run that ended early (a peer stalled past the hold cycles, say) is a
     // measurement too: its cycles are kept and the abort is reported.
     Ok(stack::run(&scenario, &opts)?)
+}
+
+/// What the host took from a stack slice: steal on the pinned cores from before the
+/// run to after it (start-up included: the peers' pids are the stack's own), and the
+/// peers' time waiting for their cores as the supervisor's host watch read it.
+fn stack_host(run: &stack::StackRun, before: &[host::CoreTimes], after: &[host::CoreTimes]) -> HostTaken {
+    let peers = run.outcome.timing.as_ref().and_then(|t| t.host.as_ref()).map(|h| h.peers.as_slice());
+    HostTaken {
+        cores: HostTaken::cores_between(before, after),
+        run_delay: peers
+            .unwrap_or_default()
+            .iter()
+            .map(|p| (p.peer.clone(), (p.run_delay_ms * 1e6).round() as u64))
+            .collect(),
+    }
+}
+
+/// latency.json's `steal` of a series: per pinned core, ms and % of the core's time.
+fn steal_json(h: &HostTaken) -> Value {
+    let cores: Map<String, Value> = floors::CORES
+        .iter()
+        .zip(&h.cores)
+        .map(|(core, t)| {
+            let v = json!({ "ms": t.steal_ns as f64 / 1e6, "percent": t.steal_share().map(|s| 100.0 * s) });
+            (format!("core{core}"), v)
+        })
+        .collect();
+    Value::Object(cores)
+}
+
+/// latency.json's `longest_gap`: the leader's longest stretch between two cycles, over
+/// every round's slice.
+fn gap_json(m: &Measured) -> Value {
+    m.cycles
+        .iter()
+        .filter_map(|(round, cs)| Some((*round, floors::longest_gap(cs)?)))
+        .max_by_key(|(_, g)| (g.beyond_period_ns, g.wall_ns))
+        .map_or(Value::Null, |(round, g)| {
+            json!({
+                "ms": g.wall_ns as f64 / 1e6,
+                "beyond_period_ms": g.beyond_period_ns as f64 / 1e6,
+                "round": round,
+                "cycle": g.cycle,
+            })
+        })
 }
 
 fn percentiles(s: &Series) -> Value {
@@ -401,7 +458,7 @@ fn timeline(m: &Measured) -> report::figures::Timeline {
     report::figures::Timeline { name: m.name.clone(), metrics, breaks: breaks.into_iter().skip(1).collect() }
 }
 
-/// A target of SPEC section 10: `ratio` at most `limit`.
+/// A target of docs/architecture.md, "Performance targets": `ratio` at most `limit`.
 struct Target {
     key: &'static str,
     ratio: &'static str,
@@ -523,6 +580,11 @@ fn write_report(
         let rows = write_cycles(&cli.out.join(&csv), m)?;
         entry.insert("cycles_csv".into(), json!({ "file": csv, "rows": rows }));
         entry.insert("worst_wake_lateness".into(), worst_wake(m));
+        entry.insert("steal".into(), steal_json(&m.host));
+        let waited: Map<String, Value> =
+            m.host.run_delay.iter().map(|(who, ns)| (who.clone(), json!(*ns as f64 / 1e6))).collect();
+        entry.insert("run_delay_ms".into(), Value::Object(waited));
+        entry.insert("longest_gap".into(), gap_json(m));
         by_name.insert(m.name.clone(), Value::Object(entry));
     }
     let (ratios, targets) = ratios_and_targets(all);
@@ -533,7 +595,7 @@ fn write_report(
         "waits": waits.iter().map(|w| w.as_str()).collect::<Vec<_>>(),
         // `series` is keyed by name; this is the order they were measured in.
         "series_order": all.iter().map(|m| m.name.as_str()).collect::<Vec<_>>(),
-        "recording": "rtt: coordinated-omission corrected at the 1 ms period (a late answer also counts for the cycles it delayed); wake lateness: against the absolute schedule, so each delayed cycle counts its own lateness; cpu_percent: user + system time from /proc/<pid>/stat over the series' cycling, as % of one core of wall time, summed over rounds; per-cycle CSV columns: ".to_string() + CSV_HEADER + " (rtt raw, not corrected; missed, overrun 0/1)",
+        "recording": "rtt: coordinated-omission corrected at the 1 ms period (a late answer also counts for the cycles it delayed); wake lateness: against the absolute schedule, so each delayed cycle counts its own lateness; cpu_percent: user + system time from /proc/<pid>/stat over the series' cycling, as % of one core of wall time, summed over rounds; steal: /proc/stat steal time of each pinned core over the series' cycling (the stack's: its whole run), ms and % of the core, summed over rounds; run_delay_ms: /proc/<pid>/schedstat time runnable but waiting for a CPU, per process, over the same; longest_gap: the longest wall time between two consecutive cycles' wake-ups of the leader (the stack's plant), and how much of it was beyond their period; per-cycle CSV columns: ".to_string() + CSV_HEADER + " (rtt raw, not corrected; missed, overrun 0/1)",
         "conditions": conditions,
         "series": by_name,
         "ratios": ratios,
@@ -596,6 +658,36 @@ fn print_table(report: &Value) {
             println!("  {name:<15} {}", parts.join(", "));
         }
     }
+    println!("host (steal per pinned core; the leader's longest gap between cycles; waiting for a CPU):");
+    for &(name, metrics) in &series {
+        let steal: Vec<String> = metrics["steal"]
+            .as_object()
+            .into_iter()
+            .flatten()
+            .map(|(core, v)| {
+                let pct = v["percent"].as_f64().map_or("-".into(), |p| format!("{p:.1}%"));
+                format!("{core} {pct}")
+            })
+            .collect();
+        let g = &metrics["longest_gap"];
+        let gap = match (g["ms"].as_f64(), g["beyond_period_ms"].as_f64()) {
+            (Some(ms), Some(beyond)) => {
+                format!(
+                    "gap {ms:.1} ms ({beyond:.1} beyond the period, round {}, cycle {})",
+                    g["round"], g["cycle"]
+                )
+            }
+            _ => "gap -".into(),
+        };
+        let waited: Vec<String> = metrics["run_delay_ms"]
+            .as_object()
+            .into_iter()
+            .flatten()
+            .map(|(who, ms)| format!("{who} {}", ms.as_f64().map_or("-".into(), |ms| format!("{ms:.1} ms"))))
+            .collect();
+        let waited = if waited.is_empty() { "-".to_string() } else { waited.join(", ") };
+        println!("  {name:<15} steal {}; {gap}; waiting {waited}", steal.join(", "));
+    }
     println!("worst wake lateness (round, cycle):");
     for &(name, metrics) in &series {
         let w = &metrics["worst_wake_lateness"];
@@ -608,7 +700,7 @@ fn print_table(report: &Value) {
             println!("{name}: round {} ended early at {} s: {}", a["round"], a["at_s"], a["reason"]);
         }
     }
-    println!("targets (SPEC section 10):");
+    println!("targets (docs/architecture.md, \"Performance targets\"):");
     for t in &TARGETS {
         let r = report["ratios"][t.ratio].as_f64().map_or("-".into(), |r| format!("{r:.3}"));
         let met = verdict(&report["targets_met"][t.key]);

@@ -1,5 +1,5 @@
 //! `recording`: what recording a run and watching it live cost the realtime loop
-//! (SPEC section 11, issue 11's performance target).
+//! (docs/architecture.md, "Records, replay, live view"; issue 11's performance target).
 //!
 //! `cargo build --release && cargo run --release -p benches --bin recording -- [--seconds S] [--rounds R]`
 //!
@@ -172,6 +172,7 @@ fn one_run(
         run_id: None,
         live: live.as_ref().and_then(LiveServer::feed),
         trace_cycles: false,
+        max_missed: ipc_types::contract::DEFAULT_MAX_MISSED,
         findable: false,
     };
     let run = stack::run(scenario, &opts)?;

@@ -1,5 +1,6 @@
 //! `soak`: realtime and lockstep runs back to back, each with one fault injected at a
-//! random point, checked against what SPEC section 7 promises.
+//! random point, checked against what docs/architecture.md, "Faults and bad input",
+//! promises.
 //!
 //! `cargo build --release && cargo run --release -p benches --bin soak -- --minutes N
 //! [--seed S] [--out DIR] [--fault NAME] [--mode realtime|lockstep] [--list-faults]`
@@ -25,7 +26,9 @@ use std::process::{Child, Command, ExitCode, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 #[derive(Parser)]
-#[command(about = "Soak: runs with faults injected at random cycles, checked against SPEC section 7")]
+#[command(
+    about = "Soak: runs with faults injected at random cycles, checked against docs/architecture.md, \"Faults and bad input\""
+)]
 struct Cli {
     /// Wall-time budget; a case started before it runs out is finished.
     #[arg(long, default_value_t = 2.0)]
@@ -62,7 +65,8 @@ const EXIT_AFTER_CONT: Duration = Duration::from_secs(5);
 const REPORT_LIMIT: Duration = Duration::from_secs(60);
 /// Processes of a run must be gone this long after it ended.
 const LEFTOVER_GRACE: Duration = Duration::from_secs(2);
-/// SPEC section 7: a fault ends the run within 1 s of being detectable (plus braking).
+/// docs/architecture.md, "Faults and bad input": a fault ends the run within 1 s of
+/// being detectable (plus braking).
 const END_SLACK_S: f64 = 1.0;
 /// Rows of a killed supervisor: lost at most up to its last flush, plus this.
 const ROW_SLACK_S: f64 = 0.3;
@@ -405,7 +409,7 @@ fn drive(setup: &Setup, case: &mut Case, rng: &mut Rng, slot: &mut Option<Child>
     let scenario =
         if case.mode == Mode::Lockstep && fault.signal().is_some() { &setup.rectangle } else { &setup.wrap };
     let mut cmd = Command::new(&setup.supervisor);
-    cmd.arg("start")
+    cmd.args(["start", "--no-probe"])
         .arg(scenario)
         .args(["--mode", case.mode.as_str(), "--run", &case.run_id, "--out"])
         .arg(&out)
@@ -494,16 +498,16 @@ fn drive_watched(
             send(pid, name, sig)?;
             let fault_at = move |_: &Watched| Some(at);
             // Lockstep has no clock to miss: a silent plant is only detectable by the
-            // no-progress rule (SPEC section 7: 2 s of wall time), a silent controller
-            // once the plant has waited out its lockstep timeout for HOLD_CYCLES + 1
-            // cycles in a row (1 s).
+            // no-progress rule (2 s of wall time: docs/architecture.md,
+            // "Faults and bad input"), a silent controller once the plant has waited out
+            // its lockstep timeout for DEFAULT_MAX_MISSED + 1 cycles in a row (5.25 s).
             let stopped_in_lockstep = case.mode == Mode::Lockstep && sig == libc::SIGSTOP;
             let detect_s = match target {
                 Target::Plant if stopped_in_lockstep => {
                     Duration::from_nanos(ipc_types::contract::NO_PROGRESS_NS).as_secs_f64()
                 }
                 Target::Controller if stopped_in_lockstep => {
-                    let misses = u64::from(ipc_types::contract::HOLD_CYCLES) + 1;
+                    let misses = u64::from(ipc_types::contract::DEFAULT_MAX_MISSED) + 1;
                     Duration::from_nanos(misses * plant::cycle::LOCKSTEP_TIMEOUT_NS).as_secs_f64()
                 }
                 _ => 0.0,

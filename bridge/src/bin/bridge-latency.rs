@@ -93,12 +93,7 @@ fn summary(h: &Histogram<u64>) -> serde_json::Value {
     serde_json::json!({ "count": h.len(), "p50": us(0.5), "p90": us(0.9), "p99": us(0.99), "max": h.max() as f64 / 1e3 })
 }
 
-/// Runs end early now and then on this VM (its halted-core safe stop, README, Latency):
-/// what a run measured before it ended counts, and further runs measure the rest, up to
-/// this many runs in all.
-const ATTEMPTS: u32 = 5;
-
-/// Latencies of one path, ns, over every run measured.
+/// Latencies of one path, ns, over the run.
 #[derive(Default)]
 struct Measured {
     sent: usize,
@@ -113,18 +108,12 @@ fn main() -> Result<()> {
     }
     let tmp = tempfile_dir()?;
     let mut measured = [Measured::default(), Measured::default()];
-    let (mut seconds, mut runs) = (0.0, 0);
-    while seconds < args.seconds * 0.99 && runs < ATTEMPTS {
-        runs += 1;
-        let got = measure(&args, args.seconds - seconds, &tmp, &mut measured)?;
-        if got < (args.seconds - seconds) * 0.99 {
-            eprintln!("bridge-latency: run {runs} ended after {got:.1} s of measurement");
-        }
-        seconds += got;
-    }
+    // One run, with the stack's miss tolerance: a host that keeps a core for a few
+    // milliseconds is bridged, and a run is never repeated hoping for a calmer moment.
+    let seconds = measure(&args, args.seconds, &tmp, &mut measured)?;
     let _ = std::fs::remove_dir_all(&tmp);
     let mut report = serde_json::Map::new();
-    println!("{seconds:.1} s measured in {runs} run(s)");
+    println!("{seconds:.1} s measured");
     println!("path     markers  seen   to the set (us) p50 / p99 / max   to its cycle (us) p50 / p99 / max");
     for (name, m) in ["bridged", "direct"].iter().zip(&measured) {
         let (mut to_set, mut to_cycle) = (Histogram::<u64>::new(3)?, Histogram::<u64>::new(3)?);
@@ -153,14 +142,12 @@ fn main() -> Result<()> {
         );
     }
     if let Some(out) = &args.out {
-        report.insert(
-            "measured".into(),
-            serde_json::json!({ "seconds": seconds, "runs": runs, "rate_hz": args.rate }),
-        );
+        report.insert("measured".into(), serde_json::json!({ "seconds": seconds, "rate_hz": args.rate }));
         std::fs::write(out, serde_json::to_string_pretty(&report)? + "\n")?;
     }
     if seconds < args.seconds * 0.99 {
-        bail!("only {seconds:.1} s of {} s measured in {ATTEMPTS} runs", args.seconds);
+        // What it measured is reported above, and the supervisor said why the run ended.
+        bail!("the run ended after {seconds:.1} s of the {} s asked", args.seconds);
     }
     Ok(())
 }

@@ -10,7 +10,8 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use ipc_types::{
-    service, CommandKind, DriverStatus, Heartbeat, JointState, JointTorque, Reason, RunCommand, MAX_JOINTS,
+    contract, service, CommandKind, DriverStatus, Heartbeat, JointState, JointTorque, Reason, RunCommand,
+    MAX_JOINTS,
 };
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -32,6 +33,8 @@ pub struct Bench {
     wake_driver: Notifier<Ipc>,
     command_seq: u64,
     beats: u64,
+    /// The miss tolerance the start command carries.
+    pub max_missed: u32,
     _node: Node<Ipc>,
     _dir: tempfile::TempDir,
 }
@@ -78,6 +81,7 @@ impl Bench {
             heartbeat,
             wake_driver,
             command_seq: 0,
+            max_missed: contract::DEFAULT_MAX_MISSED,
             beats: 0,
             _node: node,
             _dir: dir,
@@ -113,7 +117,8 @@ impl Bench {
 
     pub fn command(&mut self, kind: CommandKind) {
         self.command_seq += 1;
-        self.commands.send_copy(RunCommand::new(self.command_seq, now_ns(), kind, Reason::None)).unwrap();
+        let c = RunCommand::new(self.command_seq, now_ns(), kind, Reason::None, self.max_missed);
+        self.commands.send_copy(c).unwrap();
         self.wake_driver.notify().unwrap();
     }
 

@@ -25,10 +25,12 @@ pub fn start(args: &[&str], out: &Path) -> Output {
 }
 
 /// `supervisor start ARGS --out OUT` with `env` set for it and the children it spawns.
+/// Without the start's probe of the host (`--no-probe`): it takes a second or more of
+/// every realtime run and decides nothing a test asserts; `tolerance.rs` tests it.
 pub fn start_with_env(args: &[&str], env: &[(&str, &str)], out: &Path) -> Output {
     require_peers();
     Command::new(SUPERVISOR)
-        .arg("start")
+        .args(["start", "--no-probe"])
         .args(args)
         .arg("--out")
         .arg(out)
@@ -46,51 +48,21 @@ pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
-/// Whether a realtime run ended in the safe stop that this VM's halted cores cause now
-/// and then: the supervisor warned that idle cores halt at once, and the controller
-/// missed four cycles in a row (a wrap of 14 s ends so in about one run of four here;
-/// the floors of `latency` show the same stalls). A test that needs a realtime run to
-/// complete runs it again then, up to [`HALTED_CORE_ATTEMPTS`] in all, and says so; a
-/// stack that really stops answering fails every attempt.
-pub fn halted_core_stall(o: &Output) -> bool {
-    let err = stderr(o);
-    let stalled = !o.status.success()
-        && err.contains("idle cores halt at once")
-        && err.contains("controller stopped answering: no valid torque");
-    if stalled {
-        eprintln!("a halted core stalled this realtime run:\n{err}");
-    }
-    stalled
-}
-
-/// How often a realtime test runs when [`halted_core_stall`] ends its run: some days this
-/// VM stalls one realtime run in three.
-pub const HALTED_CORE_ATTEMPTS: u32 = 3;
-
-/// Runs `run(attempt)` until the supervisor's output (`output` of what it returns) does
-/// not show [`halted_core_stall`], at most [`HALTED_CORE_ATTEMPTS`] times.
-pub fn unless_halted_core_stall<T>(mut run: impl FnMut(u32) -> T, output: impl Fn(&T) -> &Output) -> T {
-    let mut attempt = 0;
-    loop {
-        let got = run(attempt);
-        attempt += 1;
-        if attempt == HALTED_CORE_ATTEMPTS || !halted_core_stall(output(&got)) {
-            return got;
-        }
-    }
-}
-
-/// `supervisor start SCENARIO` (realtime) into `tmp/rt-<attempt>`, unless a
-/// [`halted_core_stall`] ends it; its output and its directory.
+/// `supervisor start SCENARIO` (realtime) into `tmp/rt`: its output and its directory.
+/// Once, with [`LOOSEST_TOLERANCE`]: a run is never repeated hoping for a calmer moment
+/// (README, "The miss tolerance").
 pub fn realtime_run(scenario: &Path, tmp: &Path) -> (Output, PathBuf) {
-    unless_halted_core_stall(
-        |attempt| {
-            let out = tmp.join(format!("rt-{attempt}"));
-            (start(&[scenario.to_str().unwrap()], &out), out)
-        },
-        |(o, _)| o,
-    )
+    let out = tmp.join("rt");
+    (start(&[&[scenario.to_str().unwrap()][..], &LOOSEST_TOLERANCE].concat(), &out), out)
 }
+
+/// For a realtime run in a test whose subject is not the miss tolerance: the loosest
+/// one the contract allows (100 cycles, the heartbeat timeout, past which a run stops
+/// anyway). A moment this shared 2-core VM's host keeps a core from the controller (tens
+/// of milliseconds now and then, named in the stop when it exceeds the tolerance) is
+/// then bridged by the plant's hold, so the test judges what it is about.
+/// `tolerance.rs` and `torque_guard.rs` test the tolerance itself, with injected stalls.
+pub const LOOSEST_TOLERANCE: [&str; 2] = ["--max-missed", "100"];
 
 /// A copy of a shipped scenario with its duration changed, in `dir`.
 pub fn shortened(name: &str, duration_s: f64, dir: &Path) -> PathBuf {
@@ -134,7 +106,7 @@ pub fn last_row(dir: &Path) -> Vec<f64> {
 pub fn spawn_start(args: &[&str], out: &Path) -> std::process::Child {
     require_peers();
     Command::new(SUPERVISOR)
-        .arg("start")
+        .args(["start", "--no-probe"])
         .args(args)
         .arg("--out")
         .arg(out)

@@ -1,0 +1,14 @@
+//! The plant's integration tests, one binary: each file of `tests/` is a module here (a
+//! test is `orphan::...`), and the helpers are declared once for all of them.
+//!
+//! The counting global allocator that `no_allocation.rs` reads serves every test of the
+//! binary; it counts the calling thread's allocations only, so a test running beside
+//! another in a thread of its own adds nothing to the other's count.
+
+mod common;
+#[path = "../../testing/counting_alloc.rs"]
+mod counting_alloc;
+
+mod bad_torques;
+mod no_allocation;
+mod orphan;
