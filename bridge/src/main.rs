@@ -157,7 +157,17 @@ fn main() -> Result<()> {
             input_out.send_copy(input).map_err(|e| anyhow::anyhow!("publishing obstacle input: {e:?}"))?;
             n.inputs += 1;
         }
-        // Run -> remote. A put that fails (no route yet) loses that message only.
+        // Run -> remote. A put that fails (no route yet) loses that message only. The
+        // summary is taken first and sent last: what the supervisor published before it
+        // (the stop command) is then in its queue already and goes out ahead of it, so a
+        // remote end that leaves on the summary has seen the whole run.
+        let mut summary = None;
+        while let Some(s) = summaries.receive().map_err(|e| anyhow::anyhow!("reading the summary: {e:?}"))? {
+            match s.text() {
+                Some(json) => summary = Some(json.to_string()),
+                None => eprintln!("bridge: a summary sample that is not UTF-8 of its length: not forwarded"),
+            }
+        }
         while let Some(s) = states.receive().map_err(|e| anyhow::anyhow!("reading joint state: {e:?}"))? {
             let _ = state_out.put(as_bytes(&*s)).wait();
             n.states += 1;
@@ -172,14 +182,9 @@ fn main() -> Result<()> {
             let _ = command_out.put(as_bytes(&*c)).wait();
             n.commands += 1;
         }
-        while let Some(s) = summaries.receive().map_err(|e| anyhow::anyhow!("reading the summary: {e:?}"))? {
-            match s.text() {
-                Some(json) => {
-                    summary_out.put(json.to_string()).wait().map_err(zerr)?;
-                    summary_sent = true;
-                }
-                None => eprintln!("bridge: a summary sample that is not UTF-8 of its length: not forwarded"),
-            }
+        if let Some(json) = summary {
+            summary_out.put(json).wait().map_err(zerr)?;
+            summary_sent = true;
         }
         std::thread::sleep(POLL);
     }
