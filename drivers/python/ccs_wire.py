@@ -58,6 +58,10 @@ NO_PROGRESS_NS = 2_000_000_000
 # In lockstep the arm moves no further than the obstacle sets the supervisor published
 # ahead while it is silent: the heartbeat rule waits as long as for a stuck peer.
 LOCKSTEP_HEARTBEAT_TIMEOUT_NS = NO_PROGRESS_NS
+# In lockstep a torque may take this long before it counts as missing; a missing one is
+# then a safe stop at once (not bridged: that would make the rows depend on the host).
+# Half of NO_PROGRESS_NS, so the stop is seen before the driver is taken for hung.
+LOCKSTEP_TORQUE_TIMEOUT_NS = NO_PROGRESS_NS // 2
 # A braking arm is at rest once every joint is slower than this, rad/s, or once it has
 # braked MAX_BRAKING_S (sim time).
 AT_REST_RAD_S = 1e-3
@@ -70,6 +74,7 @@ CONTRACT = {
     "HEARTBEAT_TIMEOUT_NS": HEARTBEAT_TIMEOUT_NS,
     "NO_PROGRESS_NS": NO_PROGRESS_NS,
     "LOCKSTEP_HEARTBEAT_TIMEOUT_NS": LOCKSTEP_HEARTBEAT_TIMEOUT_NS,
+    "LOCKSTEP_TORQUE_TIMEOUT_NS": LOCKSTEP_TORQUE_TIMEOUT_NS,
     "AT_REST_RAD_S": AT_REST_RAD_S,
     "MAX_BRAKING_S": MAX_BRAKING_S,
 }

@@ -54,8 +54,6 @@ HEARTBEAT_PTR = ctypes.POINTER(w.Heartbeat)
 PERIOD_NS = w.PERIOD_NS
 # The simulation step and the publish must fit after the torque arrives.
 STEP_BUDGET_NS = 250_000
-# In lockstep a torque may take this long before it counts as missing.
-LOCKSTEP_TIMEOUT_NS = 250_000_000
 # How long the driver waits for a start command between two ready states.
 READY_POLL_NS = 20_000_000
 
@@ -530,7 +528,7 @@ def drive(args):
             # the driver itself, catching up must not turn into instant misses.
             until = max(due, state.published_ns) + PERIOD_NS - STEP_BUDGET_NS
         else:
-            until = time.monotonic_ns() + LOCKSTEP_TIMEOUT_NS
+            until = time.monotonic_ns() + w.LOCKSTEP_TORQUE_TIMEOUT_NS
         poll_until = torque_poll_until(args.wait, not realtime, state.published_ns, until)
         # In lockstep a poller yields between looks: driver, controller and supervisor
         # share the cores, and one that keeps its core while the peer it waits for sits in
@@ -553,7 +551,9 @@ def drive(args):
 
         if not safe_stop and good is not None:
             last_good, misses_in_row, applied = good, 0, good
-        elif not safe_stop and misses_in_row < max_missed:
+        elif not safe_stop and misses_in_row < max_missed and not (got is None and not realtime):
+            # In lockstep a torque that never came (LOCKSTEP_TORQUE_TIMEOUT_NS) is not
+            # bridged: holding an old one would make the rows depend on the host.
             misses_in_row += 1
             applied = last_good
         else:

@@ -76,6 +76,15 @@ pub mod contract {
     /// so that a loaded host cannot change a lockstep run's result.
     pub const LOCKSTEP_HEARTBEAT_TIMEOUT_NS: u64 = NO_PROGRESS_NS;
 
+    /// How long a lockstep driver waits for the torque of the state it published before
+    /// it counts the torque as missing (and stops the arm). The arm does not move while
+    /// it waits, so this only has to tell a gone controller from one the host kept off
+    /// the cores; a shorter wait (it was 250 ms) let a loaded host change a lockstep
+    /// run's rows. Half the no-progress limit: the driver publishes no state while it
+    /// waits, and its safe stop must reach the supervisor before that limit takes the
+    /// driver itself for hung.
+    pub const LOCKSTEP_TORQUE_TIMEOUT_NS: u64 = NO_PROGRESS_NS / 2;
+
     /// The heartbeat timeout of a run in lockstep or in realtime.
     pub const fn heartbeat_timeout_ns(lockstep: bool) -> u64 {
         if lockstep {

@@ -170,7 +170,8 @@ fn the_contract_timing_and_limits_equal_the_rust_ones() {
         HEARTBEAT_PERIOD_NS,
         HEARTBEAT_TIMEOUT_NS,
         NO_PROGRESS_NS,
-        LOCKSTEP_HEARTBEAT_TIMEOUT_NS
+        LOCKSTEP_HEARTBEAT_TIMEOUT_NS,
+        LOCKSTEP_TORQUE_TIMEOUT_NS
     });
     let reals = BTreeMap::from([
         ("AT_REST_RAD_S".to_string(), contract::AT_REST_RAD_S),

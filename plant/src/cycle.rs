@@ -11,8 +11,6 @@ use transport::validate::check_torque;
 /// Time the plant keeps for itself at the end of a realtime cycle: integrating and
 /// publishing must fit before t_(k+1).
 pub const STEP_BUDGET_NS: u64 = 100_000;
-/// In lockstep a torque may take this long before it counts as missing.
-pub const LOCKSTEP_TIMEOUT_NS: u64 = 250_000_000;
 
 /// How cycle k starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -58,7 +56,7 @@ pub fn torque_deadline(
         // the driver itself, catching up must not turn into instant misses.
         due_ns.max(published_ns) + period_ns.saturating_sub(STEP_BUDGET_NS)
     } else {
-        published_ns + LOCKSTEP_TIMEOUT_NS
+        published_ns + contract::LOCKSTEP_TORQUE_TIMEOUT_NS
     }
 }
 
@@ -121,7 +119,7 @@ mod tests {
         let p = 1_000_000;
         assert_eq!(torque_deadline(true, false, 10 * p, 10 * p + 5, p), 11 * p - STEP_BUDGET_NS + 5);
         assert_eq!(torque_deadline(true, true, 10 * p, 10 * p + 5, p), 10 * p + 5);
-        assert_eq!(torque_deadline(false, false, 0, 7, p), 7 + LOCKSTEP_TIMEOUT_NS);
+        assert_eq!(torque_deadline(false, false, 0, 7, p), 7 + contract::LOCKSTEP_TORQUE_TIMEOUT_NS);
     }
 
     #[test]

@@ -185,9 +185,10 @@ fn run_n<const N: usize, A: Dynamics<N>>(args: &ProcessArgs, arm: Arm<N, A>) -> 
     let mut command_check = CommandCheck::default();
     let mut reported_bad_command = false;
 
-    let Arm { mut sim, mut watchdog, period_s, compensate_gravity } = arm;
+    let Arm { mut sim, watchdog, period_s, compensate_gravity } = arm;
     let period_ns = (period_s * 1e9).round() as u64;
     let realtime = args.mode == CycleMode::Realtime;
+    let mut watchdog = watchdog.in_lockstep(!realtime);
     let policy = Policy { mode: args.wait, lockstep: !realtime };
     let mut state = JointState { links: N as u32, rt_granted: granted, ..Default::default() };
 
@@ -302,7 +303,7 @@ fn run_n<const N: usize, A: Dynamics<N>>(args: &ProcessArgs, arm: Arm<N, A>) -> 
         })?;
         if torque.is_none() && carried.is_some_and(|c| c.kind == CommandKind::Stop) {
             // The run is over; the controller, stopped too, will not answer (in
-            // lockstep this wait would have run to its 250 ms timeout).
+            // lockstep this wait would have run to its 2 s timeout).
             return ports.stopped(&mut state);
         }
         let held_ns = now_ns();

@@ -1,7 +1,8 @@
 //! The driver's watchdog (docs/driver-guide.md, "The cycle and the watchdog"): a
 //! missing or rejected torque is replaced by the last good one for up to the run's miss
 //! tolerance, then the arm makes a safe stop (no drive torque, joints braked by damping)
-//! that holds until the next start.
+//! that holds until the next start. In lockstep a torque that did not come at all is
+//! not bridged: the arm stops at once (see [`Watchdog::in_lockstep`]).
 
 use crate::guard::{check_torque, TorqueFault};
 use arm_model::Joints;
@@ -17,6 +18,8 @@ pub struct Watchdog<const N: usize> {
     /// one. Each start command sets it.
     max_missed: u32,
     misses_in_row: u32,
+    /// A missing torque stops the arm at once (lockstep).
+    missing_stops: bool,
     safe_stop: bool,
     /// Sticky [`driver_fault`] bits.
     pub faults: u32,
@@ -57,10 +60,20 @@ impl<const N: usize> Watchdog<N> {
             last_good: Joints::zeros(),
             max_missed: contract::DEFAULT_MAX_MISSED,
             misses_in_row: 0,
+            missing_stops: false,
             safe_stop: false,
             faults: 0,
             deadline_misses: 0,
         }
+    }
+
+    /// The watchdog of a lockstep run. There the driver waits for each torque while the
+    /// arm stands still (`contract::LOCKSTEP_TORQUE_TIMEOUT_NS`), so one that still has
+    /// not come means a controller gone or stalled for seconds; bridging it with an old
+    /// torque would make the run's rows depend on the host. A rejected torque is
+    /// bridged as in every mode, so the torque guard stops a run at the same cycle in all.
+    pub fn in_lockstep(self, lockstep: bool) -> Self {
+        Watchdog { missing_stops: lockstep, ..self }
     }
 
     /// The status the driver reports before this cycle's torque is known.
@@ -127,6 +140,9 @@ impl<const N: usize> Watchdog<N> {
             Incoming::Missing => {
                 self.deadline_misses += 1;
                 self.faults |= driver_fault::DEADLINE_MISS;
+                if self.missing_stops {
+                    self.stop(driver_fault::CONTROLLER_TIMEOUT);
+                }
                 None
             }
         };
@@ -171,6 +187,19 @@ mod tests {
 
     fn qd() -> Joints<2> {
         Joints::<2>::from_column_slice(&QD)
+    }
+
+    #[test]
+    fn in_lockstep_a_missing_torque_stops_at_once_and_a_rejected_one_is_bridged() {
+        let mut w = Watchdog::<2>::new(100.0, 10.0).in_lockstep(true);
+        w.start(5);
+        w.decide(Incoming::Torque(&[1.0, 2.0]), &qd());
+        let d = w.decide(Incoming::Torque(&[1000.0, 2.0]), &qd());
+        assert_eq!((d.tau.as_slice(), d.status), (&[1.0, 2.0][..], DriverStatus::Holding));
+        let d = w.decide(Incoming::Missing, &qd());
+        assert_eq!(d.status, DriverStatus::SafeStop);
+        assert_eq!(w.deadline_misses, 1);
+        assert_ne!(w.faults & driver_fault::CONTROLLER_TIMEOUT, 0);
     }
 
     #[test]

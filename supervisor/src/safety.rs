@@ -263,6 +263,9 @@ pub struct TorqueTimeout {
     pub driver: &'static str,
     /// The run's miss tolerance.
     pub tolerance: u32,
+    /// A lockstep run: no tolerance applies, one torque missing for the lockstep wait
+    /// stops the arm.
+    pub lockstep: bool,
     /// The controller's silence: from the first state it left unanswered to the state
     /// that says the driver stopped (a safe-stopped driver expects no torque, so the
     /// controller answers none).
@@ -294,10 +297,18 @@ impl TorqueTimeout {
 impl std::fmt::Display for TorqueTimeout {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let missed = u64::from(self.tolerance) + 1;
-        let stop = format!(
-            "no valid torque for {missed} cycles, over the tolerance of {}; the {} made a safe stop",
-            self.tolerance, self.driver
-        );
+        let stop = if self.lockstep {
+            let wait_s = ipc_types::contract::LOCKSTEP_TORQUE_TIMEOUT_NS as f64 / 1e9;
+            format!(
+                "no valid torque within the lockstep wait of {wait_s} s; the {} made a safe stop",
+                self.driver
+            )
+        } else {
+            format!(
+                "no valid torque for {missed} cycles, over the tolerance of {}; the {} made a safe stop",
+                self.tolerance, self.driver
+            )
+        };
         let Some(gap) = self.gap else {
             return write!(f, "controller stopped answering: {stop}");
         };
@@ -434,7 +445,8 @@ mod tests {
             on_cpu_ns: Some(on_cpu_ms * MS),
         };
         let stop = |evidence| {
-            let t = TorqueTimeout { driver: "plant", tolerance: 20, gap: Some(gap), evidence };
+            let t =
+                TorqueTimeout { driver: "plant", tolerance: 20, lockstep: false, gap: Some(gap), evidence };
             (t.host_kept_it_off(), t.to_string())
         };
         let tail = "no valid torque for 21 cycles, over the tolerance of 20; the plant made a safe stop";

@@ -295,6 +295,7 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> Supervision<N, D, K> {
             AbortReason::TorqueTimeout(Box::new(TorqueTimeout {
                 driver,
                 tolerance: self.facts.max_missed,
+                lockstep: !self.facts.realtime,
                 gap,
                 evidence: None,
             }))

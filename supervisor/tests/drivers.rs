@@ -318,13 +318,13 @@ fn a_safe_stopped_lockstep_python_driver_keeps_no_schedule() {
     let played = PlayedSupervisor::open(&run);
     let PlayedSupervisor { states, commands, heartbeat, torque, wake, .. } = &played;
     let send = |seq: u64, command: CommandKind| {
-        // A tolerance of 3: four lockstep timeouts (1 s) make the safe stop.
+        // A tolerance of 3, which a missing torque in lockstep does not wait for.
         let c = RunCommand::new(seq, now_ns(), command, Reason::None, 3);
         commands.send_copy(c).unwrap();
         let _ = wake.notify();
     };
     // Answers the first 20 running states with a zero torque, then none: it safe-stops
-    // after the lockstep timeout of each of 4 missed torques. Heartbeats every 5 ms.
+    // after the lockstep timeout of the first missed torque. Heartbeats every 5 ms.
     let (mut beats, mut started, mut seen) = (0, false, Vec::<JointState>::new());
     let until = Instant::now() + Duration::from_secs(10);
     while seen.iter().filter(|s| s.driver_status() == Some(DriverStatus::SafeStop)).count() < 20 {
@@ -510,4 +510,26 @@ fn the_python_driver_holds_for_the_runs_tolerance_then_stops() {
         assert!(driver.0.wait().unwrap().success(), "the driver left on the stop command");
         assert!(shm_files_of(&run).is_empty(), "{:?}", shm_files_of(&run));
     }
+}
+
+/// In lockstep the Python driver, as the plant, waits 1 s for a torque and then stops at
+/// once instead of holding an old one (docs/driver-guide.md, item 8).
+#[test]
+fn the_python_driver_in_lockstep_stops_at_once_on_a_torque_missing_for_the_whole_wait() {
+    let _turn = one_driver_at_a_time();
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = shortened("wrap", 1.0, tmp.path());
+    let run = fresh_run();
+    let mut driver = python_driver(&run, &scenario, "lockstep", "hybrid");
+    let out = tmp.path().join("stall");
+    let args = [scenario.to_str().unwrap(), "--driver", "external", "--run", &run, "--mode", "lockstep"];
+    let o = start_with_env(&args, &[("CCS_INJECT", "controller:stall-1300@400")], &out);
+    assert!(!o.status.success(), "{}", stderr(&o));
+    let s = summary(&out);
+    let reason = s["abort_reason"].as_str().unwrap();
+    let stop = "no valid torque within the lockstep wait of 1 s; the driver made a safe stop";
+    assert!(reason.ends_with(stop), "{reason}");
+    assert_eq!(s["deadline_misses"], 1, "{s}");
+    assert!(driver.0.wait().unwrap().success(), "the driver left on the stop command");
+    assert!(shm_files_of(&run).is_empty(), "{:?}", shm_files_of(&run));
 }

@@ -6,7 +6,7 @@
 //! When a change of results is meant (and said in its commit), rewrite the table:
 //! `CCS_BLESS=1 cargo test -p supervisor --test integration golden`.
 
-use crate::common::{start, stderr, summary};
+use crate::common::{shortened, start, start_with_env, stderr, summary};
 use serde_json::Value;
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
@@ -66,6 +66,43 @@ fn run(scenario: &Path, mode: &str, dir: &Path) -> (Option<i32>, String) {
     (o.status.code(), stderr(&o))
 }
 
+/// The lockstep rows in `ls` equal the in-process ones in `ip`; else says where they
+/// part and what the lockstep run's summary counted.
+fn same_rows(ip: &Path, ls: &Path, context: &str) {
+    let rows = |dir: &Path| std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let (a, b) = (rows(ip), rows(ls));
+    if a == b {
+        return;
+    }
+    let first = a.lines().zip(b.lines()).position(|(x, y)| x != y);
+    let s = summary(ls);
+    panic!(
+        "the lockstep rows differ from the in-process ones: {} rows against {}, first differing row {first:?}; \
+         lockstep counted {} deadline misses, abort {}: {context}",
+        b.lines().count(),
+        a.lines().count(),
+        s["deadline_misses"],
+        s["abort_reason"],
+    );
+}
+
+/// A lockstep run does not depend on how the host schedules its processes: the
+/// controller kept off its work for 300 ms (longer than the 250 ms a lockstep torque
+/// once had; a loaded CI host did that once) changes no row.
+#[test]
+fn a_controller_stalled_in_lockstep_changes_no_row() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = shortened("wrap", 1.0, tmp.path());
+    let (ip, ls) = (tmp.path().join("ip"), tmp.path().join("ls"));
+    let o = start(&[scenario.to_str().unwrap(), "--mode", "in-process"], &ip);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let args = [scenario.to_str().unwrap(), "--mode", "lockstep"];
+    let o = start_with_env(&args, &[("CCS_INJECT", "controller:stall-300@400")], &ls);
+    assert!(o.status.success(), "{}", stderr(&o));
+    same_rows(&ip, &ls, &stderr(&o));
+    assert_eq!(summary(&ls)["deadline_misses"], 0);
+}
+
 /// In-process results equal the committed hashes; lockstep runs the same cycles over
 /// real shared memory, so its rows equal them to the last bit, aborts included, and its
 /// summary tells the same outcome.
@@ -79,9 +116,8 @@ fn every_shipped_scenario_gives_the_committed_results_in_process_and_lockstep() 
         for file in ["trajectory.csv", "summary.json"] {
             hashes.insert(format!("{name}/{file}"), sha256(&ip.join(file)));
         }
-        let rows = |dir: &Path| std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
         assert_eq!(ip_rc, ls_rc, "{name}: the exit codes differ: {said}");
-        assert!(rows(&ip) == rows(&ls), "{name}: the lockstep rows differ from the in-process ones: {said}");
+        same_rows(&ip, &ls, &format!("{name}: {said}"));
         let (a, b) = (outcome_of(&summary(&ip)), outcome_of(&summary(&ls)));
         for (key, value) in &a {
             assert_eq!(Some(value), b.get(key), "{name}: summary.json's {key}");

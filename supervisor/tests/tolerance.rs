@@ -84,6 +84,29 @@ fn a_stall_longer_than_the_tolerance_stops_the_arm_and_names_the_gap() {
     assert!(rates.iter().all(|w| w.abs() < 0.05), "still moving at the end: {rates:?}");
 }
 
+/// In lockstep the plant waits 1 s for a torque while the arm stands still; one that
+/// has not come by then is no moment's delay, and holding an old torque would make the
+/// rows depend on the host: the arm stops at once, and the stop says so.
+#[test]
+fn in_lockstep_a_torque_missing_for_the_whole_wait_stops_the_arm_at_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (o, s, dir) = stalled(2300, &["--mode", "lockstep"], tmp.path());
+    assert!(!o.status.success(), "{}", stderr(&o));
+    let reason = s["abort_reason"].as_str().unwrap();
+    assert!(
+        reason.ends_with("no valid torque within the lockstep wait of 1 s; the plant made a safe stop"),
+        "{reason}"
+    );
+    assert!(reason.contains(" ms at t = 0.50"), "{reason}");
+    assert_eq!(s["deadline_misses"], 1, "{s}");
+    // No torque was held: a held one repeats the row before it exactly.
+    let rows = complete_lines(&dir);
+    let tau = |line: &str| line.split(',').skip(9).take(4).map(str::to_string).collect::<Vec<_>>();
+    for k in 490..520 {
+        assert_ne!(tau(&rows[k]), tau(&rows[k + 1]), "row {k}'s torque was held");
+    }
+}
+
 #[test]
 fn the_tolerance_is_the_users_over_the_scenarios() {
     let tmp = tempfile::tempdir().unwrap();

@@ -500,15 +500,14 @@ fn drive_watched(
             // Lockstep has no clock to miss: a silent plant is only detectable by the
             // no-progress rule (2 s of wall time: docs/architecture.md,
             // "Faults and bad input"), a silent controller once the plant has waited out
-            // its lockstep timeout for DEFAULT_MAX_MISSED + 1 cycles in a row (5.25 s).
+            // its lockstep torque timeout once (1 s; a missing torque is not bridged there).
             let stopped_in_lockstep = case.mode == Mode::Lockstep && sig == libc::SIGSTOP;
             let detect_s = match target {
                 Target::Plant if stopped_in_lockstep => {
                     Duration::from_nanos(ipc_types::contract::NO_PROGRESS_NS).as_secs_f64()
                 }
                 Target::Controller if stopped_in_lockstep => {
-                    let misses = u64::from(ipc_types::contract::DEFAULT_MAX_MISSED) + 1;
-                    Duration::from_nanos(misses * plant::cycle::LOCKSTEP_TIMEOUT_NS).as_secs_f64()
+                    Duration::from_nanos(ipc_types::contract::LOCKSTEP_TORQUE_TIMEOUT_NS).as_secs_f64()
                 }
                 _ => 0.0,
             };
