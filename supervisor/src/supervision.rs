@@ -653,19 +653,22 @@ mod tests {
         stop.status = DriverStatus::SafeStop.wire();
         stop.faults = driver_fault::CONTROLLER_TIMEOUT | driver_fault::DEADLINE_MISS;
         stop.deadline_misses = 1;
-        // The controller's last torque was for seq 95: it stopped answering.
-        let mut sup = Supervision::<4>::new(&scenario, facts(), NOW);
-        sup.on_status(&ControllerStatus { seq: 95, compute_ns: 1, ..Default::default() });
-        feed(&mut sup, &states);
-        let r = sup.abort().unwrap().0.to_string();
-        assert!(matches!(sup.abort().unwrap().0, AbortReason::TorqueTimeout(_)), "{r}");
-        assert!(
-            r.starts_with("controller stopped answering for 4.0 ms at t = 0.096 s")
-                && r.ends_with(
-                    "no valid torque for 4 cycles, over the tolerance of 3; the driver made a safe stop"
-                ),
-            "{r}"
-        );
+        // The controller's last torque was for seq 95: it stopped answering. In
+        // realtime the stop came after the tolerance; in lockstep after the one wait.
+        for (realtime, stop) in [
+            (true, "no valid torque for 4 cycles, over the tolerance of 3; the driver made a safe stop"),
+            (false, "no valid torque within the lockstep wait of 1 s; the driver made a safe stop"),
+        ] {
+            let mut sup = Supervision::<4>::new(&scenario, RunFacts { realtime, ..facts() }, NOW);
+            sup.on_status(&ControllerStatus { seq: 95, compute_ns: 1, ..Default::default() });
+            feed(&mut sup, &states);
+            let r = sup.abort().unwrap().0.to_string();
+            assert!(matches!(sup.abort().unwrap().0, AbortReason::TorqueTimeout(_)), "{r}");
+            assert!(
+                r.starts_with("controller stopped answering for 4.0 ms at t = 0.096 s") && r.ends_with(stop),
+                "{r}"
+            );
+        }
         // It had answered up to the state before the stop: the driver fell behind.
         let mut sup = Supervision::<4>::new(&scenario, facts(), NOW);
         sup.on_status(&ControllerStatus { seq: 99, compute_ns: 1, ..Default::default() });
