@@ -33,6 +33,9 @@ use ipc_types::contract::{AT_REST_RAD_S, MAX_BRAKING_S};
 pub struct CycleRecord {
     pub t: f64,
     pub links: usize,
+    /// 2 for a planar arm, 3 for a spatial one: the coordinates of `x` and `x_d` that
+    /// `trajectory.csv` carries.
+    pub dims: usize,
     pub theta: [f64; MAX_LINKS],
     pub theta_dot: [f64; MAX_LINKS],
     pub tau: [f64; MAX_LINKS],
@@ -60,12 +63,13 @@ pub fn padded<const N: usize>(v: &Joints<N>) -> [f64; MAX_LINKS] {
 }
 
 impl CycleRecord {
-    /// A row of `links` links with every value at zero (no clearance: infinite), for a
-    /// reader to fill.
-    pub fn empty(links: usize) -> CycleRecord {
+    /// A row of `links` links in `dims` dimensions with every value at zero (no
+    /// clearance: infinite), for a reader to fill.
+    pub fn empty(links: usize, dims: usize) -> CycleRecord {
         CycleRecord {
             t: 0.0,
             links,
+            dims,
             theta: [0.0; MAX_LINKS],
             theta_dot: [0.0; MAX_LINKS],
             tau: [0.0; MAX_LINKS],
@@ -114,7 +118,7 @@ pub enum RecordTo {
 /// fixed-size buffer that is flushed by row count and by wall time. A write error
 /// does not stop the run (the arm matters more than its record): the first one is
 /// kept, nothing more is written, and [`Recorder::finish`] returns it.
-struct TrajectoryWriter {
+pub(crate) struct TrajectoryWriter {
     out: std::io::BufWriter<Box<dyn Write + Send>>,
     path: PathBuf,
     /// One formatted row, reused so that a row costs no allocation.
@@ -125,7 +129,7 @@ struct TrajectoryWriter {
 }
 
 impl TrajectoryWriter {
-    fn new(to: &RecordTo, links: usize) -> Result<TrajectoryWriter, WriteError> {
+    pub(crate) fn new(to: &RecordTo, links: usize, dims: usize) -> Result<TrajectoryWriter, WriteError> {
         let (sink, path): (Box<dyn Write + Send>, PathBuf) = match to {
             RecordTo::Dir(dir) => {
                 let path = dir.join(TRAJECTORY_CSV);
@@ -144,7 +148,7 @@ impl TrajectoryWriter {
         };
         // The header reaches the file at once: a run killed in its first cycles still
         // leaves a readable (empty) trajectory.
-        let header = csv_header(links);
+        let header = csv_header(links, dims);
         w.out
             .write_all(header.as_bytes())
             .and_then(|()| w.out.flush())
@@ -153,7 +157,7 @@ impl TrajectoryWriter {
     }
 
     /// Whether the rows were flushed to the file.
-    fn row(&mut self, r: &CycleRecord, now: Instant) -> bool {
+    pub(crate) fn row(&mut self, r: &CycleRecord, now: Instant) -> bool {
         if self.error.is_some() {
             return false;
         }
@@ -173,7 +177,7 @@ impl TrajectoryWriter {
         }
     }
 
-    fn flush_if_due(&mut self, now: Instant) -> bool {
+    pub(crate) fn flush_if_due(&mut self, now: Instant) -> bool {
         let due = self.unflushed > 0 && now.saturating_duration_since(self.last_flush) >= FLUSH_INTERVAL;
         if due {
             self.flush(now);
@@ -192,7 +196,7 @@ impl TrajectoryWriter {
         self.last_flush = now;
     }
 
-    fn finish(mut self) -> Option<WriteError> {
+    pub(crate) fn finish(mut self) -> Option<WriteError> {
         self.flush(Instant::now());
         self.error
     }
@@ -276,7 +280,7 @@ impl<const N: usize> Recorder<N> {
         Ok(Recorder {
             lengths: scenario.lengths(),
             desired: scenario.desired,
-            out: TrajectoryWriter::new(to, N)?,
+            out: TrajectoryWriter::new(to, N, 2)?,
             mcap,
             live,
             last_t: 0.0,
@@ -294,6 +298,7 @@ impl<const N: usize> Recorder<N> {
         let row = CycleRecord {
             t,
             links: N,
+            dims: 2,
             theta: padded(q),
             theta_dot: padded(qd),
             tau: padded(tau),

@@ -31,10 +31,6 @@ pub enum ReplayError {
     Links { file: PathBuf, links: usize },
     #[error("{file}: line {line}: a {got}-link row in a {want}-link run")]
     RowLinks { file: PathBuf, line: u64, got: usize, want: usize },
-    #[error(
-        "{dir}: a spatial run has no run.mcap yet: replay its trajectory.csv (--from csv, or no --from)"
-    )]
-    SpatialMcap { dir: PathBuf },
     #[error("{dir}: the run took obstacles from its input service, which only run.mcap records: replay it --from mcap")]
     InputNeedsMcap { dir: PathBuf },
     #[error("{file}: the obstacle input recorded for cycle {cycle} is not one the run could have taken: {problem}")]
@@ -115,22 +111,19 @@ impl Replay {
 /// `trajectory.csv` as `source` says.
 pub fn replay(dir: &Path, source: Source) -> Result<Replay, ReplayError> {
     let file = dir.join(SCENARIO_TOML);
+    let mcap = match source {
+        Source::Auto => dir.join(RUN_MCAP).exists(),
+        Source::Mcap => true,
+        Source::Csv => false,
+    };
     let scenario = match AnyScenario::load(&file)
         .map_err(|e| ReplayError::Read { file: file.clone(), message: e.to_string() })?
     {
         AnyScenario::Planar(s) => s,
         AnyScenario::Spatial(s) => {
-            if source == Source::Mcap {
-                return Err(ReplayError::SpatialMcap { dir: dir.to_path_buf() });
-            }
-            return with_links!(s.joints(), N => replay_spatial::<N>(&s, dir))
+            return with_links!(s.joints(), N => replay_spatial::<N>(&s, dir, mcap))
                 .unwrap_or_else(|| Err(ReplayError::Links { file, links: s.joints() }));
         }
-    };
-    let mcap = match source {
-        Source::Auto => dir.join(RUN_MCAP).exists(),
-        Source::Mcap => true,
-        Source::Csv => false,
     };
     if !mcap && scenario.obstacle_input.is_some() {
         return Err(ReplayError::InputNeedsMcap { dir: dir.to_path_buf() });
@@ -152,7 +145,7 @@ fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path, mcap: bool) -> Resu
     let mut out = Replay::new(name, N);
     let mut wrong_links = None;
     // `inputs`: the recorded inputs read but not yet merged.
-    let mut each = |r: &CycleRecord, inputs: &mut VecDeque<AppliedInput>| {
+    let each = |r: &CycleRecord, inputs: &mut VecDeque<AppliedInput>| {
         if r.links != N {
             wrong_links.get_or_insert((out.cycles + 2, r.links));
             return;
@@ -172,21 +165,7 @@ fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path, mcap: bool) -> Resu
         let tau = control.torque(r.tracking, r.t, &q, &qd, &obstacles);
         out.compare(r.t, r.tau(), tau.as_slice());
     };
-    let truncated = if mcap {
-        let bytes = std::fs::read(&file).map_err(|e| read_err(e.to_string()))?;
-        let mut inputs = VecDeque::new();
-        read_run(&bytes, N, |item| match item {
-            Recorded::Cycle(r) => each(r, &mut inputs),
-            Recorded::Input(i) => inputs.push_back(i),
-        })
-        .map_err(read_err)?
-    } else {
-        let input = std::fs::File::open(&file).map_err(|e| read_err(e.to_string()))?;
-        let mut none = VecDeque::new();
-        read_trajectory(std::io::BufReader::new(input), |r| each(r, &mut none))
-            .map_err(read_err)?
-            .truncated_tail
-    };
+    let truncated = read_rows(&file, mcap, N, each).map_err(read_err)?;
     if let Some((cycle, problem)) = bad_input {
         return Err(ReplayError::BadInput { file, cycle, problem });
     }
@@ -197,25 +176,61 @@ fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path, mcap: bool) -> Resu
     Ok(out)
 }
 
-/// A spatial run (docs/architecture.md, "Spatial arms") from its `trajectory.csv`, its
-/// obstacles those of its scenario, through this build's 3-D controller, as in-process
-/// mode takes each cycle.
-fn replay_spatial<const N: usize>(s: &SpatialScenario, dir: &Path) -> Result<Replay, ReplayError> {
-    let file = dir.join(TRAJECTORY_CSV);
+/// The rows of a run's `run.mcap` (`mcap`, with the outside obstacle inputs recorded
+/// between them) or `trajectory.csv`, of an arm of `links` joints, each handed to
+/// `each` with the inputs read so far; whether a last row was cut short. One reader for
+/// both kinds of arm: a replay takes a row's time, joints and whether it tracked.
+fn read_rows(
+    file: &Path,
+    mcap: bool,
+    links: usize,
+    mut each: impl FnMut(&CycleRecord, &mut VecDeque<AppliedInput>),
+) -> Result<bool, String> {
+    let mut inputs = VecDeque::new();
+    if mcap {
+        let bytes = std::fs::read(file).map_err(|e| e.to_string())?;
+        read_run(&bytes, links, |item| match item {
+            Recorded::Cycle(r) => each(r, &mut inputs),
+            Recorded::Input(i) => inputs.push_back(i),
+        })
+    } else {
+        let input = std::fs::File::open(file).map_err(|e| e.to_string())?;
+        Ok(read_trajectory(std::io::BufReader::new(input), |r| each(r, &mut inputs))?.truncated_tail)
+    }
+}
+
+/// A spatial run (docs/architecture.md, "Spatial arms") from its `run.mcap` (`mcap`) or
+/// `trajectory.csv`, its obstacles those of its scenario, through this build's 3-D
+/// controller, as in-process mode takes each cycle.
+fn replay_spatial<const N: usize>(
+    s: &SpatialScenario,
+    dir: &Path,
+    mcap: bool,
+) -> Result<Replay, ReplayError> {
+    let name = if mcap { RUN_MCAP } else { TRAJECTORY_CSV };
+    let file = dir.join(name);
     let read_err = |message: String| ReplayError::Read { file: file.clone(), message };
     let mut control = CycleControl::<N, 3, SpatialArm<N>>::spatial(s)
         .ok_or_else(|| ReplayError::Links { file: file.clone(), links: s.joints() })?;
     let mut obstacles = ObstacleList::<3>::new();
-    let mut out = Replay::new(TRAJECTORY_CSV, N);
-    let input = std::fs::File::open(&file).map_err(|e| read_err(e.to_string()))?;
-    let scan = crate::spatial::read_rows(std::io::BufReader::new(input), N, |r| {
+    let mut out = Replay::new(name, N);
+    let mut wrong_links = None;
+    let truncated = read_rows(&file, mcap, N, |r, _| {
+        if r.links != N {
+            wrong_links.get_or_insert((out.cycles + 2, r.links));
+            return;
+        }
         s.obstacles_at(r.t, &mut obstacles);
-        let (q, qd) = (Joints::<N>::from_column_slice(&r.q), Joints::<N>::from_column_slice(&r.qd));
+        let (q, qd) =
+            (Joints::<N>::from_column_slice(r.theta()), Joints::<N>::from_column_slice(r.theta_dot()));
         let tau = control.torque(r.tracking, r.t, &q, &qd, &obstacles);
-        out.compare(r.t, &r.tau, tau.as_slice());
+        out.compare(r.t, r.tau(), tau.as_slice());
     })
     .map_err(read_err)?;
-    out.truncated_tail = scan.truncated_tail;
+    if let Some((line, got)) = wrong_links {
+        return Err(ReplayError::RowLinks { file, line, got, want: N });
+    }
+    out.truncated_tail = truncated;
     Ok(out)
 }
 

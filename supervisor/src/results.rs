@@ -435,19 +435,22 @@ fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), WriteError> {
     std::fs::rename(&tmp, path).map_err(|e| WriteError::new(path, e))
 }
 
-/// The header of `trajectory.csv` for an arm of `links` links.
-pub fn csv_header(links: usize) -> String {
+/// The header of `trajectory.csv` for an arm of `links` links (joints) in `dims`
+/// dimensions: a planar arm's end-effector has x, y; a spatial arm's x, y, z.
+pub fn csv_header(links: usize, dims: usize) -> String {
     let mut out = String::from("t");
     for name in ["theta", "theta_dot", "tau"] {
         for i in 1..=links {
             let _ = write!(out, ",{name}_{i}");
         }
     }
-    out.push_str(",x,y,x_d,y_d,active_constraints,min_clearance_m,min_clearance_link,tracking\n");
+    out.push_str(if dims == 3 { ",x,y,z,x_d,y_d,z_d" } else { ",x,y,x_d,y_d" });
+    out.push_str(",active_constraints,min_clearance_m,min_clearance_link,tracking\n");
     out
 }
 
-/// Appends one row, newline included: t, theta, theta_dot, tau, X, X_d, active
+/// Appends one row, newline included: t, theta, theta_dot, tau, X, X_d (each in the
+/// row's dimensions), active
 /// constraints, min clearance and its 1-based link (empty without obstacles), and
 /// whether the task was running (1/0). Floats print in their shortest round-trip form
 /// (zmij: a quarter of the cost of `{}`, which was a third of the supervisor's time in a
@@ -455,7 +458,9 @@ pub fn csv_header(links: usize) -> String {
 pub fn csv_row(out: &mut String, r: &CycleRecord) {
     let mut num = zmij::Buffer::new();
     out.push_str(num.format(r.t));
-    for v in r.theta().iter().chain(r.theta_dot()).chain(r.tau()).chain(&r.x[..2]).chain(&r.x_d[..2]) {
+    for v in
+        r.theta().iter().chain(r.theta_dot()).chain(r.tau()).chain(&r.x[..r.dims]).chain(&r.x_d[..r.dims])
+    {
         out.push(',');
         out.push_str(num.format(*v));
     }
@@ -472,7 +477,7 @@ pub fn csv_row(out: &mut String, r: &CycleRecord) {
 
 /// A whole `trajectory.csv` in memory (tests; runs stream theirs).
 pub fn trajectory_csv(records: &[CycleRecord]) -> String {
-    let mut out = csv_header(records.first().map_or(0, |r| r.links));
+    let mut out = csv_header(records.first().map_or(0, |r| r.links), records.first().map_or(2, |r| r.dims));
     for r in records {
         csv_row(&mut out, r);
     }
@@ -492,6 +497,7 @@ pub struct CsvScan {
 /// The columns of a `trajectory.csv` header.
 struct Columns {
     links: usize,
+    dims: usize,
     count: usize,
 }
 
@@ -502,11 +508,13 @@ impl Columns {
         if !(1..=MAX_LINKS).contains(&links) {
             return Err(format!("header has {links} theta columns (1 to {MAX_LINKS})"));
         }
-        let expected = csv_header(links);
+        let dims = if names.contains(&"z") { 3 } else { 2 };
+        let expected = csv_header(links, dims);
         if header.trim_end_matches('\n') != expected.trim_end_matches('\n') {
-            return Err(format!("header is not that of a {links}-link trajectory: {expected}"));
+            let arm = if dims == 3 { "spatial" } else { "planar" };
+            return Err(format!("header is not that of a {links}-link {arm} trajectory: {expected}"));
         }
-        Ok(Columns { links, count: names.len() })
+        Ok(Columns { links, dims, count: names.len() })
     }
 
     fn row(&self, line: &str) -> Result<CycleRecord, String> {
@@ -521,28 +529,31 @@ impl Columns {
         let int = |i: usize| -> Result<usize, String> {
             cells[i].parse().map_err(|_| format!("cell {} is not a count: `{}`", i + 1, cells[i]))
         };
-        let mut r = CycleRecord { t: num(0)?, ..CycleRecord::empty(n) };
+        let d = self.dims;
+        let mut r = CycleRecord { t: num(0)?, ..CycleRecord::empty(n, d) };
         for j in 0..n {
             r.theta[j] = num(1 + j)?;
             r.theta_dot[j] = num(1 + n + j)?;
             r.tau[j] = num(1 + 2 * n + j)?;
         }
-        let c = 1 + 3 * n;
-        r.x = [num(c)?, num(c + 1)?, 0.0];
-        r.x_d = [num(c + 2)?, num(c + 3)?, 0.0];
-        r.active = int(c + 4)?;
-        match (cells[c + 5], cells[c + 6]) {
+        let mut c = 1 + 3 * n;
+        for i in 0..d {
+            (r.x[i], r.x_d[i]) = (num(c + i)?, num(c + d + i)?);
+        }
+        c += 2 * d;
+        r.active = int(c)?;
+        match (cells[c + 1], cells[c + 2]) {
             ("", "") => {}
             _ => {
-                r.min_clearance = num(c + 5)?;
-                let link = int(c + 6)?;
+                r.min_clearance = num(c + 1)?;
+                let link = int(c + 2)?;
                 if !(1..=n).contains(&link) {
                     return Err(format!("min_clearance_link {link} is not a link (1 to {n})"));
                 }
                 r.min_clearance_link = link - 1;
             }
         }
-        r.tracking = match cells[c + 7] {
+        r.tracking = match cells[c + 3] {
             "1" => true,
             "0" => false,
             other => return Err(format!("tracking is `{other}`, not 1 or 0")),

@@ -169,7 +169,9 @@ fn read_run_unguarded(
                 if js.joints.len() != links {
                     return Err(format!("cycle {cycles}: {} joints in a {links}-link run", js.joints.len()));
                 }
-                let mut r = CycleRecord::empty(links);
+                // Only time and joints are read back (a replay recomputes the rest): the
+                // dimensions do not matter.
+                let mut r = CycleRecord::empty(links, 2);
                 for (i, j) in js.joints.iter().enumerate() {
                     let missing =
                         || format!("cycle {cycles}: joint {} has no position, velocity or effort", i + 1);

@@ -13,7 +13,7 @@ use crate::channels::{Cycle, CycleLatency, Encoder, Level};
 use crate::host_watch::HostWindow;
 use crate::live::LiveFeed;
 use crate::obstacle_input::{AppliedInput, Rejection};
-use crate::record::{CycleRecord, RunRecord};
+use crate::record::{CycleRecord, RecordTo, RunRecord, TrajectoryWriter};
 use crate::results::{ConstraintStats, Outcome};
 use crate::run_mcap::RunMcap;
 use crate::safety::{AbortReason, Observation, SafetyMonitor};
@@ -29,8 +29,6 @@ use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::MAX_LINKS;
 use arm_model::{with_links, Joints};
 use report::spatial_figures::SpatialPicture;
-use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -384,10 +382,8 @@ impl<const N: usize> RunRecord<N, 3> for SpatialRecorder<N> {
 /// `trajectory.csv` as it goes, and the configurations `configurations.svg` draws.
 struct SpatialFiles {
     dir: PathBuf,
-    csv_path: PathBuf,
-    csv: BufWriter<File>,
-    written: std::io::Result<()>,
-    last_flush: Instant,
+    /// `trajectory.csv`, written and flushed as a planar run's.
+    csv: TrajectoryWriter,
     stride: u64,
     k: u64,
     /// The configurations to draw: time and joint angles.
@@ -409,9 +405,6 @@ pub const EQUALITIES_SVG: &str = "equalities.svg";
 /// Points of each equality constraint drawn there.
 const Z_POINTS: usize = 2000;
 
-/// How often the rows written so far reach the file: a run killed midway keeps them.
-const FLUSH_INTERVAL: std::time::Duration = std::time::Duration::from_millis(250);
-
 impl SpatialFiles {
     fn create(
         s: &SpatialScenario,
@@ -419,9 +412,8 @@ impl SpatialFiles {
         live: Option<LiveFeed>,
     ) -> Result<SpatialFiles, SpatialStartError> {
         std::fs::create_dir_all(dir).map_err(io("creating", dir))?;
-        let csv_path = dir.join("trajectory.csv");
-        let mut csv = BufWriter::new(File::create(&csv_path).map_err(io("creating", &csv_path))?);
-        writeln!(csv, "{}", csv_header(s.joints())).map_err(io("writing", &csv_path))?;
+        let csv = TrajectoryWriter::new(&RecordTo::Dir(dir.to_path_buf()), s.joints(), 3)
+            .map_err(SpatialStartError::Csv)?;
         let mut encoder = Encoder::spatial(s);
         let info = [
             ("scenario", s.name.clone()),
@@ -437,10 +429,7 @@ impl SpatialFiles {
             encoder,
             live,
             dir: dir.to_path_buf(),
-            csv_path,
             csv,
-            written: Ok(()),
-            last_flush: Instant::now(),
             // Some thirty configurations for the picture, and the last.
             stride: (s.cycles() / 29).max(1),
             k: 0,
@@ -455,9 +444,6 @@ impl SpatialFiles {
     }
 
     fn row(&mut self, r: &SpatialRow) {
-        if self.written.is_ok() {
-            self.written = write_row(&mut self.csv, r);
-        }
         if self.k.is_multiple_of(self.stride) {
             self.drawn.push((r.t, r.q.to_vec()));
         }
@@ -477,26 +463,24 @@ impl SpatialFiles {
         let mut points = [[0.0; 3]; MAX_LINKS + 1];
         points[..r.points.len()].copy_from_slice(r.points);
         let (obstacles, obstacle_count) = Cycle::obstacle_array(r.obstacles);
-        let cycle = Cycle {
-            record: CycleRecord {
-                t: r.t,
-                links: n,
-                theta: pad(r.q),
-                theta_dot: pad(r.qd),
-                tau: pad(r.tau),
-                x: r.x,
-                x_d: r.x_d,
-                active: r.active,
-                min_clearance: r.min_clearance,
-                min_clearance_link: r.min_clearance_link.saturating_sub(1),
-                tracking: r.tracking,
-            },
-            link_clearance,
-            points,
-            latency: r.latency,
-            obstacles,
-            obstacle_count,
+        let record = CycleRecord {
+            t: r.t,
+            links: n,
+            dims: 3,
+            theta: pad(r.q),
+            theta_dot: pad(r.qd),
+            tau: pad(r.tau),
+            x: r.x,
+            x_d: r.x_d,
+            active: r.active,
+            min_clearance: r.min_clearance,
+            min_clearance_link: r.min_clearance_link.saturating_sub(1),
+            tracking: r.tracking,
         };
+        if self.csv.row(&record, Instant::now()) {
+            self.mcap.flush();
+        }
+        let cycle = Cycle { record, link_clearance, points, latency: r.latency, obstacles, obstacle_count };
         let mcap = &mut self.mcap;
         self.encoder.cycle(&cycle, &mut |topic, ns, bytes| mcap.write(topic, ns, bytes));
         if let Some(live) = &self.live {
@@ -515,30 +499,30 @@ impl SpatialFiles {
     }
 
     fn flush_if_due(&mut self, now: Instant) {
-        if now.duration_since(self.last_flush) >= FLUSH_INTERVAL && self.written.is_ok() {
-            self.written = self.csv.flush();
+        if self.csv.flush_if_due(now) {
             self.mcap.flush();
-            self.last_flush = now;
         }
     }
 
     /// Flushes the rows and writes the picture and `summary.json` (`stack`: the
     /// three-process run's own figures; `None` in-process).
     fn finish(
-        mut self,
+        self,
         s: &SpatialScenario,
         outcome: &SpatialOutcome,
         stack: Option<&Outcome>,
     ) -> Result<(), SpatialStartError> {
-        let csv_path = self.csv_path.clone();
-        std::mem::replace(&mut self.written, Ok(())).map_err(io("writing", &csv_path))?;
-        self.csv.flush().map_err(io("writing", &csv_path))?;
-        if let Some((t, q)) = self.last.take() {
-            if self.drawn.last().map(|d| d.0) != Some(t) {
-                self.drawn.push((t, q));
+        let SpatialFiles { dir, csv, mut drawn, z_series, mut last, last_t, mcap, mut encoder, live, .. } =
+            self;
+        if let Some(e) = csv.finish() {
+            return Err(SpatialStartError::Csv(e));
+        }
+        if let Some((t, q)) = last.take() {
+            if drawn.last().map(|d| d.0) != Some(t) {
+                drawn.push((t, q));
             }
         }
-        let drawn: Vec<(f64, Vec<Vec3>)> = self.drawn.iter().map(|(t, q)| (*t, joint_points(s, q))).collect();
+        let drawn: Vec<(f64, Vec<Vec3>)> = drawn.iter().map(|(t, q)| (*t, joint_points(s, q))).collect();
         let moving =
             s.sphere.iter().any(|o| !o.centre.is_fixed()) || s.boxes.iter().any(|o| !o.corner.is_fixed());
         let times: Vec<f64> = if moving { drawn.iter().map(|d| d.0).collect() } else { vec![0.0] };
@@ -560,21 +544,21 @@ impl SpatialFiles {
             obstacles: &obstacles,
             desired: &desired,
         };
-        report::spatial_figures::projections(&picture, &self.dir.join("configurations.svg"))?;
+        report::spatial_figures::projections(&picture, &dir.join("configurations.svg"))?;
         let panels: Vec<_> = s
             .equality_tasks()
             .take(MAX_EQUALITIES)
             .enumerate()
             .map(|(i, task)| {
-                let actual = self.z_series.iter().map(|p| (p.0, p.1[i])).collect();
-                let desired = self.z_series.iter().map(|p| (p.0, p.2[i])).collect();
+                let actual = z_series.iter().map(|p| (p.0, p.1[i])).collect();
+                let desired = z_series.iter().map(|p| (p.0, p.2[i])).collect();
                 report::figures::equality_panel(&s.name, i, &task.function, actual, desired)
             })
             .collect();
         if !panels.is_empty() {
-            report::figures::time_panels(panels, self.last_t, &self.dir.join(EQUALITIES_SVG))?;
+            report::figures::time_panels(panels, last_t, &dir.join(EQUALITIES_SVG))?;
         }
-        let summary_path = self.dir.join("summary.json");
+        let summary_path = dir.join("summary.json");
         let json = summary_json(s, outcome, stack);
         std::fs::write(&summary_path, &json).map_err(io("writing", &summary_path))?;
         let why = outcome.abort.as_ref().map(|(why, _)| why.to_string());
@@ -585,77 +569,14 @@ impl SpatialFiles {
             outcome.cycles,
             outcome.cycles as f64 * s.period_s,
         );
-        if let Some(live) = &self.live {
-            live.summary(self.last_t, &sentence, &json);
+        if let Some(live) = &live {
+            live.summary(last_t, &sentence, &json);
         }
-        match self.mcap.finish(&mut self.encoder, self.last_t, &sentence, &json) {
+        match mcap.finish(&mut encoder, last_t, &sentence, &json) {
             Some(e) => Err(SpatialStartError::Mcap(e)),
             None => Ok(()),
         }
     }
-}
-
-/// The header of a spatial run's `trajectory.csv` for an arm of `n` joints.
-fn csv_header(n: usize) -> String {
-    let mut header = vec!["t".to_string()];
-    for name in ["theta", "theta_dot", "tau"] {
-        header.extend((1..=n).map(|k| format!("{name}_{k}")));
-    }
-    header.extend(
-        ["x", "y", "z", "x_d", "y_d", "z_d", "active", "min_clearance", "tracking"].map(String::from),
-    );
-    header.join(",")
-}
-
-/// What `supervisor replay` needs of one row of a spatial `trajectory.csv`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct CsvRow {
-    pub t: f64,
-    pub q: Vec<f64>,
-    pub qd: Vec<f64>,
-    pub tau: Vec<f64>,
-    pub tracking: bool,
-}
-
-/// Reads the rows of a spatial run's `trajectory.csv` (an `n`-joint arm's) in order; a
-/// last line cut short (a killed run) is left out and said in the scan. Every cell is
-/// checked: a file is untrusted input.
-pub fn read_rows(
-    input: impl std::io::BufRead,
-    n: usize,
-    mut each: impl FnMut(&CsvRow),
-) -> Result<crate::results::CsvScan, String> {
-    let cells = 1 + 3 * n + 9;
-    let mut row = CsvRow { t: 0.0, q: vec![0.0; n], qd: vec![0.0; n], tau: vec![0.0; n], tracking: false };
-    let header = |line: &str| {
-        if line == csv_header(n) {
-            Ok(())
-        } else {
-            Err(format!("not the header of a {n}-joint spatial trajectory: {}", csv_header(n)))
-        }
-    };
-    crate::results::read_csv(input, header, |_, text| {
-        let parts: Vec<&str> = text.split(',').collect();
-        if parts.len() != cells {
-            return Err(format!("{} cells, expected {cells}", parts.len()));
-        }
-        let num = |i: usize| -> Result<f64, String> {
-            parts[i].parse().map_err(|_| format!("cell {} is not a number: `{}`", i + 1, parts[i]))
-        };
-        row.t = num(0)?;
-        for j in 0..n {
-            row.q[j] = num(1 + j)?;
-            row.qd[j] = num(1 + n + j)?;
-            row.tau[j] = num(1 + 2 * n + j)?;
-        }
-        row.tracking = match parts[cells - 1] {
-            "1" => true,
-            "0" => false,
-            other => return Err(format!("tracking is `{other}`, not 1 or 0")),
-        };
-        each(&row);
-        Ok(())
-    })
 }
 
 fn io(what: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> SpatialStartError {
@@ -673,14 +594,8 @@ pub enum SpatialStartError {
     Pictures(#[from] report::ReportError),
     #[error("run.mcap: {0}")]
     Mcap(crate::results::WriteError),
-}
-
-fn write_row(csv: &mut impl Write, r: &SpatialRow) -> std::io::Result<()> {
-    write!(csv, "{}", r.t)?;
-    for v in r.q.iter().chain(r.qd).chain(r.tau).chain(&r.x).chain(&r.x_d) {
-        write!(csv, ",{v}")?;
-    }
-    writeln!(csv, ",{},{},{}", r.active, r.min_clearance, u8::from(r.tracking))
+    #[error("trajectory.csv: {0}")]
+    Csv(crate::results::WriteError),
 }
 
 /// The joint origins, base to tip, of configuration `q`.

@@ -71,8 +71,9 @@ fn assert_same_numbers(stats: &RunStats, records: &[CycleRecord]) {
 }
 
 /// Rows of every kind: tracking and braking, with and without obstacles, clearance
-/// ties (the first must win), negative torques, changing active counts.
-fn synthetic_rows(n: usize) -> Vec<CycleRecord> {
+/// ties (the first must win), negative torques, changing active counts; of a planar
+/// arm (`dims` 2) or a spatial one (3).
+fn synthetic_rows(n: usize, dims: usize) -> Vec<CycleRecord> {
     (0..n)
         .map(|k| {
             let t = k as f64 * 1e-3;
@@ -94,11 +95,16 @@ fn synthetic_rows(n: usize) -> Vec<CycleRecord> {
             CycleRecord {
                 t,
                 links: 4,
+                dims,
                 theta,
                 theta_dot,
                 tau,
-                x: [1.0 + 0.01 * s, -2.0 + 0.003 * k as f64 / n as f64, 0.0],
-                x_d: [1.0, -2.0, 0.0],
+                x: [
+                    1.0 + 0.01 * s,
+                    -2.0 + 0.003 * k as f64 / n as f64,
+                    if dims == 3 { 0.5 - 0.02 * s } else { 0.0 },
+                ],
+                x_d: [1.0, -2.0, if dims == 3 { 0.5 } else { 0.0 }],
                 active: k % 4,
                 min_clearance: clearance,
                 // As the recorder keeps it: no link without a clearance.
@@ -112,11 +118,11 @@ fn synthetic_rows(n: usize) -> Vec<CycleRecord> {
 #[test]
 fn the_accumulator_gives_the_numbers_of_the_whole_vec_computation() {
     for n in [0, 1, 2, 7, 1000, 20_000] {
-        let rows = synthetic_rows(n);
+        let rows = synthetic_rows(n, 2);
         assert_same_numbers(&accumulate(&rows), &rows);
     }
     // No row tracked: zero error, not NaN; no obstacle: no clearance.
-    let mut rows = synthetic_rows(50);
+    let mut rows = synthetic_rows(50, 2);
     for r in &mut rows {
         r.tracking = false;
         r.min_clearance = f64::INFINITY;
@@ -126,7 +132,7 @@ fn the_accumulator_gives_the_numbers_of_the_whole_vec_computation() {
     assert_eq!(stats.tracking_error_rms(), 0.0);
     assert_eq!(stats.closest, None);
     // The first of equal clearances is the one reported.
-    let stats = accumulate(&synthetic_rows(100));
+    let stats = accumulate(&synthetic_rows(100, 2));
     assert_eq!(stats.closest.map(|c| c.t), Some(3e-3));
 }
 
@@ -163,7 +169,14 @@ fn the_accumulator_matches_on_the_rows_of_a_real_run() {
 
 #[test]
 fn the_csv_reads_back_bit_for_bit_and_a_truncated_last_line_is_ignored() {
-    let rows = synthetic_rows(300);
+    for dims in [2, 3] {
+        csv_round_trip(dims);
+    }
+}
+
+/// Rows of a `dims`-dimensional arm through trajectory.csv and back.
+fn csv_round_trip(dims: usize) {
+    let rows = synthetic_rows(300, dims);
     let csv = trajectory_csv(&rows);
     let read = |text: &str| {
         let mut got = Vec::new();

@@ -56,8 +56,8 @@ fn without_the_drivers_gravity_compensation_the_self_motion_falls_past_the_limit
 }
 
 /// `supervisor start` takes a spatial scenario in-process and writes its summary, its
-/// rows and its picture; its replay reads the rows, and a replay of the `run.mcap` it
-/// cannot read yet is refused, saying why.
+/// rows and its picture; its replay reads the rows from `trajectory.csv` and from
+/// `run.mcap`, each bit for bit.
 #[test]
 fn supervisor_start_runs_a_spatial_scenario_in_process_and_replay_reads_its_rows() {
     let supervisor = env!("CARGO_BIN_EXE_supervisor");
@@ -75,7 +75,12 @@ fn supervisor_start_runs_a_spatial_scenario_in_process_and_replay_reads_its_rows
     assert_eq!((summary["joints"].as_u64(), summary["redundancy"].as_u64()), (Some(7), Some(4)));
     let rows = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
     assert_eq!(rows.lines().count(), 1 + 10_000, "a header and one row per cycle");
-    assert_eq!(rows.lines().next().unwrap().split(',').count(), 1 + 3 * 7 + 6 + 3);
+    // A planar run's columns, with z and z_d: one format for both kinds.
+    let header = rows.lines().next().unwrap();
+    assert_eq!(header.split(',').count(), 1 + 3 * 7 + 6 + 4);
+    assert!(
+        header.ends_with(",x,y,z,x_d,y_d,z_d,active_constraints,min_clearance_m,min_clearance_link,tracking")
+    );
     let svg = std::fs::read_to_string(out.join("configurations.svg")).unwrap();
     assert!(svg.contains("top (x-y)") && svg.contains("side (x-z)"));
 
@@ -84,17 +89,12 @@ fn supervisor_start_runs_a_spatial_scenario_in_process_and_replay_reads_its_rows
     let replay = |from: &str| {
         std::process::Command::new(supervisor).args(["replay", "--from", from]).arg(&out).output().unwrap()
     };
-    let read = replay("csv");
-    assert!(read.status.success(), "{}", String::from_utf8_lossy(&read.stderr));
-    assert!(
-        String::from_utf8_lossy(&read.stdout).contains("10000 cycles"),
-        "{}",
-        String::from_utf8_lossy(&read.stdout)
-    );
-    let refused = replay("mcap");
-    assert!(!refused.status.success());
-    let said = String::from_utf8_lossy(&refused.stderr);
-    assert!(said.contains("replay its trajectory.csv"), "{said}");
+    for from in ["csv", "mcap"] {
+        let read = replay(from);
+        assert!(read.status.success(), "{from}: {}", String::from_utf8_lossy(&read.stderr));
+        let said = String::from_utf8_lossy(&read.stdout);
+        assert!(said.contains("10000 cycles") && said.contains("every torque bit for bit"), "{from}: {said}");
+    }
     // `report` redraws planar runs only, and says so in one line, the picture kept.
     let report = std::process::Command::new(supervisor).arg("report").arg(&out).output().unwrap();
     let said = String::from_utf8_lossy(&report.stderr);

@@ -40,15 +40,21 @@ fn a_spatial_lockstep_run_equals_in_process_row_for_row_and_replays() {
     // The run's copy holds what its processes loaded: the scenario and its arm.
     assert!(std::fs::read_to_string(ls.join("scenario.toml")).unwrap().contains("urdf = \"arm.urdf\""));
     assert!(ls.join("arm.urdf").exists() && ls.join("configurations.svg").exists());
-    // A recorded run's states through this build's controller: every torque as recorded.
+    // A recorded run's states through this build's controller: every torque as recorded
+    // (from run.mcap, which a replay takes when the run has one).
     let ls = dir.path().join("panda-gap-ls");
     let replay = replay(&ls);
     assert_eq!(replay["identical"], true, "{replay}");
+    assert_eq!(replay["source"], "run.mcap", "{replay}");
     assert_eq!(replay["cycles"].as_u64(), Some(12_000));
     // A damaged record is named, not replayed.
     let text = rows(&ls).replacen(",1\n", ",yes\n", 1);
     std::fs::write(ls.join("trajectory.csv"), text).unwrap();
-    let o = std::process::Command::new(common::SUPERVISOR).arg("replay").arg(&ls).output().unwrap();
+    let o = std::process::Command::new(common::SUPERVISOR)
+        .args(["replay", "--from", "csv"])
+        .arg(&ls)
+        .output()
+        .unwrap();
     assert!(!o.status.success());
     assert!(stderr(&o).contains("line 2: tracking is `yes`"), "{}", stderr(&o));
 }
