@@ -192,6 +192,28 @@ fn default_max_lifetime() -> f64 {
     1.0
 }
 
+impl ObstacleInputSpec {
+    /// The table of a scenario whose file has `file_obstacles` obstacles of its own
+    /// (planar and spatial alike): room in a set for every id, no id twice, a bounded
+    /// lifetime.
+    pub(crate) fn check(&self, file_obstacles: usize) -> Check {
+        let room = MAX_OBSTACLES - file_obstacles;
+        if self.ids.is_empty() || self.ids.len() > room {
+            return bad(
+                "obstacle_input.ids".into(),
+                &format!(
+                    "must name 1 to {room} ids ({MAX_OBSTACLES} obstacles in all, {file_obstacles} of them the file's), names {}",
+                    self.ids.len()
+                ),
+            );
+        }
+        if let Some(i) = (1..self.ids.len()).find(|&i| self.ids[..i].contains(&self.ids[i])) {
+            return bad(format!("obstacle_input.ids[{i}]"), &format!("id {} is named twice", self.ids[i]));
+        }
+        positive("obstacle_input.max_lifetime_s".into(), self.max_lifetime_s, MAX_INPUT_LIFETIME_S, " s")
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
@@ -614,29 +636,7 @@ impl Scenario {
             );
         }
         if let Some(input) = &self.obstacle_input {
-            let room = MAX_OBSTACLES - self.obstacle_count();
-            if input.ids.is_empty() || input.ids.len() > room {
-                return bad(
-                    "obstacle_input.ids".into(),
-                    &format!(
-                        "must name 1 to {room} ids ({MAX_OBSTACLES} obstacles in all, {} of them the file's), names {}",
-                        self.obstacle_count(),
-                        input.ids.len()
-                    ),
-                );
-            }
-            if let Some(i) = (1..input.ids.len()).find(|&i| input.ids[..i].contains(&input.ids[i])) {
-                return bad(
-                    format!("obstacle_input.ids[{i}]"),
-                    &format!("id {} is named twice", input.ids[i]),
-                );
-            }
-            positive(
-                "obstacle_input.max_lifetime_s".into(),
-                input.max_lifetime_s,
-                MAX_INPUT_LIFETIME_S,
-                " s",
-            )?;
+            input.check(self.obstacle_count())?;
         }
         for (i, d) in self.disk.iter().enumerate() {
             d.check(&format!("disk[{i}]"), duration)?;

@@ -21,7 +21,7 @@ use crate::obstacle::{Obstacle, ObstacleList};
 use crate::path::Trajectory;
 use crate::scenario::{
     bad, check_guard, check_path, check_timing, nonneg, positive, symmetric, Avoidance, Ball, Check,
-    ControllerGains, Num, Safety, ScenarioError, MAX_BOUNDARY_LAYER_M, MAX_FRICTION_NMS,
+    ControllerGains, Num, ObstacleInputSpec, Safety, ScenarioError, MAX_BOUNDARY_LAYER_M, MAX_FRICTION_NMS,
     MAX_RECTANGLE_SIDE_M,
 };
 use crate::spatial::{SpatialArm, Vec3};
@@ -111,6 +111,8 @@ struct SpatialFile {
     joint_limits: Option<JointLimitSpec>,
     #[serde(default)]
     safety: Safety,
+    #[serde(default)]
+    obstacle_input: Option<ObstacleInputSpec>,
 }
 
 fn default_period() -> f64 {
@@ -138,6 +140,9 @@ pub struct SpatialScenario {
     /// constraints (the default layer if `None`).
     pub joint_limits: Option<JointLimitSpec>,
     pub safety: Safety,
+    /// Obstacles that outside processes may publish into the run (spheres and boxes in
+    /// space), as a planar scenario's `[obstacle_input]`.
+    pub obstacle_input: Option<ObstacleInputSpec>,
 }
 
 /// The spatial scenarios shipped in `scenarios/`, and the arms they name.
@@ -319,9 +324,15 @@ impl SpatialScenario {
             equality: f.equality,
             joint_limits: f.joint_limits,
             safety: f.safety,
+            obstacle_input: f.obstacle_input,
         };
         s.validate().map_err(invalid)?;
         Ok(s)
+    }
+
+    /// The ids outside processes may publish (none without `[obstacle_input]`).
+    pub fn input_ids(&self) -> &[u32] {
+        self.obstacle_input.as_ref().map_or(&[], |i| &i.ids)
     }
 
     /// n, the number of moving joints.
@@ -454,6 +465,9 @@ impl SpatialScenario {
         let obstacles = self.sphere.len() + self.boxes.len();
         if obstacles > MAX_OBSTACLES {
             return bad("sphere".into(), &format!("{obstacles} obstacles in all; at most {MAX_OBSTACLES}"));
+        }
+        if let Some(input) = &self.obstacle_input {
+            input.check(obstacles)?;
         }
         for (i, s) in self.sphere.iter().enumerate() {
             s.check(&format!("sphere[{i}]"), self.duration_s)?;

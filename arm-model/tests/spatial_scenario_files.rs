@@ -79,6 +79,29 @@ fn bad_values_name_their_field() {
     assert!(e.contains("`box[0].size_m[1]`"), "{e}");
 }
 
+/// A spatial file takes `[obstacle_input]` as a planar one does, checked by the same
+/// rules (one place: `ObstacleInputSpec::check`).
+#[test]
+fn a_spatial_file_declares_outside_obstacles_as_a_planar_one() {
+    let with = |table: &str| format!("{WRAP}\n[obstacle_input]\n{table}\n");
+    let s = from_text(&with("ids = [9, 10]\nmax_lifetime_s = 0.5")).unwrap();
+    assert_eq!(s.input_ids(), &[9, 10]);
+    assert!(from_text(WRAP).unwrap().input_ids().is_empty());
+    for (table, field, problem) in [
+        ("ids = [9, 9]", "obstacle_input.ids[1]", "named twice"),
+        ("ids = []", "obstacle_input.ids", "must name 1 to"),
+        ("ids = [9]\nmax_lifetime_s = 0.0", "obstacle_input.max_lifetime_s", "positive"),
+    ] {
+        match from_text(&with(table)) {
+            Err(ScenarioError::Invalid { field: f, problem: p, .. }) => {
+                assert_eq!(f, field, "{table}: {p}");
+                assert!(p.contains(problem), "{table}: {p}");
+            }
+            other => panic!("{table}: {other:?}"),
+        }
+    }
+}
+
 /// A spatial file given where a planar scenario is read says what it is.
 #[test]
 fn the_planar_reader_names_a_spatial_arm_for_what_it_is() {

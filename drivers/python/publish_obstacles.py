@@ -6,6 +6,9 @@
         --disk 1 0.5 1.3 0.08 0.3 --velocity 1 0 -0.25 [--box 2 X Y W H LAYER] \\
         [--rate 50] [--lifetime 0.1] [--duration 5] [--quiet-after 2]
 
+A spatial run takes spheres, `--sphere ID X Y Z RADIUS SOI`, and a velocity of three
+components, `--velocity ID VX VY VZ`.
+
 Each obstacle starts where its --disk or --box puts it and moves at its --velocity; every
 1/rate seconds the publisher sends all of them as one ObstacleInput, stamped with this
 machine's CLOCK_MONOTONIC, each sighting good for --lifetime seconds. The run's scenario
@@ -29,8 +32,9 @@ NODE_NAME = "obstacle-input-py"  # ipc_types: input publishers' nodes start "obs
 
 
 class Obstacle:
-    """One obstacle of a set: a disk (centre, radius, SOI radius) or a box (lower-left
-    corner, sides, boundary layer), with its velocity and its sighting's lifetime."""
+    """One obstacle of a set: a disk or a sphere (centre, radius, SOI radius; on the wire
+    both are DISK, a sphere with its z) or a box (lower corner, sides, boundary layer),
+    with its velocity and its sighting's lifetime."""
 
     def __init__(self, id, kind, position, velocity=(0.0, 0.0), size=(0.0, 0.0), radius=0.0, soi=0.0,
                  lifetime_s=0.1):
@@ -96,16 +100,25 @@ def parse(argv):
                     help="a disk: centre (m), radius and SOI radius (m)")
     ap.add_argument("--box", nargs=6, action="append", default=[], metavar=("ID", "X", "Y", "W", "H", "LAYER"),
                     help="a box: lower-left corner, sides, boundary layer (m)")
-    ap.add_argument("--velocity", nargs=3, action="append", default=[], metavar=("ID", "VX", "VY"),
-                    help="obstacle ID moves at (VX, VY) m/s (default: still)")
+    ap.add_argument("--sphere", nargs=6, action="append", default=[],
+                    metavar=("ID", "X", "Y", "Z", "RADIUS", "SOI"),
+                    help="a sphere, for a spatial run: centre (m), radius and SOI radius (m)")
+    ap.add_argument("--velocity", nargs="+", action="append", default=[], metavar="ID VX VY [VZ]",
+                    help="obstacle ID moves at (VX, VY) m/s, or (VX, VY, VZ) (default: still)")
     ap.add_argument("--rate", type=float, default=50.0, help="sets per second (default 50)")
     ap.add_argument("--lifetime", type=float, default=0.1, help="each sighting is good this long, s (default 0.1)")
     ap.add_argument("--duration", type=float, help="end after this long, s (default: on Ctrl-C)")
     ap.add_argument("--count", type=int, help="end after this many sets")
     ap.add_argument("--quiet-after", type=float, help="stop publishing after this long, s, but stay up")
     args = ap.parse_args(argv)
-    velocities = {int(i): (float(vx), float(vy)) for i, vx, vy in args.velocity}
+    if any(len(v) not in (3, 4) for v in args.velocity):
+        ap.error("--velocity takes an id and two or three components")
+    velocities = {int(v[0]): tuple(float(c) for c in v[1:]) for v in args.velocity}
     obstacles = []
+    for i, x, y, z, r, soi in args.sphere:
+        v = velocities.pop(int(i), (0.0, 0.0, 0.0))
+        centre = (float(x), float(y), float(z))
+        obstacles.append(Obstacle.disk(int(i), centre, float(r), float(soi), v, args.lifetime))
     for i, x, y, r, soi in args.disk:
         v = velocities.pop(int(i), (0.0, 0.0))
         obstacles.append(Obstacle.disk(int(i), (float(x), float(y)), float(r), float(soi), v, args.lifetime))
@@ -114,9 +127,9 @@ def parse(argv):
         obstacles.append(Obstacle.box(int(i), (float(x), float(y)), (float(wd), float(h)), float(layer), v,
                                       args.lifetime))
     if velocities:
-        ap.error(f"--velocity for ids that are neither a --disk nor a --box: {sorted(velocities)}")
+        ap.error(f"--velocity for ids that are neither a --disk, a --sphere nor a --box: {sorted(velocities)}")
     if not obstacles:
-        ap.error("nothing to publish: give at least one --disk or --box")
+        ap.error("nothing to publish: give at least one --disk, --sphere or --box")
     if not args.rate > 0:
         ap.error("--rate must be positive")
     return args, obstacles

@@ -135,17 +135,17 @@ pub struct AppliedInput {
 impl AppliedInput {
     /// Its sightings, checked again as the supervisor checked them (a record is a file,
     /// and a file may be damaged).
-    pub fn sightings(
+    pub fn sightings<const D: usize>(
         &self,
-        scenario: &Scenario,
-        out: &mut ArrayVec<Sighting, MAX_OBSTACLES>,
+        declared: Option<&ObstacleInputSpec>,
+        out: &mut ArrayVec<Sighting<D>, MAX_OBSTACLES>,
     ) -> Result<(), InputError> {
         let mut input = ObstacleInput { count: self.obstacles.len() as u32, ..Default::default() };
         if let Some(slots) = input.obstacles.get_mut(..self.obstacles.len()) {
             slots.copy_from_slice(&self.obstacles);
         }
-        let max_lifetime = scenario.obstacle_input.as_ref().map_or(0.0, |i| i.max_lifetime_s);
-        input_from_wire(&input, scenario.input_ids(), max_lifetime, out)
+        let (ids, max_lifetime) = declared.map_or((&[][..], 0.0), |i| (&i.ids[..], i.max_lifetime_s));
+        input_from_wire(&input, ids, max_lifetime, out)
     }
 }
 
@@ -185,9 +185,11 @@ impl ObstacleFeed {
 }
 
 impl ObstacleFeed<3> {
-    /// The sets of a spatial run: its spheres and boxes (it declares no outside input).
+    /// The sets of a spatial run: its spheres and boxes, with the outside ones its
+    /// `[obstacle_input]` declares.
     pub fn spatial(scenario: &SpatialScenario, start_ns: u64) -> ObstacleFeed<3> {
-        ObstacleFeed::of(Merge::of_paths(Arc::new(scenario.clone()), &[]), None, scenario.period_s, start_ns)
+        let merge = Merge::of_paths(Arc::new(scenario.clone()), scenario.input_ids());
+        ObstacleFeed::of(merge, scenario.obstacle_input.as_ref(), scenario.period_s, start_ns)
     }
 }
 
@@ -477,7 +479,7 @@ mod tests {
             while applied.first().is_some_and(|a| a.from_cycle <= k) {
                 let a = applied.remove(0);
                 let mut sightings = ArrayVec::new();
-                a.sightings(&s, &mut sightings).unwrap();
+                a.sightings(s.obstacle_input.as_ref(), &mut sightings).unwrap();
                 replayed.apply(a.t_s, &sightings);
             }
             replayed.set_at(k as f64 * 0.001, &mut set, |_| {});

@@ -372,9 +372,8 @@ impl<const N: usize> Recorder<N> {
     /// Logs a refused outside input on `/commands`: the first ten, then every tenfold
     /// count, so a publisher gone wrong cannot flood the record.
     pub fn input_rejected(&mut self, t: f64, why: &Rejection, count: u64) {
-        let ten_fold = count.checked_ilog10().is_some_and(|e| 10u64.pow(e) == count);
-        if count <= 10 || ten_fold {
-            self.command(t, Level::Warning, &format!("obstacle input rejected ({count} so far): {why}"));
+        if let Some(text) = rejection_note(why, count) {
+            self.command(t, Level::Warning, &text);
         }
     }
 
@@ -408,6 +407,13 @@ impl<const N: usize> Recorder<N> {
             self.mcap.map(|(file, encoder)| OpenMcap { file, encoder, t_s: self.last_t, live: self.live });
         Recorded { stats: self.stats, error: self.out.finish(), mcap }
     }
+}
+
+/// What `/commands` says of the `count`th refused outside input: the first ten, then
+/// every tenfold count, so that a publisher gone wrong cannot flood the record.
+pub(crate) fn rejection_note(why: &Rejection, count: u64) -> Option<String> {
+    let ten_fold = count.checked_ilog10().is_some_and(|e| 10u64.pow(e) == count);
+    (count <= 10 || ten_fold).then(|| format!("obstacle input rejected ({count} so far): {why}"))
 }
 
 /// Whether a run is over at time `t` with cycle `k` next: the scenario's cycles are

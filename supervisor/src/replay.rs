@@ -15,13 +15,15 @@ use crate::obstacle_input::{AppliedInput, Merge};
 use crate::record::CycleRecord;
 use crate::results::{read_trajectory, SCENARIO_TOML, TRAJECTORY_CSV};
 use crate::run_mcap::{read_run, Recorded, RUN_MCAP};
-use arm_model::obstacle::ObstacleList;
-use arm_model::scenario::Scenario;
+use arm_model::links::Kinematics;
+use arm_model::obstacle::{ObstacleList, ObstaclePaths};
+use arm_model::scenario::{ObstacleInputSpec, Scenario};
 use arm_model::spatial::SpatialArm;
 use arm_model::spatial_scenario::{AnyScenario, SpatialScenario};
 use arm_model::{with_links, Joints};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
@@ -125,23 +127,60 @@ pub fn replay(dir: &Path, source: Source) -> Result<Replay, ReplayError> {
                 .unwrap_or_else(|| Err(ReplayError::Links { file, links: s.joints() }));
         }
     };
-    if !mcap && scenario.obstacle_input.is_some() {
-        return Err(ReplayError::InputNeedsMcap { dir: dir.to_path_buf() });
-    }
     with_links!(scenario.links(), N => replay_n::<N>(&scenario, dir, mcap))
         .unwrap_or_else(|| Err(ReplayError::Links { file, links: scenario.links() }))
 }
 
+/// What a replay takes of either kind of scenario: the controller, the scenario's own
+/// obstacle paths and the outside input it declares.
+struct Replayed<const N: usize, const D: usize, K> {
+    control: CycleControl<N, D, K>,
+    paths: Arc<dyn ObstaclePaths<D>>,
+    input: Option<ObstacleInputSpec>,
+}
+
 fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path, mcap: bool) -> Result<Replay, ReplayError> {
+    let run = Replayed {
+        control: CycleControl::<N>::new(scenario),
+        paths: Arc::new(scenario.clone()),
+        input: scenario.obstacle_input.clone(),
+    };
+    replay_rows(run, dir, mcap)
+}
+
+/// A spatial run (docs/architecture.md, "Spatial arms") through this build's 3-D
+/// controller.
+fn replay_spatial<const N: usize>(
+    s: &SpatialScenario,
+    dir: &Path,
+    mcap: bool,
+) -> Result<Replay, ReplayError> {
+    let control = CycleControl::<N, 3, SpatialArm<N>>::spatial(s)
+        .ok_or_else(|| ReplayError::Links { file: dir.join(SCENARIO_TOML), links: s.joints() })?;
+    replay_rows(Replayed { control, paths: Arc::new(s.clone()), input: s.obstacle_input.clone() }, dir, mcap)
+}
+
+/// The rows of `run.mcap` (`mcap`) or `trajectory.csv` of `dir` through `run`'s
+/// controller, as in-process mode takes each cycle, the obstacle sets built as the
+/// supervisor built them: the scenario's, and each recorded outside input merged from
+/// its cycle on. Planar and spatial runs alike.
+fn replay_rows<const N: usize, const D: usize, K: Kinematics<D, N>>(
+    run: Replayed<N, D, K>,
+    dir: &Path,
+    mcap: bool,
+) -> Result<Replay, ReplayError> {
+    if !mcap && run.input.is_some() {
+        return Err(ReplayError::InputNeedsMcap { dir: dir.to_path_buf() });
+    }
     let name = if mcap { RUN_MCAP } else { TRAJECTORY_CSV };
     let file = dir.join(name);
     let read_err = |message: String| ReplayError::Read { file: file.clone(), message };
-    let mut control = CycleControl::<N>::new(scenario);
-    // The sets are built as the supervisor built them: each input merged from its cycle on.
-    let mut merge = Merge::new(scenario);
+    let Replayed { mut control, paths, input } = run;
+    let ids = input.as_ref().map_or(&[][..], |i| &i.ids[..]);
+    let mut merge = Merge::of_paths(paths, ids);
     let mut bad_input = None;
     let mut sightings = arrayvec::ArrayVec::new();
-    let mut obstacles = ObstacleList::new();
+    let mut obstacles = ObstacleList::<D>::new();
     let mut out = Replay::new(name, N);
     let mut wrong_links = None;
     // `inputs`: the recorded inputs read but not yet merged.
@@ -153,11 +192,11 @@ fn replay_n<const N: usize>(scenario: &Scenario, dir: &Path, mcap: bool) -> Resu
         let q = Joints::<N>::from_column_slice(r.theta());
         let qd = Joints::<N>::from_column_slice(r.theta_dot());
         while inputs.front().is_some_and(|i| i.from_cycle <= out.cycles) {
-            let Some(input) = inputs.pop_front() else { break };
-            match input.sightings(scenario, &mut sightings) {
-                Ok(()) => merge.apply(input.t_s, &sightings),
+            let Some(recorded) = inputs.pop_front() else { break };
+            match recorded.sightings(input.as_ref(), &mut sightings) {
+                Ok(()) => merge.apply(recorded.t_s, &sightings),
                 Err(e) => {
-                    bad_input.get_or_insert((input.from_cycle, e));
+                    bad_input.get_or_insert((recorded.from_cycle, e));
                 }
             }
         }
@@ -197,41 +236,6 @@ fn read_rows(
         let input = std::fs::File::open(file).map_err(|e| e.to_string())?;
         Ok(read_trajectory(std::io::BufReader::new(input), |r| each(r, &mut inputs))?.truncated_tail)
     }
-}
-
-/// A spatial run (docs/architecture.md, "Spatial arms") from its `run.mcap` (`mcap`) or
-/// `trajectory.csv`, its obstacles those of its scenario, through this build's 3-D
-/// controller, as in-process mode takes each cycle.
-fn replay_spatial<const N: usize>(
-    s: &SpatialScenario,
-    dir: &Path,
-    mcap: bool,
-) -> Result<Replay, ReplayError> {
-    let name = if mcap { RUN_MCAP } else { TRAJECTORY_CSV };
-    let file = dir.join(name);
-    let read_err = |message: String| ReplayError::Read { file: file.clone(), message };
-    let mut control = CycleControl::<N, 3, SpatialArm<N>>::spatial(s)
-        .ok_or_else(|| ReplayError::Links { file: file.clone(), links: s.joints() })?;
-    let mut obstacles = ObstacleList::<3>::new();
-    let mut out = Replay::new(name, N);
-    let mut wrong_links = None;
-    let truncated = read_rows(&file, mcap, N, |r, _| {
-        if r.links != N {
-            wrong_links.get_or_insert((out.cycles + 2, r.links));
-            return;
-        }
-        s.obstacles_at(r.t, &mut obstacles);
-        let (q, qd) =
-            (Joints::<N>::from_column_slice(r.theta()), Joints::<N>::from_column_slice(r.theta_dot()));
-        let tau = control.torque(r.tracking, r.t, &q, &qd, &obstacles);
-        out.compare(r.t, r.tau(), tau.as_slice());
-    })
-    .map_err(read_err)?;
-    if let Some((line, got)) = wrong_links {
-        return Err(ReplayError::RowLinks { file, line, got, want: N });
-    }
-    out.truncated_tail = truncated;
-    Ok(out)
 }
 
 /// A torque difference as a person reads it: 0, 0.746, 3.2e-13.

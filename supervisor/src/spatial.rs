@@ -13,7 +13,7 @@ use crate::channels::{Cycle, CycleLatency, Encoder, Level};
 use crate::host_watch::HostWindow;
 use crate::live::LiveFeed;
 use crate::obstacle_input::{AppliedInput, Rejection};
-use crate::record::{CycleRecord, RecordTo, RunRecord, TrajectoryWriter};
+use crate::record::{rejection_note, CycleRecord, RecordTo, RunRecord, TrajectoryWriter};
 use crate::results::{ConstraintStats, Outcome};
 use crate::run_mcap::RunMcap;
 use crate::safety::{AbortReason, Observation, SafetyMonitor};
@@ -363,9 +363,16 @@ impl<const N: usize> RunRecord<N, 3> for SpatialRecorder<N> {
             f.encoder.host(f.last_t, window, &mut |topic, ns, bytes| mcap.write(topic, ns, bytes));
         }
     }
-    // Spatial scenarios declare no outside obstacles: the supervisor refuses them all.
-    fn input(&mut self, _input: &AppliedInput) {}
-    fn input_rejected(&mut self, _t: f64, _why: &Rejection, _count: u64) {}
+    fn input(&mut self, input: &AppliedInput) {
+        if let Some(f) = &mut self.files {
+            f.input(input);
+        }
+    }
+    fn input_rejected(&mut self, t: f64, why: &Rejection, count: u64) {
+        if let (Some(f), Some(text)) = (&mut self.files, rejection_note(why, count)) {
+            f.command(t, Level::Warning, &text);
+        }
+    }
     fn flush_if_due(&mut self, now: Instant) {
         if let Some(f) = &mut self.files {
             f.flush_if_due(now);
@@ -495,6 +502,16 @@ impl SpatialFiles {
         self.encoder.command(t, level, text, &mut |topic, ns, bytes| mcap.write(topic, ns, bytes));
         if let Some(live) = &self.live {
             live.command(t, level, text);
+        }
+    }
+
+    /// An accepted outside input, on `run.mcap`'s `/obstacle_input` at the latest row's
+    /// time (replay reads the sets back from it).
+    fn input(&mut self, input: &AppliedInput) {
+        let mcap = &mut self.mcap;
+        self.encoder.input(self.last_t, input, &mut |topic, ns, bytes| mcap.write(topic, ns, bytes));
+        if let Some(live) = &self.live {
+            live.input(self.last_t, input);
         }
     }
 
@@ -653,6 +670,11 @@ fn summary_json(s: &SpatialScenario, o: &SpatialOutcome, stack: Option<&Outcome>
     let timing = stack.and_then(|r| r.timing.as_ref()).and_then(|t| serde_json::to_value(t).ok());
     if let (Some(serde_json::Value::Object(extra)), Some(map)) = (timing, value.as_object_mut()) {
         map.extend(extra);
+    }
+    // What the outside input brought, for a scenario that declares one (as planar).
+    let input = stack.and_then(|r| r.obstacle_input.as_ref()).and_then(|i| serde_json::to_value(i).ok());
+    if let (Some(input), Some(map)) = (input, value.as_object_mut()) {
+        map.insert("obstacle_input".into(), input);
     }
     let mut text = serde_json::to_string_pretty(&value).unwrap_or_default();
     text.push('\n');

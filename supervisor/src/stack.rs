@@ -162,7 +162,7 @@ pub fn run_spatial(
     record: Option<&Path>,
     opts: &StackOptions,
 ) -> Result<StackRun<SpatialRecorded>, StackError> {
-    with_domain(opts, false, |domain| {
+    with_domain(opts, scenario.obstacle_input.is_some(), |domain| {
         with_links!(scenario.joints(), N => {
             let recorder =
                 || SpatialRecorder::<N>::new(scenario, record, opts.live.clone()).map_err(StackError::Spatial);
@@ -172,7 +172,7 @@ pub fn run_spatial(
                 duration_s: scenario.duration_s,
                 planned_cycles: scenario.cycles(),
                 redundancy: scenario.redundancy(),
-                input_ids: None,
+                input_ids: scenario.obstacle_input.as_ref().map(|i| i.ids.clone()),
             };
             let supervision = |facts, now| {
                 Supervision::<N, 3, SpatialArm<N>>::spatial(scenario, facts, now)

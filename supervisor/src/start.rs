@@ -195,6 +195,9 @@ pub struct StartedSpatial {
 pub fn run_spatial(scenario: &str, opts: &StartOptions) -> Result<StartedSpatial, StartError> {
     let copy = SpatialScenario::run_copy(scenario)?;
     let named = SpatialScenario::resolve(scenario)?;
+    if named.obstacle_input.is_some() && opts.mode != Mode::Realtime {
+        return Err(StartError::InputNeedsRealtime(scenario.to_string()));
+    }
     claim(opts)?;
     let live = start_live(opts, |addr| LiveServer::start_spatial(addr, &named))?;
     let feed = live.as_ref().and_then(LiveServer::feed);

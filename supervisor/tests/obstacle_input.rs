@@ -111,6 +111,61 @@ fn three_outside_disks_closing_on_links_1_to_3_abort_at_the_cycle_c_exceeds_r() 
     assert!(csv.contains("only run.mcap records"), "{csv}");
 }
 
+/// A spatial arm takes outside obstacles as a planar one does: five spheres published
+/// beside the Panda's forearm (from (-0.06, 0, 0.65) to (0.32, 0, 0.74) at the start),
+/// each with the forearm in its SOI, make c >= 5 > r = 4, and the run aborts at the
+/// first cycle whose set holds them; run.mcap records every accepted input, and the
+/// replay rebuilds the sets from them.
+#[test]
+fn published_spheres_abort_a_spatial_run_at_the_cycle_c_exceeds_r() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = shortened("panda-sweep", 6.0, tmp.path());
+    let text =
+        std::fs::read_to_string(&scenario).unwrap() + "\n[obstacle_input]\nids = [9, 10, 11, 12, 13]\n";
+    std::fs::write(&scenario, text).unwrap();
+    let (o, dir) = run_fed(&scenario, tmp.path(), |run, _| {
+        let mut args = vec!["--duration".to_string(), "20".to_string()];
+        for (id, x) in [(9, 0.0), (10, 0.07), (11, 0.13), (12, 0.2), (13, 0.26)] {
+            let sphere =
+                [id.to_string(), x.to_string(), "-0.35".into(), "0.70".into(), "0.03".into(), "0.4".into()];
+            args.push("--sphere".into());
+            args.extend(sphere);
+        }
+        Some(python_publisher(run, &args.iter().map(String::as_str).collect::<Vec<_>>()))
+    });
+    let err = stderr(&o);
+    assert!(!o.status.success(), "an abort exits non-zero: {err}");
+    assert!(err.contains("active constraints exceed the redundancy r = 4"), "{err}");
+    let s = summary(&dir);
+    let input = &s["obstacle_input"];
+    assert_eq!(input["rejected"], 0, "{input}");
+    let accepted = input["accepted"].as_u64().unwrap();
+    assert!(accepted >= 1, "{input}");
+    let t_abort = s["abort_time_s"].as_f64().unwrap();
+    let rows = active_by_row(&dir);
+    assert!(rows.iter().take_while(|(t, _)| *t < t_abort).all(|(_, c)| *c <= 4), "c <= r before the sphere");
+    assert_eq!(
+        rows.iter().find(|(_, c)| *c > 4).map(|r| r.0),
+        Some(t_abort),
+        "the abort is at the first c > r"
+    );
+    let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
+    let mut inputs = 0;
+    read_run(&bytes, 7, |item| inputs += u64::from(matches!(item, Recorded::Input(_)))).unwrap();
+    assert_eq!(inputs, accepted);
+    let replay = supervisor::replay::replay(&dir, supervisor::replay::Source::Mcap).unwrap();
+    assert_eq!(replay.cycles, rows.len() as u64);
+    let csv = supervisor::replay::replay(&dir, supervisor::replay::Source::Csv).unwrap_err().to_string();
+    assert!(csv.contains("only run.mcap records"), "{csv}");
+    // As a planar one: outside obstacles are stamped by the wall clock, so realtime only.
+    let o = start(&[scenario.to_str().unwrap(), "--mode", "lockstep"], &tmp.path().join("lockstep"));
+    assert!(
+        !o.status.success() && stderr(&o).contains("[obstacle_input] needs --mode realtime"),
+        "{}",
+        stderr(&o)
+    );
+}
+
 #[test]
 fn a_publisher_that_falls_quiet_aborts_the_run_named() {
     let tmp = tempfile::tempdir().unwrap();
