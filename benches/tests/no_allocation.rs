@@ -74,3 +74,62 @@ fn joint_limits_and_the_monitor_of_both_kinds_allocate_nothing() {
     let (active, allocated) = watched(|t| monitor.observe(t, &q, &qd, &obstacles).active);
     assert_eq!((active, allocated), (1, 0), "the equality, allocations");
 }
+
+/// Recording a row, to trajectory.csv and run.mcap, allocates nothing: the planar
+/// recorder's rows and a spatial run's (its pictures' samples have their room made at
+/// the start).
+#[test]
+fn recording_a_row_of_either_kind_of_arm_allocates_nothing() {
+    use arm_model::obstacle::ObstacleList;
+    use arm_model::scenario::Scenario;
+    use arm_model::spatial_scenario::SpatialScenario;
+    use arm_model::Joints;
+    use supervisor::record::{RecordTo, Recorder, RunRecord};
+    use supervisor::safety::SafetyMonitor;
+    use supervisor::spatial::SpatialRecorder;
+    use supervisor::supervision::Row;
+    let tmp = tempfile::tempdir().unwrap();
+
+    let s = Scenario::resolve("wrap").unwrap();
+    let (planar, spatial) = (tmp.path().join("planar"), tmp.path().join("spatial"));
+    std::fs::create_dir_all(&planar).unwrap();
+    let mut recorder = Recorder::<4>::new(&s, &RecordTo::Dir(planar), None).unwrap();
+    let mut monitor = SafetyMonitor::<4>::of_scenario(&s);
+    let mut obstacles = ObstacleList::new();
+    s.obstacles_at(0.0, &mut obstacles);
+    let q = Joints::<4>::from_column_slice(&s.arm.theta0);
+    let qd = Joints::<4>::repeat(0.01);
+    let mut row = |t: f64| {
+        let seen = monitor.observe(t, &q, &qd, &obstacles);
+        Row { t, q, qd, tau: qd, seen, tracking: true, latency: None, obstacles: obstacles.clone() }
+    };
+    // The first rows fill the buffers; the next thousand must find them made.
+    for k in 0..10 {
+        RunRecord::push(&mut recorder, &row(k as f64 * 1e-3));
+    }
+    let (_, allocated) = watched(|t| {
+        RunRecord::push(&mut recorder, &row(0.01 + t));
+        0
+    });
+    assert_eq!(allocated, 0, "planar rows, allocations");
+
+    let p = SpatialScenario::resolve("panda-wrap").unwrap();
+    let mut recorder = SpatialRecorder::<7>::new(&p, Some(&spatial), None).unwrap();
+    let mut monitor = SafetyMonitor::<7, 3, _>::of_spatial(&p).unwrap();
+    let mut obstacles = ObstacleList::<3>::new();
+    p.obstacles_at(0.0, &mut obstacles);
+    let q = p.theta0::<7>();
+    let qd = Joints::<7>::repeat(0.01);
+    let mut row = |t: f64| {
+        let seen = monitor.observe(t, &q, &qd, &obstacles);
+        Row { t, q, qd, tau: qd, seen, tracking: true, latency: None, obstacles: obstacles.clone() }
+    };
+    for k in 0..10 {
+        recorder.push(&row(k as f64 * 1e-3));
+    }
+    let (_, allocated) = watched(|t| {
+        recorder.push(&row(0.01 + t));
+        0
+    });
+    assert_eq!(allocated, 0, "spatial rows, allocations");
+}

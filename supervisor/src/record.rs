@@ -57,8 +57,13 @@ fn in_space(p: arm_model::Vec2) -> [f64; 3] {
 }
 
 pub fn padded<const N: usize>(v: &Joints<N>) -> [f64; MAX_LINKS] {
+    padded_slice(v.as_slice())
+}
+
+/// A row's joint values (at most [`MAX_LINKS`]) in a fixed-size array: no allocation.
+pub fn padded_slice(v: &[f64]) -> [f64; MAX_LINKS] {
     let mut out = [0.0; MAX_LINKS];
-    out[..N].copy_from_slice(v.as_slice());
+    out[..v.len()].copy_from_slice(v);
     out
 }
 

@@ -13,7 +13,7 @@ use crate::channels::{Cycle, CycleLatency, Encoder, Level};
 use crate::host_watch::HostWindow;
 use crate::live::LiveFeed;
 use crate::obstacle_input::{AppliedInput, Rejection};
-use crate::record::{rejection_note, CycleRecord, RecordTo, RunRecord, TrajectoryWriter};
+use crate::record::{padded_slice, rejection_note, CycleRecord, RecordTo, RunRecord, TrajectoryWriter};
 use crate::results::{ConstraintStats, Outcome};
 use crate::run_mcap::RunMcap;
 use crate::safety::{AbortReason, Observation, SafetyMonitor};
@@ -393,12 +393,13 @@ struct SpatialFiles {
     csv: TrajectoryWriter,
     stride: u64,
     k: u64,
-    /// The configurations to draw: time and joint angles.
-    drawn: Vec<(f64, Vec<f64>)>,
+    /// The configurations to draw: time and joint angles (the first `n`), room made
+    /// for all of them at the start, so a row allocates nothing.
+    drawn: Vec<(f64, [f64; MAX_LINKS])>,
     /// Each equality constraint's Z and Z_d, every `z_stride` rows, for `equalities.svg`.
     z_series: Vec<(f64, [f64; MAX_EQUALITIES], [f64; MAX_EQUALITIES])>,
     z_stride: u64,
-    last: Option<(f64, Vec<f64>)>,
+    last: Option<(f64, [f64; MAX_LINKS])>,
     /// Sim time of the last row.
     last_t: f64,
     /// `run.mcap`, its channels those of a planar run's (docs/architecture.md, "Records, replay, live view").
@@ -440,7 +441,8 @@ impl SpatialFiles {
             // Some thirty configurations for the picture, and the last.
             stride: (s.cycles() / 29).max(1),
             k: 0,
-            drawn: Vec::new(),
+            // Thirty over the planned run, a braking tail's and the last: room for all.
+            drawn: Vec::with_capacity(64),
             // At most Z_POINTS points of each equality constraint over the planned run,
             // and room now for those and a braking tail's.
             z_series: Vec::with_capacity(if s.equality.is_empty() { 0 } else { Z_POINTS + Z_POINTS / 2 }),
@@ -451,20 +453,15 @@ impl SpatialFiles {
     }
 
     fn row(&mut self, r: &SpatialRow) {
-        if self.k.is_multiple_of(self.stride) {
-            self.drawn.push((r.t, r.q.to_vec()));
+        if self.k.is_multiple_of(self.stride) && self.drawn.len() < self.drawn.capacity() {
+            self.drawn.push((r.t, padded_slice(r.q)));
         }
         if self.k.is_multiple_of(self.z_stride) && self.z_series.len() < self.z_series.capacity() {
             self.z_series.push((r.t, r.seen.z, r.seen.z_d));
         }
-        self.last = Some((r.t, r.q.to_vec()));
+        self.last = Some((r.t, padded_slice(r.q)));
         self.k += 1;
         let n = r.q.len();
-        let pad = |v: &[f64]| {
-            let mut out = [0.0; MAX_LINKS];
-            out[..v.len()].copy_from_slice(v);
-            out
-        };
         let mut link_clearance = [f64::INFINITY; MAX_LINKS];
         link_clearance[..n].copy_from_slice(r.link_clearance);
         let mut points = [[0.0; 3]; MAX_LINKS + 1];
@@ -474,9 +471,9 @@ impl SpatialFiles {
             t: r.t,
             links: n,
             dims: 3,
-            theta: pad(r.q),
-            theta_dot: pad(r.qd),
-            tau: pad(r.tau),
+            theta: padded_slice(r.q),
+            theta_dot: padded_slice(r.qd),
+            tau: padded_slice(r.tau),
             x: r.x,
             x_d: r.x_d,
             active: r.active,
@@ -539,7 +536,9 @@ impl SpatialFiles {
                 drawn.push((t, q));
             }
         }
-        let drawn: Vec<(f64, Vec<Vec3>)> = drawn.iter().map(|(t, q)| (*t, joint_points(s, q))).collect();
+        let n = s.joints();
+        let drawn: Vec<(f64, Vec<Vec3>)> =
+            drawn.iter().map(|(t, q)| (*t, joint_points(s, &q[..n]))).collect();
         let moving =
             s.sphere.iter().any(|o| !o.centre.is_fixed()) || s.boxes.iter().any(|o| !o.corner.is_fixed());
         let times: Vec<f64> = if moving { drawn.iter().map(|d| d.0).collect() } else { vec![0.0] };
