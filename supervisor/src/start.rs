@@ -135,20 +135,11 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
     let run_id = three_process.then(|| stack_run_id(opts));
     let info = RunInfo {
         scenario: s.name.clone(),
-        mode: match opts.mode {
-            Mode::Realtime => CycleMode::Realtime.as_str(),
-            Mode::Lockstep => CycleMode::Lockstep.as_str(),
-            Mode::InProcess => "in-process",
-        }
-        .into(),
-        wait: three_process.then(|| opts.wait.as_str().to_string()),
-        driver: if external { "external" } else { "sim" }.into(),
-        run_id: run_id.clone(),
         redundancy: s.redundancy(),
         planned_cycles: s.cycles(),
         period_s: s.period_s,
         links: s.links(),
-        max_missed_cycles: three_process.then(|| opts.max_missed(&s.safety)),
+        ..run_info(opts, external, run_id.clone(), &s.safety)
     };
     info.write(&dir).map_err(StartError::RunInfo)?;
     let record = RecordTo::Dir(dir.clone());
@@ -188,6 +179,29 @@ pub struct StartedSpatial {
     pub notes: Vec<String>,
 }
 
+/// What `run.json` says of how a run of `opts` goes (mode, wait strategy, driver, run id,
+/// miss tolerance), for either kind of scenario; the caller adds what its scenario says.
+fn run_info(opts: &StartOptions, external: bool, run_id: Option<String>, safety: &Safety) -> RunInfo {
+    let three_process = opts.mode != Mode::InProcess;
+    RunInfo {
+        scenario: String::new(),
+        mode: match opts.mode {
+            Mode::Realtime => CycleMode::Realtime.as_str(),
+            Mode::Lockstep => CycleMode::Lockstep.as_str(),
+            Mode::InProcess => "in-process",
+        }
+        .into(),
+        wait: three_process.then(|| opts.wait.as_str().to_string()),
+        driver: if external { "external" } else { "sim" }.into(),
+        run_id,
+        redundancy: 0,
+        planned_cycles: 0,
+        period_s: 0.0,
+        links: 0,
+        max_missed_cycles: three_process.then(|| opts.max_missed(safety)),
+    }
+}
+
 /// Runs a spatial scenario (docs/architecture.md, "Spatial arms"; a built-in name or a
 /// TOML file) in any mode with the simulated arm, and writes `scenario.toml` with its
 /// URDF beside it (what the processes load), `trajectory.csv`, `summary.json`,
@@ -198,7 +212,7 @@ pub fn run_spatial(scenario: &str, opts: &StartOptions) -> Result<StartedSpatial
     if named.obstacle_input.is_some() && opts.mode != Mode::Realtime {
         return Err(StartError::InputNeedsRealtime(scenario.to_string()));
     }
-    claim(opts)?;
+    let external = claim(opts)?;
     let live = start_live(opts, |addr| LiveServer::start_spatial(addr, &named))?;
     let feed = live.as_ref().and_then(LiveServer::feed);
     let dir = opts.out.clone().unwrap_or_else(|| default_out_dir(&named.name));
@@ -210,12 +224,21 @@ pub fn run_spatial(scenario: &str, opts: &StartOptions) -> Result<StartedSpatial
     // The supervisor reads what its peers read.
     let mut s = SpatialScenario::load(&scenario_file)?;
     s.safety.max_missed_cycles = Some(opts.max_missed(&s.safety));
+    let run_id = (opts.mode != Mode::InProcess).then(|| stack_run_id(opts));
+    let info = RunInfo {
+        scenario: s.name.clone(),
+        redundancy: s.redundancy(),
+        planned_cycles: s.cycles(),
+        period_s: s.period_s,
+        links: s.joints(),
+        ..run_info(opts, external, run_id.clone(), &s.safety)
+    };
+    info.write(&dir).map_err(StartError::RunInfo)?;
     let mut notes = Vec::new();
     let outcome = match opts.mode {
         Mode::InProcess => crate::in_process::run_spatial(&s, Some(&dir), &opts.interrupt, feed)?,
         Mode::Realtime | Mode::Lockstep => {
             // The spatial recorder writes the run's files itself.
-            let run_id = Some(stack_run_id(opts));
             let tolerance = opts.max_missed(&s.safety);
             let run = on_stack(opts, &dir, RecordTo::Nowhere, run_id, feed, tolerance, |stack| {
                 crate::stack::run_spatial(&s, Some(&dir), stack)

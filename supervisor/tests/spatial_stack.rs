@@ -40,6 +40,11 @@ fn a_spatial_lockstep_run_equals_in_process_row_for_row_and_replays() {
     // The run's copy holds what its processes loaded: the scenario and its arm.
     assert!(std::fs::read_to_string(ls.join("scenario.toml")).unwrap().contains("urdf = \"arm.urdf\""));
     assert!(ls.join("arm.urdf").exists() && ls.join("configurations.svg").exists());
+    // run.json, written before the run starts, as a planar run's.
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(ls.join("run.json")).unwrap()).unwrap();
+    assert_eq!((info["mode"].as_str(), info["links"].as_u64()), (Some("lockstep"), Some(7)), "{info}");
+    assert_eq!(info["run_id"], summary(&ls)["run_id"], "{info}");
     // A recorded run's states through this build's controller: every torque as recorded
     // (from run.mcap, which a replay takes when the run has one).
     let ls = dir.path().join("panda-gap-ls");
