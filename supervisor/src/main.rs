@@ -1,6 +1,6 @@
 //! `supervisor`: starts a scenario, records it and writes its results.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use arm_model::scenario::{builtin_names, Scenario};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::io::IsTerminal;
@@ -216,12 +216,20 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
         Command::Report { dir } => {
             let copy = dir.join("scenario.toml");
             if arm_model::spatial_scenario::is_spatial(&copy.to_string_lossy()) {
-                // Its pictures come from the spatial recorder at the end of the run; the
-                // redraw reads planar rows only (README, "What works for which arm").
-                bail!(
-                    "{}: a spatial arm's run: its configurations.svg is drawn when the run ends, and `report` redraws planar runs only",
-                    dir.display()
-                );
+                let r = supervisor::spatial::report(&dir).context("reporting a spatial run")?;
+                match r.rebuilt {
+                    None => say!("{}: summary.json is there; redrawing the pictures", dir.display()),
+                    Some(scan) => say!(
+                        "{}: no summary.json (the supervisor died): rebuilt it from run.json and {} rows of trajectory.csv{}",
+                        dir.display(),
+                        scan.rows,
+                        if scan.truncated_tail { " (a truncated last line ignored)" } else { "" },
+                    ),
+                }
+                for file in r.written {
+                    say!("{}", file.display());
+                }
+                return Ok(std::process::ExitCode::SUCCESS);
             }
             if dir.join(results::SUMMARY_JSON).exists() {
                 say!("{}: summary.json is there; redrawing the pictures", dir.display());

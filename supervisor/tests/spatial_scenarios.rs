@@ -57,7 +57,8 @@ fn without_the_drivers_gravity_compensation_the_self_motion_falls_past_the_limit
 
 /// `supervisor start` takes a spatial scenario in-process and writes its summary, its
 /// rows and its picture; its replay reads the rows from `trajectory.csv` and from
-/// `run.mcap`, each bit for bit.
+/// `run.mcap`, each bit for bit; `report` redraws the picture and rebuilds a lost
+/// summary from the rows.
 #[test]
 fn supervisor_start_runs_a_spatial_scenario_in_process_and_replay_reads_its_rows() {
     let supervisor = env!("CARGO_BIN_EXE_supervisor");
@@ -95,12 +96,27 @@ fn supervisor_start_runs_a_spatial_scenario_in_process_and_replay_reads_its_rows
         let said = String::from_utf8_lossy(&read.stdout);
         assert!(said.contains("10000 cycles") && said.contains("every torque bit for bit"), "{from}: {said}");
     }
-    // `report` redraws planar runs only, and says so in one line, the picture kept.
-    let report = std::process::Command::new(supervisor).arg("report").arg(&out).output().unwrap();
-    let said = String::from_utf8_lossy(&report.stderr);
-    assert!(!report.status.success() && said.lines().count() == 1, "{said}");
-    assert!(said.contains("a spatial arm's run") && said.contains("redraws planar runs only"), "{said}");
+    // `report` draws the picture again from the rows, the same to the byte...
+    let report = || std::process::Command::new(supervisor).arg("report").arg(&out).output().unwrap();
+    let o = report();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(std::fs::read_to_string(out.join("configurations.svg")).unwrap(), svg);
+    // ...and, when the supervisor died before writing it, rebuilds summary.json from
+    // the rows and run.json: what the rows decide is the run's own.
+    std::fs::remove_file(out.join("summary.json")).unwrap();
+    let o = report();
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success() && said.contains("rebuilt it from run.json and 10000 rows"), "{said}");
+    let rebuilt: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(rebuilt["abort_reason"], "supervisor died");
+    for key in
+        ["cycles", "tracking_error_max_m", "tracking_error_rms_m", "min_clearance_m", "min_clearance_link"]
+            .into_iter()
+            .chain(["max_active_constraints", "peak_torque_nm", "joint_limit_margins_rad", "mode", "joints"])
+    {
+        assert_eq!(rebuilt[key], summary[key], "{key}");
+    }
 }
 
 /// `panda-wrap` with five spheres on five of its links (r = 4): c > r at once.
