@@ -5,8 +5,9 @@ scenario file describes and honours the driver contract (docs/driver-guide.md).
     python3 drivers/python/sim_driver.py --scenario scenarios/wrap.toml [--run 000000000001]
         [--mode realtime|lockstep] [--wait sleep|hybrid|spin] [--core N] [--fifo PRIO] [--mlock]
 
-Per cycle k, on absolute 1 ms deadlines: publish JointState{seq k} and wake the
-controller; wait for JointTorque{seq k} until the deadline; apply it over the period
+Per cycle k, on absolute deadlines one period apart (the scenario's period_s): publish
+JointState{seq k} and wake the controller; wait for JointTorque{seq k} until the
+deadline; apply it over the period
 (NaN, infinite or over-limit torques never); hold the last good torque for up to the
 run's miss tolerance (the start command's max_missed) in a row, then make a safe stop
 (no drive torque, joints braked by damping) until a start command; leave on the stop
@@ -51,7 +52,6 @@ import ccs_wire as w
 TORQUE_PTR = ctypes.POINTER(w.JointTorque)
 COMMAND_PTR = ctypes.POINTER(w.RunCommand)
 HEARTBEAT_PTR = ctypes.POINTER(w.Heartbeat)
-PERIOD_NS = w.PERIOD_NS
 # The simulation step and the publish must fit after the torque arrives.
 STEP_BUDGET_NS = 250_000
 # How long the driver waits for a start command between two ready states.
@@ -417,6 +417,9 @@ def drive(args):
     limit = float(scenario["arm"]["torque_limit_nm"])
     brake = float(scenario["arm"]["brake_damping_nms"])
     period_s = float(scenario.get("period_s", 0.001))
+    # The run's period paces the cycles as it steps the arm (the Rust plant's rule): a
+    # 2 ms scenario runs at 500 Hz, not twice as fast as real time.
+    period_ns = round(period_s * 1e9)
     n = arm.n
     q = [float(x) for x in scenario["arm"]["theta0"]]
     qd = [0.0] * n
@@ -469,14 +472,14 @@ def drive(args):
     k = 0
     while True:
         if realtime:
-            due = start_ns + k * PERIOD_NS
+            due = start_ns + k * period_ns
             wake_at(due, args.wait)
         elif safe_stop and at_rest(qd):
             # Lockstep, safe-stopped and at rest: idle at one cycle a period (as the Rust
             # plant's Pacing::Idle), not at full speed, nor to a schedule lockstep never
             # kept. Braking to rest runs at full speed and is recorded like any cycle.
             due = 0
-            time.sleep(max(0, prev_start + PERIOD_NS - time.monotonic_ns()) / 1e9)
+            time.sleep(max(0, prev_start + period_ns - time.monotonic_ns()) / 1e9)
         else:
             due = 0
         woke = time.monotonic_ns()
@@ -514,7 +517,7 @@ def drive(args):
         state.prev_compute_ns = prev_compute
         state.wake_lateness_ns = max(0, woke - due) if realtime else 0
         state.deadline_misses = deadline_misses
-        if realtime and woke - due > PERIOD_NS:
+        if realtime and woke - due > period_ns:
             overruns += 1
         state.overruns = overruns
         state.status = w.SAFE_STOP if safe_stop else (w.HOLDING if misses_in_row else w.RUNNING)
@@ -526,7 +529,7 @@ def drive(args):
         elif realtime:
             # The controller's budget runs from when it got the state: after a stall of
             # the driver itself, catching up must not turn into instant misses.
-            until = max(due, state.published_ns) + PERIOD_NS - STEP_BUDGET_NS
+            until = max(due, state.published_ns) + period_ns - STEP_BUDGET_NS
         else:
             until = time.monotonic_ns() + w.LOCKSTEP_TORQUE_TIMEOUT_NS
         poll_until = torque_poll_until(args.wait, not realtime, state.published_ns, until)

@@ -357,6 +357,32 @@ fn a_safe_stopped_lockstep_python_driver_keeps_no_schedule() {
     assert!(shm_files_of(&run).is_empty(), "{:?}", shm_files_of(&run));
 }
 
+/// The Python driver paces its cycles by the run's period, as the Rust plant does: a
+/// 2 ms scenario of 3 s takes 1500 cycles and at least 3 s of wall time (it took 1.5 s
+/// when the driver paced by the contract's 1 ms and stepped the arm by 2 ms).
+#[test]
+fn the_python_driver_paces_a_two_millisecond_scenario_in_real_time() {
+    let _turn = one_driver_at_a_time();
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = shortened("wrap", 3.0, tmp.path());
+    let text = std::fs::read_to_string(&scenario).unwrap();
+    assert!(text.contains("\nperiod_s = 0.001\n"), "wrap's period");
+    std::fs::write(&scenario, text.replacen("\nperiod_s = 0.001\n", "\nperiod_s = 0.002\n", 1)).unwrap();
+    let run = fresh_run();
+    let mut driver = python_driver(&run, &scenario, "realtime", "hybrid");
+    let args = [scenario.to_str().unwrap(), "--driver", "external", "--run", &run];
+    let args = [&args[..], &LOOSEST_TOLERANCE].concat();
+    let out = tmp.path().join("two-ms");
+    let began = std::time::Instant::now();
+    let o = start(&args, &out);
+    let took = began.elapsed();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(summary(&out)["cycles"], 1500);
+    // A lower bound only: a loaded host can make a run slower, never faster.
+    assert!(took >= std::time::Duration::from_millis(2990), "1500 cycles of 2 ms in {took:?}");
+    assert!(driver.0.wait().unwrap().success(), "the driver left on the stop command");
+}
+
 /// Runs `scenario` with `--driver external` on `run`; returns the exit and summary.
 fn external_run(scenario: &Path, run: &str, mode: &str, out: &Path) -> (Output, serde_json::Value) {
     let o = start(&[scenario.to_str().unwrap(), "--driver", "external", "--run", run, "--mode", mode], out);
