@@ -7,7 +7,8 @@
 //! [`RowMaker`] and tallies them with one [`SpatialTally`]: a lockstep run's
 //! `trajectory.csv` is the in-process one's, byte for byte. Both write `run.mcap` and
 //! offer each cycle to the live view with the planar runs' [`Encoder`], its scene in
-//! 3-D.
+//! 3-D. The pictures are gathered in `pictures.rs`; `supervisor report DIR` of a spatial
+//! run is `rebuild.rs`.
 
 use crate::channels::{Cycle, CycleLatency, Encoder, Level};
 use crate::host_watch::HostWindow;
@@ -19,19 +20,22 @@ use crate::run_mcap::RunMcap;
 use crate::safety::{AbortReason, Observation, SafetyMonitor};
 use crate::signals::Interrupt;
 use crate::supervision::Row;
-use arm_model::equality::MAX_EQUALITIES;
 use arm_model::links::Kinematics;
-use arm_model::obstacle::{Obstacle, ObstacleList};
+use arm_model::obstacle::Obstacle;
 use arm_model::path::Trajectory;
 use arm_model::spatial::SpatialArm;
-use arm_model::spatial::Vec3;
 use arm_model::spatial_scenario::SpatialScenario;
+use arm_model::with_links;
 use arm_model::MAX_LINKS;
-use arm_model::{with_links, Joints};
-use report::spatial_figures::SpatialPicture;
-use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+mod pictures;
+mod rebuild;
+
+use pictures::Pictures;
+pub use pictures::EQUALITIES_SVG;
+pub use rebuild::{report, SpatialReport};
 
 /// How a spatial run went.
 #[derive(Debug, Clone, PartialEq)]
@@ -402,25 +406,6 @@ struct SpatialFiles {
     live: Option<LiveFeed>,
 }
 
-/// What a spatial run's pictures are drawn from, gathered row by row as the run goes or
-/// from its `trajectory.csv` afterwards (`report`): room made at the start, so a row
-/// allocates nothing.
-struct Pictures {
-    stride: u64,
-    k: u64,
-    /// The configurations to draw: time and joint angles (the first `n`).
-    drawn: Vec<(f64, [f64; MAX_LINKS])>,
-    /// Each equality constraint's Z and Z_d, every `z_stride` rows, for `equalities.svg`.
-    z_series: Vec<(f64, [f64; MAX_EQUALITIES], [f64; MAX_EQUALITIES])>,
-    z_stride: u64,
-    last: Option<(f64, [f64; MAX_LINKS])>,
-}
-
-/// A spatial run's picture of its equality constraints, Z against Z_d (when it has any).
-pub const EQUALITIES_SVG: &str = "equalities.svg";
-/// Points of each equality constraint drawn there.
-const Z_POINTS: usize = 2000;
-
 impl SpatialFiles {
     fn create(
         s: &SpatialScenario,
@@ -544,86 +529,6 @@ impl SpatialFiles {
     }
 }
 
-impl Pictures {
-    fn new(s: &SpatialScenario) -> Pictures {
-        Pictures {
-            // Some thirty configurations for the picture, and the last.
-            stride: (s.cycles() / 29).max(1),
-            k: 0,
-            // Thirty over the planned run, a braking tail's and the last: room for all.
-            drawn: Vec::with_capacity(64),
-            // At most Z_POINTS points of each equality constraint over the planned run,
-            // and room now for those and a braking tail's.
-            z_series: Vec::with_capacity(if s.equality.is_empty() { 0 } else { Z_POINTS + Z_POINTS / 2 }),
-            z_stride: s.cycles().div_ceil(Z_POINTS as u64).max(1),
-            last: None,
-        }
-    }
-
-    fn row(&mut self, r: &SpatialRow) {
-        if self.k.is_multiple_of(self.stride) && self.drawn.len() < self.drawn.capacity() {
-            self.drawn.push((r.t, padded_slice(r.q)));
-        }
-        if self.k.is_multiple_of(self.z_stride) && self.z_series.len() < self.z_series.capacity() {
-            self.z_series.push((r.t, r.seen.z, r.seen.z_d));
-        }
-        self.last = Some((r.t, padded_slice(r.q)));
-        self.k += 1;
-    }
-
-    /// `configurations.svg`, and `equalities.svg` for a scenario with equality
-    /// constraints, in `dir`; the files written.
-    fn draw(mut self, s: &SpatialScenario, dir: &Path) -> Result<Vec<PathBuf>, SpatialStartError> {
-        let last_t = self.last.map_or(0.0, |l| l.0);
-        if let Some((t, q)) = self.last.take() {
-            if self.drawn.last().map(|d| d.0) != Some(t) {
-                self.drawn.push((t, q));
-            }
-        }
-        let n = s.joints();
-        let drawn: Vec<(f64, Vec<Vec3>)> =
-            self.drawn.iter().map(|(t, q)| (*t, joint_points(s, &q[..n]))).collect();
-        let moving =
-            s.sphere.iter().any(|o| !o.centre.is_fixed()) || s.boxes.iter().any(|o| !o.corner.is_fixed());
-        let times: Vec<f64> = if moving { drawn.iter().map(|d| d.0).collect() } else { vec![0.0] };
-        let obstacles: Vec<ObstacleList<3>> = times
-            .iter()
-            .map(|&t| {
-                let mut list = ObstacleList::new();
-                s.obstacles_at(t, &mut list);
-                list
-            })
-            .collect();
-        let desired: Vec<Vec3> =
-            (0..=400).map(|i| s.desired.sample(s.duration_s * i as f64 / 400.0).p).collect();
-        let every = drawn.get(1).map_or(0.0, |d| d.0 - drawn[0].0);
-        let title = format!("{}: the arm every {every:.2} s, light to dark", s.name);
-        let picture = SpatialPicture {
-            title: &title,
-            configurations: &drawn,
-            obstacles: &obstacles,
-            desired: &desired,
-        };
-        let mut written = vec![dir.join("configurations.svg")];
-        report::spatial_figures::projections(&picture, &written[0])?;
-        let panels: Vec<_> = s
-            .equality_tasks()
-            .take(MAX_EQUALITIES)
-            .enumerate()
-            .map(|(i, task)| {
-                let actual = self.z_series.iter().map(|p| (p.0, p.1[i])).collect();
-                let desired = self.z_series.iter().map(|p| (p.0, p.2[i])).collect();
-                report::figures::equality_panel(&s.name, i, &task.function, actual, desired)
-            })
-            .collect();
-        if !panels.is_empty() {
-            written.push(dir.join(EQUALITIES_SVG));
-            report::figures::time_panels(panels, last_t, &written[1])?;
-        }
-        Ok(written)
-    }
-}
-
 fn io(what: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> SpatialStartError {
     let path = path.display().to_string();
     move |source| SpatialStartError::Io { what, path, source }
@@ -647,118 +552,6 @@ pub enum SpatialStartError {
     Read(#[from] crate::results::ReadError),
     #[error("{0}")]
     Rows(String),
-}
-
-/// What `supervisor report DIR` did with a spatial run.
-#[derive(Debug)]
-pub struct SpatialReport {
-    /// The pictures drawn.
-    pub written: Vec<PathBuf>,
-    /// `summary.json` was missing (the supervisor died) and was rebuilt from the rows
-    /// of the file: how many, and whether a last line cut short was left out.
-    pub rebuilt: Option<crate::results::CsvScan>,
-}
-
-/// `supervisor report DIR` of a spatial run: its pictures drawn again from its
-/// `trajectory.csv` and `scenario.toml` (the same as the run drew: the file holds every
-/// angle bit for bit), and its `summary.json`, if the supervisor died before writing
-/// it, rebuilt from the rows and `run.json` as a planar run's is (`supervisor died`).
-pub fn report(dir: &Path) -> Result<SpatialReport, SpatialStartError> {
-    let s = SpatialScenario::load(&dir.join(crate::results::SCENARIO_TOML))?;
-    with_links!(s.joints(), N => report_n::<N>(&s, dir))
-        .unwrap_or(Err(SpatialRunError::Joints(s.joints()).into()))
-}
-
-fn report_n<const N: usize>(s: &SpatialScenario, dir: &Path) -> Result<SpatialReport, SpatialStartError> {
-    let mut monitor =
-        SafetyMonitor::<N, 3, SpatialArm<N>>::of_spatial(s).ok_or(SpatialRunError::Joints(N))?;
-    let (mut tally, mut pictures) = (SpatialTally::new(s), Pictures::new(s));
-    let path = dir.join(crate::results::TRAJECTORY_CSV);
-    let file = File::open(&path).map_err(io("reading", &path))?;
-    let mut wrong = None;
-    let scan = crate::results::read_trajectory(std::io::BufReader::new(file), |r| {
-        if r.links != N || r.dims != 3 {
-            wrong.get_or_insert((r.links, r.dims));
-            return;
-        }
-        let (q, qd) =
-            (Joints::<N>::from_column_slice(r.theta()), Joints::<N>::from_column_slice(r.theta_dot()));
-        // The equality values and limit margins are the angles' alone; what the
-        // obstacles made of them (active count, clearance) is in the row.
-        let seen = monitor.observe(r.t, &q, &qd, &[]);
-        let row = SpatialRow {
-            t: r.t,
-            q: q.as_slice(),
-            qd: qd.as_slice(),
-            tau: r.tau(),
-            x: r.x,
-            x_d: r.x_d,
-            active: r.active,
-            min_clearance: r.min_clearance,
-            min_clearance_link: if r.min_clearance.is_finite() { r.min_clearance_link + 1 } else { 0 },
-            tracking: r.tracking,
-            points: &[],
-            link_clearance: &[],
-            obstacles: &[],
-            latency: None,
-            seen: &seen,
-        };
-        tally.add(&row);
-        pictures.row(&row);
-    })
-    .map_err(|e| SpatialStartError::Rows(format!("{}: {e}", path.display())))?;
-    if let Some((links, dims)) = wrong {
-        let what =
-            format!("{}: rows of {links} joints in {dims} dimensions in a run of {N} in 3", path.display());
-        return Err(SpatialStartError::Rows(what));
-    }
-    let written = pictures.draw(s, dir)?;
-    let summary = dir.join(crate::results::SUMMARY_JSON);
-    if summary.exists() {
-        return Ok(SpatialReport { written, rebuilt: None });
-    }
-    let info = crate::results::RunInfo::read(dir)?;
-    let outcome = tally.outcome(false, None);
-    let json = died_summary_json(s, &outcome, &info);
-    std::fs::write(&summary, json).map_err(io("writing", &summary))?;
-    Ok(SpatialReport { written, rebuilt: Some(scan) })
-}
-
-/// summary.json of a run whose supervisor died: what its rows say, how it ran from
-/// `run.json`, aborted for `supervisor died` at its last row, as a planar one's.
-fn died_summary_json(s: &SpatialScenario, o: &SpatialOutcome, info: &crate::results::RunInfo) -> String {
-    let mut value: serde_json::Value = serde_json::from_str(&summary_json(s, o, None)).unwrap_or_default();
-    if let Some(map) = value.as_object_mut() {
-        let last_t = (o.cycles > 0).then(|| (o.cycles - 1) as f64 * s.period_s);
-        map.insert("mode".into(), info.mode.clone().into());
-        map.insert("wait".into(), info.wait.clone().into());
-        map.insert("driver".into(), info.driver.clone().into());
-        map.insert("run_id".into(), info.run_id.clone().into());
-        map.insert("aborted".into(), true.into());
-        map.insert("abort_reason".into(), crate::results::SUPERVISOR_DIED.into());
-        map.insert("abort_time_s".into(), last_t.into());
-        // Not in the rows: a three-process run's timing went with its supervisor.
-        for key in ["deadline_misses", "overruns", "latency_us"] {
-            map.insert(key.into(), serde_json::Value::Null);
-        }
-    }
-    let mut text = serde_json::to_string_pretty(&value).unwrap_or_default();
-    text.push('\n');
-    text
-}
-
-/// The joint origins, base to tip, of configuration `q`.
-fn joint_points(s: &SpatialScenario, q: &[f64]) -> Vec<Vec3> {
-    with_links!(s.joints(), N => {
-        s.spatial_arm::<N>().map(|arm| {
-            let pose = arm.pose(&Joints::<N>::from_fn(|i, _| q[i]));
-            let mut points: Vec<Vec3> = pose.origin.to_vec();
-            points.push(pose.tip);
-            points
-        })
-    })
-    .flatten()
-    .unwrap_or_default()
 }
 
 /// summary.json of a spatial run: the planar summary's keys where they mean the same,
