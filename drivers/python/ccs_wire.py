@@ -104,7 +104,10 @@ def topic_qos(name: str) -> dict:
     if name == OBSTACLE_INPUT:
         return {"max_buffer": INPUT_BUFFER, "max_publishers": INPUT_PUBLISHERS, "max_subscribers": 8,
                 "max_nodes": 16}
-    return {"max_buffer": RECORD_BUFFER, "max_publishers": 2, "max_subscribers": 8, "max_nodes": 16}
+    if name in (JOINT_TORQUE, CONTROLLER_STATUS):
+        # A restarted controller may overlap its predecessor for a moment.
+        return {"max_buffer": RECORD_BUFFER, "max_publishers": 2, "max_subscribers": 8, "max_nodes": 16}
+    raise KeyError(f"{name!r} is not a topic of the contract")
 
 
 class DriverStatus(enum.IntEnum):

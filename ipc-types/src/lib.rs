@@ -135,8 +135,9 @@ pub mod qos {
         pub max_nodes: usize,
     }
 
-    /// The QoS of the topic `name` (one of [`service`]).
-    pub fn topic(name: &str) -> Topic {
+    /// The QoS of the topic `name`; `None` for a name that is not one of [`service`]'s
+    /// topics (every topic is named here, none is given a QoS by default).
+    pub fn topic(name: &str) -> Option<Topic> {
         let (max_buffer, max_publishers) = match name {
             service::JOINT_STATE => (RECORD_BUFFER, 1),
             service::OBSTACLES => (OBSTACLE_BUFFER, 1),
@@ -145,9 +146,10 @@ pub mod qos {
             service::OBSTACLE_INPUT => (INPUT_BUFFER, INPUT_PUBLISHERS),
             service::SUMMARY => (SUMMARY_BUFFER, 1),
             // A restarted controller may overlap its predecessor for a moment.
-            _ => (RECORD_BUFFER, 2),
+            service::JOINT_TORQUE | service::CONTROLLER_STATUS => (RECORD_BUFFER, 2),
+            _ => return None,
         };
-        Topic { max_buffer, max_publishers, max_subscribers: 8, max_nodes: 16 }
+        Some(Topic { max_buffer, max_publishers, max_subscribers: 8, max_nodes: 16 })
     }
 
     /// Event services: notifiers and listeners.
@@ -604,9 +606,14 @@ mod tests {
 
     #[test]
     fn single_owner_topics_take_one_publisher() {
-        assert_eq!(qos::topic(service::JOINT_STATE).max_publishers, 1);
-        assert_eq!(qos::topic(service::HEARTBEAT).max_publishers, 1);
-        assert_eq!(qos::topic(service::OBSTACLES).max_buffer, qos::OBSTACLE_BUFFER);
+        let topic = |name| qos::topic(name).expect(name);
+        assert_eq!(topic(service::JOINT_STATE).max_publishers, 1);
+        assert_eq!(topic(service::HEARTBEAT).max_publishers, 1);
+        assert_eq!(topic(service::OBSTACLES).max_buffer, qos::OBSTACLE_BUFFER);
+        assert_eq!(topic(service::JOINT_TORQUE).max_publishers, 2);
+        // An event's name, or a typo, is no topic: nothing falls through to a default.
+        assert_eq!(qos::topic(service::DRIVER_WAKE), None);
+        assert_eq!(qos::topic("joint_stat"), None);
     }
 
     #[test]

@@ -230,7 +230,7 @@ fn every_service_and_its_qos_equal_the_rust_ones() {
     ];
     assert_eq!(py["qos"]["topics"].as_object().map(|o| o.len()), Some(topics.len()), "the same topics");
     for name in topics {
-        let q = qos::topic(name);
+        let q = qos::topic(name).expect(name);
         let rust = BTreeMap::from([
             ("max_buffer".to_string(), q.max_buffer as u64),
             ("max_publishers".to_string(), q.max_publishers as u64),

@@ -35,8 +35,9 @@ pub fn topic<T: core::fmt::Debug + ZeroCopySend + 'static>(
     domain: &RunDomain,
     name: &str,
 ) -> Result<PortFactory<Ipc, T, ()>, PortError> {
-    let q = qos::topic(name);
     let full = domain.service_name(name);
+    let q =
+        qos::topic(name).ok_or_else(|| err("opening topic", &full)("not a topic of the contract".into()))?;
     let service_name: ServiceName =
         full.as_str().try_into().map_err(|e| err("service name", &full)(format!("{e:?}")))?;
     node.service_builder(&service_name)
