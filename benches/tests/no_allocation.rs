@@ -75,18 +75,16 @@ fn joint_limits_and_the_monitor_of_both_kinds_allocate_nothing() {
     assert_eq!((active, allocated), (1, 0), "the equality, allocations");
 }
 
-/// Recording a row, to trajectory.csv and run.mcap, allocates nothing: the planar
-/// recorder's rows and a spatial run's (its pictures' samples have their room made at
-/// the start).
+/// Recording a row, to trajectory.csv and run.mcap, allocates nothing: the one
+/// recorder's rows of a planar arm and of a spatial one.
 #[test]
 fn recording_a_row_of_either_kind_of_arm_allocates_nothing() {
     use arm_model::obstacle::ObstacleList;
     use arm_model::scenario::Scenario;
     use arm_model::spatial_scenario::SpatialScenario;
     use arm_model::Joints;
-    use supervisor::record::{RecordTo, Recorder, RunRecord};
+    use supervisor::record::{RecordTo, Recorder};
     use supervisor::safety::SafetyMonitor;
-    use supervisor::spatial::SpatialRecorder;
     use supervisor::supervision::Row;
     let tmp = tempfile::tempdir().unwrap();
 
@@ -105,16 +103,17 @@ fn recording_a_row_of_either_kind_of_arm_allocates_nothing() {
     };
     // The first rows fill the buffers; the next thousand must find them made.
     for k in 0..10 {
-        RunRecord::push(&mut recorder, &row(k as f64 * 1e-3));
+        recorder.push(&row(k as f64 * 1e-3));
     }
     let (_, allocated) = watched(|t| {
-        RunRecord::push(&mut recorder, &row(0.01 + t));
+        recorder.push(&row(0.01 + t));
         0
     });
     assert_eq!(allocated, 0, "planar rows, allocations");
 
     let p = SpatialScenario::resolve("panda-wrap").unwrap();
-    let mut recorder = SpatialRecorder::<7>::new(&p, Some(&spatial), None).unwrap();
+    std::fs::create_dir_all(&spatial).unwrap();
+    let mut recorder = Recorder::<7, 3, _>::spatial(&p, &RecordTo::Dir(spatial), None).unwrap();
     let mut monitor = SafetyMonitor::<7, 3, _>::of_spatial(&p).unwrap();
     let mut obstacles = ObstacleList::<3>::new();
     p.obstacles_at(0.0, &mut obstacles);

@@ -4,11 +4,10 @@
 
 use crate::channels::Level;
 use crate::live::LiveFeed;
-use crate::record::{run_is_over, RecordTo, Recorded, Recorder, RunRecord};
-use crate::results::{Outcome, WriteError};
+use crate::record::{run_is_over, RecordError, RecordTo, Recorded, Recorder};
+use crate::results::{Outcome, Summary, WriteError};
 use crate::safety::{AbortReason, SafetyMonitor};
 use crate::signals::Interrupt;
-use crate::spatial::{SpatialOutcome, SpatialRecorder, SpatialRunError, SpatialStartError};
 use crate::supervision::{rejected_torques, Row};
 use arm_model::kinematics::PlanarArm;
 use arm_model::links::Kinematics;
@@ -20,14 +19,24 @@ use arm_model::{with_links, Joints};
 use controller::{braking_torque, ConfigurationController};
 use plant::watchdog::{Incoming, Watchdog};
 use plant::{ArmDynamics, Dynamics, Simulator, SpatialDynamics};
-use std::path::Path;
 
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
     #[error("{0} links are not supported (3 to 8)")]
     Links(usize),
+    #[error("{0} joints are not supported (4 to 8)")]
+    Joints(usize),
     #[error(transparent)]
     Record(#[from] WriteError),
+}
+
+impl From<RecordError> for RunError {
+    fn from(e: RecordError) -> Self {
+        match e {
+            RecordError::Write(e) => RunError::Record(e),
+            RecordError::Joints(n) => RunError::Joints(n),
+        }
+    }
 }
 
 /// Runs a planar scenario to its end (or its abort and braking), recording every cycle
@@ -66,43 +75,47 @@ fn run_n<const N: usize>(
     Ok((outcome, recorder.finish()))
 }
 
-/// Runs a spatial scenario in-process, into `record` (its files, or its numbers only),
-/// as [`run`] does a planar one.
+/// Runs a spatial scenario in-process as [`run`] does a planar one: the loop is the
+/// planar arm's, with the arm's URDF dynamics and the driver's gravity compensation,
+/// as the plant process has them.
 pub fn run_spatial(
     s: &SpatialScenario,
-    dir: Option<&Path>,
+    to: &RecordTo,
     interrupt: &Interrupt,
     live: Option<LiveFeed>,
-) -> Result<SpatialOutcome, SpatialStartError> {
-    with_links!(s.joints(), N => {
-        let mut recorder = SpatialRecorder::<N>::new(s, dir, live)?;
-        let outcome = run_spatial_n::<N>(s, &mut recorder, interrupt)?;
-        recorder.finish().write(&outcome)
-    })
-    .unwrap_or(Err(SpatialRunError::Joints(s.joints()).into()))
+) -> Result<(Outcome, Recorded), RunError> {
+    with_links!(s.joints(), N => run_spatial_n::<N>(s, to, interrupt, live))
+        .unwrap_or(Err(RunError::Joints(s.joints())))
 }
 
-/// [`run_spatial`] into `recorder`: the loop is the planar arm's, with the arm's
-/// URDF dynamics and the driver's gravity compensation, as the plant process has them.
-pub(crate) fn run_spatial_n<const N: usize>(
+fn run_spatial_n<const N: usize>(
     s: &SpatialScenario,
-    recorder: &mut impl RunRecord<N, 3>,
+    to: &RecordTo,
     interrupt: &Interrupt,
-) -> Result<Outcome, SpatialRunError> {
-    let joints = SpatialRunError::Joints(s.joints());
-    let friction: [f64; N] = s.arm.friction_nms.clone().try_into().map_err(|_| joints.clone())?;
-    let dynamics = SpatialDynamics::<N>::from_urdf(&s.model, friction, s.gravity()).ok_or(joints.clone())?;
+    live: Option<LiveFeed>,
+) -> Result<(Outcome, Recorded), RunError> {
+    let joints = || RunError::Joints(s.joints());
+    let friction: [f64; N] = s.arm.friction_nms.clone().try_into().map_err(|_| joints())?;
+    let dynamics = SpatialDynamics::<N>::from_urdf(&s.model, friction, s.gravity()).ok_or_else(joints)?;
     let mut parts = Parts {
         sim: Simulator::at_rest(dynamics, s.theta0::<N>()),
-        control: CycleControl::<N, 3, SpatialArm<N>>::spatial(s).ok_or(joints.clone())?,
-        monitor: SafetyMonitor::of_spatial(s).ok_or(joints)?,
+        control: CycleControl::<N, 3, SpatialArm<N>>::spatial(s).ok_or_else(joints)?,
+        monitor: SafetyMonitor::of_spatial(s).ok_or_else(joints)?,
         compensate_gravity: s.arm.gravity_compensation,
         period_s: s.period_s,
         planned: s.cycles(),
     };
+    let mut recorder = Recorder::<N, 3, SpatialArm<N>>::spatial(s, to, live)?;
     recorder.command(0.0, Level::Info, &format!("start {} (in-process)", s.name));
-    let abort = cycles(&mut parts, |t, set| s.obstacles_at(t, set), recorder, interrupt);
-    Ok(outcome(&s.name, s.redundancy(), parts.planned, abort))
+    let abort = cycles(&mut parts, |t, set| s.obstacles_at(t, set), &mut recorder, interrupt);
+    let outcome = outcome(&s.name, s.redundancy(), parts.planned, abort);
+    Ok((outcome, recorder.finish()))
+}
+
+/// A spatial scenario's summary, run in-process and recorded nowhere: its numbers only.
+pub fn simulate_spatial(s: &SpatialScenario) -> Result<Summary, RunError> {
+    let (outcome, recorded) = run_spatial(s, &RecordTo::Nowhere, &Interrupt::manual(), None)?;
+    Ok(recorded.summary(&outcome, s.period_s))
 }
 
 /// An in-process run's outcome: its abort, if any; no IPC, so no latency or misses.
@@ -143,7 +156,7 @@ struct Parts<const N: usize, const D: usize, K, A> {
 fn cycles<const N: usize, const D: usize, K: Kinematics<D, N>, A: Dynamics<N>>(
     p: &mut Parts<N, D, K, A>,
     obstacles_at: impl Fn(f64, &mut ObstacleList<D>),
-    recorder: &mut impl RunRecord<N, D>,
+    recorder: &mut Recorder<N, D, K>,
     interrupt: &Interrupt,
 ) -> Option<(AbortReason, f64)> {
     let mut obstacles = ObstacleList::<D>::new();

@@ -38,7 +38,7 @@ pub mod results;
 pub mod run_mcap;
 pub mod safety;
 pub mod signals;
-pub mod spatial;
+pub mod spatial_pictures;
 pub mod stack;
 pub mod start;
 pub mod supervision;

@@ -214,23 +214,6 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             Ok(std::process::ExitCode::SUCCESS)
         }
         Command::Report { dir } => {
-            let copy = dir.join("scenario.toml");
-            if arm_model::spatial_scenario::is_spatial(&copy.to_string_lossy()) {
-                let r = supervisor::spatial::report(&dir).context("reporting a spatial run")?;
-                match r.rebuilt {
-                    None => say!("{}: summary.json is there; redrawing the pictures", dir.display()),
-                    Some(scan) => say!(
-                        "{}: no summary.json (the supervisor died): rebuilt it from run.json and {} rows of trajectory.csv{}",
-                        dir.display(),
-                        scan.rows,
-                        if scan.truncated_tail { " (a truncated last line ignored)" } else { "" },
-                    ),
-                }
-                for file in r.written {
-                    say!("{}", file.display());
-                }
-                return Ok(std::process::ExitCode::SUCCESS);
-            }
             if dir.join(results::SUMMARY_JSON).exists() {
                 say!("{}: summary.json is there; redrawing the pictures", dir.display());
             } else {
@@ -244,7 +227,14 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                     s.abort_time_s.map_or("-".into(), |t| format!("{t:.3} s")),
                 );
             }
-            for file in report::redraw(&dir)? {
+            let copy = dir.join(results::SCENARIO_TOML);
+            let written = if arm_model::spatial_scenario::is_spatial(&copy.to_string_lossy()) {
+                let s = arm_model::spatial_scenario::SpatialScenario::load(&copy)?;
+                supervisor::spatial_pictures::draw(&s, &dir)?
+            } else {
+                report::redraw(&dir)?
+            };
+            for file in written {
                 say!("{}", file.display());
             }
             Ok(std::process::ExitCode::SUCCESS)
@@ -285,10 +275,8 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                 max_missed,
                 probe: !no_probe,
             };
-            if spatial {
-                return report_spatial(&start::run_spatial(&scenario, &opts)?);
-            }
-            let started = start::run(&scenario, &opts)?;
+            let started =
+                if spatial { start::run_spatial(&scenario, &opts)? } else { start::run(&scenario, &opts)? };
             report(&started.summary, &started.dir)
         }
     }
@@ -305,35 +293,24 @@ fn parse_cores(s: &str) -> Result<[usize; 2], String> {
     }
 }
 
-/// One line on stdout for a spatial run (docs/architecture.md, "Spatial arms") that
-/// completed; the reason on stderr and a non-zero exit code otherwise.
-fn report_spatial(started: &start::StartedSpatial) -> Result<std::process::ExitCode> {
-    let o = &started.outcome;
-    say!(
-        "{}: {} cycles, tracking error after 1 s max {:.4} m rms {:.4} m (first second {:.4} m), min clearance {:.4} m (link {}), max active {}/{}, peak torque {:.1} N m -> {}",
-        started.name,
-        o.cycles, o.tracking_error_max_m, o.tracking_error_rms_m, o.start_error_max_m, o.min_clearance_m,
-        o.min_clearance_link, o.max_active_constraints, o.redundancy, o.peak_torque_nm, started.dir.display()
-    );
-    if o.completed {
-        return Ok(std::process::ExitCode::SUCCESS);
-    }
-    if let Some((reason, t)) = &o.abort {
-        note!("supervisor: {} aborted at t = {t:.3} s: {reason}", started.name);
-    }
-    Ok(std::process::ExitCode::FAILURE)
-}
-
 /// One line on stdout for a completed run; the reason on stderr and a non-zero exit
 /// code otherwise.
 fn report(s: &Summary, dir: &Path) -> Result<std::process::ExitCode> {
     let clearance = s
         .min_clearance_m
         .map_or("n/a".to_string(), |c| format!("{c:.4} m (link {})", s.min_clearance_link.unwrap_or(0)));
-    say!(
-        "{}: {} cycles, tracking error max {:.4} m rms {:.4} m, min clearance {clearance}, max active {}/{}, peak torque {:.0} N m -> {}/index.html",
-        s.scenario, s.cycles, s.tracking_error_max_m, s.tracking_error_rms_m, s.max_active_constraints, s.redundancy, s.peak_torque_nm, dir.display()
-    );
+    match &s.spatial {
+        // A spatial run's errors after the first second, and no index.html (yet).
+        Some(k) => say!(
+            "{}: {} cycles, tracking error after 1 s max {:.4} m rms {:.4} m (first second {:.4} m), min clearance {clearance}, max active {}/{}, peak torque {:.1} N m -> {}",
+            s.scenario, s.cycles, k.tracking_error_max_after_1s_m, k.tracking_error_rms_after_1s_m, k.start_error_max_m,
+            s.max_active_constraints, s.redundancy, s.peak_torque_nm, dir.display()
+        ),
+        None => say!(
+            "{}: {} cycles, tracking error max {:.4} m rms {:.4} m, min clearance {clearance}, max active {}/{}, peak torque {:.0} N m -> {}/index.html",
+            s.scenario, s.cycles, s.tracking_error_max_m, s.tracking_error_rms_m, s.max_active_constraints, s.redundancy, s.peak_torque_nm, dir.display()
+        ),
+    }
     if s.completed {
         return Ok(std::process::ExitCode::SUCCESS);
     }

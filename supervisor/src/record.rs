@@ -13,13 +13,19 @@ use crate::channels::{Cycle, Encoder, Level};
 use crate::host_watch::HostWindow;
 use crate::live::LiveFeed;
 use crate::obstacle_input::{AppliedInput, Rejection};
-use crate::results::{csv_header, csv_row, Outcome, RunStats, Summary, WriteError, TRAJECTORY_CSV};
+use crate::results::{
+    csv_header, csv_row, ArmModel, ConstraintStats, Outcome, RunStats, Summary, WriteError, TRAJECTORY_CSV,
+};
 use crate::run_mcap::RunMcap;
 use crate::safety::SafetyMonitor;
 use crate::supervision::Row;
-use arm_model::kinematics::Pose;
+use arm_model::kinematics::PlanarArm;
+use arm_model::links::{Kinematics, LinkSegments};
+use arm_model::nalgebra::SVector;
 use arm_model::path::Trajectory;
 use arm_model::scenario::Scenario;
+use arm_model::spatial::SpatialArm;
+use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::{Joints, MAX_LINKS};
 use std::io::Write;
 use std::path::PathBuf;
@@ -49,11 +55,6 @@ pub struct CycleRecord {
     pub min_clearance_link: usize,
     /// Whether the task was running (false while braking after an abort or fault).
     pub tracking: bool,
-}
-
-/// A point of the plane as a point of space, at z = 0.
-fn in_space(p: arm_model::Vec2) -> [f64; 3] {
-    [p.x, p.y, 0.0]
 }
 
 pub fn padded<const N: usize>(v: &Joints<N>) -> [f64; MAX_LINKS] {
@@ -96,9 +97,15 @@ impl CycleRecord {
     pub fn tau(&self) -> &[f64] {
         &self.tau[..self.links]
     }
+    /// |X - X_d|: in the plane by `hypot`, in space as the root of the sum of squares,
+    /// as each kind's summaries have always had it (the two differ in the last bit).
     pub fn tracking_error(&self) -> f64 {
-        // hypot(e, 0) is e exactly: a planar arm's error is the planar formula's.
-        (self.x[0] - self.x_d[0]).hypot(self.x[1] - self.x_d[1]).hypot(self.x[2] - self.x_d[2])
+        let d = |i: usize| self.x[i] - self.x_d[i];
+        if self.dims == 2 {
+            d(0).hypot(d(1))
+        } else {
+            (d(0) * d(0) + d(1) * d(1) + d(2) * d(2)).sqrt()
+        }
     }
 }
 
@@ -216,6 +223,15 @@ pub struct Recorded {
     pub error: Option<WriteError>,
     /// `run.mcap`, still open for the run's outcome and summary.
     pub mcap: Option<OpenMcap>,
+    /// A spatial arm's model, which its summary names.
+    pub model: Option<ArmModel>,
+}
+
+impl Recorded {
+    /// The summary of the run that ended as `outcome`.
+    pub fn summary(&self, outcome: &Outcome, period_s: f64) -> Summary {
+        Summary::new(outcome, &self.stats, period_s, self.model.as_ref())
+    }
 }
 
 /// `run.mcap` after the last cycle, waiting for the summary.
@@ -243,12 +259,15 @@ impl OpenMcap {
     }
 }
 
-/// Records each cycle's row (observed by whichever loop made it): appended to
-/// `trajectory.csv` and `run.mcap`, offered to the live view, and folded into the
-/// summary's [`RunStats`]. Holds no row after it is written.
-pub struct Recorder<const N: usize> {
-    lengths: [f64; N],
-    desired: Trajectory,
+/// Records each cycle's row (observed by whichever loop made it), for either kind of
+/// arm: appended to `trajectory.csv` and `run.mcap`, offered to the live view, and
+/// folded into the summary's [`RunStats`]. Holds no row after it is written.
+pub struct Recorder<const N: usize, const D: usize = 2, K = PlanarArm<N>> {
+    /// What a row's end-effector and joint origins are computed with.
+    arm: K,
+    desired: Trajectory<D>,
+    /// A spatial arm's model, which its summary names.
+    model: Option<ArmModel>,
     out: TrajectoryWriter,
     mcap: Option<(RunMcap, Encoder)>,
     live: Option<LiveFeed>,
@@ -256,38 +275,93 @@ pub struct Recorder<const N: usize> {
     stats: RunStats,
 }
 
-impl<const N: usize> std::fmt::Debug for Recorder<N> {
+impl<const N: usize, const D: usize, K> std::fmt::Debug for Recorder<N, D, K> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Recorder").field("to", &self.out.path).field("stats", &self.stats).finish()
     }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    #[error(transparent)]
+    Write(#[from] WriteError),
+    #[error("an arm of {0} joints cannot be recorded (4 to 8)")]
+    Joints(usize),
 }
 
 impl<const N: usize> Recorder<N> {
     /// Creates `trajectory.csv` and `run.mcap` (in `to`'s directory, which must exist)
     /// and writes their headers. Each cycle is also offered to `live`, if given.
     pub fn new(scenario: &Scenario, to: &RecordTo, live: Option<LiveFeed>) -> Result<Self, WriteError> {
-        let mcap = match to {
+        let monitor = SafetyMonitor::<N>::of_scenario(scenario);
+        let info = [
+            ("scenario", scenario.name.clone()),
+            ("description", scenario.description.clone()),
+            ("links", scenario.links().to_string()),
+            ("redundancy", scenario.redundancy().to_string()),
+            ("period_s", scenario.period_s.to_string()),
+        ];
+        let files = Files { to, info: &info, encoder: || Encoder::new(scenario), live };
+        Recorder::of(*monitor.arm(), scenario.desired, monitor.constraint_stats(), None, files)
+    }
+}
+
+impl<const N: usize> Recorder<N, 3, SpatialArm<N>> {
+    /// [`Recorder::new`] for a spatial arm: the same files, its end-effector in 3-D.
+    pub fn spatial(s: &SpatialScenario, to: &RecordTo, live: Option<LiveFeed>) -> Result<Self, RecordError> {
+        let monitor =
+            SafetyMonitor::<N, 3, SpatialArm<N>>::of_spatial(s).ok_or(RecordError::Joints(s.joints()))?;
+        let info = [
+            ("scenario", s.name.clone()),
+            ("description", s.description.clone()),
+            ("links", s.joints().to_string()),
+            ("redundancy", s.redundancy().to_string()),
+            ("period_s", s.period_s.to_string()),
+            ("arm", s.model.name.clone()),
+        ];
+        let files = Files { to, info: &info, encoder: || Encoder::spatial(s), live };
+        let model = Some(ArmModel::of(s));
+        Ok(Recorder::of(*monitor.arm(), s.desired, monitor.constraint_stats(), model, files)?)
+    }
+}
+
+/// Where a recorder writes, and what `run.mcap` begins with.
+struct Files<'a, E> {
+    to: &'a RecordTo,
+    info: &'a [(&'static str, String)],
+    encoder: E,
+    live: Option<LiveFeed>,
+}
+
+/// A point of the plane or of space as a point of space (a planar arm's z = 0).
+fn in_space<const D: usize>(p: &SVector<f64, D>) -> [f64; 3] {
+    let mut out = [0.0; 3];
+    out[..D].copy_from_slice(p.as_slice());
+    out
+}
+
+impl<const N: usize, const D: usize, K: Kinematics<D, N>> Recorder<N, D, K> {
+    fn of(
+        arm: K,
+        desired: Trajectory<D>,
+        constraints: ConstraintStats,
+        model: Option<ArmModel>,
+        files: Files<'_, impl FnOnce() -> Encoder>,
+    ) -> Result<Self, WriteError> {
+        let mcap = match files.to {
             RecordTo::Dir(dir) => {
-                let mut encoder = Encoder::new(scenario);
-                let info = [
-                    ("scenario", scenario.name.clone()),
-                    ("description", scenario.description.clone()),
-                    ("links", scenario.links().to_string()),
-                    ("redundancy", scenario.redundancy().to_string()),
-                    ("period_s", scenario.period_s.to_string()),
-                ];
-                Some((RunMcap::create(dir, &mut encoder, &info)?, encoder))
+                let mut encoder = (files.encoder)();
+                Some((RunMcap::create(dir, &mut encoder, files.info)?, encoder))
             }
             RecordTo::Nowhere => None,
         };
-        // The constraints the summary reports on, as the safety monitor knows them.
-        let constraints = SafetyMonitor::<N>::of_scenario(scenario).constraint_stats();
         Ok(Recorder {
-            lengths: scenario.lengths(),
-            desired: scenario.desired,
-            out: TrajectoryWriter::new(to, N, 2)?,
+            arm,
+            desired,
+            model,
+            out: TrajectoryWriter::new(files.to, N, D)?,
             mcap,
-            live,
+            live: files.live,
             last_t: 0.0,
             stats: RunStats { constraints, ..RunStats::default() },
         })
@@ -296,19 +370,20 @@ impl<const N: usize> Recorder<N> {
     /// Records the row of cycle k: the state at t_k and the torque applied after it,
     /// with the latency its driver reported (three-process modes). Flushes the files
     /// when [`FLUSH_ROWS`] rows or [`FLUSH_INTERVAL`] have passed.
-    pub fn push(&mut self, row: &Row<N>) {
+    pub fn push(&mut self, row: &Row<N, D>) {
         let Row { t, ref q, ref qd, ref tau, ref seen, tracking, latency, ref obstacles } = *row;
         let (clearance, link) = seen.min_clearance.unwrap_or((f64::INFINITY, 0));
-        let pose = Pose::new(&self.lengths, q);
+        let pose = self.arm.pose(q);
+        let tip = in_space(&pose.tip());
         let row = CycleRecord {
             t,
             links: N,
-            dims: 2,
+            dims: D,
             theta: padded(q),
             theta_dot: padded(qd),
             tau: padded(tau),
-            x: in_space(pose.tip),
-            x_d: in_space(self.desired.sample(t).p),
+            x: tip,
+            x_d: in_space(&self.desired.sample(t).p),
             active: seen.active,
             min_clearance: clearance,
             min_clearance_link: link,
@@ -322,9 +397,10 @@ impl<const N: usize> Recorder<N> {
             return;
         }
         let mut points = [[0.0; 3]; MAX_LINKS + 1];
-        for (p, j) in points.iter_mut().zip(pose.joint.iter().chain([&pose.tip])) {
-            *p = in_space(*j);
+        for (i, p) in points.iter_mut().take(N).enumerate() {
+            *p = in_space(&pose.start(i));
         }
+        points[N] = tip;
         let (obstacles, obstacle_count) = Cycle::obstacle_array(obstacles);
         let cycle = Cycle {
             record: row,
@@ -367,7 +443,7 @@ impl<const N: usize> Recorder<N> {
     }
 
     /// Records a window of the host watch (`run.mcap`'s `/host`), at the latest row's time.
-    pub fn host(&mut self, window: &crate::host_watch::HostWindow) {
+    pub fn host(&mut self, window: &HostWindow) {
         let t = self.last_t;
         if let Some((file, encoder)) = self.mcap.as_mut() {
             encoder.host(t, window, &mut |topic, ns, bytes| file.write(topic, ns, bytes));
@@ -402,6 +478,11 @@ impl<const N: usize> Recorder<N> {
         &self.stats
     }
 
+    /// The summary of a run that ended as `outcome` after the rows so far.
+    pub fn summary(&self, outcome: &Outcome, period_s: f64) -> Summary {
+        Summary::new(outcome, &self.stats, period_s, self.model.as_ref())
+    }
+
     /// Flushes the files and hands over the numbers; `run.mcap` stays open for the
     /// summary.
     pub fn finish(mut self) -> Recorded {
@@ -410,7 +491,7 @@ impl<const N: usize> Recorder<N> {
         }
         let mcap =
             self.mcap.map(|(file, encoder)| OpenMcap { file, encoder, t_s: self.last_t, live: self.live });
-        Recorded { stats: self.stats, error: self.out.finish(), mcap }
+        Recorded { stats: self.stats, error: self.out.finish(), mcap, model: self.model }
     }
 }
 
@@ -428,47 +509,5 @@ pub fn run_is_over(k: u64, planned: u64, t: f64, aborted_at: Option<f64>, qd_max
     match aborted_at {
         None => k >= planned,
         Some(at) => qd_max < AT_REST_RAD_S || t - at > MAX_BRAKING_S,
-    }
-}
-
-/// Where a run's rows and events go: `Recorder` for a planar arm (`trajectory.csv`,
-/// `run.mcap`, the live view), `SpatialRecorder` for a spatial one.
-pub trait RunRecord<const N: usize, const D: usize> {
-    fn push(&mut self, row: &Row<N, D>);
-    fn command(&mut self, t: f64, level: Level, text: &str);
-    fn input(&mut self, input: &AppliedInput);
-    fn input_rejected(&mut self, t: f64, why: &Rejection, count: u64);
-    /// What the host did over a window of the watch (`run.mcap`'s `/host`).
-    fn host(&mut self, window: &HostWindow);
-    fn flush_if_due(&mut self, now: std::time::Instant);
-    fn rows(&self) -> u64;
-    /// `summary.json` of the run that ended as `outcome`, for the summary service.
-    fn summary_json(&self, outcome: &Outcome, period_s: f64) -> Option<String>;
-}
-
-impl<const N: usize> RunRecord<N, 2> for Recorder<N> {
-    fn push(&mut self, row: &Row<N>) {
-        Recorder::push(self, row)
-    }
-    fn command(&mut self, t: f64, level: Level, text: &str) {
-        Recorder::command(self, t, level, text)
-    }
-    fn input(&mut self, input: &AppliedInput) {
-        Recorder::input(self, input)
-    }
-    fn input_rejected(&mut self, t: f64, why: &Rejection, count: u64) {
-        Recorder::input_rejected(self, t, why, count)
-    }
-    fn host(&mut self, window: &HostWindow) {
-        Recorder::host(self, window)
-    }
-    fn flush_if_due(&mut self, now: std::time::Instant) {
-        Recorder::flush_if_due(self, now)
-    }
-    fn rows(&self) -> u64 {
-        Recorder::rows(self)
-    }
-    fn summary_json(&self, outcome: &Outcome, period_s: f64) -> Option<String> {
-        serde_json::to_string(&Summary::new(outcome, self.stats(), period_s)).ok()
     }
 }

@@ -10,7 +10,10 @@ use crate::record::CycleRecord;
 use crate::safety::{AbortReason, Observation, SafetyMonitor};
 use crate::timeliness::Timeliness;
 use arm_model::equality::{KinematicFunction, MAX_EQUALITIES};
+use arm_model::links::Kinematics;
 use arm_model::scenario::Scenario;
+use arm_model::spatial::SpatialArm;
+use arm_model::spatial_scenario::{is_spatial, SpatialScenario};
 use arm_model::{with_links, Joints, MAX_LINKS};
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
@@ -123,11 +126,63 @@ pub struct Summary {
     /// Three-process runs only: the tolerance, the missed streaks, the host.
     #[serde(flatten, skip_serializing_if = "Option::is_none")]
     pub timing: Option<StackTiming>,
+    /// Spatial arms only: the arm's model, and the errors of the first second apart.
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    pub spatial: Option<SpatialKeys>,
+}
+
+/// What a spatial arm's summary has beyond a planar one's: the model the arm was built
+/// from, and its tracking errors with the first second (the adaptive gains building up)
+/// apart from the rest.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SpatialKeys {
+    pub arm: String,
+    pub joints: usize,
+    pub gravity_compensation: bool,
+    pub start_error_max_m: f64,
+    pub tracking_error_max_after_1s_m: f64,
+    pub tracking_error_rms_after_1s_m: f64,
+    /// The smallest margin of any joint to its limits, rad; null without limits.
+    pub min_joint_limit_margin_rad: Option<f64>,
+}
+
+/// The arm a spatial run's summary names (a planar run's names none).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmModel {
+    /// The URDF's robot name.
+    pub name: String,
+    pub joints: usize,
+    /// Whether the driver adds G(q) to every torque.
+    pub gravity_compensation: bool,
+}
+
+impl ArmModel {
+    pub fn of(s: &SpatialScenario) -> ArmModel {
+        ArmModel {
+            name: s.model.name.clone(),
+            joints: s.joints(),
+            gravity_compensation: s.arm.gravity_compensation,
+        }
+    }
+
+    fn keys(&self, stats: &RunStats) -> SpatialKeys {
+        let margin = stats.constraints.min_margin();
+        SpatialKeys {
+            arm: self.name.clone(),
+            joints: self.joints,
+            gravity_compensation: self.gravity_compensation,
+            start_error_max_m: stats.start_error_max,
+            tracking_error_max_after_1s_m: stats.settled_error_max,
+            tracking_error_rms_after_1s_m: rms(stats.settled_error_sq_sum, stats.settled_rows),
+            min_joint_limit_margin_rad: margin.is_finite().then_some(margin),
+        }
+    }
 }
 
 impl Summary {
-    /// The summary of a run that ended under the supervisor's eyes.
-    pub fn new(outcome: &Outcome, stats: &RunStats, period_s: f64) -> Summary {
+    /// The summary of a run that ended under the supervisor's eyes (`arm`: a spatial
+    /// arm's model).
+    pub fn new(outcome: &Outcome, stats: &RunStats, period_s: f64, arm: Option<&ArmModel>) -> Summary {
         let cycles = stats.cycles;
         let aborted = outcome.abort.is_some();
         Summary {
@@ -147,13 +202,13 @@ impl Summary {
             run_id: outcome.run_id.clone(),
             obstacle_input: outcome.obstacle_input.clone(),
             timing: outcome.timing.clone(),
-            ..Summary::of_rows(stats, outcome.redundancy)
+            ..Summary::of_rows(stats, outcome.redundancy, arm)
         }
     }
 
     /// The summary of a run whose supervisor died: what `run.json` and the rows on
     /// disk tell, nothing more.
-    pub fn supervisor_died(info: &RunInfo, stats: &RunStats) -> Summary {
+    pub fn supervisor_died(info: &RunInfo, stats: &RunStats, arm: Option<&ArmModel>) -> Summary {
         Summary {
             scenario: info.scenario.clone(),
             mode: info.mode.clone(),
@@ -169,12 +224,12 @@ impl Summary {
             overruns: None,
             latency_us: None,
             run_id: info.run_id.clone(),
-            ..Summary::of_rows(stats, info.redundancy)
+            ..Summary::of_rows(stats, info.redundancy, arm)
         }
     }
 
     /// The keys the rows alone decide.
-    fn of_rows(stats: &RunStats, redundancy: usize) -> Summary {
+    fn of_rows(stats: &RunStats, redundancy: usize, arm: Option<&ArmModel>) -> Summary {
         let closest = stats.closest;
         Summary {
             scenario: String::new(),
@@ -203,6 +258,7 @@ impl Summary {
             equality_constraints: stats.constraints.equalities(),
             joint_limit_margins_rad: stats.constraints.margins(),
             timing: None,
+            spatial: arm.map(|a| a.keys(stats)),
         }
     }
 
@@ -269,6 +325,12 @@ pub struct RunStats {
     pub closest: Option<Closest>,
     pub max_active: usize,
     pub peak_torque: f64,
+    /// The largest tracking error in the first second, while the adaptive gains build
+    /// up; and the largest, the sum of squares and the count of the rows from then on.
+    pub start_error_max: f64,
+    pub settled_error_max: f64,
+    pub settled_error_sq_sum: f64,
+    pub settled_rows: u64,
     /// Equality-constraint errors and joint-limit margins (not columns of the CSV: a
     /// summary rebuilt from it sees the rows' angles through the run's scenario).
     pub constraints: ConstraintStats,
@@ -374,6 +436,13 @@ impl RunStats {
             self.tracking_rows += 1;
             self.tracking_error_max = self.tracking_error_max.max(e);
             self.tracking_error_sq_sum += e * e;
+            if r.t < 1.0 {
+                self.start_error_max = self.start_error_max.max(e);
+            } else {
+                self.settled_error_max = self.settled_error_max.max(e);
+                self.settled_error_sq_sum += e * e;
+                self.settled_rows += 1;
+            }
         }
         // Strictly less: on a tie the earliest row stays, as a `min_by` over all rows would.
         if r.min_clearance.is_finite()
@@ -386,11 +455,16 @@ impl RunStats {
     }
 
     pub fn tracking_error_rms(&self) -> f64 {
-        if self.tracking_rows == 0 {
-            0.0
-        } else {
-            (self.tracking_error_sq_sum / self.tracking_rows as f64).sqrt()
-        }
+        rms(self.tracking_error_sq_sum, self.tracking_rows)
+    }
+}
+
+/// The root mean square of `n` values whose squares sum to `squares`; 0 of none.
+fn rms(squares: f64, n: u64) -> f64 {
+    if n == 0 {
+        0.0
+    } else {
+        (squares / n as f64).sqrt()
     }
 }
 
@@ -615,10 +689,12 @@ pub fn stats_of_csv(dir: &Path) -> Result<(RunStats, CsvScan), ReadError> {
     Ok((stats, scan))
 }
 
-/// The [`ConstraintStats`] of a planar run's `trajectory.csv`, through the safety
-/// monitor of its scenario (`N` its link count), as the run's recorder kept them.
-fn constraint_stats_of_csv<const N: usize>(s: &Scenario, dir: &Path) -> Result<ConstraintStats, ReadError> {
-    let mut monitor = SafetyMonitor::<N>::of_scenario(s);
+/// The [`ConstraintStats`] of a run's `trajectory.csv`, through the safety monitor of
+/// its scenario, as the run's recorder kept them.
+fn constraint_stats_of_csv<const N: usize, const D: usize, K: Kinematics<D, N>>(
+    mut monitor: SafetyMonitor<N, D, K>,
+    dir: &Path,
+) -> Result<ConstraintStats, ReadError> {
     let mut stats = monitor.constraint_stats();
     let path = dir.join(TRAJECTORY_CSV);
     let file = std::fs::File::open(&path).map_err(|e| ReadError::at(&path, e.to_string()))?;
@@ -639,19 +715,31 @@ pub struct Rebuilt {
 }
 
 /// Writes the `summary.json` of a run whose supervisor died, from its `run.json` and
-/// the rows of its `trajectory.csv`.
+/// the rows of its `trajectory.csv`: for either kind of arm.
 pub fn rebuild_summary(dir: &Path) -> Result<Rebuilt, RebuildError> {
     let info = RunInfo::read(dir)?;
     let (mut stats, csv) = stats_of_csv(dir)?;
     // The equality errors and limit margins are the rows' angles seen through the
     // run's own scenario, as its supervisor saw them; a copy that cannot be read leaves
     // them out, not the rest.
-    if let Ok(s) = Scenario::load(&dir.join(SCENARIO_TOML)) {
-        if let Some(constraints) = with_links!(s.links(), N => constraint_stats_of_csv::<N>(&s, dir)) {
-            stats.constraints = constraints?;
-        }
+    let copy = dir.join(SCENARIO_TOML);
+    let mut arm = None;
+    let constraints = if is_spatial(&copy.to_string_lossy()) {
+        SpatialScenario::load(&copy).ok().and_then(|s| {
+            arm = Some(ArmModel::of(&s));
+            with_links!(s.joints(), N => SafetyMonitor::<N, 3, SpatialArm<N>>::of_spatial(&s)
+                .map(|monitor| constraint_stats_of_csv(monitor, dir)))
+            .flatten()
+        })
+    } else {
+        Scenario::load(&copy).ok().and_then(|s| {
+            with_links!(s.links(), N => constraint_stats_of_csv(SafetyMonitor::<N>::of_scenario(&s), dir))
+        })
+    };
+    if let Some(constraints) = constraints {
+        stats.constraints = constraints?;
     }
-    let summary = Summary::supervisor_died(&info, &stats);
+    let summary = Summary::supervisor_died(&info, &stats, arm.as_ref());
     summary.write(dir)?;
     Ok(Rebuilt { summary, csv })
 }

@@ -11,11 +11,10 @@ use crate::cpu::{CpuWindow, PeerCpu};
 use crate::host_watch::{HostRecord, HostWatch};
 use crate::latency::LatencyRecorder;
 use crate::live::LiveFeed;
-use crate::record::{RecordTo, Recorded, Recorder, RunRecord};
+use crate::record::{RecordError, RecordTo, Recorded, Recorder};
 use crate::results::{Outcome, StackTiming, WriteError};
 use crate::safety::AbortReason;
 use crate::signals::Interrupt;
-use crate::spatial::{SpatialRecorded, SpatialRecorder};
 use crate::supervision::{RunFacts, Supervision};
 use arm_model::links::Kinematics;
 use arm_model::obstacle::ObstacleList;
@@ -126,8 +125,6 @@ pub enum StackError {
     Ipc(String),
     #[error(transparent)]
     Record(#[from] WriteError),
-    #[error(transparent)]
-    Spatial(crate::spatial::SpatialStartError),
 }
 
 fn ipc<E: core::fmt::Debug>(what: &str) -> impl Fn(E) -> StackError + '_ {
@@ -155,17 +152,19 @@ pub fn run(scenario: &Scenario, opts: &StackOptions) -> Result<StackRun, StackEr
 }
 
 /// A spatial arm's run (docs/architecture.md, "Spatial arms") on the three-process
-/// stack: the same supervision, with the arm's capsules and spheres and boxes in 3-D;
-/// its rows go to `record`, the spatial run's own files.
-pub fn run_spatial(
-    scenario: &SpatialScenario,
-    record: Option<&Path>,
-    opts: &StackOptions,
-) -> Result<StackRun<SpatialRecorded>, StackError> {
+/// stack: the same supervision and the same recorder, with the arm's capsules and
+/// spheres and boxes in 3-D.
+pub fn run_spatial(scenario: &SpatialScenario, opts: &StackOptions) -> Result<StackRun, StackError> {
     with_domain(opts, scenario.obstacle_input.is_some(), |domain| {
         with_links!(scenario.joints(), N => {
-            let recorder =
-                || SpatialRecorder::<N>::new(scenario, record, opts.live.clone()).map_err(StackError::Spatial);
+            let recorder = || {
+                Recorder::<N, 3, SpatialArm<N>>::spatial(scenario, &opts.record, opts.live.clone()).map_err(
+                    |e| match e {
+                        RecordError::Write(e) => StackError::Record(e),
+                        RecordError::Joints(n) => StackError::Links(n),
+                    },
+                )
+            };
             let plan = Plan {
                 name: &scenario.name,
                 period_s: scenario.period_s,
@@ -178,7 +177,7 @@ pub fn run_spatial(
                 Supervision::<N, 3, SpatialArm<N>>::spatial(scenario, facts, now)
                     .ok_or(StackError::Links(scenario.joints()))
             };
-            run_n(&plan, supervision, recorder, opts, domain).map(|run| run.map(SpatialRecorder::finish))
+            run_n(&plan, supervision, recorder, opts, domain).map(|run| run.map(Recorder::finish))
         })
         .unwrap_or(Err(StackError::Links(scenario.joints())))
     })
@@ -367,13 +366,13 @@ impl ObstacleSets {
     }
 }
 
-fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>, R: RunRecord<N, D>>(
+fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>>(
     plan: &Plan,
     supervision: impl FnOnce(RunFacts, u64) -> Result<Supervision<N, D, K>, StackError>,
-    recorder: impl FnOnce() -> Result<R, StackError>,
+    recorder: impl FnOnce() -> Result<Recorder<N, D, K>, StackError>,
     opts: &StackOptions,
     domain: &RunDomain,
-) -> Result<StackRun<R>, StackError> {
+) -> Result<StackRun<Recorder<N, D, K>>, StackError> {
     let node = domain.node("supervisor")?;
     // Every service of the run exists before a peer starts, so that the peers only
     // open them: two processes creating one service at once cost one of them a 25 ms
@@ -680,7 +679,8 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>, R: RunRecord<N, D>
     };
     // The summary goes out while the peers leave, so a subscriber (the Zenoh bridge)
     // has the time they take to read it.
-    match recorder.summary_json(&outcome, plan.period_s).and_then(|json| RunSummary::of(&json)) {
+    let summary = serde_json::to_string(&recorder.summary(&outcome, plan.period_s)).ok();
+    match summary.and_then(|json| RunSummary::of(&json)) {
         Some(s) => summary_out.send_copy(s).map(|_| ()).map_err(ipc("publishing the summary"))?,
         None => notes.push("the summary did not fit a RunSummary sample: not published".into()),
     }

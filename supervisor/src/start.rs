@@ -103,7 +103,7 @@ pub enum StartError {
     #[error(transparent)]
     Live(#[from] LiveError),
     #[error(transparent)]
-    Spatial(#[from] crate::spatial::SpatialStartError),
+    SpatialPictures(#[from] crate::spatial_pictures::PictureError),
 }
 
 fn io<'a>(what: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> StartError + 'a {
@@ -145,7 +145,7 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
     let record = RecordTo::Dir(dir.clone());
     let mut notes = Vec::new();
     let feed = live.as_ref().and_then(LiveServer::feed);
-    let (outcome, mut recorded) = match opts.mode {
+    let (outcome, recorded) = match opts.mode {
         Mode::InProcess => crate::in_process::run(&s, &record, &opts.interrupt, feed)?,
         Mode::Realtime | Mode::Lockstep => {
             let tolerance = opts.max_missed(&s.safety);
@@ -155,28 +155,34 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
             (run.outcome, run.recorded)
         }
     };
-    // The summary first: its numbers do not depend on the file having been written.
-    let summary = Summary::new(&outcome, &recorded.stats, s.period_s);
-    summary.write(&dir).map_err(StartError::Results)?;
-    let mcap_error = recorded.mcap.take().and_then(|m| {
-        let json = serde_json::to_string(&summary).unwrap_or_default();
-        m.finish(&summary.outcome_sentence(), &json)
-    });
-    finish_live(live, opts, &mut notes);
-    if let Some(e) = recorded.error.or(mcap_error) {
-        return Err(StartError::Results(e));
-    }
+    let summary = finish(&dir, &outcome, recorded, s.period_s, live, opts, &mut notes)?;
     report::redraw(&dir)?;
     Ok(Started { dir, summary, notes })
 }
 
-/// A spatial run whose results are all written.
-#[derive(Debug)]
-pub struct StartedSpatial {
-    pub name: String,
-    pub dir: PathBuf,
-    pub outcome: crate::spatial::SpatialOutcome,
-    pub notes: Vec<String>,
+/// Writes what a run leaves once its outcome is known, for either kind of arm: the
+/// summary first (its numbers do not depend on the files having been written), then
+/// the end of `run.mcap` and of the live view.
+fn finish(
+    dir: &Path,
+    outcome: &crate::results::Outcome,
+    mut recorded: crate::record::Recorded,
+    period_s: f64,
+    live: Option<LiveServer>,
+    opts: &StartOptions,
+    notes: &mut Vec<String>,
+) -> Result<Summary, StartError> {
+    let summary = recorded.summary(outcome, period_s);
+    summary.write(dir).map_err(StartError::Results)?;
+    let mcap_error = recorded.mcap.take().and_then(|m| {
+        let json = serde_json::to_string(&summary).unwrap_or_default();
+        m.finish(&summary.outcome_sentence(), &json)
+    });
+    finish_live(live, opts, notes);
+    match recorded.error.or(mcap_error) {
+        Some(e) => Err(StartError::Results(e)),
+        None => Ok(summary),
+    }
 }
 
 /// What `run.json` says of how a run of `opts` goes (mode, wait strategy, driver, run id,
@@ -206,7 +212,7 @@ fn run_info(opts: &StartOptions, external: bool, run_id: Option<String>, safety:
 /// TOML file) in any mode with the simulated arm, and writes `scenario.toml` with its
 /// URDF beside it (what the processes load), `trajectory.csv`, `summary.json`,
 /// `configurations.svg` and, in the three-process modes, the latency histograms.
-pub fn run_spatial(scenario: &str, opts: &StartOptions) -> Result<StartedSpatial, StartError> {
+pub fn run_spatial(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
     let copy = SpatialScenario::run_copy(scenario)?;
     let named = SpatialScenario::resolve(scenario)?;
     if named.obstacle_input.is_some() && opts.mode != Mode::Realtime {
@@ -234,21 +240,22 @@ pub fn run_spatial(scenario: &str, opts: &StartOptions) -> Result<StartedSpatial
         ..run_info(opts, external, run_id.clone(), &s.safety)
     };
     info.write(&dir).map_err(StartError::RunInfo)?;
+    let record = RecordTo::Dir(dir.clone());
     let mut notes = Vec::new();
-    let outcome = match opts.mode {
-        Mode::InProcess => crate::in_process::run_spatial(&s, Some(&dir), &opts.interrupt, feed)?,
+    let (outcome, recorded) = match opts.mode {
+        Mode::InProcess => crate::in_process::run_spatial(&s, &record, &opts.interrupt, feed)?,
         Mode::Realtime | Mode::Lockstep => {
-            // The spatial recorder writes the run's files itself.
             let tolerance = opts.max_missed(&s.safety);
-            let run = on_stack(opts, &dir, RecordTo::Nowhere, run_id, feed, tolerance, |stack| {
-                crate::stack::run_spatial(&s, Some(&dir), stack)
+            let run = on_stack(opts, &dir, record, run_id, feed, tolerance, |stack| {
+                crate::stack::run_spatial(&s, stack)
             })?;
             notes = run.notes;
-            run.recorded.write(&run.outcome)?
+            (run.outcome, run.recorded)
         }
     };
-    finish_live(live, opts, &mut notes);
-    Ok(StartedSpatial { name: s.name.clone(), dir, outcome, notes })
+    let summary = finish(&dir, &outcome, recorded, s.period_s, live, opts, &mut notes)?;
+    crate::spatial_pictures::draw(&s, &dir)?;
+    Ok(Started { dir, summary, notes })
 }
 
 /// The live view the options ask for, serving, its address said at once: a viewer (or

@@ -253,7 +253,7 @@ fn check_spatial(label: &str, toml: &str, urdf: &str, tally: &mut Tally) {
     tally.accepted += 1;
     scenario.duration_s = scenario.duration_s.min(SPATIAL_LOOP_CYCLES as f64 * scenario.period_s);
     let limit = scenario.arm.torque_limit_nm;
-    match catch_unwind(AssertUnwindSafe(|| supervisor::spatial::simulate(&scenario))) {
+    match catch_unwind(AssertUnwindSafe(|| supervisor::in_process::simulate_spatial(&scenario))) {
         Err(_) => tally.failures.push(format!("{label}: the spatial loop panicked on:\n{toml}")),
         Ok(Err(e)) => tally.failures.push(format!("{label}: accepted, then {e}")),
         Ok(Ok(o)) if !(o.peak_torque_nm.is_finite() && o.peak_torque_nm <= limit) => {

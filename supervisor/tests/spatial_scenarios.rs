@@ -4,9 +4,15 @@
 //! when the driver does not compensate it.
 
 use arm_model::spatial_scenario::{builtin_spatial_names, SpatialScenario};
-use supervisor::spatial::{simulate, SpatialOutcome};
+use supervisor::in_process::simulate_spatial as simulate;
+use supervisor::results::{SpatialKeys, Summary};
 
-fn run(name: &str) -> SpatialOutcome {
+/// What only a spatial arm's summary has.
+fn spatial(s: &Summary) -> &SpatialKeys {
+    s.spatial.as_ref().expect("a spatial summary")
+}
+
+fn run(name: &str) -> Summary {
     let s = SpatialScenario::resolve(name).unwrap();
     let out = simulate(&s).unwrap();
     println!("{name}: {out:?}");
@@ -19,19 +25,17 @@ fn every_spatial_scenario_completes_clear_of_its_obstacles_and_on_its_path() {
     assert_eq!(names, ["panda-wrap", "panda-sweep", "panda-gap"]);
     for name in names {
         let out = run(name);
-        assert!(out.completed, "{name}: {:?}", out.abort);
-        assert!(out.min_clearance_m > 0.0, "{name}: clearance {}", out.min_clearance_m);
+        assert!(out.completed, "{name}: {:?}", out.abort_reason);
+        let clearance = out.min_clearance_m.unwrap();
+        assert!(clearance > 0.0, "{name}: clearance {clearance}");
         assert!(out.tracking_error_max_m <= 0.05, "{name}: error {}", out.tracking_error_max_m);
         // The obstacles matter: each scenario makes the arm avoid something.
         assert!(out.max_active_constraints >= 1, "{name}: no constraint was ever active");
         assert!(out.max_active_constraints <= out.redundancy);
         assert_eq!(out.redundancy, 4);
         // Within the Panda's range of motion, though nothing enforces it yet (issue 14).
-        assert!(
-            out.min_limit_margin_rad > 0.0,
-            "{name}: a joint passed a limit by {}",
-            -out.min_limit_margin_rad
-        );
+        let margin = spatial(&out).min_joint_limit_margin_rad.unwrap();
+        assert!(margin > 0.0, "{name}: a joint passed a limit by {}", -margin);
     }
 }
 
@@ -51,8 +55,8 @@ fn without_the_drivers_gravity_compensation_the_self_motion_falls_past_the_limit
     let out = simulate(&s).unwrap();
     println!("uncompensated: {out:?}");
     let with = run("panda-wrap");
-    assert!(out.start_error_max_m > 3.0 * with.start_error_max_m, "{out:?}");
-    assert!(out.min_limit_margin_rad < 0.0, "{out:?}");
+    assert!(spatial(&out).start_error_max_m > 3.0 * spatial(&with).start_error_max_m, "{out:?}");
+    assert!(spatial(&out).min_joint_limit_margin_rad.unwrap() < 0.0, "{out:?}");
 }
 
 /// `supervisor start` takes a spatial scenario in-process and writes its summary, its
@@ -144,10 +148,9 @@ fn more_active_constraints_than_the_redundancy_abort_a_spatial_run() {
     let s = SpatialScenario::from_toml(&text, "five-spheres", urdf).unwrap();
     let out = simulate(&s).unwrap();
     assert!(!out.completed);
-    let (reason, at) = out.abort.clone().expect("aborted");
-    let said = reason.to_string();
+    let said = out.abort_reason.clone().expect("aborted");
     assert!(said.contains("redundancy") || said.contains("r = 4"), "{said}");
-    assert_eq!(at, 0.0, "at the first cycle");
+    assert_eq!(out.abort_time_s, Some(0.0), "at the first cycle");
     assert!(out.max_active_constraints > 4, "{out:?}");
     assert!(out.cycles < s.cycles(), "braked to rest, not run to its end");
 }

@@ -507,10 +507,19 @@ mod tests {
     fn the_spatial_record_is_the_in_process_run() {
         let s = SpatialScenario::resolve("panda-wrap").expect("built-in scenario");
         let rec = spatial::<7>(&s).expect("7 joints").record().unwrap();
+        // The run's own record: trajectory.csv holds every angle and torque bit for bit.
+        let dir = tempfile::tempdir().unwrap();
+        let to = RecordTo::Dir(dir.path().to_path_buf());
+        supervisor::in_process::run_spatial(&s, &to, &Interrupt::manual(), None).unwrap();
+        let csv = std::fs::File::open(dir.path().join(supervisor::results::TRAJECTORY_CSV)).unwrap();
         let mut k = 0;
-        supervisor::spatial::simulate_with(&s, |row| {
+        supervisor::results::read_trajectory(std::io::BufReader::new(csv), |row| {
             if k < rec.tau.len() {
-                assert_eq!((row.q, row.tau), (rec.q[k].as_slice(), rec.tau[k].as_slice()), "cycle {k}");
+                assert_eq!(
+                    (row.theta(), row.tau()),
+                    (rec.q[k].as_slice(), rec.tau[k].as_slice()),
+                    "cycle {k}"
+                );
             }
             k += 1;
         })

@@ -1,21 +1,64 @@
-//! What a spatial run's pictures are drawn from (`configurations.svg`, `equalities.svg`),
-//! gathered row by row as the run goes or from its `trajectory.csv` afterwards.
+//! A spatial run's pictures (`configurations.svg`, and `equalities.svg` for a scenario
+//! with equality constraints), drawn from its `trajectory.csv` once the run is over,
+//! and again by `supervisor report DIR`: the file holds every angle bit for bit, so
+//! both draw the same picture. (A planar run's pictures are the `report` crate's.)
 
-use super::{SpatialRow, SpatialStartError};
 use crate::record::padded_slice;
+use crate::results::{read_trajectory, TRAJECTORY_CSV};
+use crate::safety::{Observation, SafetyMonitor};
 use arm_model::equality::MAX_EQUALITIES;
 use arm_model::links::Kinematics;
 use arm_model::obstacle::ObstacleList;
-use arm_model::spatial::Vec3;
+use arm_model::spatial::{SpatialArm, Vec3};
 use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::{with_links, Joints, MAX_LINKS};
 use report::spatial_figures::SpatialPicture;
 use std::path::{Path, PathBuf};
 
+#[derive(Debug, thiserror::Error)]
+pub enum PictureError {
+    #[error("{0} joints are not supported (4 to 8)")]
+    Joints(usize),
+    #[error("{0}")]
+    Rows(String),
+    #[error("drawing the pictures: {0}")]
+    Draw(#[from] report::ReportError),
+}
+
+/// Draws the pictures of the spatial run of `s` in `dir` from its `trajectory.csv`;
+/// the files written.
+pub fn draw(s: &SpatialScenario, dir: &Path) -> Result<Vec<PathBuf>, PictureError> {
+    with_links!(s.joints(), N => draw_n::<N>(s, dir)).unwrap_or(Err(PictureError::Joints(s.joints())))
+}
+
+fn draw_n<const N: usize>(s: &SpatialScenario, dir: &Path) -> Result<Vec<PathBuf>, PictureError> {
+    let mut monitor = SafetyMonitor::<N, 3, SpatialArm<N>>::of_spatial(s).ok_or(PictureError::Joints(N))?;
+    let mut pictures = Pictures::new(s);
+    let path = dir.join(TRAJECTORY_CSV);
+    let rows = |e: String| PictureError::Rows(format!("{}: {e}", path.display()));
+    let file = std::fs::File::open(&path).map_err(|e| rows(e.to_string()))?;
+    let mut wrong = None;
+    read_trajectory(std::io::BufReader::new(file), |r| {
+        if r.links != N || r.dims != 3 {
+            wrong.get_or_insert((r.links, r.dims));
+            return;
+        }
+        let (q, qd) =
+            (Joints::<N>::from_column_slice(r.theta()), Joints::<N>::from_column_slice(r.theta_dot()));
+        // The equality values are the angles' alone: no obstacle is needed to see them.
+        pictures.row(r.t, q.as_slice(), &monitor.observe(r.t, &q, &qd, &[]));
+    })
+    .map_err(rows)?;
+    if let Some((links, dims)) = wrong {
+        return Err(rows(format!("rows of {links} joints in {dims} dimensions in a run of {N} in 3")));
+    }
+    pictures.draw(s, dir)
+}
+
 /// What a spatial run's pictures are drawn from, gathered row by row as the run goes or
 /// from its `trajectory.csv` afterwards (`report`): room made at the start, so a row
 /// allocates nothing.
-pub(super) struct Pictures {
+struct Pictures {
     stride: u64,
     k: u64,
     /// The configurations to draw: time and joint angles (the first `n`).
@@ -32,7 +75,7 @@ pub const EQUALITIES_SVG: &str = "equalities.svg";
 const Z_POINTS: usize = 2000;
 
 impl Pictures {
-    pub(super) fn new(s: &SpatialScenario) -> Pictures {
+    fn new(s: &SpatialScenario) -> Pictures {
         Pictures {
             // Some thirty configurations for the picture, and the last.
             stride: (s.cycles() / 29).max(1),
@@ -47,20 +90,21 @@ impl Pictures {
         }
     }
 
-    pub(super) fn row(&mut self, r: &SpatialRow) {
+    /// Takes the row at `t` of angles `q`, where the equality constraints were as `seen` says.
+    fn row(&mut self, t: f64, q: &[f64], seen: &Observation) {
         if self.k.is_multiple_of(self.stride) && self.drawn.len() < self.drawn.capacity() {
-            self.drawn.push((r.t, padded_slice(r.q)));
+            self.drawn.push((t, padded_slice(q)));
         }
         if self.k.is_multiple_of(self.z_stride) && self.z_series.len() < self.z_series.capacity() {
-            self.z_series.push((r.t, r.seen.z, r.seen.z_d));
+            self.z_series.push((t, seen.z, seen.z_d));
         }
-        self.last = Some((r.t, padded_slice(r.q)));
+        self.last = Some((t, padded_slice(q)));
         self.k += 1;
     }
 
     /// `configurations.svg`, and `equalities.svg` for a scenario with equality
     /// constraints, in `dir`; the files written.
-    pub(super) fn draw(mut self, s: &SpatialScenario, dir: &Path) -> Result<Vec<PathBuf>, SpatialStartError> {
+    fn draw(mut self, s: &SpatialScenario, dir: &Path) -> Result<Vec<PathBuf>, PictureError> {
         let last_t = self.last.map_or(0.0, |l| l.0);
         if let Some((t, q)) = self.last.take() {
             if self.drawn.last().map(|d| d.0) != Some(t) {
