@@ -15,7 +15,8 @@ pub enum Action {
     Control,
     /// Publish a braking torque, and report these [`controller_fault`] bits.
     Brake { faults: u32 },
-    /// Lockstep only: the obstacle set for this cycle has not come yet.
+    /// Lockstep only: the obstacle set for this cycle has not come yet (controlling or
+    /// braking: the sets pace the run).
     Wait,
 }
 
@@ -46,6 +47,14 @@ pub fn decide(s: &Situation) -> Action {
         return Action::Brake { faults };
     }
     if s.aborting {
+        // Lockstep keeps its pace while the arm brakes: the supervisor's obstacle sets,
+        // published a window ahead of the states it has read, bound how far the arm
+        // runs ahead of it in every phase, so it reads every state however slowly it
+        // is scheduled. (A supervisor gone for good is the plant's to catch: its
+        // torque wait ends in a safe stop.)
+        if s.lockstep && !s.obstacles_ready {
+            return Action::Wait;
+        }
         return Action::Brake { faults: 0 };
     }
     if s.stale {
@@ -79,6 +88,11 @@ mod tests {
             Action::Brake { faults: controller_fault::STATE_INVALID }
         );
         assert_eq!(decide(&Situation { aborting: true, ..OK }), Action::Brake { faults: 0 });
+        // Braking in lockstep waits for the cycle's set as controlling does; in realtime
+        // it brakes at once.
+        let braking = Situation { aborting: true, obstacles_ready: false, ..OK };
+        assert_eq!(decide(&Situation { lockstep: true, ..braking }), Action::Wait);
+        assert_eq!(decide(&braking), Action::Brake { faults: 0 });
         assert_eq!(
             decide(&Situation { stale: true, ..OK }),
             Action::Brake { faults: controller_fault::STATE_STALE }

@@ -125,6 +125,8 @@ pub enum StackError {
     Ipc(String),
     #[error(transparent)]
     Record(#[from] WriteError),
+    #[error(transparent)]
+    Inject(#[from] transport::inject::InjectError),
 }
 
 fn ipc<E: core::fmt::Debug>(what: &str) -> impl Fn(E) -> StackError + '_ {
@@ -373,6 +375,9 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>>(
     opts: &StackOptions,
     domain: &RunDomain,
 ) -> Result<StackRun<Recorder<N, D, K>>, StackError> {
+    // A test's stall of this process (CCS_INJECT=supervisor:stall-D@row): the peers
+    // run on while the supervisor is held off its loop, as a busy host would hold it.
+    let mut inject = transport::inject::Injection::from_env("supervisor")?;
     let node = domain.node("supervisor")?;
     // Every service of the run exists before a peer starts, so that the peers only
     // open them: two processes creating one service at once cost one of them a 25 ms
@@ -553,6 +558,7 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>>(
     let mut last_loop_ns = now_ns();
     while !sup.is_over(now_ns()) {
         std::thread::sleep(poll);
+        inject.stall(sup.rows());
         let now = now_ns();
         heartbeats.tick(now)?;
         if let Some(w) = &host_watch {

@@ -103,6 +103,26 @@ fn a_controller_stalled_in_lockstep_changes_no_row() {
     assert_eq!(summary(&ls)["deadline_misses"], 0);
 }
 
+/// Nor on how it schedules the supervisor while the arm brakes: held off its loop for
+/// 600 ms after closing-disks' abort, it still reads every state (the controller waits
+/// for the obstacle sets while braking too). Once, the arm braked on unpaced, the
+/// supervisor's 4096-state buffer overflowed on a loaded CI host, and the run ended
+/// thousands of rows early without a word.
+#[test]
+fn a_supervisor_stalled_while_the_arm_brakes_in_lockstep_loses_no_row() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/closing-disks.toml");
+    let (ip, ls) = (tmp.path().join("ip"), tmp.path().join("ls"));
+    run(&scenario, "in-process", &ip);
+    let aborted_at = summary(&ip)["abort_time_s"].as_f64().expect("closing-disks aborts");
+    // Well into the braking, with more braking cycles left than the buffer holds.
+    let row = (aborted_at * 1000.0) as u64 + 100;
+    let inject = format!("supervisor:stall-600@{row}");
+    let args = [scenario.to_str().unwrap(), "--mode", "lockstep"];
+    let o = start_with_env(&args, &[("CCS_INJECT", inject.as_str())], &ls);
+    same_rows(&ip, &ls, &stderr(&o));
+}
+
 /// In-process results equal the committed hashes; lockstep runs the same cycles over
 /// real shared memory, so its rows equal them to the last bit, aborts included, and its
 /// summary tells the same outcome.

@@ -5,10 +5,11 @@
 //! `CCS_INJECT=<process>:<fault>@<cycle>[,...]`, read once at start; children inherit
 //! it from the supervisor. Faults: `plant:seq-jump` (publishes seq k + 10^12),
 //! `plant:nan-state` (theta_1 = NaN), `controller:nan-torque`, `controller:over-limit-torque`,
-//! each from that cycle on; and `plant:stall-<D>` or `controller:stall-<D>`, once: the
-//! process is kept off its work for D ms at that cycle (it sleeps, as a process the
-//! host or the kernel held off its core would), so the miss tolerance, the safe stop
-//! and their naming can be tested without waiting for a noisy host.
+//! each from that cycle on; and `plant:stall-<D>`, `controller:stall-<D>` or
+//! `supervisor:stall-<D>`, once: the process is kept off its work for D ms at that
+//! cycle (it sleeps, as a process the host or the kernel held off its core would), so
+//! the miss tolerance, the safe stop, their naming and the supervisor's falling behind
+//! can be tested without waiting for a noisy host.
 //! Unset, nothing changes and the loop pays one comparison per cycle.
 
 use std::time::Duration;
@@ -66,7 +67,9 @@ impl Injection {
                 ("plant", "nan-state", _) => Fault::NanState,
                 ("controller", "nan-torque", _) => Fault::NanTorque,
                 ("controller", "over-limit-torque", _) => Fault::OverLimitTorque,
-                ("plant" | "controller", _, Some(Ok(ms))) if ms <= MAX_STALL_MS => Fault::Stall { ms },
+                ("plant" | "controller" | "supervisor", _, Some(Ok(ms))) if ms <= MAX_STALL_MS => {
+                    Fault::Stall { ms }
+                }
                 _ => return Err(bad()),
             };
             if who == process {
@@ -125,7 +128,9 @@ mod tests {
         assert_eq!(c.stall(12), Some(Duration::from_millis(2)));
         assert_eq!(c.stall(13), None);
         assert_eq!(Injection::parse("controller:stall-2@10", "plant").unwrap().stall(10), None);
-        for bad in ["plant:stall-@1", "plant:stall-x@1", "plant:stall-10001@1", "supervisor:stall-1@1"] {
+        let mut s = Injection::parse("supervisor:stall-3@5", "supervisor").unwrap();
+        assert_eq!(s.stall(5), Some(Duration::from_millis(3)));
+        for bad in ["plant:stall-@1", "plant:stall-x@1", "plant:stall-10001@1", "supervisor:nan-torque@1"] {
             assert!(Injection::parse(bad, "plant").is_err(), "{bad}");
         }
     }
