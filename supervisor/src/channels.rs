@@ -9,7 +9,7 @@
 
 use crate::host_watch::HostWindow;
 use crate::obstacle_input::AppliedInput;
-use crate::record::CycleRecord;
+use crate::trajectory::CycleRecord;
 use arm_model::nalgebra::SVector;
 use arm_model::obstacle::{Core, Obstacle};
 use arm_model::scenario::Scenario;

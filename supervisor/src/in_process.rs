@@ -4,11 +4,11 @@
 
 use crate::channels::Level;
 use crate::live::LiveFeed;
-use crate::record::{run_is_over, RecordError, RecordTo, Recorded, Recorder};
+use crate::record::{RecordError, RecordTo, Recorded, Recorder};
 use crate::results::{Outcome, Summary, WriteError};
 use crate::safety::{AbortReason, SafetyMonitor};
 use crate::signals::Interrupt;
-use crate::supervision::{rejected_torques, Row};
+use crate::supervision::{rejected_torques, run_is_over, Row};
 use arm_model::kinematics::PlanarArm;
 use arm_model::links::Kinematics;
 use arm_model::obstacle::ObstacleList;

@@ -25,6 +25,7 @@ macro_rules! note {
 
 pub mod channels;
 pub mod conformance;
+pub mod constraint_stats;
 pub mod cpu;
 pub mod doctor;
 pub mod host_watch;
@@ -43,3 +44,4 @@ pub mod stack;
 pub mod start;
 pub mod supervision;
 pub mod timeliness;
+pub mod trajectory;

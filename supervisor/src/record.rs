@@ -10,15 +10,15 @@
 //! "Faults and bad input").
 
 use crate::channels::{Cycle, Encoder, Level};
+use crate::constraint_stats::ConstraintStats;
 use crate::host_watch::HostWindow;
 use crate::live::LiveFeed;
 use crate::obstacle_input::{AppliedInput, Rejection};
-use crate::results::{
-    csv_header, csv_row, ArmModel, ConstraintStats, Outcome, RunStats, Summary, WriteError, TRAJECTORY_CSV,
-};
+use crate::results::{ArmModel, Outcome, RunStats, Summary, WriteError};
 use crate::run_mcap::RunMcap;
 use crate::safety::SafetyMonitor;
 use crate::supervision::Row;
+use crate::trajectory::{csv_header, csv_row, padded, CycleRecord, TRAJECTORY_CSV};
 use arm_model::kinematics::PlanarArm;
 use arm_model::links::{Kinematics, LinkSegments};
 use arm_model::nalgebra::SVector;
@@ -26,88 +26,10 @@ use arm_model::path::Trajectory;
 use arm_model::scenario::Scenario;
 use arm_model::spatial::SpatialArm;
 use arm_model::spatial_scenario::SpatialScenario;
-use arm_model::{Joints, MAX_LINKS};
+use arm_model::MAX_LINKS;
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-
-// After an abort the arm brakes to rest, or for at most the contract's longest
-// braking time: one rule for drivers and supervisor.
-use ipc_types::contract::{AT_REST_RAD_S, MAX_BRAKING_S};
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CycleRecord {
-    pub t: f64,
-    pub links: usize,
-    /// 2 for a planar arm, 3 for a spatial one: the coordinates of `x` and `x_d` that
-    /// `trajectory.csv` carries.
-    pub dims: usize,
-    pub theta: [f64; MAX_LINKS],
-    pub theta_dot: [f64; MAX_LINKS],
-    pub tau: [f64; MAX_LINKS],
-    /// End-effector and desired position (a planar arm's z is 0).
-    pub x: [f64; 3],
-    pub x_d: [f64; 3],
-    pub active: usize,
-    /// Smallest link-to-surface distance this cycle (infinite without obstacles).
-    pub min_clearance: f64,
-    /// Its 0-based link.
-    pub min_clearance_link: usize,
-    /// Whether the task was running (false while braking after an abort or fault).
-    pub tracking: bool,
-}
-
-pub fn padded<const N: usize>(v: &Joints<N>) -> [f64; MAX_LINKS] {
-    padded_slice(v.as_slice())
-}
-
-/// A row's joint values (at most [`MAX_LINKS`]) in a fixed-size array: no allocation.
-pub fn padded_slice(v: &[f64]) -> [f64; MAX_LINKS] {
-    let mut out = [0.0; MAX_LINKS];
-    out[..v.len()].copy_from_slice(v);
-    out
-}
-
-impl CycleRecord {
-    /// A row of `links` links in `dims` dimensions with every value at zero (no
-    /// clearance: infinite), for a reader to fill.
-    pub fn empty(links: usize, dims: usize) -> CycleRecord {
-        CycleRecord {
-            t: 0.0,
-            links,
-            dims,
-            theta: [0.0; MAX_LINKS],
-            theta_dot: [0.0; MAX_LINKS],
-            tau: [0.0; MAX_LINKS],
-            x: [0.0; 3],
-            x_d: [0.0; 3],
-            active: 0,
-            min_clearance: f64::INFINITY,
-            min_clearance_link: 0,
-            tracking: false,
-        }
-    }
-
-    pub fn theta(&self) -> &[f64] {
-        &self.theta[..self.links]
-    }
-    pub fn theta_dot(&self) -> &[f64] {
-        &self.theta_dot[..self.links]
-    }
-    pub fn tau(&self) -> &[f64] {
-        &self.tau[..self.links]
-    }
-    /// |X - X_d|: in the plane by `hypot`, in space as the root of the sum of squares,
-    /// as each kind's summaries have always had it (the two differ in the last bit).
-    pub fn tracking_error(&self) -> f64 {
-        let d = |i: usize| self.x[i] - self.x_d[i];
-        if self.dims == 2 {
-            d(0).hypot(d(1))
-        } else {
-            (d(0) * d(0) + d(1) * d(1) + d(2) * d(2)).sqrt()
-        }
-    }
-}
 
 /// Rows are flushed to the file at least this often...
 pub const FLUSH_INTERVAL: Duration = Duration::from_millis(100);
@@ -302,7 +224,7 @@ impl<const N: usize> Recorder<N> {
             ("period_s", scenario.period_s.to_string()),
         ];
         let files = Files { to, info: &info, encoder: || Encoder::new(scenario), live };
-        Recorder::of(*monitor.arm(), scenario.desired, monitor.constraint_stats(), None, files)
+        Recorder::of(*monitor.arm(), scenario.desired, ConstraintStats::of(&monitor), None, files)
     }
 }
 
@@ -321,7 +243,7 @@ impl<const N: usize> Recorder<N, 3, SpatialArm<N>> {
         ];
         let files = Files { to, info: &info, encoder: || Encoder::spatial(s), live };
         let model = Some(ArmModel::of(s));
-        Ok(Recorder::of(*monitor.arm(), s.desired, monitor.constraint_stats(), model, files)?)
+        Ok(Recorder::of(*monitor.arm(), s.desired, ConstraintStats::of(&monitor), model, files)?)
     }
 }
 
@@ -500,14 +422,4 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> Recorder<N, D, K> {
 pub(crate) fn rejection_note(why: &Rejection, count: u64) -> Option<String> {
     let ten_fold = count.checked_ilog10().is_some_and(|e| 10u64.pow(e) == count);
     (count <= 10 || ten_fold).then(|| format!("obstacle input rejected ({count} so far): {why}"))
-}
-
-/// Whether a run is over at time `t` with cycle `k` next: the scenario's cycles are
-/// done, or, after an abort at `aborted_at`, the arm is at rest or has braked long
-/// enough.
-pub fn run_is_over(k: u64, planned: u64, t: f64, aborted_at: Option<f64>, qd_max: f64) -> bool {
-    match aborted_at {
-        None => k >= planned,
-        Some(at) => qd_max < AT_REST_RAD_S || t - at > MAX_BRAKING_S,
-    }
 }

@@ -12,9 +12,9 @@
 
 use crate::in_process::CycleControl;
 use crate::obstacle_input::{AppliedInput, Merge};
-use crate::record::CycleRecord;
-use crate::results::{read_trajectory, SCENARIO_TOML, TRAJECTORY_CSV};
+use crate::results::SCENARIO_TOML;
 use crate::run_mcap::{read_run, Recorded, RUN_MCAP};
+use crate::trajectory::{read_trajectory, CycleRecord, TRAJECTORY_CSV};
 use arm_model::links::Kinematics;
 use arm_model::obstacle::{ObstacleList, ObstaclePaths};
 use arm_model::scenario::{ObstacleInputSpec, Scenario};

@@ -4,25 +4,22 @@
 //! (from a [`RunStats`] accumulated row by row, so it can be rebuilt from the CSV
 //! alone when the supervisor died).
 
+use crate::constraint_stats::{ConstraintStats, EqualityError};
 use crate::host_watch::HostReport;
 use crate::obstacle_input::InputStats;
-use crate::record::CycleRecord;
-use crate::safety::{AbortReason, Observation, SafetyMonitor};
+use crate::safety::{AbortReason, SafetyMonitor};
 use crate::timeliness::Timeliness;
-use arm_model::equality::{KinematicFunction, MAX_EQUALITIES};
+use crate::trajectory::{read_trajectory, CsvScan, CycleRecord, TRAJECTORY_CSV};
 use arm_model::links::Kinematics;
 use arm_model::scenario::Scenario;
 use arm_model::spatial::SpatialArm;
 use arm_model::spatial_scenario::{is_spatial, SpatialScenario};
-use arm_model::{with_links, Joints, MAX_LINKS};
+use arm_model::{with_links, Joints};
 use serde::{Deserialize, Serialize};
-use std::fmt::Write as _;
-use std::io::BufRead;
 use std::path::Path;
 
 pub const RUN_JSON: &str = "run.json";
 pub const SUMMARY_JSON: &str = "summary.json";
-pub const TRAJECTORY_CSV: &str = "trajectory.csv";
 /// The run's own copy of its scenario: what its processes loaded.
 pub const SCENARIO_TOML: &str = "scenario.toml";
 
@@ -336,97 +333,6 @@ pub struct RunStats {
     pub constraints: ConstraintStats,
 }
 
-/// What `summary.json` says of a run's equality constraints and joint limits, one
-/// observation at a time: each equality's largest and RMS |Z_d - Z| while the task
-/// runs, and each joint's smallest margin to its limits.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ConstraintStats {
-    functions: [Option<KinematicFunction>; MAX_EQUALITIES],
-    error_max: [f64; MAX_EQUALITIES],
-    error_sq_sum: [f64; MAX_EQUALITIES],
-    tracking_rows: u64,
-    /// How many joints have limits: the arm's, or none.
-    limited: usize,
-    margin: [f64; MAX_LINKS],
-}
-
-impl Default for ConstraintStats {
-    fn default() -> Self {
-        ConstraintStats::new(std::iter::empty(), 0)
-    }
-}
-
-/// One equality constraint's tracking error over a run, as `summary.json` gives it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct EqualityError {
-    /// `link 4's absolute angle`, ...
-    pub function: String,
-    /// Of the errors: `rad` for an angle, `m` for a coordinate.
-    pub unit: &'static str,
-    pub error_max: f64,
-    pub error_rms: f64,
-}
-
-impl ConstraintStats {
-    /// For the equalities `functions` and, if `limited` > 0, that many joints' limits.
-    pub fn new(functions: impl Iterator<Item = KinematicFunction>, limited: usize) -> Self {
-        let mut all = [None; MAX_EQUALITIES];
-        for (slot, f) in all.iter_mut().zip(functions) {
-            *slot = Some(f);
-        }
-        ConstraintStats {
-            functions: all,
-            error_max: [0.0; MAX_EQUALITIES],
-            error_sq_sum: [0.0; MAX_EQUALITIES],
-            tracking_rows: 0,
-            limited,
-            margin: [f64::INFINITY; MAX_LINKS],
-        }
-    }
-
-    pub fn add(&mut self, tracking: bool, seen: &Observation) {
-        if tracking {
-            self.tracking_rows += 1;
-            for i in 0..MAX_EQUALITIES {
-                let e = (seen.z_d[i] - seen.z[i]).abs();
-                self.error_max[i] = self.error_max[i].max(e);
-                self.error_sq_sum[i] += e * e;
-            }
-        }
-        for (m, s) in self.margin.iter_mut().zip(&seen.limit_margin).take(self.limited) {
-            *m = m.min(*s);
-        }
-    }
-
-    /// The smallest margin of any joint, rad; infinite without limits.
-    pub fn min_margin(&self) -> f64 {
-        self.margin.iter().fold(f64::INFINITY, |a, b| a.min(*b))
-    }
-
-    /// Each equality constraint's errors, in the scenario's order.
-    pub fn equalities(&self) -> Vec<EqualityError> {
-        let rows = self.tracking_rows.max(1) as f64;
-        (0..MAX_EQUALITIES)
-            .filter_map(|i| {
-                let f = self.functions[i]?;
-                let unit = if matches!(f, KinematicFunction::PointCoordinate { .. }) { "m" } else { "rad" };
-                Some(EqualityError {
-                    function: f.to_string(),
-                    unit,
-                    error_max: self.error_max[i],
-                    error_rms: (self.error_sq_sum[i] / rows).sqrt(),
-                })
-            })
-            .collect()
-    }
-
-    /// Each joint's smallest margin to its limits, rad (negative: passed); `None`
-    /// without limits.
-    pub fn margins(&self) -> Option<Vec<f64>> {
-        (self.limited > 0).then(|| self.margin[..self.limited].to_vec())
-    }
-}
-
 impl RunStats {
     pub fn add(&mut self, r: &CycleRecord) {
         self.cycles += 1;
@@ -509,176 +415,6 @@ fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), WriteError> {
     std::fs::rename(&tmp, path).map_err(|e| WriteError::new(path, e))
 }
 
-/// The header of `trajectory.csv` for an arm of `links` links (joints) in `dims`
-/// dimensions: a planar arm's end-effector has x, y; a spatial arm's x, y, z.
-pub fn csv_header(links: usize, dims: usize) -> String {
-    let mut out = String::from("t");
-    for name in ["theta", "theta_dot", "tau"] {
-        for i in 1..=links {
-            let _ = write!(out, ",{name}_{i}");
-        }
-    }
-    out.push_str(if dims == 3 { ",x,y,z,x_d,y_d,z_d" } else { ",x,y,x_d,y_d" });
-    out.push_str(",active_constraints,min_clearance_m,min_clearance_link,tracking\n");
-    out
-}
-
-/// Appends one row, newline included: t, theta, theta_dot, tau, X, X_d (each in the
-/// row's dimensions), active
-/// constraints, min clearance and its 1-based link (empty without obstacles), and
-/// whether the task was running (1/0). Floats print in their shortest round-trip form
-/// (zmij: a quarter of the cost of `{}`, which was a third of the supervisor's time in a
-/// lockstep run), so equal files mean bit-identical trajectories.
-pub fn csv_row(out: &mut String, r: &CycleRecord) {
-    let mut num = zmij::Buffer::new();
-    out.push_str(num.format(r.t));
-    for v in
-        r.theta().iter().chain(r.theta_dot()).chain(r.tau()).chain(&r.x[..r.dims]).chain(&r.x_d[..r.dims])
-    {
-        out.push(',');
-        out.push_str(num.format(*v));
-    }
-    let _ = write!(out, ",{}", r.active);
-    if r.min_clearance.is_finite() {
-        out.push(',');
-        out.push_str(num.format(r.min_clearance));
-        let _ = write!(out, ",{}", r.min_clearance_link + 1);
-    } else {
-        out.push_str(",,");
-    }
-    out.push_str(if r.tracking { ",1\n" } else { ",0\n" });
-}
-
-/// A whole `trajectory.csv` in memory (tests; runs stream theirs).
-pub fn trajectory_csv(records: &[CycleRecord]) -> String {
-    let mut out = csv_header(records.first().map_or(0, |r| r.links), records.first().map_or(2, |r| r.dims));
-    for r in records {
-        csv_row(&mut out, r);
-    }
-    out
-}
-
-/// What reading a `trajectory.csv` found.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct CsvScan {
-    /// Complete rows read.
-    pub rows: u64,
-    /// The file ended in a line without its newline (the writer was killed mid-row);
-    /// it was ignored.
-    pub truncated_tail: bool,
-}
-
-/// The columns of a `trajectory.csv` header.
-struct Columns {
-    links: usize,
-    dims: usize,
-    count: usize,
-}
-
-impl Columns {
-    fn parse(header: &str) -> Result<Columns, String> {
-        let names: Vec<&str> = header.trim_end_matches('\n').split(',').collect();
-        let links = names.iter().filter(|n| n.starts_with("theta_") && !n.starts_with("theta_dot")).count();
-        if !(1..=MAX_LINKS).contains(&links) {
-            return Err(format!("header has {links} theta columns (1 to {MAX_LINKS})"));
-        }
-        let dims = if names.contains(&"z") { 3 } else { 2 };
-        let expected = csv_header(links, dims);
-        if header.trim_end_matches('\n') != expected.trim_end_matches('\n') {
-            let arm = if dims == 3 { "spatial" } else { "planar" };
-            return Err(format!("header is not that of a {links}-link {arm} trajectory: {expected}"));
-        }
-        Ok(Columns { links, dims, count: names.len() })
-    }
-
-    fn row(&self, line: &str) -> Result<CycleRecord, String> {
-        let cells: Vec<&str> = line.split(',').collect();
-        if cells.len() != self.count {
-            return Err(format!("{} cells, expected {}", cells.len(), self.count));
-        }
-        let n = self.links;
-        let num = |i: usize| -> Result<f64, String> {
-            cells[i].parse().map_err(|_| format!("cell {} is not a number: `{}`", i + 1, cells[i]))
-        };
-        let int = |i: usize| -> Result<usize, String> {
-            cells[i].parse().map_err(|_| format!("cell {} is not a count: `{}`", i + 1, cells[i]))
-        };
-        let d = self.dims;
-        let mut r = CycleRecord { t: num(0)?, ..CycleRecord::empty(n, d) };
-        for j in 0..n {
-            r.theta[j] = num(1 + j)?;
-            r.theta_dot[j] = num(1 + n + j)?;
-            r.tau[j] = num(1 + 2 * n + j)?;
-        }
-        let mut c = 1 + 3 * n;
-        for i in 0..d {
-            (r.x[i], r.x_d[i]) = (num(c + i)?, num(c + d + i)?);
-        }
-        c += 2 * d;
-        r.active = int(c)?;
-        match (cells[c + 1], cells[c + 2]) {
-            ("", "") => {}
-            _ => {
-                r.min_clearance = num(c + 1)?;
-                let link = int(c + 2)?;
-                if !(1..=n).contains(&link) {
-                    return Err(format!("min_clearance_link {link} is not a link (1 to {n})"));
-                }
-                r.min_clearance_link = link - 1;
-            }
-        }
-        r.tracking = match cells[c + 3] {
-            "1" => true,
-            "0" => false,
-            other => return Err(format!("tracking is `{other}`, not 1 or 0")),
-        };
-        Ok(r)
-    }
-}
-
-/// Reads a `trajectory.csv` row by row, in bounded memory, handing each complete row
-/// to `each`. A last line without its newline is a row the writer did not finish: it
-/// is ignored and reported. Any other bad line is an error naming its line.
-pub fn read_trajectory(input: impl BufRead, mut each: impl FnMut(&CycleRecord)) -> Result<CsvScan, String> {
-    read_csv(input, Columns::parse, |columns, text| {
-        each(&columns.row(text)?);
-        Ok(())
-    })
-}
-
-/// The rows of a CSV file in order: `header` reads its first line, `row` each complete
-/// line after it with what `header` made of it (their errors are given the line's
-/// number). A last line without its newline (a writer killed mid-row) is left out, and
-/// the scan says so.
-pub fn read_csv<H>(
-    mut input: impl BufRead,
-    header: impl FnOnce(&str) -> Result<H, String>,
-    mut row: impl FnMut(&H, &str) -> Result<(), String>,
-) -> Result<CsvScan, String> {
-    let mut line = String::new();
-    let mut read_line = |line: &mut String| {
-        line.clear();
-        input.read_line(line).map_err(|e| e.to_string())
-    };
-    read_line(&mut line)?;
-    let Some(first) = line.strip_suffix('\n') else {
-        return Err("no complete header line".into());
-    };
-    let header = header(first).map_err(|e| format!("line 1: {e}"))?;
-    let mut scan = CsvScan { rows: 0, truncated_tail: false };
-    loop {
-        if read_line(&mut line)? == 0 {
-            return Ok(scan);
-        }
-        let Some(text) = line.strip_suffix('\n') else {
-            scan.truncated_tail = true;
-            return Ok(scan);
-        };
-        row(&header, text).map_err(|e| format!("line {}: {e}", scan.rows + 2))?;
-        scan.rows += 1;
-    }
-}
-
 /// Reads `trajectory.csv` of `dir` into a [`RunStats`].
 pub fn stats_of_csv(dir: &Path) -> Result<(RunStats, CsvScan), ReadError> {
     let path = dir.join(TRAJECTORY_CSV);
@@ -695,7 +431,7 @@ fn constraint_stats_of_csv<const N: usize, const D: usize, K: Kinematics<D, N>>(
     mut monitor: SafetyMonitor<N, D, K>,
     dir: &Path,
 ) -> Result<ConstraintStats, ReadError> {
-    let mut stats = monitor.constraint_stats();
+    let mut stats = ConstraintStats::of(&monitor);
     let path = dir.join(TRAJECTORY_CSV);
     let file = std::fs::File::open(&path).map_err(|e| ReadError::at(&path, e.to_string()))?;
     read_trajectory(std::io::BufReader::new(file), |r| {

@@ -9,8 +9,8 @@
 
 use crate::channels::{control_state_time_and_tracking, time_ns, Encoder, Topic};
 use crate::obstacle_input::AppliedInput;
-use crate::record::CycleRecord;
 use crate::results::WriteError;
+use crate::trajectory::CycleRecord;
 use foxglove::schemas::JointStates;
 use foxglove::Decode;
 use std::collections::BTreeMap;

@@ -4,7 +4,6 @@
 //! It computes the active set from the state it sees with the same function the
 //! controller uses, so the two can never disagree about what "active" means.
 
-use crate::results::ConstraintStats;
 use arm_model::constraints::{
     active_count, link_clearances, link_obstacle_pairs, min_clearance, Inequality, Pairs, SoiGrowth,
 };
@@ -107,10 +106,18 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> SafetyMonitor<N, D, K>
         &self.arm
     }
 
-    /// An empty tally of what this monitor reports of its equalities and limits.
-    pub fn constraint_stats(&self) -> ConstraintStats {
-        let limited = if self.limits.is_some() { N } else { 0 };
-        ConstraintStats::new(self.equalities.iter().map(|(f, _)| *f), limited)
+    /// The kinematic functions of the equality constraints it observes, in order.
+    pub fn equality_functions(&self) -> impl Iterator<Item = KinematicFunction> + '_ {
+        self.equalities.iter().map(|(f, _)| *f)
+    }
+
+    /// How many joints' limit margins it observes: all of them, or none.
+    pub fn limited_joints(&self) -> usize {
+        if self.limits.is_some() {
+            N
+        } else {
+            0
+        }
     }
 
     /// The state (q, qd) at time `t` as the policy sees it.

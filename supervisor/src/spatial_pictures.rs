@@ -3,9 +3,8 @@
 //! and again by `supervisor report DIR`: the file holds every angle bit for bit, so
 //! both draw the same picture. (A planar run's pictures are the `report` crate's.)
 
-use crate::record::padded_slice;
-use crate::results::{read_trajectory, TRAJECTORY_CSV};
 use crate::safety::{Observation, SafetyMonitor};
+use crate::trajectory::{padded_slice, read_trajectory, TRAJECTORY_CSV};
 use arm_model::equality::MAX_EQUALITIES;
 use arm_model::links::Kinematics;
 use arm_model::obstacle::ObstacleList;

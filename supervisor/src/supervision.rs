@@ -11,7 +11,6 @@
 use crate::channels::CycleLatency;
 use crate::host_watch::HostRecord;
 use crate::obstacle_input::{AppliedInput, InputStats, ObstacleFeed, Rejection};
-use crate::record::run_is_over;
 use crate::safety::{AbortReason, GapSeen, Observation, SafetyMonitor, TorqueTimeout};
 use crate::signals::Signal;
 use crate::timeliness::{StateTiming, Timeliness, TimelinessTracker};
@@ -469,6 +468,20 @@ pub fn rejected_torques(driver: &'static str, faults: u32) -> Option<AbortReason
     let (_, what) = rejected.iter().find(|(bit, _)| faults & bit != 0)?;
     let detail = format!("{driver} rejected {what} and made a safe stop");
     Some(AbortReason::Misbehaved { peer: "controller", detail })
+}
+
+// After an abort the arm brakes to rest, or for at most the contract's longest
+// braking time: one rule for drivers and supervisor.
+use ipc_types::contract::{AT_REST_RAD_S, MAX_BRAKING_S};
+
+/// Whether a run is over at time `t` with cycle `k` next: the scenario's cycles are
+/// done, or, after an abort at `aborted_at`, the arm is at rest or has braked long
+/// enough.
+pub fn run_is_over(k: u64, planned: u64, t: f64, aborted_at: Option<f64>, qd_max: f64) -> bool {
+    match aborted_at {
+        None => k >= planned,
+        Some(at) => qd_max < AT_REST_RAD_S || t - at > MAX_BRAKING_S,
+    }
 }
 
 #[cfg(test)]

@@ -9,8 +9,9 @@ use arm_model::{Joints, MAX_LINKS};
 use std::path::Path;
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
-use supervisor::record::{CycleRecord, RecordTo, Recorder, FLUSH_INTERVAL, FLUSH_ROWS};
-use supervisor::results::{read_trajectory, stats_of_csv, trajectory_csv, RunStats};
+use supervisor::record::{RecordTo, Recorder, FLUSH_INTERVAL, FLUSH_ROWS};
+use supervisor::results::{stats_of_csv, RunStats};
+use supervisor::trajectory::{read_trajectory, trajectory_csv, CycleRecord};
 
 // --- The accumulator and the reader -----------------------------------------------
 

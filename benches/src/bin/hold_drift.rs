@@ -511,9 +511,9 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let to = RecordTo::Dir(dir.path().to_path_buf());
         supervisor::in_process::run_spatial(&s, &to, &Interrupt::manual(), None).unwrap();
-        let csv = std::fs::File::open(dir.path().join(supervisor::results::TRAJECTORY_CSV)).unwrap();
+        let csv = std::fs::File::open(dir.path().join(supervisor::trajectory::TRAJECTORY_CSV)).unwrap();
         let mut k = 0;
-        supervisor::results::read_trajectory(std::io::BufReader::new(csv), |row| {
+        supervisor::trajectory::read_trajectory(std::io::BufReader::new(csv), |row| {
             if k < rec.tau.len() {
                 assert_eq!(
                     (row.theta(), row.tau()),
