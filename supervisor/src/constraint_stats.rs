@@ -6,7 +6,7 @@ use crate::safety::{Observation, SafetyMonitor};
 use arm_model::equality::{KinematicFunction, MAX_EQUALITIES};
 use arm_model::links::Kinematics;
 use arm_model::MAX_LINKS;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// What `summary.json` says of a run's equality constraints and joint limits, one
 /// observation at a time: each equality's largest and RMS |Z_d - Z| while the task
@@ -29,12 +29,12 @@ impl Default for ConstraintStats {
 }
 
 /// One equality constraint's tracking error over a run, as `summary.json` gives it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EqualityError {
     /// `link 4's absolute angle`, ...
     pub function: String,
     /// Of the errors: `rad` for an angle, `m` for a coordinate.
-    pub unit: &'static str,
+    pub unit: String,
     pub error_max: f64,
     pub error_rms: f64,
 }
@@ -89,7 +89,7 @@ impl ConstraintStats {
                 let unit = if matches!(f, KinematicFunction::PointCoordinate { .. }) { "m" } else { "rad" };
                 Some(EqualityError {
                     function: f.to_string(),
-                    unit,
+                    unit: unit.into(),
                     error_max: self.error_max[i],
                     error_rms: (self.error_sq_sum[i] / rows).sqrt(),
                 })

@@ -150,7 +150,7 @@ impl AppliedInput {
 }
 
 /// What the input service brought over a run, for `summary.json`.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct InputStats {
     pub accepted: u64,
     pub rejected: u64,

@@ -24,7 +24,7 @@ pub const SUMMARY_JSON: &str = "summary.json";
 pub const SCENARIO_TOML: &str = "scenario.toml";
 
 /// Percentiles of one latency series, microseconds.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Percentiles {
     pub p50: f64,
     pub p90: f64,
@@ -35,7 +35,7 @@ pub struct Percentiles {
     pub count: u64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Latency {
     pub rtt: Percentiles,
     pub compute: Percentiles,
@@ -67,7 +67,7 @@ pub struct Outcome {
 }
 
 /// What a three-process run's summary.json says of its timeliness and its host.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StackTiming {
     /// The run's miss tolerance, cycles.
     pub max_missed_cycles: u32,
@@ -76,12 +76,13 @@ pub struct StackTiming {
     #[serde(flatten)]
     pub timeliness: Timeliness,
     /// Steal on the pinned cores and the peers' time kept off them: realtime runs only.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub host: Option<HostReport>,
 }
 
 /// `summary.json`: the keys of docs/architecture.md, "Results of a run", with these names.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// It reads back what it wrote ([`Summary::read`]), to the byte.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     pub scenario: String,
     pub mode: String,
@@ -112,13 +113,13 @@ pub struct Summary {
     pub run_id: Option<String>,
     /// Outside obstacle sets accepted, rejected (and the first reason), and outside
     /// obstacles expired: only for a scenario with `[obstacle_input]`.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub obstacle_input: Option<InputStats>,
     /// Each equality constraint's tracking error: only for a scenario that has them.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub equality_constraints: Vec<EqualityError>,
     /// Each joint's smallest margin to its limits, rad: only for an arm with limits.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub joint_limit_margins_rad: Option<Vec<f64>>,
     /// Three-process runs only: the tolerance, the missed streaks, the host.
     #[serde(flatten, skip_serializing_if = "Option::is_none")]
@@ -131,7 +132,7 @@ pub struct Summary {
 /// What a spatial arm's summary has beyond a planar one's: the model the arm was built
 /// from, and its tracking errors with the first second (the adaptive gains building up)
 /// apart from the rest.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SpatialKeys {
     pub arm: String,
     pub joints: usize,
@@ -262,6 +263,11 @@ impl Summary {
     /// Writes `summary.json` into `dir`.
     pub fn write(&self, dir: &Path) -> Result<(), WriteError> {
         write_json(&dir.join(SUMMARY_JSON), self)
+    }
+
+    /// Reads `summary.json` of `dir`, of either kind of arm and any mode.
+    pub fn read(dir: &Path) -> Result<Summary, ReadError> {
+        read_json(&dir.join(SUMMARY_JSON))
     }
 
     /// The outcome in a sentence: `completed: ...` or `aborted at ...: why`.
@@ -401,10 +407,13 @@ impl RunInfo {
     }
 
     pub fn read(dir: &Path) -> Result<RunInfo, ReadError> {
-        let path = dir.join(RUN_JSON);
-        let text = std::fs::read_to_string(&path).map_err(|e| ReadError::at(&path, e.to_string()))?;
-        serde_json::from_str(&text).map_err(|e| ReadError::at(&path, e.to_string()))
+        read_json(&dir.join(RUN_JSON))
     }
+}
+
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ReadError> {
+    let text = std::fs::read_to_string(path).map_err(|e| ReadError::at(path, e.to_string()))?;
+    serde_json::from_str(&text).map_err(|e| ReadError::at(path, e.to_string()))
 }
 
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), WriteError> {

@@ -24,6 +24,7 @@ use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitCode, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
+use supervisor::results::Summary;
 
 #[derive(Parser)]
 #[command(
@@ -687,7 +688,7 @@ fn supervisor_signalled(
         }
         let summary = read_summary(out);
         record_summary(case, summary.as_ref());
-        let completed = summary.as_ref().and_then(|s| s["completed"].as_bool());
+        let completed = summary.as_ref().map(|s| s.completed);
         case.check(
             "exit code",
             completed == Some(false),
@@ -726,24 +727,23 @@ fn tail(dir: &Path) -> String {
     }
 }
 
-fn read_summary(out: &Path) -> Option<Value> {
-    let text = std::fs::read_to_string(out.join("summary.json")).ok()?;
-    serde_json::from_str(&text).ok()
+fn read_summary(out: &Path) -> Option<Summary> {
+    Summary::read(out).ok()
 }
 
-fn record_summary(case: &mut Case, summary: Option<&Value>) {
-    case.abort_reason = summary.and_then(|s| s["abort_reason"].as_str()).map(str::to_string);
+fn record_summary(case: &mut Case, summary: Option<&Summary>) {
+    case.abort_reason = summary.and_then(|s| s.abort_reason.clone());
 }
 
 /// Sim time from the abort to the last row: the braking the allowance covers.
-fn braking_sim(summary: Option<&Value>, rows: Option<(usize, f64)>) -> Option<f64> {
-    let at = summary.and_then(|s| s["abort_time_s"].as_f64())?;
+fn braking_sim(summary: Option<&Summary>, rows: Option<(usize, f64)>) -> Option<f64> {
+    let at = summary.and_then(|s| s.abort_time_s)?;
     let (_, last) = rows?;
     Some((last - at).max(0.0))
 }
 
-fn check_exit_and_summary(case: &mut Case, status: ExitStatus, summary: Option<&Value>) {
-    let completed = summary.and_then(|s| s["completed"].as_bool());
+fn check_exit_and_summary(case: &mut Case, status: ExitStatus, summary: Option<&Summary>) {
+    let completed = summary.map(|s| s.completed);
     case.check(
         "exit code",
         !status.success() && completed == Some(false),
@@ -755,8 +755,8 @@ fn check_exit_and_summary(case: &mut Case, status: ExitStatus, summary: Option<&
     );
 }
 
-fn check_named(case: &mut Case, summary: Option<&Value>) {
-    let Some(reason) = summary.and_then(|s| s["abort_reason"].as_str()) else {
+fn check_named(case: &mut Case, summary: Option<&Summary>) {
+    let Some(reason) = summary.and_then(|s| s.abort_reason.as_deref()) else {
         case.check("named", false, format!("no abort_reason in summary.json; stderr: {}", tail(&case.dir)));
         return;
     };

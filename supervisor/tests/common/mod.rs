@@ -39,8 +39,16 @@ pub fn start_with_env(args: &[&str], env: &[(&str, &str)], out: &Path) -> Output
         .expect("supervisor runs")
 }
 
+/// `summary.json` of `dir`, after checking that the one summary type reads it back and
+/// writes it again to the byte (every test that reads a summary checks its kind).
 pub fn summary(dir: &Path) -> Value {
     let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json written");
+    let typed = supervisor::results::Summary::read(dir).expect("summary.json reads as a Summary");
+    assert_eq!(
+        serde_json::to_string_pretty(&typed).unwrap() + "\n",
+        text,
+        "the summary read back and written again"
+    );
     serde_json::from_str(&text).expect("valid JSON")
 }
 
