@@ -6,6 +6,7 @@
 //! period at a time.
 
 pub mod cycle;
+pub mod driver;
 pub mod dynamics;
 pub mod guard;
 pub mod simulator;

@@ -8,23 +8,19 @@
 //! the supervisor dies or hangs, the plant brakes the arm to rest and leaves.
 
 use anyhow::{bail, Context, Result};
-use arm_model::scenario::Scenario;
-use arm_model::spatial_scenario::{AnyScenario, SpatialScenario};
-use arm_model::{with_links, Joints};
+use arm_model::spatial_scenario::AnyScenario;
+use arm_model::with_links;
 use clap::Parser;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use ipc_types::{
-    driver_fault, service, CommandKind, DriverStatus, Heartbeat, JointState, JointTorque, RunCommand,
-};
-use plant::cycle::{self, Orphaned, Pacing};
-use plant::watchdog::Watchdog;
-use plant::{ArmDynamics, Dynamics, Simulator, SpatialDynamics};
+use ipc_types::{service, CommandKind, Heartbeat, JointState, JointTorque, RunCommand};
+use plant::cycle::Pacing;
+use plant::driver::{Arm, Begin, Driver, Woke};
+use plant::Dynamics;
 use std::time::Duration;
 use transport::args::{CycleMode, ProcessArgs};
 use transport::clock::{now_ns, sleep_until_ns};
-use transport::convert::to_wire;
 use transport::heartbeat::{HeartbeatWatch, ParentWatch};
 use transport::inject::{Fault, Injection};
 use transport::validate::{CheckedCommand, CommandCheck};
@@ -55,10 +51,10 @@ fn main() -> std::process::ExitCode {
 
 fn run(args: ProcessArgs) -> Result<()> {
     let result = match AnyScenario::load(&args.scenario)? {
-        AnyScenario::Planar(s) => with_links!(s.links(), N => run_n(&args, planar::<N>(&s)))
+        AnyScenario::Planar(s) => with_links!(s.links(), N => run_n(&args, Arm::<N, _>::planar(&s)))
             .unwrap_or_else(|| bail!("{} links are not supported", s.links())),
         AnyScenario::Spatial(s) => {
-            with_links!(s.joints(), N => spatial::<N>(&s).and_then(|p| run_n(&args, p)))
+            with_links!(s.joints(), N => Arm::<N, _>::spatial(&s).map_err(Into::into).and_then(|a| run_n(&args, a)))
                 .unwrap_or_else(|| bail!("{} joints are not supported", s.joints()))
         }
     };
@@ -72,6 +68,7 @@ fn run(args: ProcessArgs) -> Result<()> {
 
 type Ipc = ipc::Service;
 
+/// The plant's ports on the run's services.
 struct Ports {
     state_out: iceoryx2::port::publisher::Publisher<Ipc, JointState, ()>,
     wake_controller: iceoryx2::port::notifier::Notifier<Ipc>,
@@ -82,34 +79,26 @@ struct Ports {
 }
 
 impl Ports {
+    fn open(domain: &RunDomain, run: &str) -> Result<Ports> {
+        let node = domain.node("plant")?;
+        let one_driver =
+            || format!("another driver may already drive run {run} (one joint-state publisher per run)");
+        Ok(Ports {
+            state_out: ports::publisher(&node, domain, service::JOINT_STATE).with_context(one_driver)?,
+            wake_controller: ports::notifier(&node, domain, service::CONTROLLER_WAKE)?,
+            torque_in: ports::subscriber(&node, domain, service::JOINT_TORQUE, 4)?,
+            commands: ports::subscriber(&node, domain, service::COMMAND, ports::COMMAND_BUFFER)?,
+            heartbeat: ports::subscriber(&node, domain, service::HEARTBEAT, ports::HEARTBEAT_BUFFER)?,
+            wake: ports::listener(&node, domain, service::DRIVER_WAKE)?,
+        })
+    }
+
+    /// Stamps and publishes `state`, and wakes the controller.
     fn publish(&self, state: &mut JointState) -> Result<()> {
         state.published_ns = now_ns();
         self.state_out.send_copy(*state).context("publishing the joint state")?;
         self.wake_controller.notify().context("waking the controller")?;
         Ok(())
-    }
-
-    /// The newest valid command, if any arrived; invalid ones are dropped (the first
-    /// is reported).
-    fn next_command(&self, check: &mut CommandCheck, reported: &mut bool) -> Result<Option<CheckedCommand>> {
-        let mut last = None;
-        while let Some(c) = self.commands.receive().context("reading commands")? {
-            match check.check(&c) {
-                Ok(c) => last = Some(c),
-                Err(e) if !*reported => {
-                    *reported = true;
-                    eprintln!("plant: ignoring a command: the supervisor published {e}");
-                }
-                Err(_) => {}
-            }
-        }
-        Ok(last)
-    }
-
-    /// Says the driver has stopped, in one more state, and ends the run's loop.
-    fn stopped(&self, state: &mut JointState) -> Result<()> {
-        state.status = DriverStatus::Stopped.wire();
-        self.publish(state)
     }
 
     fn hear(&self, watch: &mut HeartbeatWatch) -> Result<()> {
@@ -118,94 +107,76 @@ impl Ports {
         }
         Ok(())
     }
-}
 
-/// The simulated arm of a run: its dynamics at the initial state, the watchdog's
-/// limits, and whether the driver compensates gravity itself (docs/architecture.md,
-/// "Spatial arms", item 5).
-struct Arm<const N: usize, A> {
-    sim: Simulator<N, A>,
-    watchdog: Watchdog<N>,
-    period_s: f64,
-    compensate_gravity: bool,
-}
-
-fn planar<const N: usize>(s: &Scenario) -> Arm<N, ArmDynamics<N>> {
-    Arm {
-        sim: Simulator::at_rest(
-            ArmDynamics::<N>::from_scenario(s),
-            Joints::<N>::from_column_slice(&s.arm.theta0),
-        ),
-        watchdog: Watchdog::new(s.arm.torque_limit_nm, s.arm.brake_damping_nms),
-        period_s: s.period_s,
-        compensate_gravity: false,
+    /// Waits until `until_ns` for the torque computed from state `seq`, polling as
+    /// `plan` says (the wait strategy's window); older torques are dropped, a newer one
+    /// (a controller ahead of the driver) is returned for the watchdog to reject. A stop
+    /// command ends the wait too: `stopped` reads the commands that came and says
+    /// whether one was a stop.
+    fn wait_for_torque(
+        &self,
+        wake: &EventWait,
+        seq: u64,
+        plan: Plan,
+        until_ns: u64,
+        mut stopped: impl FnMut() -> Result<bool>,
+    ) -> Result<Option<JointTorque>> {
+        let mut found = None;
+        wake.wait_for(plan, until_ns, || {
+            while let Some(t) = self.torque_in.receive().context("reading torques")? {
+                if t.seq >= seq {
+                    found = Some(*t);
+                }
+            }
+            Ok::<_, anyhow::Error>(stopped()? || found.is_some())
+        })?;
+        Ok(found)
     }
 }
 
-fn spatial<const N: usize>(s: &SpatialScenario) -> Result<Arm<N, SpatialDynamics<N>>> {
-    let friction: [f64; N] =
-        s.arm.friction_nms.clone().try_into().map_err(|_| anyhow::anyhow!("arm.friction_nms"))?;
-    let dynamics = SpatialDynamics::<N>::from_urdf(&s.model, friction, s.gravity())
-        .context("the URDF's chain does not match its joint count")?;
-    Ok(Arm {
-        sim: Simulator::at_rest(dynamics, s.theta0::<N>()),
-        watchdog: Watchdog::per_joint(s.torque_limits::<N>(), s.arm.brake_damping_nms),
-        period_s: s.period_s,
-        compensate_gravity: s.arm.gravity_compensation,
-    })
+/// The supervisor's commands as the plant takes them: checked, the newest valid one
+/// kept, the first invalid one reported.
+#[derive(Default)]
+struct Commands {
+    check: CommandCheck,
+    reported: bool,
+}
+
+impl Commands {
+    fn next(&mut self, ports: &Ports) -> Result<Option<CheckedCommand>> {
+        let mut last = None;
+        while let Some(c) = ports.commands.receive().context("reading commands")? {
+            match self.check.check(&c) {
+                Ok(c) => last = Some(c),
+                Err(e) if !self.reported => {
+                    self.reported = true;
+                    eprintln!("plant: ignoring a command: the supervisor published {e}");
+                }
+                Err(_) => {}
+            }
+        }
+        Ok(last)
+    }
 }
 
 fn run_n<const N: usize, A: Dynamics<N>>(args: &ProcessArgs, arm: Arm<N, A>) -> Result<()> {
     let granted = rt::apply(&args.rt_request());
     let domain = RunDomain::join(&args.run)?;
-    let node = domain.node("plant")?;
-    let ports = Ports {
-        state_out: ports::publisher::<JointState>(&node, &domain, service::JOINT_STATE).with_context(
-            || {
-                format!(
-                    "another driver may already drive run {} (one joint-state publisher per run)",
-                    args.run
-                )
-            },
-        )?,
-        wake_controller: ports::notifier(&node, &domain, service::CONTROLLER_WAKE)?,
-        torque_in: ports::subscriber::<JointTorque>(&node, &domain, service::JOINT_TORQUE, 4)?,
-        commands: ports::subscriber::<RunCommand>(&node, &domain, service::COMMAND, ports::COMMAND_BUFFER)?,
-        heartbeat: ports::subscriber::<Heartbeat>(
-            &node,
-            &domain,
-            service::HEARTBEAT,
-            ports::HEARTBEAT_BUFFER,
-        )?,
-        wake: ports::listener(&node, &domain, service::DRIVER_WAKE)?,
-    };
+    let ports = Ports::open(&domain, &args.run)?;
     let mut parent = ParentWatch::of_this_process();
     let wake = EventWait::new(&ports.wake);
     let mut inject = Injection::from_env("plant")?;
-    let mut command_check = CommandCheck::default();
-    let mut reported_bad_command = false;
-
-    let Arm { mut sim, watchdog, period_s, compensate_gravity } = arm;
-    let period_ns = (period_s * 1e9).round() as u64;
+    let mut commands = Commands::default();
     let realtime = args.mode == CycleMode::Realtime;
-    let mut watchdog = watchdog.in_lockstep(!realtime);
     let policy = Policy { mode: args.wait, lockstep: !realtime };
-    let mut state = JointState { links: N as u32, rt_granted: granted, ..Default::default() };
+    let mut driver = Driver::new(arm, realtime, granted);
 
     // Ready: announce the initial state until the start command comes.
-    state.q = to_wire(&sim.q);
-    state.status = DriverStatus::Ready.wire();
     loop {
-        ports.publish(&mut state)?;
+        ports.publish(driver.state())?;
         ports.wake.timed_wait(|_| {}, IDLE_POLL).context("waiting for the start command")?;
-        match ports
-            .next_command(&mut command_check, &mut reported_bad_command)?
-            .map(|c| (c.kind, c.max_missed))
-        {
-            Some((CommandKind::Start, max_missed)) => {
-                watchdog.start(max_missed);
-                break;
-            }
+        match commands.next(&ports)?.map(|c| (c.kind, c.max_missed)) {
+            Some((CommandKind::Start, max_missed)) => break driver.start(max_missed),
             Some((CommandKind::Stop, _)) => return Ok(()),
             _ => {}
         }
@@ -214,19 +185,14 @@ fn run_n<const N: usize, A: Dynamics<N>>(args: &ProcessArgs, arm: Arm<N, A>) -> 
         }
     }
 
-    let start_ns = now_ns();
+    let (start_ns, period_ns) = (now_ns(), driver.period_ns());
     let mut heartbeat = HeartbeatWatch::new(!realtime);
     heartbeat.arm(start_ns);
-    let mut orphaned: Option<(Orphaned, u64)> = None;
     let mut prev_start_ns = start_ns;
-    let mut prev_rtt_ns = 0;
-    let mut prev_compute_ns = 0;
-    let mut applied = Joints::<N>::zeros();
-    let mut overruns = 0u64;
     // A command read while waiting for a torque, for the next cycle to act on.
     let mut carried: Option<CheckedCommand> = None;
     for k in 0u64.. {
-        let due_ns = match cycle::pacing(realtime, watchdog.is_safe_stopped(), cycle::at_rest(&sim.qd)) {
+        let due_ns = match driver.pacing() {
             Pacing::Schedule => {
                 let due_ns = start_ns + k * period_ns;
                 wait::wake_at(policy.plant_sleep_until(due_ns), due_ns);
@@ -241,111 +207,36 @@ fn run_n<const N: usize, A: Dynamics<N>>(args: &ProcessArgs, arm: Arm<N, A>) -> 
         inject.stall(k);
         let woke_ns = now_ns();
         prev_start_ns = woke_ns;
-        overruns += u64::from(cycle::is_overrun(realtime, woke_ns, due_ns, period_ns));
-
-        match ports.next_command(&mut command_check, &mut reported_bad_command)?.or(carried.take()) {
-            Some(c) if c.kind == CommandKind::Stop => return ports.stopped(&mut state),
-            Some(c) if c.kind == CommandKind::Start && watchdog.is_safe_stopped() && orphaned.is_none() => {
-                watchdog.start(c.max_missed)
-            }
-            _ => {}
-        }
+        let command = commands.next(&ports)?.or(carried.take());
         ports.hear(&mut heartbeat)?;
-        if orphaned.is_none() {
-            let why = if parent.gone(woke_ns) {
-                Some(Orphaned::ParentGone)
-            } else if heartbeat.timed_out(woke_ns) {
-                Some(Orphaned::Silent { silent_ms: heartbeat.silent_ns(woke_ns).unwrap_or(0) / 1_000_000 })
-            } else {
-                None
-            };
-            if let Some(why) = why {
-                // Nobody will stop us, nor record what follows: brake, then leave.
-                watchdog.stop(driver_fault::SUPERVISOR_TIMEOUT);
-                orphaned = Some((why, k));
-            }
+        let silent_ns = heartbeat.timed_out(woke_ns).then(|| heartbeat.silent_ns(woke_ns).unwrap_or(0));
+        let woke = Woke { k, woke_ns, due_ns, command, parent_gone: parent.gone(woke_ns), silent_ns };
+        match driver.begin(&woke) {
+            Begin::Publish => {}
+            Begin::Stop => return ports.publish(driver.stopped()),
+            Begin::Leave(why) => bail!("{why}"),
         }
-        if let Some((why, since)) = &orphaned {
-            let braked_s = (k - since) as f64 * period_s;
-            if cycle::orphan_may_leave(cycle::at_rest(&sim.qd), braked_s) {
-                bail!("{why}: braked the arm to rest in {braked_s:.3} s; stopping");
-            }
-        }
-
-        state.seq = k;
-        state.sim_time_s = k as f64 * period_s;
-        state.due_ns = if realtime { due_ns } else { 0 };
-        state.q = to_wire(&sim.q);
-        state.qd = to_wire(&sim.qd);
-        state.tau_applied = to_wire(&applied);
-        state.prev_rtt_ns = prev_rtt_ns;
-        state.prev_compute_ns = prev_compute_ns;
-        state.wake_lateness_ns = if realtime { woke_ns.saturating_sub(due_ns) } else { 0 };
-        state.deadline_misses = watchdog.deadline_misses;
-        state.overruns = overruns;
-        state.status = watchdog.status().wire();
-        state.faults = watchdog.faults;
         match inject.at(k) {
-            Some(Fault::SeqJump) => state.seq = k + 1_000_000_000_000,
-            Some(Fault::NanState) => state.q[0] = f64::NAN,
+            Some(Fault::SeqJump) => driver.state().seq = k + 1_000_000_000_000,
+            Some(Fault::NanState) => driver.state().q[0] = f64::NAN,
             _ => {}
         }
-        ports.publish(&mut state)?;
+        ports.publish(driver.state())?;
 
-        let safe_stopped = watchdog.is_safe_stopped();
-        let until_ns = cycle::torque_deadline(realtime, safe_stopped, due_ns, state.published_ns, period_ns);
-        let plan = policy.torque(state.published_ns);
-        let torque = wait_for_torque(&ports, &wake, k, plan, until_ns, || {
-            if let Some(c) = ports.next_command(&mut command_check, &mut reported_bad_command)? {
-                carried = Some(c);
-            }
+        let plan = policy.torque(driver.state().published_ns);
+        let torque = ports.wait_for_torque(&wake, k, plan, driver.torque_deadline(due_ns), || {
+            carried = commands.next(&ports)?.or(carried);
             Ok(carried.is_some_and(|c| c.kind == CommandKind::Stop))
         })?;
         if torque.is_none() && carried.is_some_and(|c| c.kind == CommandKind::Stop) {
             // The run is over; the controller, stopped too, will not answer (in
-            // lockstep this wait would have run to its 2 s timeout).
-            return ports.stopped(&mut state);
+            // lockstep this wait would have run to its timeout).
+            return ports.publish(driver.stopped());
         }
-        let held_ns = now_ns();
-        let decision = watchdog.decide(cycle::incoming::<N>(torque.as_ref(), k, held_ns), &sim.qd);
-        prev_rtt_ns = torque.map_or(0, |_| held_ns - state.published_ns);
-        prev_compute_ns = torque.map_or(0, |t| t.published_ns.saturating_sub(t.received_ns));
-        applied = decision.tau;
-        if let Err(fault) = sim.try_step(&sim.driven(&applied, compensate_gravity), period_s) {
-            // The arm cannot be simulated on: say so in one more state, then leave.
-            watchdog.stop(driver_fault::DYNAMICS);
-            state.seq = k + 1;
-            state.sim_time_s = (k + 1) as f64 * period_s;
-            state.status = watchdog.status().wire();
-            state.faults = watchdog.faults;
-            ports.publish(&mut state)?;
-            bail!("cycle {k}: the dynamics failed: {fault}");
+        if let Err(why) = driver.end(k, torque.as_ref(), now_ns()) {
+            ports.publish(driver.state())?;
+            bail!("{why}");
         }
     }
     Ok(())
-}
-
-/// Waits until `until_ns` for the torque computed from state `seq`, polling as `plan`
-/// says (the wait strategy's window); older torques are dropped, a newer one
-/// (a controller ahead of the driver) is returned for the watchdog to reject. A stop
-/// command ends the wait too: `stopped` reads the commands that came and says whether
-/// one was a stop.
-fn wait_for_torque(
-    ports: &Ports,
-    wake: &EventWait,
-    seq: u64,
-    plan: Plan,
-    until_ns: u64,
-    mut stopped: impl FnMut() -> Result<bool>,
-) -> Result<Option<JointTorque>> {
-    let mut found = None;
-    wake.wait_for(plan, until_ns, || {
-        while let Some(t) = ports.torque_in.receive().context("reading torques")? {
-            if t.seq >= seq {
-                found = Some(*t);
-            }
-        }
-        Ok::<_, anyhow::Error>(stopped()? || found.is_some())
-    })?;
-    Ok(found)
 }

@@ -1,35 +1,45 @@
-//! The plant's cycle allocates nothing: a counting global allocator watches one RK4
-//! step and the watchdog's decision, with good, missing and bad torques.
+//! The plant's cycle allocates nothing: a counting global allocator watches the
+//! driver's whole cycle (the state built, the watchdog's decision, one RK4 step) with
+//! good, missing and bad torques, and the spatial arm's step.
 
 use arm_model::scenario::Scenario;
 use arm_model::Joints;
-use plant::watchdog::{Incoming, Watchdog};
-use plant::{ArmDynamics, Simulator};
+use ipc_types::JointTorque;
+use plant::driver::{Arm, Begin, Driver, Woke};
+use plant::Simulator;
 
 use crate::counting_alloc::allocations;
 
 #[test]
 fn a_plant_cycle_allocates_nothing() {
     let s = Scenario::resolve("wrap").unwrap();
-    let mut sim = Simulator::at_rest(
-        ArmDynamics::<4>::from_scenario(&s),
-        Joints::<4>::from_column_slice(&s.arm.theta0),
-    );
-    let mut watchdog = Watchdog::<4>::new(s.arm.torque_limit_nm, s.arm.brake_damping_nms);
-    let good = [20.0, -10.0, 5.0, 1.0];
-    let nan = [f64::NAN, 0.0, 0.0, 0.0];
+    let mut driver = Driver::new(Arm::<4, _>::planar(&s), true, 0);
+    driver.start(20);
+    let torque = |k: u64, tau: [f64; 4]| {
+        let mut t = JointTorque { seq: k, links: 4, ..Default::default() };
+        t.tau[..4].copy_from_slice(&tau);
+        t
+    };
     let before = allocations();
     for k in 0..1000 {
-        let incoming = match k % 5 {
-            0 => Incoming::Missing,
-            1 => Incoming::Torque(&nan),
-            _ => Incoming::Torque(&good),
+        let woke = Woke {
+            k,
+            woke_ns: k * 1_000_000,
+            due_ns: k * 1_000_000,
+            command: None,
+            parent_gone: false,
+            silent_ns: None,
         };
-        let d = watchdog.decide(incoming, &sim.qd);
-        sim.step(&d.tau, 1e-3);
+        assert_eq!(driver.begin(&woke), Begin::Publish);
+        let t = match k % 5 {
+            0 => None,
+            1 => Some(torque(k, [f64::NAN, 0.0, 0.0, 0.0])),
+            _ => Some(torque(k, [20.0, -10.0, 5.0, 1.0])),
+        };
+        driver.end(k, t.as_ref(), k * 1_000_000 + 500_000).unwrap();
     }
     assert_eq!(allocations() - before, 0, "the plant's cycle allocated");
-    assert!(sim.qd.norm() > 0.0, "the arm moved");
+    assert!(driver.state().qd[..4].iter().any(|w| *w != 0.0), "the arm moved");
 }
 
 /// The spatial arm's step (docs/architecture.md, "Spatial arms"): RK4 over the Panda's
