@@ -140,6 +140,22 @@ impl<const N: usize, A: Dynamics<N>> Driver<N, A> {
         self.period_ns
     }
 
+    /// The arm as simulated: its state before the cycle's step.
+    pub fn sim(&self) -> &Simulator<N, A> {
+        &self.sim
+    }
+
+    /// The torque the watchdog let through in the last cycle (the driver's gravity
+    /// compensation excluded).
+    pub fn applied(&self) -> &Joints<N> {
+        &self.applied
+    }
+
+    /// The watchdog: its safe stop and the faults it has seen.
+    pub fn watchdog(&self) -> &Watchdog<N> {
+        &self.watchdog
+    }
+
     /// The state to publish: the ready announcement before the start, then this
     /// cycle's; mutable so the binary can stamp it (and a fault test spoil it).
     pub fn state(&mut self) -> &mut JointState {

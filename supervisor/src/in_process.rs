@@ -17,8 +17,11 @@ use arm_model::spatial::SpatialArm;
 use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::{with_links, Joints};
 use controller::{braking_torque, ConfigurationController};
+use ipc_types::JointTorque;
+use plant::driver::{Arm, Driver, Woke};
 use plant::watchdog::{Incoming, Watchdog};
-use plant::{ArmDynamics, Dynamics, Simulator, SpatialDynamics};
+use plant::Dynamics;
+use transport::convert::to_wire;
 
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
@@ -58,13 +61,9 @@ fn run_n<const N: usize>(
     live: Option<LiveFeed>,
 ) -> Result<(Outcome, Recorded), RunError> {
     let mut parts = Parts {
-        sim: Simulator::at_rest(
-            ArmDynamics::<N>::from_scenario(scenario),
-            Joints::<N>::from_column_slice(&scenario.arm.theta0),
-        ),
+        driver: driver(Arm::<N, _>::planar(scenario), &scenario.safety),
         control: CycleControl::<N>::new(scenario),
         monitor: SafetyMonitor::of_scenario(scenario),
-        compensate_gravity: false,
         period_s: scenario.period_s,
         planned: scenario.cycles(),
     };
@@ -95,13 +94,10 @@ fn run_spatial_n<const N: usize>(
     live: Option<LiveFeed>,
 ) -> Result<(Outcome, Recorded), RunError> {
     let joints = || RunError::Joints(s.joints());
-    let friction: [f64; N] = s.arm.friction_nms.clone().try_into().map_err(|_| joints())?;
-    let dynamics = SpatialDynamics::<N>::from_urdf(&s.model, friction, s.gravity()).ok_or_else(joints)?;
     let mut parts = Parts {
-        sim: Simulator::at_rest(dynamics, s.theta0::<N>()),
+        driver: driver(Arm::<N, _>::spatial(s).map_err(|_| joints())?, &s.safety),
         control: CycleControl::<N, 3, SpatialArm<N>>::spatial(s).ok_or_else(joints)?,
         monitor: SafetyMonitor::of_spatial(s).ok_or_else(joints)?,
-        compensate_gravity: s.arm.gravity_compensation,
         period_s: s.period_s,
         planned: s.cycles(),
     };
@@ -137,22 +133,29 @@ fn outcome(name: &str, redundancy: usize, planned: u64, abort: Option<(AbortReas
     }
 }
 
-/// What the in-process loop drives, for either kind of arm: the plant's simulator, the
-/// controller's law behind the plant's guard, the supervisor's safety monitor.
+/// What the in-process loop drives, for either kind of arm: the plant's driver cycle
+/// (the plant process's own), the controller's law, the supervisor's safety monitor.
 struct Parts<const N: usize, const D: usize, K, A> {
-    sim: Simulator<N, A>,
+    driver: Driver<N, A>,
     control: CycleControl<N, D, K>,
     monitor: SafetyMonitor<N, D, K>,
-    /// The driver adds G(q) to each torque it applies (spatial arms in gravity).
-    compensate_gravity: bool,
     period_s: f64,
     planned: u64,
 }
 
+/// The plant's driver of `arm` in lockstep, started with the scenario's tolerance as a
+/// start command gives it to the plant process.
+fn driver<const N: usize, A: Dynamics<N>>(arm: Arm<N, A>, safety: &Safety) -> Driver<N, A> {
+    let mut driver = Driver::new(arm, false, 0);
+    driver.start(tolerance(safety));
+    driver
+}
+
 /// The in-process loop, one for every arm: each cycle the state is observed (active
-/// set, clearance, c > r), the torque decided (the law, or the brake after an abort)
-/// and guarded as the plant guards it, the row recorded, the arm stepped; until the
-/// run is over. Returns why and when the task was aborted, if it was.
+/// set, clearance, c > r), the command decided (the law, or the brake after an abort)
+/// and handed to the plant's own driver cycle (`plant::driver`: its guard, its
+/// watchdog, its step), the row recorded; until the run is over. Returns why and when
+/// the task was aborted, if it was.
 fn cycles<const N: usize, const D: usize, K: Kinematics<D, N>, A: Dynamics<N>>(
     p: &mut Parts<N, D, K, A>,
     obstacles_at: impl Fn(f64, &mut ObstacleList<D>),
@@ -164,11 +167,15 @@ fn cycles<const N: usize, const D: usize, K: Kinematics<D, N>, A: Dynamics<N>>(
     let mut k: u64 = 0;
     loop {
         let t = k as f64 * p.period_s;
-        if run_is_over(k, p.planned, t, abort.as_ref().map(|a| a.1), p.sim.qd.amax()) {
+        let (q, qd) = (p.driver.sim().q, p.driver.sim().qd);
+        if run_is_over(k, p.planned, t, abort.as_ref().map(|a| a.1), qd.amax()) {
             break;
         }
+        // No clock and no peer: the cycle's facts are its number alone.
+        let woke = Woke { k, woke_ns: 0, due_ns: 0, command: None, parent_gone: false, silent_ns: None };
+        let _ = p.driver.begin(&woke);
         obstacles_at(t, &mut obstacles);
-        let seen = p.monitor.observe(t, &p.sim.q, &p.sim.qd, &obstacles);
+        let seen = p.monitor.observe(t, &q, &qd, &obstacles);
         let tracking_was = abort.is_none();
         if let (None, Some(signal)) = (&abort, interrupt.raised()) {
             abort = Some((AbortReason::Interrupted(signal), t));
@@ -176,21 +183,28 @@ fn cycles<const N: usize, const D: usize, K: Kinematics<D, N>, A: Dynamics<N>>(
         if seen.over_redundancy && abort.is_none() {
             abort = Some((p.monitor.too_many(), t));
         }
-        let tau = p.control.torque(abort.is_none(), t, &p.sim.q, &p.sim.qd, &obstacles);
+        let (command, braking) = p.control.command(abort.is_none(), t, &q, &qd, &obstacles);
+        let torque = JointTorque {
+            seq: k,
+            tau: to_wire(&command),
+            links: N as u32,
+            braking: u32::from(braking),
+            ..Default::default()
+        };
+        let stepped = p.driver.end(k, Some(&torque), 0);
         // A lockstep supervisor reads the plant's stop from the next state and marks
         // this cycle, whose brake it applied, as not tracking: so does this loop.
         if abort.is_none() {
-            abort = p.control.safe_stop().map(|why| (why, t));
+            abort = plant_stop(p.driver.watchdog()).map(|why| (why, t));
         }
         let tracking = abort.is_none();
         if let (Some((why, at)), true) = (&abort, tracking_was) {
             recorder.command(*at, Level::Warning, &format!("abort: {why}"));
         }
-        let (q, qd) = (p.sim.q, p.sim.qd);
+        let tau = *p.driver.applied();
         let row = Row { t, q, qd, tau, seen, tracking, latency: None, obstacles: obstacles.clone() };
         recorder.push(&row);
-        let driven = p.sim.driven(&tau, p.compensate_gravity);
-        if p.sim.try_step(&driven, p.period_s).is_err() {
+        if stepped.is_err() {
             // The arm cannot be simulated on: the run ends here, named.
             abort.get_or_insert((
                 AbortReason::DriverSafeStop { peer: "plant", cause: "its dynamics failed" },
@@ -201,6 +215,17 @@ fn cycles<const N: usize, const D: usize, K: Kinematics<D, N>, A: Dynamics<N>>(
         k += 1;
     }
     abort
+}
+
+/// Why the plant's watchdog has made a safe stop, if it has: the torques it rejected,
+/// as a lockstep supervisor reads them from the plant's state.
+fn plant_stop<const N: usize>(watchdog: &Watchdog<N>) -> Option<AbortReason> {
+    watchdog.is_safe_stopped().then(|| {
+        rejected_torques("plant", watchdog.faults).unwrap_or(AbortReason::DriverSafeStop {
+            peer: "plant",
+            cause: "its watchdog stopped the arm",
+        })
+    })
 }
 
 /// The torque of a cycle as the in-process loop takes it: the adaptive law while the
@@ -259,23 +284,25 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> CycleControl<N, D, K> 
         qd: &Joints<N>,
         obstacles: &ObstacleList<D>,
     ) -> Joints<N> {
-        // As the controller process decides: c > r brakes in the cycle it is seen.
-        let law = tracking.then(|| self.ctl.step(t, q, qd, obstacles)).filter(|out| !out.over_redundancy());
-        let command = match law {
-            Some(out) => out.tau,
-            None => braking_torque(qd, self.brake_damping_nms),
-        };
+        let (command, _) = self.command(tracking, t, q, qd, obstacles);
         self.guard.decide(Incoming::Torque(command.as_slice()), qd).tau
     }
 
-    /// Why the guard has made a safe stop, if it has: the torques it rejected (the
-    /// plant process's watchdog, whose stop a lockstep supervisor reads from the state).
-    pub fn safe_stop(&self) -> Option<AbortReason> {
-        self.guard.is_safe_stopped().then(|| {
-            rejected_torques("plant", self.guard.faults).unwrap_or(AbortReason::DriverSafeStop {
-                peer: "plant",
-                cause: "its watchdog stopped the arm",
-            })
-        })
+    /// The command before the plant's guard: the law's torque while `tracking`, else the
+    /// brake; and whether it is the brake.
+    pub fn command(
+        &mut self,
+        tracking: bool,
+        t: f64,
+        q: &Joints<N>,
+        qd: &Joints<N>,
+        obstacles: &ObstacleList<D>,
+    ) -> (Joints<N>, bool) {
+        // As the controller process decides: c > r brakes in the cycle it is seen.
+        let law = tracking.then(|| self.ctl.step(t, q, qd, obstacles)).filter(|out| !out.over_redundancy());
+        match law {
+            Some(out) => (out.tau, false),
+            None => (braking_torque(qd, self.brake_damping_nms), true),
+        }
     }
 }
