@@ -1,6 +1,6 @@
-//! The controller's cycle around its step allocates nothing: a counting global allocator
-//! watches the obstacle feed. (The step itself is watched on the benchmarked cases, in
-//! `benches/tests/no_allocation.rs`.)
+//! The controller's cycle allocates nothing: a counting global allocator watches the
+//! obstacle feed and the whole cycle of `controller::cycle::Controlling`. (The step on
+//! the benchmarked cases is watched in `benches/tests/no_allocation.rs`.)
 
 use arm_model::nalgebra::Vector3;
 use arm_model::obstacle::Obstacle;
@@ -45,4 +45,36 @@ fn cycle_allocations<const D: usize>(obstacles: &[Obstacle<D>]) -> usize {
         assert!(feed.newest_at(k as f64 * 1e-3, &mut list));
     }
     allocations() - before
+}
+
+/// The controller's whole cycle as its loop runs it, the law included: a set off the
+/// wire, the state answered with the law's torque, the status that says so.
+#[test]
+fn a_whole_controller_cycle_allocates_nothing() {
+    use arm_model::scenario::Scenario;
+    use controller::cycle::Controlling;
+    use ipc_types::{DriverStatus, JointState};
+    let s = Scenario::resolve("wrap").unwrap();
+    let ctl = controller::ConfigurationController::<4>::from_scenario(&s);
+    let mut c = Controlling::new(ctl, s.period_s, s.arm.brake_damping_nms, s.arm.torque_limit_nm, true, 0);
+    let mut list = ObstacleList::<2>::new();
+    let mut state = JointState { links: 4, status: DriverStatus::Running.wire(), ..Default::default() };
+    state.q[..4].copy_from_slice(&s.arm.theta0);
+    let mut cycle = |k: u64| {
+        let t = k as f64 * s.period_s;
+        s.obstacles_at(t, &mut list);
+        c.obstacle_set(&transport::convert::set_to_wire(k, t, &list));
+        (state.seq, state.sim_time_s) = (k, t);
+        let torque = c.answer(&state, None, 0, None).expect("its set came");
+        c.answered(&state, true, &torque);
+    };
+    // The first cycles make the feed's slots; the next thousand must find them made.
+    for k in 0..controller::obstacle_feed::FEED_DEPTH as u64 {
+        cycle(k);
+    }
+    let before = allocations();
+    for k in 0..1000 {
+        cycle(controller::obstacle_feed::FEED_DEPTH as u64 + k);
+    }
+    assert_eq!(allocations() - before, 0, "the controller's cycle allocated");
 }

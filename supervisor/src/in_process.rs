@@ -221,10 +221,8 @@ fn cycles<const N: usize, const D: usize, K: Kinematics<D, N>, A: Dynamics<N>>(
 /// as a lockstep supervisor reads them from the plant's state.
 fn plant_stop<const N: usize>(watchdog: &Watchdog<N>) -> Option<AbortReason> {
     watchdog.is_safe_stopped().then(|| {
-        rejected_torques("plant", watchdog.faults).unwrap_or(AbortReason::DriverSafeStop {
-            peer: "plant",
-            cause: "its watchdog stopped the arm",
-        })
+        rejected_torques("plant", watchdog.faults)
+            .unwrap_or(AbortReason::DriverSafeStop { peer: "plant", cause: "its watchdog stopped the arm" })
     })
 }
 
