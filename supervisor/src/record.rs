@@ -1,7 +1,8 @@
-//! The record of a run: one fixed-size row per cycle, streamed to `trajectory.csv` as
-//! the run goes and folded into the summary's [`RunStats`], and the rule that says
-//! when a run is over. The in-process loop and the three-process supervisor both
-//! record through [`Recorder`], so their trajectories are comparable bit for bit.
+//! The record of a run: one fixed-size row per cycle (`trajectory.rs`), streamed to
+//! `trajectory.csv` and `run.mcap` as the run goes and folded into the summary's
+//! [`RunStats`]. The in-process loop and the three-process supervisor both record
+//! through [`Recorder`], for either kind of arm, so their trajectories are comparable
+//! bit for bit.
 //!
 //! Memory does not grow with duration: a row is formatted into one reused line and
 //! appended to a fixed-size buffer, which is flushed to the file at least every
