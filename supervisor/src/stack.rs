@@ -24,6 +24,7 @@ use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::with_links;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use ipc_types::{
     contract, qos, service, CommandKind, ControllerStatus, DriverStatus, Heartbeat, JointState, JointTorque,
@@ -412,38 +413,7 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>>(
 
     let realtime = opts.mode == CycleMode::Realtime;
     let cores = opts.cores.or(realtime.then_some([0, 1]));
-    let child = |core: Option<usize>, priority: i32| ProcessArgs {
-        run: domain.run_id().to_string(),
-        scenario: opts.scenario_file.clone(),
-        mode: opts.mode,
-        wait: opts.wait,
-        core,
-        fifo: realtime.then_some(priority),
-        mlock: realtime,
-    };
-    let plant_args = child(cores.map(|c| c[0]), PLANT_PRIORITY);
-    let controller_args = child(cores.map(|c| c[1]), CONTROLLER_PRIORITY);
-    let bin_dir = match &opts.bin_dir {
-        Some(d) => d.clone(),
-        None => std::env::current_exe()
-            .ok()
-            .and_then(|p| p.parent().map(Path::to_path_buf))
-            .unwrap_or_else(|| PathBuf::from(".")),
-    };
-    let mut notes = Vec::new();
-    let (mut plant, driver_name, driver_timeout) = match opts.driver {
-        Driver::Sim => (Some(Peer::spawn("plant", &bin_dir, &plant_args, domain)?), "plant", READY_TIMEOUT),
-        Driver::External { timeout } => {
-            note!(
-                "supervisor: waiting {timeout:?} for a driver on run {} (start it with --run {} --scenario {})",
-                domain.run_id(),
-                domain.run_id(),
-                opts.scenario_file.display()
-            );
-            (None, "driver", timeout)
-        }
-    };
-    let mut controller = Peer::spawn("controller", &bin_dir, &controller_args, domain)?;
+    let mut peers = Peers::spawn(opts, cores, domain)?;
     let mut commands = Commands {
         out: ports::publisher_on(&command_topic, service::COMMAND)?,
         wake_driver: ports::notifier_on(&driver_wake, service::DRIVER_WAKE)?,
@@ -458,67 +428,9 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>>(
     let mut heartbeats =
         Heartbeats { out: ports::publisher_on(&heartbeat_topic, service::HEARTBEAT)?, seq: 0, next_ns: 0 };
 
-    // Both up: the driver announces its initial state, the controller its readiness.
-    let (mut plant_rt, mut controller_rt) = (None, None);
-    let until = now_ns() + READY_TIMEOUT.as_nanos() as u64;
-    let driver_until = now_ns() + driver_timeout.as_nanos() as u64;
-    while plant_rt.is_none() || controller_rt.is_none() {
-        while let Some(s) = state_in.receive().map_err(ipc("reading the joint state"))? {
-            if s.driver_status() == Some(DriverStatus::Ready) {
-                if s.links as usize != N {
-                    return Err(StackError::NotReady {
-                        name: driver_name,
-                        detail: format!("it drives {} joints; the scenario's arm has {N}", s.links),
-                    });
-                }
-                plant_rt = Some(s.rt_granted);
-            }
-        }
-        while let Some(s) = status_in.receive().map_err(ipc("reading controller status"))? {
-            if s.ready == 1 {
-                controller_rt = Some(s.rt_granted);
-            }
-        }
-        for (peer, up) in
-            [(plant.as_mut(), plant_rt.is_some()), (Some(&mut controller), controller_rt.is_some())]
-        {
-            let Some(peer) = peer else { continue };
-            let name = peer.name;
-            if let Some(how) = peer.exited() {
-                return Err(StackError::NotReady { name, detail: how.to_string() });
-            }
-            if !up && now_ns() > until {
-                return Err(StackError::NotReady {
-                    name,
-                    detail: format!("no word within {READY_TIMEOUT:?}"),
-                });
-            }
-        }
-        if plant.is_none() && plant_rt.is_none() && now_ns() > driver_until {
-            return Err(StackError::NotReady {
-                name: "driver",
-                detail: format!(
-                    "no driver published a ready state on run {} within {driver_timeout:?}; see docs/driver-guide.md",
-                    domain.run_id()
-                ),
-            });
-        }
-        // Lockstep: the run starts this much after the later of the two is up.
-        std::thread::sleep(if realtime { Duration::from_millis(1) } else { Duration::from_micros(100) });
-    }
-    let rt_note = |name: &str, pid: u32, req: &RtRequest, granted: u32| {
-        format!("{name} (pid {pid}): {}", rt::describe(req, granted))
-    };
-    match &plant {
-        Some(p) => notes.push(rt_note("plant", p.pid(), &plant_args.rt_request(), plant_rt.unwrap_or(0))),
-        None => notes.push(format!("driver: external, {}", rt::describe_granted(plant_rt.unwrap_or(0)))),
-    }
-    notes.push(rt_note(
-        "controller",
-        controller.pid(),
-        &controller_args.rt_request(),
-        controller_rt.unwrap_or(0),
-    ));
+    let mut notes = peers.await_ready(N, &state_in, &status_in, realtime, domain)?;
+    let Peers { plant, controller, driver_name, .. } = &mut peers;
+    let driver_name = *driver_name;
 
     // The obstacle sets run ahead of the plant: far in lockstep (the controller waits
     // for the exact set of each cycle), a cycle or two in realtime (it extrapolates).
@@ -527,8 +439,8 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>>(
     let mut sup = supervision(facts, now_ns())?;
     sets.publish_until(window, &mut sup, &commands.wake_controller)?;
     heartbeats.tick(now_ns())?;
-    let peers = plant.iter().chain([&controller]).map(|p| (p.name, p.pid()));
-    let cpu_window = CpuWindow::start(peers.collect::<Vec<_>>());
+    let pids = plant.iter().chain([&*controller]).map(|p| (p.name, p.pid()));
+    let cpu_window = CpuWindow::start(pids.collect::<Vec<_>>());
     // Realtime: the host is watched on the pinned cores, to judge a stop on evidence.
     let host_watch = realtime.then(|| {
         let cores = cores.map_or([None, None], |c| [Some(c[0]), Some(c[1])]);
@@ -661,7 +573,7 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>>(
         Some((AbortReason::TorqueTimeout(t), _)) if !t.host_kept_it_off() => Some("controller"),
         _ => None,
     };
-    let grace = |name: &str| if hung == Some(name) { Duration::ZERO } else { Duration::from_secs(2) };
+
     let (deadline_misses, overruns, timeliness) = (sup.deadline_misses(), sup.overruns(), sup.timeliness());
     let obstacle_input = plan.input_ids.is_some().then(|| sup.input_stats().clone());
     let outcome = Outcome {
@@ -690,9 +602,152 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>>(
         Some(s) => summary_out.send_copy(s).map(|_| ()).map_err(ipc("publishing the summary"))?,
         None => notes.push("the summary did not fit a RunSummary sample: not published".into()),
     }
-    if let Some(p) = plant.as_mut() {
-        p.finish(grace(p.name));
-    }
-    controller.finish(grace(controller.name));
+    peers.finish(hung);
     Ok(StackRun { outcome, recorded: recorder, latency, cpu, notes })
+}
+
+/// The run's two peers as the supervisor spawned them (the plant: unless an external
+/// driver is awaited), with the real-time settings they were asked for.
+struct Peers {
+    plant: Option<Peer>,
+    controller: Peer,
+    /// How the supervision names the driver: `plant` or `driver` (external).
+    driver_name: &'static str,
+    /// How long the driver has to announce itself.
+    driver_timeout: Duration,
+    plant_args: ProcessArgs,
+    controller_args: ProcessArgs,
+}
+
+impl Peers {
+    /// Spawns the plant (unless the driver is external) and the controller, found in
+    /// `opts.bin_dir` or beside this executable; realtime peers pinned to `cores`.
+    fn spawn(
+        opts: &StackOptions,
+        cores: Option<[usize; 2]>,
+        domain: &RunDomain,
+    ) -> Result<Peers, StackError> {
+        let realtime = opts.mode == CycleMode::Realtime;
+        let child = |core: Option<usize>, priority: i32| ProcessArgs {
+            run: domain.run_id().to_string(),
+            scenario: opts.scenario_file.clone(),
+            mode: opts.mode,
+            wait: opts.wait,
+            core,
+            fifo: realtime.then_some(priority),
+            mlock: realtime,
+        };
+        let plant_args = child(cores.map(|c| c[0]), PLANT_PRIORITY);
+        let controller_args = child(cores.map(|c| c[1]), CONTROLLER_PRIORITY);
+        let bin_dir = match &opts.bin_dir {
+            Some(d) => d.clone(),
+            None => std::env::current_exe()
+                .ok()
+                .and_then(|p| p.parent().map(Path::to_path_buf))
+                .unwrap_or_else(|| PathBuf::from(".")),
+        };
+        let (plant, driver_name, driver_timeout) = match opts.driver {
+            Driver::Sim => {
+                (Some(Peer::spawn("plant", &bin_dir, &plant_args, domain)?), "plant", READY_TIMEOUT)
+            }
+            Driver::External { timeout } => {
+                note!(
+                    "supervisor: waiting {timeout:?} for a driver on run {} (start it with --run {} --scenario {})",
+                    domain.run_id(),
+                    domain.run_id(),
+                    opts.scenario_file.display()
+                );
+                (None, "driver", timeout)
+            }
+        };
+        let controller = Peer::spawn("controller", &bin_dir, &controller_args, domain)?;
+        Ok(Peers { plant, controller, driver_name, driver_timeout, plant_args, controller_args })
+    }
+
+    /// Waits until both are up: the driver announces its initial state (of an arm of
+    /// `links` joints), the controller its readiness. Returns what each was granted, as
+    /// notes.
+    fn await_ready(
+        &mut self,
+        links: usize,
+        state_in: &Subscriber<ipc::Service, JointState, ()>,
+        status_in: &Subscriber<ipc::Service, ControllerStatus, ()>,
+        realtime: bool,
+        domain: &RunDomain,
+    ) -> Result<Vec<String>, StackError> {
+        let (mut plant_rt, mut controller_rt) = (None, None);
+        let until = now_ns() + READY_TIMEOUT.as_nanos() as u64;
+        let driver_until = now_ns() + self.driver_timeout.as_nanos() as u64;
+        while plant_rt.is_none() || controller_rt.is_none() {
+            while let Some(s) = state_in.receive().map_err(ipc("reading the joint state"))? {
+                if s.driver_status() == Some(DriverStatus::Ready) {
+                    if s.links as usize != links {
+                        return Err(StackError::NotReady {
+                            name: self.driver_name,
+                            detail: format!("it drives {} joints; the scenario's arm has {links}", s.links),
+                        });
+                    }
+                    plant_rt = Some(s.rt_granted);
+                }
+            }
+            while let Some(s) = status_in.receive().map_err(ipc("reading controller status"))? {
+                if s.ready == 1 {
+                    controller_rt = Some(s.rt_granted);
+                }
+            }
+            for (peer, up) in [
+                (self.plant.as_mut(), plant_rt.is_some()),
+                (Some(&mut self.controller), controller_rt.is_some()),
+            ] {
+                let Some(peer) = peer else { continue };
+                let name = peer.name;
+                if let Some(how) = peer.exited() {
+                    return Err(StackError::NotReady { name, detail: how.to_string() });
+                }
+                if !up && now_ns() > until {
+                    return Err(StackError::NotReady {
+                        name,
+                        detail: format!("no word within {READY_TIMEOUT:?}"),
+                    });
+                }
+            }
+            if self.plant.is_none() && plant_rt.is_none() && now_ns() > driver_until {
+                let timeout = self.driver_timeout;
+                return Err(StackError::NotReady {
+                    name: "driver",
+                    detail: format!(
+                        "no driver published a ready state on run {} within {timeout:?}; see docs/driver-guide.md",
+                        domain.run_id()
+                    ),
+                });
+            }
+            // Lockstep: the run starts this much after the later of the two is up.
+            std::thread::sleep(if realtime { Duration::from_millis(1) } else { Duration::from_micros(100) });
+        }
+        let rt_note = |name: &str, pid: u32, req: &RtRequest, granted: u32| {
+            format!("{name} (pid {pid}): {}", rt::describe(req, granted))
+        };
+        let mut notes = vec![match &self.plant {
+            Some(p) => rt_note("plant", p.pid(), &self.plant_args.rt_request(), plant_rt.unwrap_or(0)),
+            None => format!("driver: external, {}", rt::describe_granted(plant_rt.unwrap_or(0))),
+        }];
+        let controller = &self.controller;
+        notes.push(rt_note(
+            "controller",
+            controller.pid(),
+            &self.controller_args.rt_request(),
+            controller_rt.unwrap_or(0),
+        ));
+        Ok(notes)
+    }
+
+    /// Gives each peer time to leave after the stop command, but the `hung` one,
+    /// which will not hear it: it is killed at once.
+    fn finish(&mut self, hung: Option<&str>) {
+        let grace = |name: &str| if hung == Some(name) { Duration::ZERO } else { Duration::from_secs(2) };
+        if let Some(p) = self.plant.as_mut() {
+            p.finish(grace(p.name));
+        }
+        self.controller.finish(grace(self.controller.name));
+    }
 }
