@@ -18,7 +18,7 @@ use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::{with_links, Joints};
 use controller::{braking_torque, ConfigurationController};
 use ipc_types::JointTorque;
-use plant::driver::{Arm, Driver, Woke};
+use plant::driver::{Arm, Begin, Driver, Woke};
 use plant::watchdog::{Incoming, Watchdog};
 use plant::Dynamics;
 use transport::convert::to_wire;
@@ -171,9 +171,11 @@ fn cycles<const N: usize, const D: usize, K: Kinematics<D, N>, A: Dynamics<N>>(
         if run_is_over(k, p.planned, t, abort.as_ref().map(|a| a.1), qd.amax()) {
             break;
         }
-        // No clock and no peer: the cycle's facts are its number alone.
+        // No clock and no peer: the cycle's facts are its number alone, so it always
+        // goes on (no command stops it, no orphan rule applies).
         let woke = Woke { k, woke_ns: 0, due_ns: 0, command: None, parent_gone: false, silent_ns: None };
-        let _ = p.driver.begin(&woke);
+        let begun = p.driver.begin(&woke);
+        debug_assert_eq!(begun, Begin::Publish);
         obstacles_at(t, &mut obstacles);
         let seen = p.monitor.observe(t, &q, &qd, &obstacles);
         let tracking_was = abort.is_none();

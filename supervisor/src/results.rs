@@ -468,18 +468,22 @@ pub fn rebuild_summary(dir: &Path) -> Result<Rebuilt, RebuildError> {
     // run's own scenario, as its supervisor saw them; a copy that cannot be read leaves
     // them out, not the rest.
     let copy = dir.join(SCENARIO_TOML);
-    let mut arm = None;
-    let constraints = if is_spatial(&copy.to_string_lossy()) {
-        SpatialScenario::load(&copy).ok().and_then(|s| {
-            arm = Some(ArmModel::of(&s));
-            with_links!(s.joints(), N => SafetyMonitor::<N, 3, SpatialArm<N>>::of_spatial(&s)
-                .map(|monitor| constraint_stats_of_csv(monitor, dir)))
-            .flatten()
-        })
+    let (arm, constraints) = if is_spatial(&copy.to_string_lossy()) {
+        match SpatialScenario::load(&copy) {
+            Ok(s) => {
+                let constraints =
+                    with_links!(s.joints(), N => SafetyMonitor::<N, 3, SpatialArm<N>>::of_spatial(&s)
+                    .map(|monitor| constraint_stats_of_csv(monitor, dir)))
+                    .flatten();
+                (Some(ArmModel::of(&s)), constraints)
+            }
+            Err(_) => (None, None),
+        }
     } else {
-        Scenario::load(&copy).ok().and_then(|s| {
+        let constraints = Scenario::load(&copy).ok().and_then(|s| {
             with_links!(s.links(), N => constraint_stats_of_csv(SafetyMonitor::<N>::of_scenario(&s), dir))
-        })
+        });
+        (None, constraints)
     };
     if let Some(constraints) = constraints {
         stats.constraints = constraints?;
