@@ -267,8 +267,8 @@ pub fn iceoryx2_leader(
     let node = domain.node("floor-leader")?;
     let (out, back, wake_peer, woken) = retrying(|| {
         Ok((
-            ports::publisher::<JointState>(&node, domain, service::JOINT_STATE)?,
-            ports::subscriber::<JointTorque>(&node, domain, service::JOINT_TORQUE, 4)?,
+            ports::publisher(&node, domain, service::JOINT_STATE)?,
+            ports::subscriber(&node, domain, service::JOINT_TORQUE)?,
             ports::notifier(&node, domain, service::CONTROLLER_WAKE)?,
             ports::listener(&node, domain, service::DRIVER_WAKE)?,
         ))
@@ -315,8 +315,8 @@ pub fn iceoryx2_follower(domain: &RunDomain, waiting: Waiting) -> anyhow::Result
     let node = domain.node("floor-follower")?;
     let (states, out, wake_peer, woken) = retrying(|| {
         Ok((
-            ports::subscriber::<JointState>(&node, domain, service::JOINT_STATE, 1)?,
-            ports::publisher::<JointTorque>(&node, domain, service::JOINT_TORQUE)?,
+            ports::subscriber(&node, domain, service::JOINT_STATE)?,
+            ports::publisher(&node, domain, service::JOINT_TORQUE)?,
             ports::notifier(&node, domain, service::DRIVER_WAKE)?,
             ports::listener(&node, domain, service::CONTROLLER_WAKE)?,
         ))

@@ -21,11 +21,15 @@ pub mod carried {
     use ipc_types::service;
 
     /// Remote -> run: `ccs::v2::ObstacleInput`, restamped on arrival.
-    pub const IN: &[&str] = &[service::OBSTACLE_INPUT];
+    pub const IN: &[&str] = &[service::OBSTACLE_INPUT.name];
     /// Run -> remote: `ccs::JointState`, `ccs::ControllerStatus`, `ccs::RunCommand` as
     /// their bytes; the summary as its JSON text.
-    pub const OUT: &[&str] =
-        &[service::JOINT_STATE, service::CONTROLLER_STATUS, service::COMMAND, service::SUMMARY];
+    pub const OUT: &[&str] = &[
+        service::JOINT_STATE.name,
+        service::CONTROLLER_STATUS.name,
+        service::COMMAND.name,
+        service::SUMMARY.name,
+    ];
 }
 
 /// The default endpoint a bridge listens on and remote ends connect to.
@@ -84,7 +88,7 @@ mod tests {
     #[test]
     fn keys_are_the_runs_service_names() {
         assert_eq!(key("0000000000a1", "obstacle_input"), "ccs/0000000000a1/obstacle_input");
-        assert!(carried::OUT.contains(&ipc_types::service::SUMMARY));
+        assert!(carried::OUT.contains(&ipc_types::service::SUMMARY.name));
     }
 
     #[test]

@@ -14,7 +14,7 @@
 use anyhow::{bail, Context, Result};
 use bridge::{carried, key, session, DEFAULT_ENDPOINT};
 use clap::Parser;
-use ipc_types::{qos, service, ControllerStatus, JointState, ObstacleInput, RunCommand, RunSummary};
+use ipc_types::{service, ObstacleInput};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -71,16 +71,11 @@ fn main() -> Result<()> {
     let node = domain.node(NODE)?;
     // As deep as the supervisor's: a bridge starved of CPU for a few seconds (the plant
     // and controller may hold both cores) still forwards every state.
-    let states = ports::subscriber::<JointState>(&node, &domain, service::JOINT_STATE, qos::RECORD_BUFFER)?;
-    let statuses = ports::subscriber::<ControllerStatus>(
-        &node,
-        &domain,
-        service::CONTROLLER_STATUS,
-        qos::RECORD_BUFFER,
-    )?;
-    let commands = ports::subscriber::<RunCommand>(&node, &domain, service::COMMAND, qos::COMMAND_BUFFER)?;
-    let summaries = ports::subscriber::<RunSummary>(&node, &domain, service::SUMMARY, qos::SUMMARY_BUFFER)?;
-    let input_out = ports::publisher::<ObstacleInput>(&node, &domain, service::OBSTACLE_INPUT)?;
+    let states = ports::recorder(&node, &domain, service::JOINT_STATE)?;
+    let statuses = ports::recorder(&node, &domain, service::CONTROLLER_STATUS)?;
+    let commands = ports::subscriber(&node, &domain, service::COMMAND)?;
+    let summaries = ports::subscriber(&node, &domain, service::SUMMARY)?;
+    let input_out = ports::publisher(&node, &domain, service::OBSTACLE_INPUT)?;
 
     let listen = if args.listen.is_empty() && args.connect.is_empty() {
         vec![DEFAULT_ENDPOINT.to_string()]
@@ -101,12 +96,12 @@ fn main() -> Result<()> {
             .map_err(zerr)
     };
     let (state_out, status_out, command_out) = (
-        per_cycle(service::JOINT_STATE)?,
-        per_cycle(service::CONTROLLER_STATUS)?,
-        per_cycle(service::COMMAND)?,
+        per_cycle(service::JOINT_STATE.name)?,
+        per_cycle(service::CONTROLLER_STATUS.name)?,
+        per_cycle(service::COMMAND.name)?,
     );
     let summary_out = z
-        .declare_publisher(key(&args.run, service::SUMMARY))
+        .declare_publisher(key(&args.run, service::SUMMARY.name))
         .congestion_control(CongestionControl::Block)
         .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
         .wait()

@@ -174,7 +174,7 @@ fn a_message_of_the_wrong_size_is_refused_and_counted() {
     let bridge = Running::spawn(Path::new(BRIDGE), &["--run", &run, "--listen", &endpoint]);
     let z = bridge::session(&[], &[endpoint]).unwrap();
     assert!(bridge::wait_for_peer(&z, bridge::CONNECT_TIMEOUT));
-    let key = bridge::key(&run, ipc_types::service::OBSTACLE_INPUT);
+    let key = bridge::key(&run, ipc_types::service::OBSTACLE_INPUT.name);
     // The bridge's subscriber may be declared a moment after the session is up.
     let until = Instant::now() + Duration::from_secs(5);
     while Instant::now() < until {

@@ -104,10 +104,10 @@ impl Ports {
     fn open(domain: &RunDomain) -> Result<Ports> {
         let node = domain.node("controller")?;
         Ok(Ports {
-            state_in: ports::subscriber(&node, domain, service::JOINT_STATE, 1)?,
-            obstacles_in: ports::subscriber(&node, domain, service::OBSTACLES, ports::OBSTACLE_BUFFER)?,
-            commands: ports::subscriber(&node, domain, service::COMMAND, ports::COMMAND_BUFFER)?,
-            heartbeat_in: ports::subscriber(&node, domain, service::HEARTBEAT, ports::HEARTBEAT_BUFFER)?,
+            state_in: ports::subscriber(&node, domain, service::JOINT_STATE)?,
+            obstacles_in: ports::subscriber(&node, domain, service::OBSTACLES)?,
+            commands: ports::subscriber(&node, domain, service::COMMAND)?,
+            heartbeat_in: ports::subscriber(&node, domain, service::HEARTBEAT)?,
             torque_out: ports::publisher(&node, domain, service::JOINT_TORQUE)?,
             status_out: ports::publisher(&node, domain, service::CONTROLLER_STATUS)?,
             wake_driver: ports::notifier(&node, domain, service::DRIVER_WAKE)?,

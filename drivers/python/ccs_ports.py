@@ -29,30 +29,37 @@ def node(run, name):
 
 
 def topic(node, run, name, payload):
-    """The topic `name` of the run, with the QoS of ipc_types::qos, so either side may
+    """The topic `name` of the run, with its QoS in ccs_wire.TOPICS, so either side may
     create it."""
-    qos = w.topic_qos(name)
+    t = w.topic_qos(name)
     return (
         node.service_builder(iox2.ServiceName.new(w.service_name(run, name)))
         .publish_subscribe(payload)
-        .history_size(0)
-        .subscriber_max_buffer_size(qos["max_buffer"])
+        .history_size(t.history)
+        .subscriber_max_buffer_size(t.buffer)
         .subscriber_max_borrowed_samples(2)
         .enable_safe_overflow(True)
-        .max_publishers(qos["max_publishers"])
-        .max_subscribers(qos["max_subscribers"])
-        .max_nodes(qos["max_nodes"])
+        .max_publishers(t.publishers)
+        .max_subscribers(t.subscribers)
+        .max_nodes(t.nodes)
         .open_or_create()
     )
 
 
+def subscriber(service, name):
+    """The cycle's reader of topic `name` on its `service`: it keeps the newest
+    ccs_wire.TOPICS[name].depth samples."""
+    return service.subscriber_builder().buffer_size(w.topic_qos(name).depth).create()
+
+
 def event(node, run, name):
+    e = w.EVENTS[name]
     return (
         node.service_builder(iox2.ServiceName.new(w.service_name(run, name)))
         .event()
-        .max_notifiers(w.EVENT_MAX_NOTIFIERS)
-        .max_listeners(w.EVENT_MAX_LISTENERS)
-        .max_nodes(w.EVENT_MAX_NODES)
+        .max_notifiers(e.notifiers)
+        .max_listeners(e.listeners)
+        .max_nodes(e.nodes)
         .open_or_create()
     )
 

@@ -1,9 +1,10 @@
-"""The stack's wire types and service names, mirrored with ctypes.
+"""The stack's wire contract for Python: names, codes, bits, timing, topics and layouts.
 
-Mirrors the Rust crate `ipc-types` field by field. A Rust test
-(`ipc-types/tests/python_layout.rs`) runs `python3 ccs_wire.py --layout` and compares
-every size, alignment and field offset, every code, fault bit, timing constant and QoS
-with the Rust values, so drift fails CI.
+GENERATED from the Rust crate `ipc-types` by
+    cargo run -p ipc-types --bin write-ccs-wire
+Do not edit: ipc-types/tests/python_mirror.rs fails when this file is not what that
+command writes, and checks every layout below with ctypes against the Rust one. What each
+item means is documented on its Rust original (ipc-types/src) and in docs/driver-guide.md.
 Standard library only: importable without iceoryx2.
 """
 
@@ -11,61 +12,27 @@ import ctypes
 import enum
 import json
 import sys
+from typing import NamedTuple
 
+# Capacities of the fixed-size fields.
 MAX_JOINTS = 8
 MAX_OBSTACLES = 8
-# x, y, z of every obstacle field; a planar run sets z = 0.
 SPACE_DIM = 3
-# Room for summary.json in a RunSummary.
-SUMMARY_BYTES = 16 * 1024
-
-# Service names, relative to a run: "ccs/<run>/<name>" (ipc_types::service).
-JOINT_STATE = "joint_state"
-JOINT_TORQUE = "joint_torque"
-OBSTACLES = "obstacles"
-COMMAND = "command"
-CONTROLLER_STATUS = "controller_status"
-CONTROLLER_WAKE = "controller_wake"
-DRIVER_WAKE = "driver_wake"
-HEARTBEAT = "heartbeat"
-OBSTACLE_INPUT = "obstacle_input"
-SUMMARY = "summary"
-SERVICES = {
-    "JOINT_STATE": JOINT_STATE,
-    "JOINT_TORQUE": JOINT_TORQUE,
-    "OBSTACLES": OBSTACLES,
-    "COMMAND": COMMAND,
-    "CONTROLLER_STATUS": CONTROLLER_STATUS,
-    "CONTROLLER_WAKE": CONTROLLER_WAKE,
-    "DRIVER_WAKE": DRIVER_WAKE,
-    "HEARTBEAT": HEARTBEAT,
-    "OBSTACLE_INPUT": OBSTACLE_INPUT,
-    "SUMMARY": SUMMARY,
-}
-# The publish-subscribe services (the others, and joint_state and joint_torque too, are
-# also event services of the same name).
-TOPICS = [JOINT_STATE, JOINT_TORQUE, OBSTACLES, COMMAND, CONTROLLER_STATUS, HEARTBEAT, OBSTACLE_INPUT, SUMMARY]
+SUMMARY_BYTES = 16_384
+LIMITS = {"MAX_JOINTS": MAX_JOINTS, "MAX_OBSTACLES": MAX_OBSTACLES, "SPACE_DIM": SPACE_DIM, "SUMMARY_BYTES": SUMMARY_BYTES}
 
 # The contract's timing (ipc_types::contract).
 PERIOD_NS = 1_000_000
-# The run's miss tolerance when it declares none, and the loosest it may declare; a
-# driver takes the run's own from the start command (RunCommand.max_missed).
 DEFAULT_MAX_MISSED = 20
 MAX_MISSED_LIMIT = 100
 HEARTBEAT_PERIOD_NS = 10_000_000
 HEARTBEAT_TIMEOUT_NS = 100_000_000
 NO_PROGRESS_NS = 2_000_000_000
-# In lockstep the arm moves no further than the obstacle sets the supervisor published
-# ahead while it is silent: the heartbeat rule waits as long as for a stuck peer.
-LOCKSTEP_HEARTBEAT_TIMEOUT_NS = NO_PROGRESS_NS
-# In lockstep a torque may take this long before it counts as missing; a missing one is
-# then a safe stop at once (not bridged: that would make the rows depend on the host).
-# Half of NO_PROGRESS_NS, so the stop is seen before the driver is taken for hung.
-LOCKSTEP_TORQUE_TIMEOUT_NS = NO_PROGRESS_NS // 2
-# A braking arm is at rest once every joint is slower than this, rad/s, or once it has
-# braked MAX_BRAKING_S (sim time).
-AT_REST_RAD_S = 1e-3
+LOCKSTEP_HEARTBEAT_TIMEOUT_NS = 2_000_000_000
+LOCKSTEP_TORQUE_TIMEOUT_NS = 1_000_000_000
+AT_REST_RAD_S = 0.001
 MAX_BRAKING_S = 10.0
+MAX_JOINT_ABS = 1e9
 CONTRACT = {
     "PERIOD_NS": PERIOD_NS,
     "DEFAULT_MAX_MISSED": DEFAULT_MAX_MISSED,
@@ -77,37 +44,84 @@ CONTRACT = {
     "LOCKSTEP_TORQUE_TIMEOUT_NS": LOCKSTEP_TORQUE_TIMEOUT_NS,
     "AT_REST_RAD_S": AT_REST_RAD_S,
     "MAX_BRAKING_S": MAX_BRAKING_S,
+    "MAX_JOINT_ABS": MAX_JOINT_ABS,
 }
 
-# Service QoS, as ipc_types::qos sets it (openers must not ask for more).
-RECORD_BUFFER = 4096
-OBSTACLE_BUFFER = 256
-COMMAND_BUFFER = 8
-HEARTBEAT_BUFFER = 4
-# Obstacle input: what the supervisor may find waiting, and how many may publish.
-INPUT_BUFFER = 64
-INPUT_PUBLISHERS = 4
-# A run publishes one summary.
-SUMMARY_BUFFER = 2
-EVENT_MAX_NOTIFIERS = 8
-EVENT_MAX_LISTENERS = 4
-EVENT_MAX_NODES = 16
+# The services of a run, relative to its prefix: "ccs/<run>/<name>" (ipc_types::service).
+JOINT_STATE = "joint_state"
+JOINT_TORQUE = "joint_torque"
+OBSTACLES = "obstacles"
+COMMAND = "command"
+CONTROLLER_STATUS = "controller_status"
+HEARTBEAT = "heartbeat"
+OBSTACLE_INPUT = "obstacle_input"
+SUMMARY = "summary"
+CONTROLLER_WAKE = "controller_wake"
+DRIVER_WAKE = "driver_wake"
+SERVICES = {
+    "JOINT_STATE": JOINT_STATE,
+    "JOINT_TORQUE": JOINT_TORQUE,
+    "OBSTACLES": OBSTACLES,
+    "COMMAND": COMMAND,
+    "CONTROLLER_STATUS": CONTROLLER_STATUS,
+    "HEARTBEAT": HEARTBEAT,
+    "OBSTACLE_INPUT": OBSTACLE_INPUT,
+    "SUMMARY": SUMMARY,
+    "CONTROLLER_WAKE": CONTROLLER_WAKE,
+    "DRIVER_WAKE": DRIVER_WAKE,
+}
 
 
-def topic_qos(name: str) -> dict:
-    """The QoS of a topic, as ipc_types::qos::topic gives it. One publisher on what a
-    single owner writes: a second driver on a run is refused by iceoryx2 itself."""
-    single = {JOINT_STATE: RECORD_BUFFER, OBSTACLES: OBSTACLE_BUFFER, COMMAND: COMMAND_BUFFER,
-              HEARTBEAT: HEARTBEAT_BUFFER, SUMMARY: SUMMARY_BUFFER}
-    if name in single:
-        return {"max_buffer": single[name], "max_publishers": 1, "max_subscribers": 8, "max_nodes": 16}
-    if name == OBSTACLE_INPUT:
-        return {"max_buffer": INPUT_BUFFER, "max_publishers": INPUT_PUBLISHERS, "max_subscribers": 8,
-                "max_nodes": 16}
-    if name in (JOINT_TORQUE, CONTROLLER_STATUS):
-        # A restarted controller may overlap its predecessor for a moment.
-        return {"max_buffer": RECORD_BUFFER, "max_publishers": 2, "max_subscribers": 8, "max_nodes": 16}
-    raise KeyError(f"{name!r} is not a topic of the contract")
+class Topic(NamedTuple):
+    """A publish-subscribe service and its QoS (ipc_types::Topic): a subscriber keeps at most
+    `buffer` samples, one recording every sample keeps `buffer`, the cycle's own reader `depth`."""
+    name: str
+    payload: str
+    buffer: int
+    depth: int
+    history: int
+    publishers: int
+    subscribers: int
+    nodes: int
+
+
+class Event(NamedTuple):
+    """An event service and its QoS (ipc_types::Event)."""
+    name: str
+    notifiers: int
+    listeners: int
+    nodes: int
+
+
+TOPICS = {
+    JOINT_STATE: Topic(JOINT_STATE, "JointState", buffer=4096, depth=1, history=0, publishers=1, subscribers=8, nodes=16),
+    JOINT_TORQUE: Topic(JOINT_TORQUE, "JointTorque", buffer=4096, depth=4, history=0, publishers=2, subscribers=8, nodes=16),
+    OBSTACLES: Topic(OBSTACLES, "ObstacleSet", buffer=256, depth=256, history=0, publishers=1, subscribers=8, nodes=16),
+    COMMAND: Topic(COMMAND, "RunCommand", buffer=8, depth=8, history=0, publishers=1, subscribers=8, nodes=16),
+    CONTROLLER_STATUS: Topic(CONTROLLER_STATUS, "ControllerStatus", buffer=4096, depth=4096, history=0, publishers=2, subscribers=8, nodes=16),
+    HEARTBEAT: Topic(HEARTBEAT, "Heartbeat", buffer=4, depth=4, history=0, publishers=1, subscribers=8, nodes=16),
+    OBSTACLE_INPUT: Topic(OBSTACLE_INPUT, "ObstacleInput", buffer=64, depth=64, history=0, publishers=4, subscribers=8, nodes=16),
+    SUMMARY: Topic(SUMMARY, "RunSummary", buffer=2, depth=2, history=0, publishers=1, subscribers=8, nodes=16),
+}
+EVENTS = {
+    CONTROLLER_WAKE: Event(CONTROLLER_WAKE, notifiers=8, listeners=4, nodes=16),
+    DRIVER_WAKE: Event(DRIVER_WAKE, notifiers=8, listeners=4, nodes=16),
+}
+
+
+def topic_qos(name: str) -> Topic:
+    """The topic `name` of the contract; KeyError for any other name."""
+    if name not in TOPICS:
+        raise KeyError(f"{name!r} is not a topic of the contract")
+    return TOPICS[name]
+
+
+def service_name(run: str, name: str) -> str:
+    return f"ccs/{run}/{name}"
+
+
+def domain_prefix(run: str) -> str:
+    return f"ccs{run}_"
 
 
 class DriverStatus(enum.IntEnum):
@@ -135,7 +149,25 @@ class Reason(enum.IntEnum):
     Completed = 4
 
 
-CODES = [DriverStatus, CommandKind, Reason]
+class ObstacleKind(enum.IntEnum):
+    """ObstacleSample.kind and InputObstacle.kind (ipc_types::ObstacleKind)."""
+    Disk = 0
+    Box = 1
+
+
+CODES = [DriverStatus, CommandKind, Reason, ObstacleKind]
+# The members a driver sets or tests, by their SCREAMING names too (READY, SAFE_STOP, START,
+# DISK, ...); a reason is read through Reason.
+READY = DriverStatus.Ready
+RUNNING = DriverStatus.Running
+HOLDING = DriverStatus.Holding
+SAFE_STOP = DriverStatus.SafeStop
+STOPPED = DriverStatus.Stopped
+START = CommandKind.Start
+ABORT = CommandKind.Abort
+STOP = CommandKind.Stop
+DISK = ObstacleKind.Disk
+BOX = ObstacleKind.Box
 
 
 def code_name(member) -> str:
@@ -151,30 +183,18 @@ def from_wire(code, value):
         return None
 
 
-# JointState.status
-READY, RUNNING, HOLDING, SAFE_STOP, STOPPED = (
-    DriverStatus.Ready, DriverStatus.Running, DriverStatus.Holding, DriverStatus.SafeStop, DriverStatus.Stopped)
-# RunCommand.command
-START, ABORT, STOP = CommandKind.Start, CommandKind.Abort, CommandKind.Stop
-
-# JointState.faults bits, sticky for the run (ipc_types::driver_fault).
-DEADLINE_MISS = 1 << 0
-TORQUE_NOT_FINITE = 1 << 1
-TORQUE_OVER_LIMIT = 1 << 2
-CONTROLLER_TIMEOUT = 1 << 3
-TORQUE_MALFORMED = 1 << 4
-SUPERVISOR_TIMEOUT = 1 << 5
-DYNAMICS = 1 << 6
+# JointState.faults, sticky for the run (ipc_types::driver_fault).
 DRIVER_FAULT = {
-    "DEADLINE_MISS": DEADLINE_MISS,
-    "TORQUE_NOT_FINITE": TORQUE_NOT_FINITE,
-    "TORQUE_OVER_LIMIT": TORQUE_OVER_LIMIT,
-    "CONTROLLER_TIMEOUT": CONTROLLER_TIMEOUT,
-    "TORQUE_MALFORMED": TORQUE_MALFORMED,
-    "SUPERVISOR_TIMEOUT": SUPERVISOR_TIMEOUT,
-    "DYNAMICS": DYNAMICS,
+    "DEADLINE_MISS": 1 << 0,
+    "TORQUE_NOT_FINITE": 1 << 1,
+    "TORQUE_OVER_LIMIT": 1 << 2,
+    "CONTROLLER_TIMEOUT": 1 << 3,
+    "TORQUE_MALFORMED": 1 << 4,
+    "SUPERVISOR_TIMEOUT": 1 << 5,
+    "DYNAMICS": 1 << 6,
 }
-# ControllerStatus.faults bits (ipc_types::controller_fault).
+
+# ControllerStatus.faults (ipc_types::controller_fault).
 CONTROLLER_FAULT = {
     "STATE_NOT_FINITE": 1 << 0,
     "STATE_STALE": 1 << 1,
@@ -182,35 +202,34 @@ CONTROLLER_FAULT = {
     "SUPERVISOR_TIMEOUT": 1 << 3,
     "STATE_INVALID": 1 << 4,
 }
-# ObstacleSample.kind and InputObstacle.kind (ipc_types::obstacle_kind).
-DISK = 0
-BOX = 1
-OBSTACLE_KIND = {"DISK": DISK, "BOX": BOX}
-# *_granted bits (ipc_types::rt_granted).
-RT_GRANTED = {"PINNED": 1 << 0, "SCHED_FIFO": 1 << 1, "MLOCKALL": 1 << 2}
+
+# *_granted: the real-time settings a process was granted (ipc_types::rt_granted).
+RT_GRANTED = {
+    "PINNED": 1 << 0,
+    "SCHED_FIFO": 1 << 1,
+    "MLOCKALL": 1 << 2,
+}
 BITS = {"driver_fault": DRIVER_FAULT, "controller_fault": CONTROLLER_FAULT, "rt_granted": RT_GRANTED}
-
-
-def service_name(run: str, name: str) -> str:
-    return f"ccs/{run}/{name}"
-
-
-def domain_prefix(run: str) -> str:
-    return f"ccs{run}_"
-
-
-Joints = ctypes.c_double * MAX_JOINTS
+# The driver's own bits by name, as a driver sets them.
+DEADLINE_MISS = DRIVER_FAULT["DEADLINE_MISS"]
+TORQUE_NOT_FINITE = DRIVER_FAULT["TORQUE_NOT_FINITE"]
+TORQUE_OVER_LIMIT = DRIVER_FAULT["TORQUE_OVER_LIMIT"]
+CONTROLLER_TIMEOUT = DRIVER_FAULT["CONTROLLER_TIMEOUT"]
+TORQUE_MALFORMED = DRIVER_FAULT["TORQUE_MALFORMED"]
+SUPERVISOR_TIMEOUT = DRIVER_FAULT["SUPERVISOR_TIMEOUT"]
+DYNAMICS = DRIVER_FAULT["DYNAMICS"]
 
 
 class JointState(ctypes.Structure):
+    """The arm's state at the start of cycle seq, published by the driver at t_k."""
     _fields_ = [
         ("seq", ctypes.c_uint64),
         ("sim_time_s", ctypes.c_double),
         ("published_ns", ctypes.c_uint64),
         ("due_ns", ctypes.c_uint64),
-        ("q", Joints),
-        ("qd", Joints),
-        ("tau_applied", Joints),
+        ("q", ctypes.c_double * MAX_JOINTS),
+        ("qd", ctypes.c_double * MAX_JOINTS),
+        ("tau_applied", ctypes.c_double * MAX_JOINTS),
         ("prev_rtt_ns", ctypes.c_uint64),
         ("prev_compute_ns", ctypes.c_uint64),
         ("wake_lateness_ns", ctypes.c_uint64),
@@ -228,11 +247,12 @@ class JointState(ctypes.Structure):
 
 
 class JointTorque(ctypes.Structure):
+    """The controller's answer to the state of the same seq."""
     _fields_ = [
         ("seq", ctypes.c_uint64),
         ("received_ns", ctypes.c_uint64),
         ("published_ns", ctypes.c_uint64),
-        ("tau", Joints),
+        ("tau", ctypes.c_double * MAX_JOINTS),
         ("links", ctypes.c_uint32),
         ("braking", ctypes.c_uint32),
     ]
@@ -243,6 +263,7 @@ class JointTorque(ctypes.Structure):
 
 
 class ObstacleSample(ctypes.Structure):
+    """One obstacle of a set (kind: ObstacleKind)."""
     _fields_ = [
         ("kind", ctypes.c_uint32),
         ("_pad", ctypes.c_uint32),
@@ -260,6 +281,7 @@ class ObstacleSample(ctypes.Structure):
 
 
 class ObstacleSet(ctypes.Structure):
+    """The obstacles of one cycle, published by the supervisor."""
     _fields_ = [
         ("seq", ctypes.c_uint64),
         ("sim_time_s", ctypes.c_double),
@@ -274,8 +296,7 @@ class ObstacleSet(ctypes.Structure):
 
 
 class InputObstacle(ctypes.Structure):
-    """One obstacle seen from outside: id (declared by the scenario's [obstacle_input]),
-    kind (DISK or BOX), position at the stamp, velocity, shape, SOI and lifetime."""
+    """One obstacle seen from outside: id (declared by the scenario's [obstacle_input]), kind, position at the stamp, velocity, shape, SOI and lifetime."""
     _fields_ = [
         ("id", ctypes.c_uint32),
         ("kind", ctypes.c_uint32),
@@ -321,6 +342,7 @@ class RunSummary(ctypes.Structure):
 
 
 class RunCommand(ctypes.Structure):
+    """A command of the supervisor; a start carries the run's miss tolerance."""
     _fields_ = [
         ("seq", ctypes.c_uint64),
         ("issued_ns", ctypes.c_uint64),
@@ -336,6 +358,7 @@ class RunCommand(ctypes.Structure):
 
 
 class ControllerStatus(ctypes.Structure):
+    """Published by the controller after each torque, and once ready."""
     _fields_ = [
         ("seq", ctypes.c_uint64),
         ("compute_ns", ctypes.c_uint64),
@@ -364,13 +387,12 @@ class Heartbeat(ctypes.Structure):
         return "ccs::Heartbeat"
 
 
-ALL = [JointState, JointTorque, ObstacleSample, ObstacleSet, RunCommand, ControllerStatus, Heartbeat,
-       InputObstacle, ObstacleInput, RunSummary]
+STRUCTS = [JointState, JointTorque, ObstacleSample, ObstacleSet, InputObstacle, ObstacleInput, RunSummary, RunCommand, ControllerStatus, Heartbeat]
 
 
 def layout() -> dict:
-    """Everything a Rust test compares with ipc-types: size, alignment and field offsets of
-    every wire type (keyed by type name), every code, fault bit, timing constant and QoS."""
+    """This module as data, for ipc-types/tests/python_mirror.rs: every wire type's size,
+    alignment and field offsets as ctypes computes them, and every other value above."""
     return {
         "types": {
             t.type_name(): {
@@ -378,27 +400,15 @@ def layout() -> dict:
                 "align": ctypes.alignment(t),
                 "fields": {name: getattr(t, name).offset for name, _ in t._fields_},
             }
-            for t in ALL
+            for t in STRUCTS
         },
         "codes": {c.__name__: {code_name(m): int(m) for m in c} for c in CODES},
         "bits": BITS,
         "contract": CONTRACT,
-        "obstacle_kind": OBSTACLE_KIND,
-        "limits": {"MAX_JOINTS": MAX_JOINTS, "MAX_OBSTACLES": MAX_OBSTACLES, "SPACE_DIM": SPACE_DIM, "SUMMARY_BYTES": SUMMARY_BYTES},
+        "limits": LIMITS,
         "services": SERVICES,
-        "qos": {
-            "topics": {name: topic_qos(name) for name in TOPICS},
-            "RECORD_BUFFER": RECORD_BUFFER,
-            "OBSTACLE_BUFFER": OBSTACLE_BUFFER,
-            "COMMAND_BUFFER": COMMAND_BUFFER,
-            "HEARTBEAT_BUFFER": HEARTBEAT_BUFFER,
-            "INPUT_BUFFER": INPUT_BUFFER,
-            "INPUT_PUBLISHERS": INPUT_PUBLISHERS,
-            "SUMMARY_BUFFER": SUMMARY_BUFFER,
-            "EVENT_MAX_NOTIFIERS": EVENT_MAX_NOTIFIERS,
-            "EVENT_MAX_LISTENERS": EVENT_MAX_LISTENERS,
-            "EVENT_MAX_NODES": EVENT_MAX_NODES,
-        },
+        "topics": {name: t._asdict() for name, t in TOPICS.items()},
+        "events": {name: e._asdict() for name, e in EVENTS.items()},
     }
 
 

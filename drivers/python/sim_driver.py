@@ -188,9 +188,9 @@ class Ports:
             if "ExceedsMaxSupportedPublishers" in repr(e):
                 raise SystemExit(f"sim_driver: another driver already publishes joint_state on run {run}") from None
             raise
-        self.torque_in = self.topic(run, w.JOINT_TORQUE, w.JointTorque).subscriber_builder().buffer_size(4).create()
-        self.commands = self.topic(run, w.COMMAND, w.RunCommand).subscriber_builder().buffer_size(w.COMMAND_BUFFER).create()
-        self.heartbeat = self.topic(run, w.HEARTBEAT, w.Heartbeat).subscriber_builder().buffer_size(w.HEARTBEAT_BUFFER).create()
+        self.torque_in = ccs_ports.subscriber(self.topic(run, w.JOINT_TORQUE, w.JointTorque), w.JOINT_TORQUE)
+        self.commands = ccs_ports.subscriber(self.topic(run, w.COMMAND, w.RunCommand), w.COMMAND)
+        self.heartbeat = ccs_ports.subscriber(self.topic(run, w.HEARTBEAT, w.Heartbeat), w.HEARTBEAT)
         self.last_command_seq = 0
         self.reported_bad_command = False
         self.wake_controller = self.event(run, w.CONTROLLER_WAKE).notifier_builder().create()

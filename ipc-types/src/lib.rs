@@ -16,35 +16,9 @@ pub const MAX_OBSTACLES: usize = 8;
 /// x-y plane and carry z = 0 (any other z is refused); a spatial run uses all three.
 pub const SPACE_DIM: usize = 3;
 
-/// The stack's services, relative to a run's prefix (see [`service_name`]).
-pub mod service {
-    /// `JointState`, driver -> controller and supervisor. Event of the same name: the
-    /// driver notifies it after each state.
-    pub const JOINT_STATE: &str = "joint_state";
-    /// `JointTorque`, controller -> driver. Event of the same name.
-    pub const JOINT_TORQUE: &str = "joint_torque";
-    /// `ObstacleSet`, supervisor -> controller.
-    pub const OBSTACLES: &str = "obstacles";
-    /// `RunCommand`, supervisor -> driver and controller.
-    pub const COMMAND: &str = "command";
-    /// `ControllerStatus`, controller -> supervisor.
-    pub const CONTROLLER_STATUS: &str = "controller_status";
-    /// Event the controller sleeps on: the driver notifies it after a state, the
-    /// supervisor after obstacles or a command.
-    pub const CONTROLLER_WAKE: &str = "controller_wake";
-    /// Event the driver sleeps on: the controller notifies it after a torque, the
-    /// supervisor after a command.
-    pub const DRIVER_WAKE: &str = "driver_wake";
-    /// `Heartbeat`, supervisor -> driver and controller, every
-    /// [`crate::contract::HEARTBEAT_PERIOD_NS`] for the whole run.
-    pub const HEARTBEAT: &str = "heartbeat";
-    /// `ObstacleInput`, any process (perception, a script, the Zenoh bridge) ->
-    /// supervisor: obstacles seen from outside, merged into the run's sets.
-    pub const OBSTACLE_INPUT: &str = "obstacle_input";
-    /// `RunSummary`, supervisor -> anyone (the Zenoh bridge): `summary.json` once the
-    /// run is over.
-    pub const SUMMARY: &str = "summary";
-}
+pub mod mirror;
+mod services;
+pub use services::{service, service_name, Event, Topic, TopicRow};
 
 /// The contract's timing: every driver, controller and supervisor uses these numbers.
 pub mod contract {
@@ -102,60 +76,19 @@ pub mod contract {
     pub const MAX_JOINT_ABS: f64 = 1e9;
 }
 
-/// Quality of service of every topic. Creator and openers must agree (an opener may
-/// not ask for more than the creator granted), so every process, in any language,
-/// takes these numbers.
-pub mod qos {
-    use crate::service;
-
-    /// Deepest subscriber buffer of the recorded topics: the supervisor records every
-    /// state and drains its buffers a few times per millisecond, even in lockstep.
-    pub const RECORD_BUFFER: usize = 4096;
-    /// Obstacle sets the controller may hold ahead of the state it works on.
-    pub const OBSTACLE_BUFFER: usize = 256;
-    pub const COMMAND_BUFFER: usize = 8;
-    pub const HEARTBEAT_BUFFER: usize = 4;
-    /// Obstacle inputs the supervisor may find waiting: it reads them every
-    /// millisecond, and a perception process publishes at tens of hertz.
-    pub const INPUT_BUFFER: usize = 64;
-    /// Processes that may feed one run's obstacle input at once.
-    pub const INPUT_PUBLISHERS: usize = 4;
-    /// A run publishes one summary.
-    pub const SUMMARY_BUFFER: usize = 2;
-
-    /// The QoS of one topic.
-    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-    pub struct Topic {
-        /// Most samples a subscriber may buffer.
-        pub max_buffer: usize,
-        /// Most publishers at once. One for what a single owner writes: a second
-        /// driver, or a second supervisor, on a run is refused by iceoryx2 itself.
-        pub max_publishers: usize,
-        pub max_subscribers: usize,
-        pub max_nodes: usize,
-    }
-
-    /// The QoS of the topic `name`; `None` for a name that is not one of [`service`]'s
-    /// topics (every topic is named here, none is given a QoS by default).
-    pub fn topic(name: &str) -> Option<Topic> {
-        let (max_buffer, max_publishers) = match name {
-            service::JOINT_STATE => (RECORD_BUFFER, 1),
-            service::OBSTACLES => (OBSTACLE_BUFFER, 1),
-            service::COMMAND => (COMMAND_BUFFER, 1),
-            service::HEARTBEAT => (HEARTBEAT_BUFFER, 1),
-            service::OBSTACLE_INPUT => (INPUT_BUFFER, INPUT_PUBLISHERS),
-            service::SUMMARY => (SUMMARY_BUFFER, 1),
-            // A restarted controller may overlap its predecessor for a moment.
-            service::JOINT_TORQUE | service::CONTROLLER_STATUS => (RECORD_BUFFER, 2),
-            _ => return None,
-        };
-        Some(Topic { max_buffer, max_publishers, max_subscribers: 8, max_nodes: 16 })
-    }
-
-    /// Event services: notifiers and listeners.
-    pub const EVENT_MAX_NOTIFIERS: usize = 8;
-    pub const EVENT_MAX_LISTENERS: usize = 4;
-    pub const EVENT_MAX_NODES: usize = 16;
+/// A set of `u32` flag bits on the wire: a module of one constant per bit, `ALL`, and
+/// `NAMES` (each bit with its name, as the Python mirror spells it too).
+macro_rules! wire_bits {
+    ($(#[$m:meta])* $name:ident { $($(#[$bm:meta])* $bit:ident = $shift:expr),* $(,)? }) => {
+        $(#[$m])*
+        pub mod $name {
+            $($(#[$bm])* pub const $bit: u32 = 1 << $shift;)*
+            /// Every bit the contract defines.
+            pub const ALL: u32 = 0 $(| $bit)*;
+            /// Every bit and its name, lowest first.
+            pub const NAMES: &[(&str, u32)] = &[$((stringify!($bit), $bit)),*];
+        }
+    };
 }
 
 /// A `u32` code on the wire with a typed side: `from_wire` is the only way in, so an
@@ -193,12 +126,6 @@ macro_rules! wire_code {
     };
 }
 
-/// `<run>/<service>`: every run's services live under its own prefix, so runs never
-/// meet.
-pub fn service_name(run: &str, service: &str) -> String {
-    format!("ccs/{run}/{service}")
-}
-
 wire_code! {
     /// `JointState::status`: what the driver is doing.
     DriverStatus {
@@ -222,29 +149,30 @@ impl DriverStatus {
     }
 }
 
-/// `JointState::faults` bits, sticky for the run.
-pub mod driver_fault {
-    pub const DEADLINE_MISS: u32 = 1 << 0;
-    pub const TORQUE_NOT_FINITE: u32 = 1 << 1;
-    pub const TORQUE_OVER_LIMIT: u32 = 1 << 2;
-    /// No torque for more than the hold time: the controller is gone or hung.
-    pub const CONTROLLER_TIMEOUT: u32 = 1 << 3;
-    /// The torque named a different arm (link count).
-    pub const TORQUE_MALFORMED: u32 = 1 << 4;
-    /// No heartbeat from the supervisor for [`crate::contract::HEARTBEAT_TIMEOUT_NS`].
-    pub const SUPERVISOR_TIMEOUT: u32 = 1 << 5;
-    /// The dynamics could not be integrated (a singular mass matrix): the arm is braked.
-    pub const DYNAMICS: u32 = 1 << 6;
-    /// Every bit the contract defines.
-    pub const ALL: u32 = (1 << 7) - 1;
+wire_bits! {
+    /// `JointState::faults` bits, sticky for the run.
+    driver_fault {
+        DEADLINE_MISS = 0,
+        TORQUE_NOT_FINITE = 1,
+        TORQUE_OVER_LIMIT = 2,
+        /// No torque for more than the hold time: the controller is gone or hung.
+        CONTROLLER_TIMEOUT = 3,
+        /// The torque named a different arm (link count).
+        TORQUE_MALFORMED = 4,
+        /// No heartbeat from the supervisor for [`crate::contract::HEARTBEAT_TIMEOUT_NS`].
+        SUPERVISOR_TIMEOUT = 5,
+        /// The dynamics could not be integrated (a singular mass matrix): the arm is braked.
+        DYNAMICS = 6,
+    }
 }
 
-/// Real-time settings a process asked for and was granted (`*_granted` fields).
-pub mod rt_granted {
-    pub const PINNED: u32 = 1 << 0;
-    pub const SCHED_FIFO: u32 = 1 << 1;
-    pub const MLOCKALL: u32 = 1 << 2;
-    pub const ALL: u32 = PINNED | SCHED_FIFO | MLOCKALL;
+wire_bits! {
+    /// Real-time settings a process asked for and was granted (`*_granted` fields).
+    rt_granted {
+        PINNED = 0,
+        SCHED_FIFO = 1,
+        MLOCKALL = 2,
+    }
 }
 
 /// The arm's state at the start of cycle `seq`, published by the driver at t_k.
@@ -313,15 +241,17 @@ pub struct JointTorque {
     pub braking: u32,
 }
 
-/// `ObstacleSample::kind`.
-pub mod obstacle_kind {
-    /// A disk (planar run) or sphere (spatial run): `position` is its centre, `radius`
-    /// its radius, `soi` its SOI radius.
-    pub const DISK: u32 = 0;
-    /// An axis-aligned rectangle or box from `position` (its lowest corner) to
-    /// `position + size` (sides may be infinite); `soi` is its boundary-layer
-    /// thickness; `radius` is 0.
-    pub const BOX: u32 = 1;
+wire_code! {
+    /// `ObstacleSample::kind` and `InputObstacle::kind`.
+    ObstacleKind {
+        /// A disk (planar run) or sphere (spatial run): `position` is its centre,
+        /// `radius` its radius, `soi` its SOI radius.
+        Disk = 0,
+        /// An axis-aligned rectangle or box from `position` (its lowest corner) to
+        /// `position + size` (sides may be infinite); `soi` is its boundary-layer
+        /// thickness; `radius` is 0.
+        Box = 1,
+    }
 }
 
 /// One obstacle of a set. The obstacle types carry three coordinates since the spatial
@@ -484,17 +414,17 @@ impl RunCommand {
     }
 }
 
-/// `ControllerStatus::faults` bits.
-pub mod controller_fault {
-    pub const STATE_NOT_FINITE: u32 = 1 << 0;
-    pub const STATE_STALE: u32 = 1 << 1;
-    pub const NO_OBSTACLES: u32 = 1 << 2;
-    /// No heartbeat from the supervisor: the controller stopped commanding.
-    pub const SUPERVISOR_TIMEOUT: u32 = 1 << 3;
-    /// A state failed validation (seq, stamps, codes, link count): not acted on.
-    pub const STATE_INVALID: u32 = 1 << 4;
-    /// Every bit the contract defines.
-    pub const ALL: u32 = (1 << 5) - 1;
+wire_bits! {
+    /// `ControllerStatus::faults` bits.
+    controller_fault {
+        STATE_NOT_FINITE = 0,
+        STATE_STALE = 1,
+        NO_OBSTACLES = 2,
+        /// No heartbeat from the supervisor: the controller stopped commanding.
+        SUPERVISOR_TIMEOUT = 3,
+        /// A state failed validation (seq, stamps, codes, link count): not acted on.
+        STATE_INVALID = 4,
+    }
 }
 
 /// Published by the controller after each torque, and once with `ready = 1` when its
@@ -602,22 +532,5 @@ mod tests {
         assert_eq!(s.text(), Some(r#"{"completed":true}"#));
         assert!(RunSummary::of(&"x".repeat(SUMMARY_BYTES + 1)).is_none());
         assert_eq!(RunSummary { len: u32::MAX, ..s }.text(), None);
-    }
-
-    #[test]
-    fn single_owner_topics_take_one_publisher() {
-        let topic = |name| qos::topic(name).expect(name);
-        assert_eq!(topic(service::JOINT_STATE).max_publishers, 1);
-        assert_eq!(topic(service::HEARTBEAT).max_publishers, 1);
-        assert_eq!(topic(service::OBSTACLES).max_buffer, qos::OBSTACLE_BUFFER);
-        assert_eq!(topic(service::JOINT_TORQUE).max_publishers, 2);
-        // An event's name, or a typo, is no topic: nothing falls through to a default.
-        assert_eq!(qos::topic(service::DRIVER_WAKE), None);
-        assert_eq!(qos::topic("joint_stat"), None);
-    }
-
-    #[test]
-    fn service_names_carry_the_run() {
-        assert_eq!(service_name("r42", service::JOINT_STATE), "ccs/r42/joint_state");
     }
 }

@@ -86,9 +86,9 @@ impl Ports {
         Ok(Ports {
             state_out: ports::publisher(&node, domain, service::JOINT_STATE).with_context(one_driver)?,
             wake_controller: ports::notifier(&node, domain, service::CONTROLLER_WAKE)?,
-            torque_in: ports::subscriber(&node, domain, service::JOINT_TORQUE, 4)?,
-            commands: ports::subscriber(&node, domain, service::COMMAND, ports::COMMAND_BUFFER)?,
-            heartbeat: ports::subscriber(&node, domain, service::HEARTBEAT, ports::HEARTBEAT_BUFFER)?,
+            torque_in: ports::subscriber(&node, domain, service::JOINT_TORQUE)?,
+            commands: ports::subscriber(&node, domain, service::COMMAND)?,
+            heartbeat: ports::subscriber(&node, domain, service::HEARTBEAT)?,
             wake: ports::listener(&node, domain, service::DRIVER_WAKE)?,
         })
     }

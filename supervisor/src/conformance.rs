@@ -194,13 +194,13 @@ fn pass(detail: String) -> Result<String, String> {
 pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckError> {
     let node = domain.node("check-driver")?;
     let mut b = Bench {
-        states: ports::subscriber::<JointState>(&node, domain, service::JOINT_STATE, ports::RECORD_BUFFER)?,
-        torque: ports::publisher::<JointTorque>(&node, domain, service::JOINT_TORQUE)?,
-        commands: ports::publisher::<RunCommand>(&node, domain, service::COMMAND)?,
+        states: ports::recorder(&node, domain, service::JOINT_STATE)?,
+        torque: ports::publisher(&node, domain, service::JOINT_TORQUE)?,
+        commands: ports::publisher(&node, domain, service::COMMAND)?,
         wake_driver: ports::notifier(&node, domain, service::DRIVER_WAKE)?,
         woken: ports::listener(&node, domain, service::CONTROLLER_WAKE)?,
         // One publisher per run: a second supervisor (or checker) on this run is refused here.
-        heartbeat: ports::publisher::<Heartbeat>(&node, domain, service::HEARTBEAT)?,
+        heartbeat: ports::publisher(&node, domain, service::HEARTBEAT)?,
         beating: true,
         beat_seq: 0,
         last_beat_ns: 0,
@@ -293,7 +293,7 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
 
     // 4. A new controller (new node, new publisher) and a start command: it runs again.
     let second = domain.node("check-driver-controller-2")?;
-    b.torque = ports::publisher::<JointTorque>(&second, domain, service::JOINT_TORQUE)?;
+    b.torque = ports::publisher(&second, domain, service::JOINT_TORQUE)?;
     b.command(CommandKind::Start)?;
     let fresh = 3.0;
     let seen = b.run(100, |_| Some(torque_on_joint_1(fresh)))?;

@@ -314,7 +314,7 @@ impl<const D: usize> ObstacleFeed<D> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ipc_types::obstacle_kind;
+    use ipc_types::ObstacleKind;
 
     const MS: u64 = 1_000_000;
     const START: u64 = 1_000_000 * MS;
@@ -331,7 +331,7 @@ mod tests {
     fn disk(id: u32, x: f64, vx: f64, lifetime_s: f64) -> InputObstacle {
         InputObstacle {
             id,
-            kind: obstacle_kind::DISK,
+            kind: ObstacleKind::Disk.wire(),
             position: [x, 1.0, 0.0],
             velocity: [vx, 0.0, 0.0],
             radius: 0.1,
@@ -432,7 +432,7 @@ mod tests {
         bad(&|o| o.lifetime_s = f64::INFINITY, "obstacles[0].lifetime_s = inf");
         bad(
             &|o| {
-                o.kind = obstacle_kind::BOX;
+                o.kind = ObstacleKind::Box.wire();
                 o.size = [1.0, f64::INFINITY, 0.0];
             },
             "obstacles[0].size[1] = inf",
@@ -450,7 +450,7 @@ mod tests {
         let mut b = ObstacleInput::default();
         b.obstacles[0] = InputObstacle {
             id: 3,
-            kind: obstacle_kind::BOX,
+            kind: ObstacleKind::Box.wire(),
             position: [0.3, -0.7, 0.0],
             velocity: [0.1, 0.2, 0.0],
             size: [0.5, 0.25, 0.0],

@@ -27,8 +27,8 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use ipc_types::{
-    contract, qos, service, CommandKind, ControllerStatus, DriverStatus, Heartbeat, JointState, JointTorque,
-    ObstacleInput, ObstacleSet, Reason, RunCommand, RunSummary,
+    contract, service, CommandKind, ControllerStatus, DriverStatus, Heartbeat, JointState, ObstacleSet,
+    Reason, RunCommand, RunSummary,
 };
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
@@ -384,30 +384,23 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>>(
     // open them: two processes creating one service at once cost one of them a 25 ms
     // retry in iceoryx2. The readiness the peers announce must find these two
     // subscribers; the other ports are made while the peers start.
-    let state_in =
-        ports::subscriber::<JointState>(&node, domain, service::JOINT_STATE, ports::RECORD_BUFFER)?;
-    let status_in = ports::subscriber::<ControllerStatus>(
-        &node,
-        domain,
-        service::CONTROLLER_STATUS,
-        ports::RECORD_BUFFER,
-    )?;
-    let obstacles_topic = ports::topic::<ObstacleSet>(&node, domain, service::OBSTACLES)?;
-    let input_in =
-        ports::subscriber::<ObstacleInput>(&node, domain, service::OBSTACLE_INPUT, qos::INPUT_BUFFER)?;
+    let state_in = ports::recorder(&node, domain, service::JOINT_STATE)?;
+    let status_in = ports::recorder(&node, domain, service::CONTROLLER_STATUS)?;
+    let obstacles_topic = ports::topic(&node, domain, service::OBSTACLES)?;
+    let input_in = ports::subscriber(&node, domain, service::OBSTACLE_INPUT)?;
     if let Some(ids) = &plan.input_ids {
         let ids: Vec<String> = ids.iter().map(u32::to_string).collect();
         note!(
             "supervisor: obstacle input on {} (ids {}); publish with: python3 drivers/python/publish_obstacles.py --run {}",
-            domain.service_name(service::OBSTACLE_INPUT),
+            domain.service_name(service::OBSTACLE_INPUT.name),
             ids.join(", "),
             domain.run_id()
         );
     }
-    let command_topic = ports::topic::<RunCommand>(&node, domain, service::COMMAND)?;
-    let heartbeat_topic = ports::topic::<Heartbeat>(&node, domain, service::HEARTBEAT)?;
-    let summary_out = ports::publisher::<RunSummary>(&node, domain, service::SUMMARY)?;
-    let _torque_topic = ports::topic::<JointTorque>(&node, domain, service::JOINT_TORQUE)?;
+    let command_topic = ports::topic(&node, domain, service::COMMAND)?;
+    let heartbeat_topic = ports::topic(&node, domain, service::HEARTBEAT)?;
+    let summary_out = ports::publisher(&node, domain, service::SUMMARY)?;
+    let _torque_topic = ports::topic(&node, domain, service::JOINT_TORQUE)?;
     let driver_wake = ports::event(&node, domain, service::DRIVER_WAKE)?;
     let controller_wake = ports::event(&node, domain, service::CONTROLLER_WAKE)?;
 

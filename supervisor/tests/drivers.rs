@@ -30,7 +30,7 @@ impl PlayedSupervisor {
         let domain = transport::RunDomain::join(run).unwrap();
         let node = domain.node("test-supervisor").unwrap();
         PlayedSupervisor {
-            states: ports::subscriber(&node, &domain, service::JOINT_STATE, ports::RECORD_BUFFER).unwrap(),
+            states: ports::recorder(&node, &domain, service::JOINT_STATE).unwrap(),
             commands: ports::publisher(&node, &domain, service::COMMAND).unwrap(),
             heartbeat: ports::publisher(&node, &domain, service::HEARTBEAT).unwrap(),
             torque: ports::publisher(&node, &domain, service::JOINT_TORQUE).unwrap(),

@@ -6,7 +6,7 @@
 
 use crate::common::*;
 use crate::python;
-use ipc_types::{obstacle_kind, service, InputObstacle, ObstacleInput};
+use ipc_types::{service, InputObstacle, ObstacleInput, ObstacleKind};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -206,8 +206,7 @@ impl RawPublisher {
     fn new(run: &str) -> RawPublisher {
         let domain = transport::RunDomain::join(run).unwrap();
         let node = domain.node("obstacle-input-test").unwrap();
-        let out =
-            transport::ports::publisher::<ObstacleInput>(&node, &domain, service::OBSTACLE_INPUT).unwrap();
+        let out = transport::ports::publisher(&node, &domain, service::OBSTACLE_INPUT).unwrap();
         RawPublisher { out, _node: node }
     }
 
@@ -229,7 +228,7 @@ fn set_of(obstacles: &[InputObstacle]) -> ObstacleInput {
 fn disk_at(id: u32, x: f64, y: f64) -> InputObstacle {
     InputObstacle {
         id,
-        kind: obstacle_kind::DISK,
+        kind: ObstacleKind::Disk.wire(),
         position: [x, y, 0.0],
         radius: 0.1,
         soi: 0.3,

@@ -9,7 +9,7 @@ use arm_model::scenario::{
 use arm_model::{Joints, MAX_OBSTACLES};
 use arrayvec::ArrayVec;
 use ipc_types::{
-    obstacle_kind, InputObstacle, ObstacleInput, ObstacleSample, ObstacleSet, MAX_JOINTS, SPACE_DIM,
+    InputObstacle, ObstacleInput, ObstacleKind, ObstacleSample, ObstacleSet, MAX_JOINTS, SPACE_DIM,
 };
 
 /// The first `D` coordinates of `v` on the wire, the rest 0 (a planar obstacle's z).
@@ -26,11 +26,11 @@ fn of_space<const D: usize>(v: &[f64; SPACE_DIM]) -> SVector<f64, D> {
 
 pub fn obstacle_to_wire<const D: usize>(o: &Obstacle<D>) -> ObstacleSample {
     let (kind, size) = match o.core {
-        Core::Point => (obstacle_kind::DISK, [0.0; SPACE_DIM]),
-        Core::Box { size } => (obstacle_kind::BOX, in_space(&size)),
+        Core::Point => (ObstacleKind::Disk, [0.0; SPACE_DIM]),
+        Core::Box { size } => (ObstacleKind::Box, in_space(&size)),
     };
     ObstacleSample {
-        kind,
+        kind: kind.wire(),
         _pad: 0,
         position: in_space(&o.position),
         velocity: in_space(&o.velocity),
@@ -66,9 +66,11 @@ fn check_obstacle<const D: usize>(s: &ObstacleSample) -> Result<(), &'static str
     if s.tip_exempt < 0.0 {
         return Err("a negative tip exemption");
     }
-    match s.kind {
-        obstacle_kind::DISK if !(s.radius > 0.0 && s.soi > s.radius) => Err("a disk needs 0 < radius < SOI"),
-        obstacle_kind::BOX if !(s.size[..D].iter().all(|x| *x > 0.0) && s.soi > 0.0) => {
+    match ObstacleKind::from_wire(s.kind) {
+        Some(ObstacleKind::Disk) if !(s.radius > 0.0 && s.soi > s.radius) => {
+            Err("a disk needs 0 < radius < SOI")
+        }
+        Some(ObstacleKind::Box) if !(s.size[..D].iter().all(|x| *x > 0.0) && s.soi > 0.0) => {
             Err("a box needs positive sides and a positive boundary layer")
         }
         _ => Ok(()),
@@ -76,10 +78,9 @@ fn check_obstacle<const D: usize>(s: &ObstacleSample) -> Result<(), &'static str
 }
 
 pub fn obstacle_from_wire<const D: usize>(s: &ObstacleSample) -> Option<Obstacle<D>> {
-    let core = match s.kind {
-        obstacle_kind::DISK => Core::Point,
-        obstacle_kind::BOX => Core::Box { size: of_space(&s.size) },
-        _ => return None,
+    let core = match ObstacleKind::from_wire(s.kind)? {
+        ObstacleKind::Disk => Core::Point,
+        ObstacleKind::Box => Core::Box { size: of_space(&s.size) },
     };
     Some(Obstacle {
         core,
@@ -214,12 +215,13 @@ fn input_obstacle<const D: usize>(i: usize, o: &InputObstacle) -> Result<Obstacl
     for k in D..SPACE_DIM {
         check(POSITION[k], o.position[k], o.position[k] == 0.0, IN_PLANE)?;
         check(VELOCITY[k], o.velocity[k], o.velocity[k] == 0.0, IN_PLANE)?;
-        if o.kind == obstacle_kind::BOX {
+        if o.kind == ObstacleKind::Box.wire() {
             check(SIZE[k], o.size[k], o.size[k] == 0.0, IN_PLANE)?;
         }
     }
-    let mut obstacle = match o.kind {
-        obstacle_kind::DISK => {
+    let kind = ObstacleKind::from_wire(o.kind).ok_or(InputError::Kind(i, o.kind))?;
+    let mut obstacle = match kind {
+        ObstacleKind::Disk => {
             let (r, soi) = (o.radius, o.soi);
             check("radius", r, r > 0.0 && r <= MAX_OBSTACLE_RADIUS_M, "must be in (0, 100] m")?;
             check(
@@ -230,7 +232,7 @@ fn input_obstacle<const D: usize>(i: usize, o: &InputObstacle) -> Result<Obstacl
             )?;
             Obstacle::ball(of_space(&o.position), r, soi)
         }
-        obstacle_kind::BOX => {
+        ObstacleKind::Box => {
             for (field, &s) in SIZE.iter().zip(&o.size).take(D) {
                 check(field, s, s > 0.0 && s <= MAX_RECTANGLE_SIDE_M, "must be in (0, 1000] m")?;
             }
@@ -238,7 +240,6 @@ fn input_obstacle<const D: usize>(i: usize, o: &InputObstacle) -> Result<Obstacl
             check("soi", soi, soi > 0.0 && soi <= MAX_BOUNDARY_LAYER_M, "must be in (0, 10] m")?;
             Obstacle::aligned_box(of_space(&o.position), of_space(&o.size), soi)
         }
-        kind => return Err(InputError::Kind(i, kind)),
     };
     obstacle.velocity = of_space(&o.velocity);
     Ok(obstacle)

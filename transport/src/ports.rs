@@ -8,9 +8,9 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
-use ipc_types::qos;
-pub use ipc_types::qos::{COMMAND_BUFFER, HEARTBEAT_BUFFER, OBSTACLE_BUFFER, RECORD_BUFFER};
+use ipc_types::{Event, Topic};
 
 #[derive(Debug, thiserror::Error)]
 #[error("{what} `{service}`: {message}")]
@@ -26,101 +26,112 @@ fn err<'a>(what: &'static str, service: &'a str) -> impl Fn(String) -> PortError
 
 type Ipc = ipc::Service;
 
-/// A topic's service with the QoS of [`qos::topic`]: each subscriber picks its depth.
+/// A payload iceoryx2 can carry.
+pub trait Payload: core::fmt::Debug + ZeroCopySend + 'static {}
+impl<T: core::fmt::Debug + ZeroCopySend + 'static> Payload for T {}
+
+/// The service of `topic`, with the QoS of its entry in [`ipc_types::service`].
 /// Held by the process that starts a run, it makes the service exist before anyone
 /// else looks for it: two processes creating one service at once cost the loser a
 /// 25 ms retry in iceoryx2.
-pub fn topic<T: core::fmt::Debug + ZeroCopySend + 'static>(
+pub fn topic<T: Payload>(
     node: &Node<Ipc>,
     domain: &RunDomain,
-    name: &str,
+    topic: Topic<T>,
 ) -> Result<PortFactory<Ipc, T, ()>, PortError> {
-    let full = domain.service_name(name);
-    let q =
-        qos::topic(name).ok_or_else(|| err("opening topic", &full)("not a topic of the contract".into()))?;
+    let full = domain.service_name(topic.name);
     let service_name: ServiceName =
         full.as_str().try_into().map_err(|e| err("service name", &full)(format!("{e:?}")))?;
     node.service_builder(&service_name)
         .publish_subscribe::<T>()
-        .history_size(0)
-        .subscriber_max_buffer_size(q.max_buffer)
+        .history_size(topic.history)
+        .subscriber_max_buffer_size(topic.buffer)
         .subscriber_max_borrowed_samples(2)
         .enable_safe_overflow(true)
-        .max_publishers(q.max_publishers)
-        .max_subscribers(q.max_subscribers)
-        .max_nodes(q.max_nodes)
+        .max_publishers(topic.publishers)
+        .max_subscribers(topic.subscribers)
+        .max_nodes(topic.nodes)
         .open_or_create()
         .map_err(|e| err("opening topic", &full)(format!("{e:?}")))
 }
 
-pub fn publisher<T: core::fmt::Debug + ZeroCopySend + 'static>(
+pub fn publisher<T: Payload>(
     node: &Node<Ipc>,
     domain: &RunDomain,
-    name: &str,
+    topic: Topic<T>,
 ) -> Result<Publisher<Ipc, T, ()>, PortError> {
-    publisher_on(&topic::<T>(node, domain, name)?, name)
+    publisher_on(&self::topic(node, domain, topic)?, topic)
 }
 
 /// A publisher on a topic already opened with [`topic`].
-pub fn publisher_on<T: core::fmt::Debug + ZeroCopySend + 'static>(
+pub fn publisher_on<T: Payload>(
     factory: &PortFactory<Ipc, T, ()>,
-    name: &str,
+    topic: Topic<T>,
 ) -> Result<Publisher<Ipc, T, ()>, PortError> {
     factory
         .publisher_builder()
         .max_loaned_samples(2)
         .create()
-        .map_err(|e| err("publisher", name)(format!("{e:?}")))
+        .map_err(|e| err("publisher", topic.name)(format!("{e:?}")))
 }
 
-/// A subscriber that keeps the newest `depth` samples.
-pub fn subscriber<T: core::fmt::Debug + ZeroCopySend + 'static>(
+/// The cycle's reader of `topic`: it keeps the newest [`Topic::depth`] samples.
+pub fn subscriber<T: Payload>(
     node: &Node<Ipc>,
     domain: &RunDomain,
-    name: &str,
+    topic: Topic<T>,
+) -> Result<Subscriber<Ipc, T, ()>, PortError> {
+    subscriber_keeping(node, domain, topic, topic.depth)
+}
+
+/// A reader that records every sample of `topic`: it keeps up to [`Topic::buffer`].
+pub fn recorder<T: Payload>(
+    node: &Node<Ipc>,
+    domain: &RunDomain,
+    topic: Topic<T>,
+) -> Result<Subscriber<Ipc, T, ()>, PortError> {
+    subscriber_keeping(node, domain, topic, topic.buffer)
+}
+
+fn subscriber_keeping<T: Payload>(
+    node: &Node<Ipc>,
+    domain: &RunDomain,
+    topic: Topic<T>,
     depth: usize,
 ) -> Result<Subscriber<Ipc, T, ()>, PortError> {
-    let factory = topic::<T>(node, domain, name)?;
-    factory
+    self::topic(node, domain, topic)?
         .subscriber_builder()
         .buffer_size(depth)
         .create()
-        .map_err(|e| err("subscriber", name)(format!("{e:?}")))
+        .map_err(|e| err("subscriber", topic.name)(format!("{e:?}")))
 }
 
-/// An event service with the stack's QoS; see [`topic`] for why a run's starter holds it.
-pub fn event(
-    node: &Node<Ipc>,
-    domain: &RunDomain,
-    name: &str,
-) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, PortError> {
-    let full = domain.service_name(name);
+/// The service of `event`, with its QoS; see [`topic`] for why a run's starter holds it.
+pub fn event(node: &Node<Ipc>, domain: &RunDomain, event: Event) -> Result<EventFactory<Ipc>, PortError> {
+    let full = domain.service_name(event.name);
     let service_name: ServiceName =
         full.as_str().try_into().map_err(|e| err("service name", &full)(format!("{e:?}")))?;
     node.service_builder(&service_name)
         .event()
-        .max_notifiers(qos::EVENT_MAX_NOTIFIERS)
-        .max_listeners(qos::EVENT_MAX_LISTENERS)
-        .max_nodes(qos::EVENT_MAX_NODES)
+        .max_notifiers(event.notifiers)
+        .max_listeners(event.listeners)
+        .max_nodes(event.nodes)
         .open_or_create()
         .map_err(|e| err("opening event", &full)(format!("{e:?}")))
 }
 
-pub fn notifier(node: &Node<Ipc>, domain: &RunDomain, name: &str) -> Result<Notifier<Ipc>, PortError> {
-    notifier_on(&event(node, domain, name)?, name)
+pub fn notifier(node: &Node<Ipc>, domain: &RunDomain, event: Event) -> Result<Notifier<Ipc>, PortError> {
+    notifier_on(&self::event(node, domain, event)?, event)
 }
 
 /// A notifier on an event service already opened with [`event`].
-pub fn notifier_on(
-    factory: &iceoryx2::service::port_factory::event::PortFactory<Ipc>,
-    name: &str,
-) -> Result<Notifier<Ipc>, PortError> {
-    factory.notifier_builder().create().map_err(|e| err("notifier", name)(format!("{e:?}")))
+pub fn notifier_on(factory: &EventFactory<Ipc>, event: Event) -> Result<Notifier<Ipc>, PortError> {
+    factory.notifier_builder().create().map_err(|e| err("notifier", event.name)(format!("{e:?}")))
 }
 
-pub fn listener(node: &Node<Ipc>, domain: &RunDomain, name: &str) -> Result<Listener<Ipc>, PortError> {
-    event(node, domain, name)?
+pub fn listener(node: &Node<Ipc>, domain: &RunDomain, event: Event) -> Result<Listener<Ipc>, PortError> {
+    self::event(node, domain, event)?
         .listener_builder()
         .create()
-        .map_err(|e| err("listener", name)(format!("{e:?}")))
+        .map_err(|e| err("listener", event.name)(format!("{e:?}")))
 }

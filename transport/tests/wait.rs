@@ -26,7 +26,7 @@ fn publish_later(d: &RunDomain, seq: u64) -> std::thread::JoinHandle<()> {
     std::thread::spawn(move || {
         let d = RunDomain::join(&run).unwrap();
         let node = d.node("notifier").unwrap();
-        let out = ports::publisher::<JointState>(&node, &d, service::JOINT_STATE).unwrap();
+        let out = ports::publisher(&node, &d, service::JOINT_STATE).unwrap();
         let wake = ports::notifier(&node, &d, service::CONTROLLER_WAKE).unwrap();
         std::thread::sleep(Duration::from_millis(20));
         out.send_copy(JointState { seq, ..Default::default() }).unwrap();
@@ -40,7 +40,7 @@ fn a_sample_and_its_notification_end_the_wait_and_a_deadline_ends_it_without() {
     let pair = Pair { domain: RunDomain::new_unique() };
     let d = &pair.domain;
     let node = d.node("waiter").unwrap();
-    let states = ports::subscriber::<JointState>(&node, d, service::JOINT_STATE, 1).unwrap();
+    let states = ports::subscriber(&node, d, service::JOINT_STATE).unwrap();
     let listener = ports::listener(&node, d, service::CONTROLLER_WAKE).unwrap();
     let wait = EventWait::new(&listener);
 
@@ -74,10 +74,10 @@ fn a_notification_ends_the_sleep_before_the_poll_window() {
     let pair = Pair { domain: RunDomain::new_unique() };
     let d = &pair.domain;
     let node = d.node("waiter").unwrap();
-    let states = ports::subscriber::<JointState>(&node, d, service::JOINT_STATE, 1).unwrap();
+    let states = ports::subscriber(&node, d, service::JOINT_STATE).unwrap();
     let listener = ports::listener(&node, d, service::CONTROLLER_WAKE).unwrap();
     let wait = EventWait::new(&listener);
-    let out = ports::publisher::<JointState>(&node, d, service::JOINT_STATE).unwrap();
+    let out = ports::publisher(&node, d, service::JOINT_STATE).unwrap();
     let wake = ports::notifier(&node, d, service::CONTROLLER_WAKE).unwrap();
 
     // Cycle 1: found by polling, its notification left queued.
@@ -140,8 +140,8 @@ fn waiting_polling_and_draining_allocate_nothing() {
     let pair = Pair { domain: RunDomain::new_unique() };
     let d = &pair.domain;
     let node = d.node("both").unwrap();
-    let states = ports::subscriber::<JointState>(&node, d, service::JOINT_STATE, 1).unwrap();
-    let out = ports::publisher::<JointState>(&node, d, service::JOINT_STATE).unwrap();
+    let states = ports::subscriber(&node, d, service::JOINT_STATE).unwrap();
+    let out = ports::publisher(&node, d, service::JOINT_STATE).unwrap();
     let listener = ports::listener(&node, d, service::CONTROLLER_WAKE).unwrap();
     let notifier = ports::notifier(&node, d, service::CONTROLLER_WAKE).unwrap();
     let wait = EventWait::new(&listener);

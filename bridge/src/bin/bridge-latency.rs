@@ -15,7 +15,7 @@ use anyhow::{bail, Context, Result};
 use bridge::{key, session, wait_for_peer, CONNECT_TIMEOUT};
 use clap::Parser;
 use hdrhistogram::Histogram;
-use ipc_types::{obstacle_kind, qos, service, InputObstacle, JointState, ObstacleInput, ObstacleSet};
+use ipc_types::{service, InputObstacle, ObstacleInput, ObstacleKind};
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -53,7 +53,7 @@ impl MarkerPath {
     fn marker(&self, i: usize) -> InputObstacle {
         InputObstacle {
             id: self.id,
-            kind: obstacle_kind::DISK,
+            kind: ObstacleKind::Disk.wire(),
             position: [self.base_x + i as f64 * 1e-3, self.y, 0.0],
             radius: 0.05,
             soi: 0.1,
@@ -189,13 +189,15 @@ fn measure(args: &Args, seconds: f64, tmp: &std::path::Path, measured: &mut [Mea
     if !wait_for_peer(&z, CONNECT_TIMEOUT) {
         bail!("the bridge did not answer");
     }
-    let remote =
-        z.declare_publisher(key(&run, service::OBSTACLE_INPUT)).wait().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let remote = z
+        .declare_publisher(key(&run, service::OBSTACLE_INPUT.name))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     let domain = RunDomain::join(&run)?;
     let node = domain.node("obstacle-input-latency")?;
-    let direct = ports::publisher::<ObstacleInput>(&node, &domain, service::OBSTACLE_INPUT)?;
-    let sets = ports::subscriber::<ObstacleSet>(&node, &domain, service::OBSTACLES, qos::OBSTACLE_BUFFER)?;
-    let states = ports::subscriber::<JointState>(&node, &domain, service::JOINT_STATE, qos::RECORD_BUFFER)?;
+    let direct = ports::publisher(&node, &domain, service::OBSTACLE_INPUT)?;
+    let sets = ports::subscriber(&node, &domain, service::OBSTACLES)?;
+    let states = ports::recorder(&node, &domain, service::JOINT_STATE)?;
 
     let mut paths = [
         MarkerPath { id: 1, base_x: 10.0, y: -3.0, sent: Vec::new(), seen: Vec::new() },

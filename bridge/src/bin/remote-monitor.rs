@@ -64,20 +64,19 @@ fn main() -> Result<()> {
             continue;
         };
         let bytes = sample.payload().to_bytes();
-        match sample.key_expr().as_str().rsplit('/').next() {
-            Some(service::SUMMARY) => {
-                summaries += 1;
-                let mut out = std::io::stdout();
-                let _ = writeln!(out, "{}", String::from_utf8_lossy(&bytes));
-                let _ = out.flush();
-            }
-            Some(service::JOINT_STATE) if bytes.len() == core::mem::size_of::<JointState>() => {
-                states += 1;
-                last_seq = Some(from_bytes::<JointState>(&bytes).seq);
-            }
-            Some(service::CONTROLLER_STATUS) => statuses += 1,
-            Some(service::COMMAND) => commands += 1,
-            _ => {}
+        let topic = sample.key_expr().as_str().rsplit('/').next().unwrap_or_default();
+        if topic == service::SUMMARY.name {
+            summaries += 1;
+            let mut out = std::io::stdout();
+            let _ = writeln!(out, "{}", String::from_utf8_lossy(&bytes));
+            let _ = out.flush();
+        } else if topic == service::JOINT_STATE.name && bytes.len() == core::mem::size_of::<JointState>() {
+            states += 1;
+            last_seq = Some(from_bytes::<JointState>(&bytes).seq);
+        } else if topic == service::CONTROLLER_STATUS.name {
+            statuses += 1;
+        } else if topic == service::COMMAND.name {
+            commands += 1;
         }
     }
     eprintln!(

@@ -7,7 +7,7 @@
 use anyhow::{bail, Result};
 use bridge::{key, session, wait_for_peer, CONNECT_TIMEOUT, DEFAULT_ENDPOINT};
 use clap::Parser;
-use ipc_types::{obstacle_kind, service, InputObstacle, ObstacleInput, MAX_OBSTACLES};
+use ipc_types::{service, InputObstacle, ObstacleInput, ObstacleKind, MAX_OBSTACLES};
 use std::time::{Duration, Instant};
 use transport::clock::now_ns;
 use transport::validate::as_bytes;
@@ -53,7 +53,7 @@ fn obstacles(args: &Args) -> Result<Vec<InputObstacle>> {
     for d in args.disk.chunks_exact(5) {
         out.push(InputObstacle {
             id: id(d[0])?,
-            kind: obstacle_kind::DISK,
+            kind: ObstacleKind::Disk.wire(),
             position: [d[1], d[2], 0.0],
             radius: d[3],
             soi: d[4],
@@ -64,7 +64,7 @@ fn obstacles(args: &Args) -> Result<Vec<InputObstacle>> {
     for b in args.boxes.chunks_exact(6) {
         out.push(InputObstacle {
             id: id(b[0])?,
-            kind: obstacle_kind::BOX,
+            kind: ObstacleKind::Box.wire(),
             position: [b[1], b[2], 0.0],
             size: [b[3], b[4], 0.0],
             soi: b[5],
@@ -95,7 +95,7 @@ fn main() -> Result<()> {
     if !wait_for_peer(&z, CONNECT_TIMEOUT) {
         bail!("no bridge reached at {} within {CONNECT_TIMEOUT:?}", args.connect.join(", "));
     }
-    let to = key(&args.run, service::OBSTACLE_INPUT);
+    let to = key(&args.run, service::OBSTACLE_INPUT.name);
     let publisher = z.declare_publisher(&to).wait().map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
     eprintln!("remote-obstacles: {} obstacles at {} Hz on {to}", start.len(), args.rate);
     let period = Duration::from_secs_f64(1.0 / args.rate);

@@ -49,12 +49,10 @@ impl Bench {
         let limit = Scenario::resolve("wrap").unwrap().arm.torque_limit_nm;
         let domain = RunDomain::new_unique();
         let node = domain.node("test-bench").unwrap();
-        let states =
-            ports::subscriber::<JointState>(&node, &domain, service::JOINT_STATE, ports::RECORD_BUFFER)
-                .unwrap();
-        let torque_out = ports::publisher::<JointTorque>(&node, &domain, service::JOINT_TORQUE).unwrap();
-        let commands = ports::publisher::<RunCommand>(&node, &domain, service::COMMAND).unwrap();
-        let heartbeat = ports::publisher::<Heartbeat>(&node, &domain, service::HEARTBEAT).unwrap();
+        let states = ports::recorder(&node, &domain, service::JOINT_STATE).unwrap();
+        let torque_out = ports::publisher(&node, &domain, service::JOINT_TORQUE).unwrap();
+        let commands = ports::publisher(&node, &domain, service::COMMAND).unwrap();
+        let heartbeat = ports::publisher(&node, &domain, service::HEARTBEAT).unwrap();
         let wake_driver = ports::notifier(&node, &domain, service::DRIVER_WAKE).unwrap();
         let args = ProcessArgs {
             run: domain.run_id().into(),
