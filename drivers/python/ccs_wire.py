@@ -23,6 +23,8 @@ LIMITS = {"MAX_JOINTS": MAX_JOINTS, "MAX_OBSTACLES": MAX_OBSTACLES, "SPACE_DIM":
 
 # The contract's timing (ipc_types::contract).
 PERIOD_NS = 1_000_000
+MIN_PERIOD_NS = 100_000
+MAX_PERIOD_NS = 10_000_000
 DEFAULT_MAX_MISSED = 20
 MAX_MISSED_LIMIT = 100
 HEARTBEAT_PERIOD_NS = 10_000_000
@@ -35,6 +37,8 @@ MAX_BRAKING_S = 10.0
 MAX_JOINT_ABS = 1e9
 CONTRACT = {
     "PERIOD_NS": PERIOD_NS,
+    "MIN_PERIOD_NS": MIN_PERIOD_NS,
+    "MAX_PERIOD_NS": MAX_PERIOD_NS,
     "DEFAULT_MAX_MISSED": DEFAULT_MAX_MISSED,
     "MAX_MISSED_LIMIT": MAX_MISSED_LIMIT,
     "HEARTBEAT_PERIOD_NS": HEARTBEAT_PERIOD_NS,
@@ -342,7 +346,7 @@ class RunSummary(ctypes.Structure):
 
 
 class RunCommand(ctypes.Structure):
-    """A command of the supervisor; a start carries the run's miss tolerance."""
+    """A command of the supervisor; a start carries the run's terms: max_missed, period_ns."""
     _fields_ = [
         ("seq", ctypes.c_uint64),
         ("issued_ns", ctypes.c_uint64),
@@ -350,11 +354,12 @@ class RunCommand(ctypes.Structure):
         ("reason", ctypes.c_uint32),
         ("max_missed", ctypes.c_uint32),
         ("_pad", ctypes.c_uint32),
+        ("period_ns", ctypes.c_uint64),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "ccs::v2::RunCommand"
+        return "ccs::v3::RunCommand"
 
 
 class ControllerStatus(ctypes.Structure):

@@ -5,7 +5,7 @@ scenario file describes and honours the driver contract (docs/driver-guide.md).
     python3 drivers/python/sim_driver.py --scenario scenarios/wrap.toml [--run 000000000001]
         [--mode realtime|lockstep] [--wait sleep|hybrid|spin] [--core N] [--fifo PRIO] [--mlock]
 
-Per cycle k, on absolute deadlines one period apart (the scenario's period_s): publish
+Per cycle k, on absolute deadlines one period apart (the start command's period_ns): publish
 JointState{seq k} and wake the controller; wait for JointTorque{seq k} until the
 deadline; apply it over the period
 (NaN, infinite or over-limit torques never); hold the last good torque for up to the
@@ -208,9 +208,10 @@ class Ports:
         self.wake_controller.notify()
 
     def newest_command(self):
-        """The newest valid command as (w.CommandKind, the run's miss tolerance), or
-        (None, None). A command with an unknown code or reason, a tolerance over the
-        contract's limit, or a seq that does not increase, is ignored and said once."""
+        """The newest valid command as (w.CommandKind, the run's terms: (max_missed,
+        period_ns)), or (None, None). A command with an unknown code or reason, a tolerance
+        over the contract's limit, a period outside its bounds, or a seq that does not
+        increase, is ignored and said once."""
         last = (None, None)
         while True:
             sample = self.commands.receive()
@@ -219,14 +220,15 @@ class Ports:
             c = ctypes.cast(sample.payload_ptr, COMMAND_PTR).contents
             kind = w.from_wire(w.CommandKind, c.command)
             if (kind is None or w.from_wire(w.Reason, c.reason) is None or c.max_missed > w.MAX_MISSED_LIMIT
-                    or c.seq <= self.last_command_seq):
+                    or not w.MIN_PERIOD_NS <= c.period_ns <= w.MAX_PERIOD_NS or c.seq <= self.last_command_seq):
                 if not self.reported_bad_command:
                     self.reported_bad_command = True
                     print(f"sim_driver: ignoring a command: seq {c.seq} (after {self.last_command_seq}), "
-                          f"command {c.command}, reason {c.reason}, max_missed {c.max_missed}", file=sys.stderr)
+                          f"command {c.command}, reason {c.reason}, max_missed {c.max_missed}, "
+                          f"period_ns {c.period_ns}", file=sys.stderr)
                 continue
             self.last_command_seq = c.seq
-            last = (kind, c.max_missed)
+            last = (kind, (c.max_missed, c.period_ns))
 
     def hear(self, watch, now_ns):
         """Feeds every heartbeat that came to `watch`."""
@@ -416,10 +418,6 @@ def drive(args):
     arm = Arm(scenario["arm"]["links"])
     limit = float(scenario["arm"]["torque_limit_nm"])
     brake = float(scenario["arm"]["brake_damping_nms"])
-    period_s = float(scenario.get("period_s", 0.001))
-    # The run's period paces the cycles as it steps the arm (the Rust plant's rule): a
-    # 2 ms scenario runs at 500 Hz, not twice as fast as real time.
-    period_ns = round(period_s * 1e9)
     n = arm.n
     q = [float(x) for x in scenario["arm"]["theta0"]]
     qd = [0.0] * n
@@ -434,13 +432,15 @@ def drive(args):
     while True:
         ports.publish(state)
         ports.wake.sleep_until(time.monotonic_ns() + READY_POLL_NS)
-        c, tolerance = ports.newest_command()
+        c, terms = ports.newest_command()
         now = time.monotonic_ns()
         ports.hear(watch, now)
         if c == w.START:
-            # The run's miss tolerance: torques missing for more cycles than this in a
-            # row make a safe stop.
-            max_missed = tolerance
+            # The run's terms: torques missing for more cycles than max_missed in a row
+            # make a safe stop; the period paces the cycles as it steps the arm, for the
+            # whole run (a 2 ms run goes at 500 Hz, not twice as fast as real time).
+            max_missed, period_ns = terms
+            period_s = period_ns / 1e9
             break
         if c == w.STOP:
             return 0
@@ -484,7 +484,7 @@ def drive(args):
             due = 0
         woke = time.monotonic_ns()
         prev_start = woke
-        c, tolerance = ports.newest_command()
+        c, terms = ports.newest_command()
         if c == w.STOP:
             state.status = w.STOPPED
             ports.publish(state)
@@ -494,7 +494,7 @@ def drive(args):
         # A start re-arms a safe stop; after a heartbeat timeout, only once they resumed.
         if c == w.START and safe_stop and alive:
             safe_stop, orphaned, misses_in_row, last_good = False, False, 0, [0.0] * n
-            max_missed = tolerance
+            max_missed = terms[0]
         if not alive and not orphaned:
             orphaned = safe_stop = True
             faults |= w.SUPERVISOR_TIMEOUT

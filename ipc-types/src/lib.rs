@@ -22,7 +22,8 @@ pub use services::{service, service_name, Event, Topic, TopicRow};
 
 /// The contract's timing: every driver, controller and supervisor uses these numbers.
 pub mod contract {
-    /// The control period, ns (1 kHz).
+    /// The period of every shipped scenario, ns (1 kHz), and of the runs `check-driver`
+    /// and `doctor` make; a run's own comes in its start command ([`crate::RunTerms`]).
     pub const PERIOD_NS: u64 = 1_000_000;
     /// The run's miss tolerance when neither `--max-missed` nor the scenario's
     /// `[safety] max_missed_cycles` gives one: the cycles a driver bridges a missing or
@@ -71,6 +72,10 @@ pub mod contract {
     pub const AT_REST_RAD_S: f64 = 1e-3;
     /// ...or once it has braked this long (sim time), s.
     pub const MAX_BRAKING_S: f64 = 10.0;
+    /// The shortest and the longest period a run may have (a scenario's `period_s` is
+    /// held to the same bounds).
+    pub const MIN_PERIOD_NS: u64 = 100_000;
+    pub const MAX_PERIOD_NS: u64 = 10_000_000;
     /// Largest magnitude of a joint angle (rad), rate (rad/s) or torque (N m) on the
     /// wire: a value beyond it is no arm's, and would overflow what is derived from it.
     pub const MAX_JOINT_ABS: f64 = 1e9;
@@ -383,11 +388,34 @@ wire_code! {
     }
 }
 
-/// A command of the supervisor. A start command carries the run's miss tolerance, so
-/// every driver, spawned or external, learns it from the contract; its type name says
-/// `v2` since that field came, so a driver built for the old layout is refused.
+/// What a driver learns of its run from the start command: how many missing torques it
+/// bridges, and the period it cycles at. Every command carries them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RunTerms {
+    /// Cycles, at most [`contract::MAX_MISSED_LIMIT`].
+    pub max_missed: u32,
+    /// Within [`contract::MIN_PERIOD_NS`, `contract::MAX_PERIOD_NS`].
+    pub period_ns: u64,
+}
+
+impl RunTerms {
+    /// The terms of a run of `period_s` seconds, to the nearest ns.
+    pub fn new(max_missed: u32, period_s: f64) -> RunTerms {
+        RunTerms { max_missed, period_ns: (period_s * 1e9).round() as u64 }
+    }
+
+    /// The period, s: exactly the scenario's `period_s` for any whole number of
+    /// microseconds.
+    pub fn period_s(&self) -> f64 {
+        self.period_ns as f64 / 1e9
+    }
+}
+
+/// A command of the supervisor. A start command carries the run's terms ([`RunTerms`]),
+/// so every driver, spawned or external, learns them from the contract; its type name
+/// says `v3` since the period came, so a driver built for an older layout is refused.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("ccs::v2::RunCommand")]
+#[type_name("ccs::v3::RunCommand")]
 #[repr(C)]
 pub struct RunCommand {
     pub seq: u64,
@@ -400,12 +428,25 @@ pub struct RunCommand {
     /// stop. Set in every command; a driver takes it from the start command.
     pub max_missed: u32,
     pub _pad: u32,
+    /// The run's period, ns: a driver cycles on deadlines this far apart, and a state's
+    /// `sim_time_s` is `seq` periods. Set in every command; a driver takes it from the
+    /// start command, and one run keeps one period.
+    pub period_ns: u64,
 }
 
 impl RunCommand {
-    /// A command of `kind` for `reason`, in a run of tolerance `max_missed`.
-    pub fn new(seq: u64, issued_ns: u64, kind: CommandKind, reason: Reason, max_missed: u32) -> RunCommand {
-        RunCommand { seq, issued_ns, command: kind.wire(), reason: reason.wire(), max_missed, _pad: 0 }
+    /// A command of `kind` for `reason`, in a run of `terms`.
+    pub fn new(seq: u64, issued_ns: u64, kind: CommandKind, reason: Reason, terms: RunTerms) -> RunCommand {
+        let RunTerms { max_missed, period_ns } = terms;
+        RunCommand {
+            seq,
+            issued_ns,
+            command: kind.wire(),
+            reason: reason.wire(),
+            max_missed,
+            _pad: 0,
+            period_ns,
+        }
     }
 
     /// The typed command; `None` for a value the contract does not know.
@@ -497,7 +538,7 @@ mod tests {
         assert_eq!(size_of::<JointTorque>(), 8 * 3 + 8 * MAX_JOINTS + 4 * 2);
         assert_eq!(size_of::<ObstacleSample>(), 4 * 2 + 8 * 3 * SPACE_DIM + 8 * 3);
         assert_eq!(size_of::<ObstacleSet>(), 8 * 2 + 4 * 2 + MAX_OBSTACLES * size_of::<ObstacleSample>());
-        assert_eq!(size_of::<RunCommand>(), 8 * 2 + 4 * 4);
+        assert_eq!(size_of::<RunCommand>(), 8 * 2 + 4 * 4 + 8);
         assert_eq!(size_of::<ControllerStatus>(), 8 * 2 + 4 * 6);
         assert_eq!(size_of::<Heartbeat>(), 8 * 2);
         assert_eq!(size_of::<InputObstacle>(), 4 * 2 + 8 * 3 * SPACE_DIM + 8 * 3);
@@ -513,6 +554,14 @@ mod tests {
         ] {
             assert_eq!(a, 8);
         }
+    }
+
+    #[test]
+    fn a_period_crosses_the_wire_exactly() {
+        for period_s in [1e-4, 2.5e-4, 1e-3, 2e-3, 1e-2] {
+            assert_eq!(RunTerms::new(20, period_s).period_s(), period_s);
+        }
+        assert_eq!(RunTerms::new(20, 1e-3).period_ns, contract::PERIOD_NS);
     }
 
     #[test]

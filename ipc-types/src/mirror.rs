@@ -110,8 +110,8 @@ pub fn structs() -> Vec<StructRow> {
         described!(RunSummary, "summary.json of a run that is over: the first `len` bytes of `json`, UTF-8.", {
             len: u32, _pad: u32, json: [u8; SUMMARY_BYTES],
         }),
-        described!(RunCommand, "A command of the supervisor; a start carries the run's miss tolerance.", {
-            seq: u64, issued_ns: u64, command: u32, reason: u32, max_missed: u32, _pad: u32,
+        described!(RunCommand, "A command of the supervisor; a start carries the run's terms: max_missed, period_ns.", {
+            seq: u64, issued_ns: u64, command: u32, reason: u32, max_missed: u32, _pad: u32, period_ns: u64,
         }),
         described!(ControllerStatus, "Published by the controller after each torque, and once ready.", {
             seq: u64, compute_ns: u64, active: u32, faults: u32, ready: u32, aborting: u32, rt_granted: u32,
@@ -156,6 +156,8 @@ pub fn contract() -> Vec<(&'static str, Number)> {
     use Number::*;
     vec![
         ("PERIOD_NS", Int(PERIOD_NS)),
+        ("MIN_PERIOD_NS", Int(MIN_PERIOD_NS)),
+        ("MAX_PERIOD_NS", Int(MAX_PERIOD_NS)),
         ("DEFAULT_MAX_MISSED", Int(DEFAULT_MAX_MISSED.into())),
         ("MAX_MISSED_LIMIT", Int(MAX_MISSED_LIMIT.into())),
         ("HEARTBEAT_PERIOD_NS", Int(HEARTBEAT_PERIOD_NS)),

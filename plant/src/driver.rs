@@ -11,7 +11,7 @@ use crate::{ArmDynamics, Dynamics, Simulator, SpatialDynamics};
 use arm_model::scenario::Scenario;
 use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::Joints;
-use ipc_types::{driver_fault, CommandKind, DriverStatus, JointState, JointTorque};
+use ipc_types::{contract, driver_fault, CommandKind, DriverStatus, JointState, JointTorque, RunTerms};
 use transport::convert::to_wire;
 use transport::validate::CheckedCommand;
 
@@ -21,7 +21,6 @@ use transport::validate::CheckedCommand;
 pub struct Arm<const N: usize, A> {
     pub sim: Simulator<N, A>,
     pub watchdog: Watchdog<N>,
-    pub period_s: f64,
     pub compensate_gravity: bool,
 }
 
@@ -33,7 +32,6 @@ impl<const N: usize> Arm<N, ArmDynamics<N>> {
                 Joints::<N>::from_column_slice(&s.arm.theta0),
             ),
             watchdog: Watchdog::new(s.arm.torque_limit_nm, s.arm.brake_damping_nms),
-            period_s: s.period_s,
             compensate_gravity: false,
         }
     }
@@ -57,7 +55,6 @@ impl<const N: usize> Arm<N, SpatialDynamics<N>> {
         Ok(Arm {
             sim: Simulator::at_rest(dynamics, s.theta0::<N>()),
             watchdog: Watchdog::per_joint(s.torque_limits::<N>(), s.arm.brake_damping_nms),
-            period_s: s.period_s,
             compensate_gravity: s.arm.gravity_compensation,
         })
     }
@@ -112,7 +109,9 @@ impl<const N: usize, A: Dynamics<N>> Driver<N, A> {
     /// A driver of `arm` that announces itself ready, with the real-time settings it
     /// was `granted` (`ipc_types::rt_granted` bits).
     pub fn new(arm: Arm<N, A>, realtime: bool, granted: u32) -> Self {
-        let Arm { sim, watchdog, period_s, compensate_gravity } = arm;
+        let Arm { sim, watchdog, compensate_gravity } = arm;
+        // Nothing is paced before the start command, which names the run's period.
+        let terms = RunTerms { max_missed: contract::DEFAULT_MAX_MISSED, period_ns: contract::PERIOD_NS };
         let state = JointState {
             links: N as u32,
             rt_granted: granted,
@@ -123,8 +122,8 @@ impl<const N: usize, A: Dynamics<N>> Driver<N, A> {
         Driver {
             sim,
             watchdog: watchdog.in_lockstep(!realtime),
-            period_s,
-            period_ns: (period_s * 1e9).round() as u64,
+            period_s: terms.period_s(),
+            period_ns: terms.period_ns,
             compensate_gravity,
             realtime,
             applied: Joints::zeros(),
@@ -163,8 +162,12 @@ impl<const N: usize, A: Dynamics<N>> Driver<N, A> {
     }
 
     /// The start command: the run's tolerance in force, the cycles may begin.
-    pub fn start(&mut self, max_missed: u32) {
-        self.watchdog.start(max_missed);
+    /// The first start: the run's terms are the command's (docs/driver-guide.md). A
+    /// restart keeps the period the run began with: one run, one period.
+    pub fn start(&mut self, terms: RunTerms) {
+        self.period_s = terms.period_s();
+        self.period_ns = terms.period_ns;
+        self.watchdog.start(terms.max_missed);
     }
 
     /// How the next cycle starts.
@@ -183,7 +186,7 @@ impl<const N: usize, A: Dynamics<N>> Driver<N, A> {
                     && self.watchdog.is_safe_stopped()
                     && self.orphaned.is_none() =>
             {
-                self.watchdog.start(c.max_missed)
+                self.watchdog.start(c.terms.max_missed)
             }
             _ => {}
         }
@@ -264,11 +267,12 @@ mod tests {
     use ipc_types::Reason;
 
     const MS: u64 = 1_000_000;
+    const TERMS: RunTerms = RunTerms { max_missed: 3, period_ns: contract::PERIOD_NS };
 
     fn wrap(realtime: bool) -> Driver<4, ArmDynamics<4>> {
         let s = Scenario::resolve("wrap").unwrap();
         let mut d = Driver::new(Arm::<4, _>::planar(&s), realtime, 0);
-        d.start(3);
+        d.start(TERMS);
         d
     }
 
@@ -313,6 +317,24 @@ mod tests {
         assert_eq!(s1.tau_applied[..4], [1.0; 4], "the torque applied after cycle 0");
         assert!(s1.qd[..4].iter().all(|w| *w != 0.0), "the arm moved");
         assert_eq!((s1.prev_rtt_ns, s1.due_ns, s1.wake_lateness_ns), (2_000, 0, 0), "lockstep: no due time");
+    }
+
+    #[test]
+    fn the_run_s_period_is_the_start_command_s_and_a_restart_keeps_it() {
+        let s = Scenario::resolve("wrap").unwrap();
+        let mut d = Driver::new(Arm::<4, _>::planar(&s), true, 0);
+        d.start(RunTerms { max_missed: 3, period_ns: 2 * MS });
+        assert_eq!(d.period_ns(), 2 * MS);
+        cycle(&mut d, 0, Some(1.0));
+        assert_eq!(cycle(&mut d, 3, Some(1.0)).sim_time_s, 0.006, "k periods of the command's");
+        let restart = CheckedCommand {
+            seq: 2,
+            kind: CommandKind::Start,
+            reason: Reason::None,
+            terms: RunTerms { max_missed: 3, period_ns: 5 * MS },
+        };
+        d.begin(&Woke { command: Some(restart), ..woke(4) });
+        assert_eq!((d.period_ns(), d.state().sim_time_s), (2 * MS, 0.008), "one run, one period");
     }
 
     #[test]
@@ -373,7 +395,7 @@ mod tests {
         let mut d = wrap(false);
         cycle(&mut d, 0, Some(1.0));
         let stop =
-            CheckedCommand { seq: 1, kind: CommandKind::Stop, reason: Reason::Completed, max_missed: 3 };
+            CheckedCommand { seq: 1, kind: CommandKind::Stop, reason: Reason::Completed, terms: TERMS };
         assert_eq!(d.begin(&Woke { command: Some(stop), ..woke(1) }), Begin::Stop);
         assert_eq!(d.stopped().status, DriverStatus::Stopped.wire());
     }

@@ -175,8 +175,8 @@ fn run_n<const N: usize, A: Dynamics<N>>(args: &ProcessArgs, arm: Arm<N, A>) -> 
     loop {
         ports.publish(driver.state())?;
         ports.wake.timed_wait(|_| {}, IDLE_POLL).context("waiting for the start command")?;
-        match commands.next(&ports)?.map(|c| (c.kind, c.max_missed)) {
-            Some((CommandKind::Start, max_missed)) => break driver.start(max_missed),
+        match commands.next(&ports)?.map(|c| (c.kind, c.terms)) {
+            Some((CommandKind::Start, terms)) => break driver.start(terms),
             Some((CommandKind::Stop, _)) => return Ok(()),
             _ => {}
         }

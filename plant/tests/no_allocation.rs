@@ -14,7 +14,7 @@ use crate::counting_alloc::allocations;
 fn a_plant_cycle_allocates_nothing() {
     let s = Scenario::resolve("wrap").unwrap();
     let mut driver = Driver::new(Arm::<4, _>::planar(&s), true, 0);
-    driver.start(20);
+    driver.start(ipc_types::RunTerms { max_missed: 20, period_ns: ipc_types::contract::PERIOD_NS });
     let torque = |k: u64, tau: [f64; 4]| {
         let mut t = JointTorque { seq: k, links: 4, ..Default::default() };
         t.tau[..4].copy_from_slice(&tau);

@@ -14,15 +14,18 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use ipc_types::{
     contract, driver_fault, service, CommandKind, DriverStatus, Heartbeat, JointState, JointTorque, Reason,
-    RunCommand, MAX_JOINTS,
+    RunCommand, RunTerms, MAX_JOINTS,
 };
 use std::time::Duration;
 use transport::clock::now_ns;
 use transport::validate::{SeqRule, StateCheck};
 use transport::{ports, RunDomain};
 
-/// The period every driver cycles at.
-const PERIOD_NS: f64 = contract::PERIOD_NS as f64;
+/// The period every command of the check carries: not the default, so a driver that
+/// paces by a constant of its own instead of the start command's `period_ns` is caught
+/// cycling at the wrong rate.
+pub const CHECK_PERIOD_NS: u64 = 2 * contract::PERIOD_NS;
+const PERIOD_NS: f64 = CHECK_PERIOD_NS as f64;
 /// Longest sleep of any waiting loop: with heartbeats sent once half a period has passed,
 /// no gap between two exceeds [`contract::HEARTBEAT_PERIOD_NS`].
 const MAX_WAIT: Duration = Duration::from_millis(2);
@@ -32,7 +35,7 @@ const SILENCE_NS: u64 = 300_000_000;
 /// that ignores the start command's `max_missed` is caught holding the wrong count.
 pub const CHECK_TOLERANCE: u32 = 7;
 /// What the heartbeat duty allows past [`contract::HEARTBEAT_TIMEOUT_NS`]: a few cycles.
-const STOP_SLACK_NS: u64 = 10 * contract::PERIOD_NS;
+const STOP_SLACK_NS: u64 = 10 * CHECK_PERIOD_NS;
 
 /// One duty and how the driver did.
 #[derive(Debug, Clone, PartialEq)]
@@ -109,7 +112,8 @@ impl Bench {
 
     fn command(&mut self, c: CommandKind) -> Result<(), CheckError> {
         self.command_seq += 1;
-        let cmd = RunCommand::new(self.command_seq, now_ns(), c, Reason::None, CHECK_TOLERANCE);
+        let terms = RunTerms { max_missed: CHECK_TOLERANCE, period_ns: CHECK_PERIOD_NS };
+        let cmd = RunCommand::new(self.command_seq, now_ns(), c, Reason::None, terms);
         self.commands.send_copy(cmd).map_err(|e| CheckError::Ipc(format!("{e:?}")))?;
         let _ = self.wake_driver.notify();
         Ok(())
@@ -142,7 +146,7 @@ impl Bench {
         mut torque: impl FnMut(&JointState) -> Option<[f64; MAX_JOINTS]>,
     ) -> Result<Seen, CheckError> {
         let mut seen = Vec::with_capacity(cycles);
-        let until = now_ns() + (cycles as u64 + 500) * 2_000_000;
+        let until = now_ns() + (cycles as u64 + 500) * 2 * CHECK_PERIOD_NS;
         // After an invalid state the stack would have ended the run: nothing after it
         // is judged, and waiting for valid states would only stretch the verdict.
         while seen.len() < cycles && now_ns() < until && self.first_invalid.is_none() {
@@ -230,7 +234,7 @@ pub fn check(domain: &RunDomain, timeout: Duration) -> Result<Vec<Duty>, CheckEr
     let mut duties = Vec::new();
     b.command(CommandKind::Start)?;
 
-    // 1. Cycle: increasing seq, increasing stamps, 1 ms apart.
+    // 1. Cycle: increasing seq, increasing stamps, one period of the start command apart.
     let seen = b.run(400, |_| Some([0.0; MAX_JOINTS]))?;
     b.record(
         &mut duties,
@@ -471,7 +475,12 @@ fn cycle_duty(seen: &Seen) -> Result<String, String> {
     let median = gaps[gaps.len() / 2];
     let span = (seen[seen.len() - 1].published_ns - seen[0].published_ns) as f64 / (seen.len() - 1) as f64;
     if (median - PERIOD_NS).abs() > 0.1 * PERIOD_NS || (span - PERIOD_NS).abs() > 0.05 * PERIOD_NS {
-        return Err(format!("cycle median {:.3} ms, mean {:.3} ms; expected 1 ms", median / 1e6, span / 1e6));
+        return Err(format!(
+            "cycle median {:.3} ms, mean {:.3} ms; the start command's period_ns says {} ms",
+            median / 1e6,
+            span / 1e6,
+            PERIOD_NS / 1e6
+        ));
     }
     let late = seen.iter().filter(|s| s.driver_status() != Some(DriverStatus::Running)).count();
     pass(format!(

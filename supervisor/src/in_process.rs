@@ -17,7 +17,7 @@ use arm_model::spatial::SpatialArm;
 use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::{with_links, Joints};
 use controller::{braking_torque, ConfigurationController};
-use ipc_types::JointTorque;
+use ipc_types::{JointTorque, RunTerms};
 use plant::driver::{Arm, Begin, Driver, Woke};
 use plant::watchdog::{Incoming, Watchdog};
 use plant::Dynamics;
@@ -61,7 +61,7 @@ fn run_n<const N: usize>(
     live: Option<LiveFeed>,
 ) -> Result<(Outcome, Recorded), RunError> {
     let mut parts = Parts {
-        driver: driver(Arm::<N, _>::planar(scenario), &scenario.safety),
+        driver: driver(Arm::<N, _>::planar(scenario), &scenario.safety, scenario.period_s),
         control: CycleControl::<N>::new(scenario),
         monitor: SafetyMonitor::of_scenario(scenario),
         period_s: scenario.period_s,
@@ -95,7 +95,7 @@ fn run_spatial_n<const N: usize>(
 ) -> Result<(Outcome, Recorded), RunError> {
     let joints = || RunError::Joints(s.joints());
     let mut parts = Parts {
-        driver: driver(Arm::<N, _>::spatial(s).map_err(|_| joints())?, &s.safety),
+        driver: driver(Arm::<N, _>::spatial(s).map_err(|_| joints())?, &s.safety, s.period_s),
         control: CycleControl::<N, 3, SpatialArm<N>>::spatial(s).ok_or_else(joints)?,
         monitor: SafetyMonitor::of_spatial(s).ok_or_else(joints)?,
         period_s: s.period_s,
@@ -143,11 +143,11 @@ struct Parts<const N: usize, const D: usize, K, A> {
     planned: u64,
 }
 
-/// The plant's driver of `arm` in lockstep, started with the scenario's tolerance as a
-/// start command gives it to the plant process.
-fn driver<const N: usize, A: Dynamics<N>>(arm: Arm<N, A>, safety: &Safety) -> Driver<N, A> {
+/// The plant's driver of `arm` in lockstep, started on the scenario's terms as a start
+/// command gives them to the plant process.
+fn driver<const N: usize, A: Dynamics<N>>(arm: Arm<N, A>, safety: &Safety, period_s: f64) -> Driver<N, A> {
     let mut driver = Driver::new(arm, false, 0);
-    driver.start(tolerance(safety));
+    driver.start(RunTerms::new(tolerance(safety), period_s));
     driver
 }
 

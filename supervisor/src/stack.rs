@@ -28,7 +28,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use ipc_types::{
     contract, service, CommandKind, ControllerStatus, DriverStatus, Heartbeat, JointState, ObstacleSet,
-    Reason, RunCommand, RunSummary,
+    Reason, RunCommand, RunSummary, RunTerms,
 };
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
@@ -301,13 +301,13 @@ struct Commands {
     wake_driver: Notifier<ipc::Service>,
     wake_controller: Notifier<ipc::Service>,
     seq: u64,
-    max_missed: u32,
+    terms: RunTerms,
 }
 
 impl Commands {
     fn send(&mut self, command: CommandKind, reason: Reason) -> Result<(), StackError> {
         self.seq += 1;
-        let c = RunCommand::new(self.seq, now_ns(), command, reason, self.max_missed);
+        let c = RunCommand::new(self.seq, now_ns(), command, reason, self.terms);
         self.out.send_copy(c).map_err(ipc("sending a command"))?;
         // A peer that is gone cannot be woken; that is not an error here.
         let _ = self.wake_driver.notify();
@@ -412,7 +412,7 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>>(
         wake_driver: ports::notifier_on(&driver_wake, service::DRIVER_WAKE)?,
         wake_controller: ports::notifier_on(&controller_wake, service::CONTROLLER_WAKE)?,
         seq: 0,
-        max_missed: opts.max_missed,
+        terms: RunTerms::new(opts.max_missed, plan.period_s),
     };
     let mut sets = ObstacleSets {
         out: ports::publisher_on(&obstacles_topic, service::OBSTACLES)?,
@@ -449,7 +449,7 @@ fn run_n<const N: usize, const D: usize, K: Kinematics<D, N>>(
     let mut abort_recorded = false;
     let started_ns = now_ns();
 
-    let period_ns = (plan.period_s * 1e9).round() as u64;
+    let period_ns = commands.terms.period_ns;
     let mut latency = if opts.trace_cycles {
         // Reserved once: the loop below never allocates for it.
         LatencyRecorder::with_trace(plan.planned_cycles as usize + TRACE_SLACK)

@@ -251,6 +251,7 @@ fn the_python_driver_validates_what_it_reads_and_leaves_when_orphaned() {
                 reason: Reason::None.wire(),
                 max_missed: ipc_types::contract::DEFAULT_MAX_MISSED,
                 _pad: 0,
+                period_ns: ipc_types::contract::PERIOD_NS,
             })
             .unwrap();
         let _ = wake.notify();
@@ -309,6 +310,7 @@ fn a_safe_stopped_lockstep_python_driver_keeps_no_schedule() {
     let _turn = one_driver_at_a_time();
     use ipc_types::{
         driver_fault, CommandKind, DriverStatus, Heartbeat, JointState, JointTorque, Reason, RunCommand,
+        RunTerms,
     };
     use std::time::{Duration, Instant};
     use transport::clock::now_ns;
@@ -319,7 +321,8 @@ fn a_safe_stopped_lockstep_python_driver_keeps_no_schedule() {
     let PlayedSupervisor { states, commands, heartbeat, torque, wake, .. } = &played;
     let send = |seq: u64, command: CommandKind| {
         // A tolerance of 3, which a missing torque in lockstep does not wait for.
-        let c = RunCommand::new(seq, now_ns(), command, Reason::None, 3);
+        let terms = RunTerms { max_missed: 3, period_ns: ipc_types::contract::PERIOD_NS };
+        let c = RunCommand::new(seq, now_ns(), command, Reason::None, terms);
         commands.send_copy(c).unwrap();
         let _ = wake.notify();
     };

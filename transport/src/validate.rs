@@ -9,7 +9,7 @@
 
 use ipc_types::{
     contract, controller_fault, driver_fault, rt_granted, CommandKind, ControllerStatus, DriverStatus,
-    JointState, JointTorque, Reason, RunCommand, MAX_JOINTS,
+    JointState, JointTorque, Reason, RunCommand, RunTerms, MAX_JOINTS,
 };
 
 /// What is wrong with a sample. Displayed after "<peer> published ", e.g. "driver
@@ -40,6 +40,8 @@ pub enum SampleFault {
     Flag { field: &'static str, value: u32 },
     #[error("{field} = {value}, over the contract's {max}")]
     OverLimit { field: &'static str, value: u32, max: u32 },
+    #[error("period_ns = {0}, outside the contract's [{min}, {max}]", min = contract::MIN_PERIOD_NS, max = contract::MAX_PERIOD_NS)]
+    Period(u64),
 }
 
 /// A stamp may be this far ahead of the reader's clock (one clock, but the reader
@@ -204,12 +206,11 @@ pub struct CheckedCommand {
     pub seq: u64,
     pub kind: CommandKind,
     pub reason: Reason,
-    /// The run's miss tolerance, cycles.
-    pub max_missed: u32,
+    pub terms: RunTerms,
 }
 
-/// The checks of the supervisor's command stream: known codes, a tolerance the contract
-/// allows, seq increasing.
+/// The checks of the supervisor's command stream: known codes, a tolerance and a period
+/// the contract allows, seq increasing.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct CommandCheck {
     last_seq: u64,
@@ -225,11 +226,15 @@ impl CommandCheck {
             let (value, max) = (c.max_missed, contract::MAX_MISSED_LIMIT);
             return Err(SampleFault::OverLimit { field: "max_missed", value, max });
         }
+        if !(contract::MIN_PERIOD_NS..=contract::MAX_PERIOD_NS).contains(&c.period_ns) {
+            return Err(SampleFault::Period(c.period_ns));
+        }
         if c.seq <= self.last_seq {
             return Err(SampleFault::Seq { got: c.seq, after: self.last_seq });
         }
         self.last_seq = c.seq;
-        Ok(CheckedCommand { seq: c.seq, kind, reason, max_missed: c.max_missed })
+        let terms = RunTerms { max_missed: c.max_missed, period_ns: c.period_ns };
+        Ok(CheckedCommand { seq: c.seq, kind, reason, terms })
     }
 }
 
@@ -463,12 +468,17 @@ mod tests {
         assert!(check_torque(&JointTorque { received_ns: 7, ..t }, 4, NOW).is_err());
 
         let mut cc = CommandCheck::default();
-        let start = RunCommand::new(1, 0, CommandKind::Start, Reason::None, 7);
-        assert_eq!(cc.check(&start).map(|c| (c.kind, c.max_missed)), Ok((CommandKind::Start, 7)));
+        let terms = RunTerms { max_missed: 7, period_ns: 2_000_000 };
+        let start = RunCommand::new(1, 0, CommandKind::Start, Reason::None, terms);
+        assert_eq!(cc.check(&start).map(|c| (c.kind, c.terms)), Ok((CommandKind::Start, terms)));
         assert!(cc.check(&start).is_err(), "a repeated command seq");
         assert!(cc.check(&RunCommand { seq: 2, command: 42, ..start }).is_err());
         let loose = RunCommand { seq: 3, max_missed: contract::MAX_MISSED_LIMIT + 1, ..start };
         assert!(matches!(cc.check(&loose), Err(SampleFault::OverLimit { field: "max_missed", .. })));
+        for period_ns in [0, contract::MIN_PERIOD_NS - 1, contract::MAX_PERIOD_NS + 1, u64::MAX] {
+            let bad = RunCommand { seq: 4, period_ns, ..start };
+            assert_eq!(cc.check(&bad), Err(SampleFault::Period(period_ns)), "a period of {period_ns} ns");
+        }
 
         let mut sc = StatusCheck::new(32);
         let s = ControllerStatus { seq: 4, active: 2, ready: 1, ..Default::default() };

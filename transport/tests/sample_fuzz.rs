@@ -55,8 +55,11 @@ fn random_bytes_as_any_sample_never_panic() {
         }
         let _ = check_torque(&from_bytes::<JointTorque>(bytes), 4, NOW);
         if let Ok(c) = CommandCheck::default().check(&from_bytes::<RunCommand>(bytes)) {
-            // No bytes make a driver hold a torque longer than the contract allows.
-            assert!(c.max_missed <= ipc_types::contract::MAX_MISSED_LIMIT, "{c:?}");
+            // No bytes make a driver hold a torque longer, or cycle at a period other,
+            // than the contract allows.
+            use ipc_types::contract::{MAX_MISSED_LIMIT, MAX_PERIOD_NS, MIN_PERIOD_NS};
+            assert!(c.terms.max_missed <= MAX_MISSED_LIMIT, "{c:?}");
+            assert!((MIN_PERIOD_NS..=MAX_PERIOD_NS).contains(&c.terms.period_ns), "{c:?}");
         }
         let _ = StatusCheck::new(32).check(&from_bytes::<ControllerStatus>(bytes));
         let _ = set_from_wire(&from_bytes::<ObstacleSet>(bytes), &mut obstacles);

@@ -11,7 +11,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use ipc_types::{
     contract, service, CommandKind, DriverStatus, Heartbeat, JointState, JointTorque, Reason, RunCommand,
-    MAX_JOINTS,
+    RunTerms, MAX_JOINTS,
 };
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -115,7 +115,8 @@ impl Bench {
 
     pub fn command(&mut self, kind: CommandKind) {
         self.command_seq += 1;
-        let c = RunCommand::new(self.command_seq, now_ns(), kind, Reason::None, self.max_missed);
+        let terms = RunTerms { max_missed: self.max_missed, period_ns: contract::PERIOD_NS };
+        let c = RunCommand::new(self.command_seq, now_ns(), kind, Reason::None, terms);
         self.commands.send_copy(c).unwrap();
         self.wake_driver.notify().unwrap();
     }
