@@ -14,7 +14,7 @@ use clap::Parser;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use ipc_types::{service, CommandKind, Heartbeat, JointState, JointTorque, RunCommand};
+use ipc_types::{contract, service, CommandKind, Heartbeat, JointState, JointTorque, RunCommand, RunTerms};
 use plant::cycle::Pacing;
 use plant::driver::{Arm, Begin, Driver, Woke};
 use plant::Dynamics;
@@ -176,7 +176,12 @@ fn run_n<const N: usize, A: Dynamics<N>>(args: &ProcessArgs, arm: Arm<N, A>) -> 
         ports.publish(driver.state())?;
         ports.wake.timed_wait(|_| {}, IDLE_POLL).context("waiting for the start command")?;
         match commands.next(&ports)?.map(|c| (c.kind, c.terms)) {
-            Some((CommandKind::Start, terms)) => break driver.start(terms),
+            Some((CommandKind::Start, terms)) => {
+                break driver.start(match inject.at(0) {
+                    Some(Fault::OwnPeriod) => RunTerms { period_ns: contract::PERIOD_NS, ..terms },
+                    _ => terms,
+                })
+            }
             Some((CommandKind::Stop, _)) => return Ok(()),
             _ => {}
         }

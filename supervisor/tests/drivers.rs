@@ -184,6 +184,31 @@ fn check_driver_rejects_a_driver_whose_seq_jumps() {
 }
 
 #[test]
+fn check_driver_rejects_a_driver_that_paces_by_its_own_period() {
+    let _turn = one_driver_at_a_time();
+    let run = fresh_run();
+    require_peers();
+    let plant = Path::new(SUPERVISOR).parent().unwrap().join("plant");
+    let child = Command::new(plant)
+        .args(["--run", &run, "--mode", "realtime", "--scenario"])
+        .arg(repo().join("scenarios/wrap.toml"))
+        .env(transport::inject::VAR, "plant:own-period@0")
+        .stdin(Stdio::null())
+        .spawn()
+        .unwrap();
+    let _driver = DriverProcess(child);
+    let o = check_driver(&run);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(!o.status.success(), "{out}");
+    let first = out.lines().next().unwrap_or_default();
+    // Its first state after seq 0 says so: a state's time is seq periods of the run's.
+    assert!(
+        first.starts_with("FAIL") && first.contains("sim_time_s = 0.001 for seq 1 (expected 0.002)"),
+        "1 ms cycles where the command asked for 2 ms: {out}"
+    );
+}
+
+#[test]
 fn the_python_driver_passes_check_driver() {
     let _turn = one_driver_at_a_time();
     let run = fresh_run();

@@ -5,7 +5,8 @@
 //! `CCS_INJECT=<process>:<fault>@<cycle>[,...]`, read once at start; children inherit
 //! it from the supervisor. Faults: `plant:seq-jump` (publishes seq k + 10^12),
 //! `plant:nan-state` (theta_1 = NaN), `controller:nan-torque`, `controller:over-limit-torque`,
-//! each from that cycle on; and `plant:stall-<D>`, `controller:stall-<D>` or
+//! each from that cycle on; `plant:own-period` (cycles at `contract::PERIOD_NS` whatever
+//! the start command says, as a driver that paces by a constant of its own would); and `plant:stall-<D>`, `controller:stall-<D>` or
 //! `supervisor:stall-<D>`, once: the process is kept off its work for D ms at that
 //! cycle (it sleeps, as a process the host or the kernel held off its core would), so
 //! the miss tolerance, the safe stop, their naming and the supervisor's falling behind
@@ -23,6 +24,8 @@ pub enum Fault {
     NanState,
     NanTorque,
     OverLimitTorque,
+    /// Paces by the contract's default period, not the start command's.
+    OwnPeriod,
     /// Off work for this many ms, once.
     Stall {
         ms: u64,
@@ -65,6 +68,7 @@ impl Injection {
             let fault = match (who, name, stall_ms) {
                 ("plant", "seq-jump", _) => Fault::SeqJump,
                 ("plant", "nan-state", _) => Fault::NanState,
+                ("plant", "own-period", _) => Fault::OwnPeriod,
                 ("controller", "nan-torque", _) => Fault::NanTorque,
                 ("controller", "over-limit-torque", _) => Fault::OverLimitTorque,
                 ("plant" | "controller" | "supervisor", _, Some(Ok(ms))) if ms <= MAX_STALL_MS => {
