@@ -17,14 +17,7 @@ use transport::domain::DomainError;
 /// The run id an external driver uses when none is given (see docs/driver-guide.md).
 pub const DEFAULT_EXTERNAL_RUN: &str = "000000000001";
 
-/// How the run cycles (`--mode`; the plant's and controller's own, of the two
-/// three-process modes, is `transport::args::CycleMode`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Mode {
-    Realtime,
-    Lockstep,
-    InProcess,
-}
+pub use transport::args::RunMode as Mode;
 
 #[derive(Debug, Clone)]
 pub struct StartOptions {
@@ -142,15 +135,14 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
         ..run_info(opts, external, run_id.clone(), &s.safety)
     };
     info.write(&dir).map_err(StartError::RunInfo)?;
-    let record = RecordTo::Dir(dir.clone());
     let mut notes = Vec::new();
     let feed = live.as_ref().and_then(LiveServer::feed);
-    let (outcome, recorded) = match opts.mode {
-        Mode::InProcess => crate::in_process::run(&s, &record, &opts.interrupt, feed)?,
-        Mode::Realtime | Mode::Lockstep => {
+    let (outcome, recorded) = match opts.mode.cycling() {
+        None => crate::in_process::run(&s, &RecordTo::Dir(dir.clone()), &opts.interrupt, feed)?,
+        Some(mode) => {
             let tolerance = opts.max_missed(&s.safety);
             let run =
-                on_stack(opts, &dir, record, run_id, feed, tolerance, |stack| crate::stack::run(&s, stack))?;
+                on_stack(opts, mode, &dir, run_id, feed, tolerance, |stack| crate::stack::run(&s, stack))?;
             notes = run.notes;
             (run.outcome, run.recorded)
         }
@@ -191,12 +183,7 @@ fn run_info(opts: &StartOptions, external: bool, run_id: Option<String>, safety:
     let three_process = opts.mode != Mode::InProcess;
     RunInfo {
         scenario: String::new(),
-        mode: match opts.mode {
-            Mode::Realtime => CycleMode::Realtime.as_str(),
-            Mode::Lockstep => CycleMode::Lockstep.as_str(),
-            Mode::InProcess => "in-process",
-        }
-        .into(),
+        mode: opts.mode.as_str().into(),
         wait: three_process.then(|| opts.wait.as_str().to_string()),
         driver: if external { "external" } else { "sim" }.into(),
         run_id,
@@ -240,13 +227,12 @@ pub fn run_spatial(scenario: &str, opts: &StartOptions) -> Result<Started, Start
         ..run_info(opts, external, run_id.clone(), &s.safety)
     };
     info.write(&dir).map_err(StartError::RunInfo)?;
-    let record = RecordTo::Dir(dir.clone());
     let mut notes = Vec::new();
-    let (outcome, recorded) = match opts.mode {
-        Mode::InProcess => crate::in_process::run_spatial(&s, &record, &opts.interrupt, feed)?,
-        Mode::Realtime | Mode::Lockstep => {
+    let (outcome, recorded) = match opts.mode.cycling() {
+        None => crate::in_process::run_spatial(&s, &RecordTo::Dir(dir.clone()), &opts.interrupt, feed)?,
+        Some(mode) => {
             let tolerance = opts.max_missed(&s.safety);
-            let run = on_stack(opts, &dir, record, run_id, feed, tolerance, |stack| {
+            let run = on_stack(opts, mode, &dir, run_id, feed, tolerance, |stack| {
                 crate::stack::run_spatial(&s, stack)
             })?;
             notes = run.notes;
@@ -309,27 +295,27 @@ fn stack_run_id(opts: &StartOptions) -> String {
 }
 
 /// A three-process run by `run`, with the stack's options made from the user's: the
-/// realtime core lock held while it goes, its notes said, its latency histograms
-/// written into `dir`.
+/// realtime core lock held while it goes, its notes said, its recording and latency
+/// histograms written into `dir`.
 fn on_stack<Rec>(
     opts: &StartOptions,
+    mode: CycleMode,
     dir: &Path,
-    record: RecordTo,
     run_id: Option<String>,
     live: Option<crate::live::LiveFeed>,
     max_missed: u32,
     run: impl FnOnce(&StackOptions) -> Result<StackRun<Rec>, StackError>,
 ) -> Result<StackRun<Rec>, StartError> {
-    let realtime = opts.mode == Mode::Realtime;
+    let realtime = mode == CycleMode::Realtime;
     // The run's own copy of its scenario, which the processes load.
     let scenario_file = &dir.join(crate::results::SCENARIO_TOML);
     let stack = StackOptions {
-        mode: if realtime { CycleMode::Realtime } else { CycleMode::Lockstep },
+        mode,
         wait: opts.wait,
         cores: opts.cores,
         scenario_file: std::path::absolute(scenario_file).map_err(io("resolving", scenario_file))?,
         interrupt: opts.interrupt.clone(),
-        record,
+        record: RecordTo::Dir(dir.to_path_buf()),
         progress: opts.progress,
         bin_dir: opts.bin_dir.clone(),
         driver: opts.driver.clone(),

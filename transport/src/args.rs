@@ -4,19 +4,59 @@
 use crate::rt::RtRequest;
 use std::path::PathBuf;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum CycleMode {
-    /// 1 ms cycles on absolute monotonic deadlines.
+/// How a run cycles (the supervisor's `--mode`; docs/architecture.md, "The modes").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, clap::ValueEnum)]
+pub enum RunMode {
+    /// Three processes, one cycle a period on absolute monotonic deadlines.
     Realtime,
-    /// Each cycle starts when the last one finished; deterministic.
+    /// Three processes, each cycle as soon as the last one finished; deterministic.
+    Lockstep,
+    /// One process, the supervisor's own loop over the same cycle steps: as lockstep,
+    /// with no IPC.
+    InProcess,
+}
+
+impl RunMode {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RunMode::Realtime => "realtime",
+            RunMode::Lockstep => "lockstep",
+            RunMode::InProcess => "in-process",
+        }
+    }
+
+    /// How the plant and the controller cycle in a run of this mode; `None` in-process,
+    /// where they are not processes.
+    pub fn cycling(self) -> Option<CycleMode> {
+        match self {
+            RunMode::Realtime => Some(CycleMode::Realtime),
+            RunMode::Lockstep => Some(CycleMode::Lockstep),
+            RunMode::InProcess => None,
+        }
+    }
+}
+
+/// How a process of a three-process run cycles (the plant's and the controller's
+/// `--mode`): a [`RunMode`] other than in-process.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, clap::ValueEnum)]
+pub enum CycleMode {
+    /// One cycle a period on absolute monotonic deadlines.
+    Realtime,
+    /// Each cycle as soon as the last one finished; deterministic.
     Lockstep,
 }
 
 impl CycleMode {
     pub fn as_str(self) -> &'static str {
-        match self {
-            CycleMode::Realtime => "realtime",
-            CycleMode::Lockstep => "lockstep",
+        RunMode::from(self).as_str()
+    }
+}
+
+impl From<CycleMode> for RunMode {
+    fn from(mode: CycleMode) -> RunMode {
+        match mode {
+            CycleMode::Realtime => RunMode::Realtime,
+            CycleMode::Lockstep => RunMode::Lockstep,
         }
     }
 }
@@ -127,5 +167,21 @@ mod tests {
         };
         let parsed = Wrapper::parse_from(std::iter::once("plant".to_string()).chain(a.to_args())).args;
         assert_eq!(parsed, a);
+    }
+
+    #[test]
+    fn every_run_mode_but_in_process_is_a_cycle_mode_of_the_same_name() {
+        use clap::ValueEnum;
+        for &mode in RunMode::value_variants() {
+            match mode.cycling() {
+                Some(cycle) => {
+                    assert_eq!(RunMode::from(cycle), mode);
+                    assert_eq!(cycle.as_str(), mode.as_str());
+                }
+                None => assert_eq!(mode, RunMode::InProcess),
+            }
+            // What run.json says is what `--mode` takes.
+            assert_eq!(RunMode::from_str(mode.as_str(), false), Ok(mode));
+        }
     }
 }

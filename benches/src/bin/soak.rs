@@ -188,20 +188,8 @@ impl Fault {
     }
 }
 
-#[derive(Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-enum Mode {
-    Realtime,
-    Lockstep,
-}
-
-impl Mode {
-    fn as_str(self) -> &'static str {
-        match self {
-            Mode::Realtime => "realtime",
-            Mode::Lockstep => "lockstep",
-        }
-    }
-}
+/// A soak case runs one of the two three-process modes.
+type Mode = transport::args::CycleMode;
 
 /// SplitMix64: small, seeded, and the same sequence on every machine.
 struct Rng(u64);
