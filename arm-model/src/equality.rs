@@ -5,9 +5,10 @@
 //! Each function here is one scalar row of g with its exact Jacobian row dg/dtheta,
 //! the row it adds to the augmented Jacobian J = [J_e; J_c] of the torque map (11).
 
+use crate::bounds::{bad, check_path, nonneg, Check};
 use crate::links::LinkSegments;
 use crate::path::Trajectory;
-use crate::scenario::{bad, check_path, nonneg, AdaptiveGains, Check};
+use crate::sections::AdaptiveGains;
 use crate::Joints;
 use nalgebra::RowSVector;
 use serde::Deserialize;

@@ -6,8 +6,8 @@
 //! is then one more row of J_c, (13)-(14): g = (theta - min) - layer for the lower
 //! limit, g = (max - theta) - layer for the upper, with E_c = -g and the row +-e_i.
 
+use crate::bounds::{bad, positive, Check, Num, MAX_ABS_THETA0_RAD};
 pub use crate::constraints::Inequality;
-use crate::scenario::{bad, positive, Check, Num, MAX_ABS_THETA0_RAD};
 use crate::Joints;
 use serde::Deserialize;
 

@@ -15,8 +15,10 @@
 //! | joint limits as inequality constraints, (13)-(14) with a boundary layer | [`joint_limits`] |
 //! | what those need of any arm: its links as segments | [`links`] |
 //! | Section IV desired paths and obstacle motion | [`path`] |
-//! | scenario files: planar, spatial (an arm from its URDF) | [`scenario`], [`spatial_scenario`], [`urdf`] |
+//! | scenario files: planar, spatial (an arm from its URDF), the tables both share, the bounds on their values, the shipped ones | [`scenario`], [`spatial_scenario`], [`urdf`], [`sections`], [`bounds`], [`builtin`] |
 
+pub mod bounds;
+pub mod builtin;
 pub mod constraints;
 pub mod critical_point;
 pub mod dispatch;
@@ -27,6 +29,7 @@ pub mod links;
 pub mod obstacle;
 pub mod path;
 pub mod scenario;
+pub mod sections;
 pub mod spatial;
 pub mod spatial_scenario;
 pub mod urdf;

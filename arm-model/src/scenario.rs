@@ -1,6 +1,8 @@
 //! Scenario files: the arm, the task, the controller's gains and the obstacles, in
 //! TOML. A bad file is an error that names the file, the field and what is wrong.
 
+use crate::bounds::*;
+use crate::builtin::{is_spatial_text, planar_text, spatial_text};
 use crate::equality::{check_equalities, EqualitySpec, EqualityTask, Fits};
 use crate::joint_limits::{JointLimitSpec, JointLimits};
 use crate::obstacle::{Obstacle, ObstacleList};
@@ -9,52 +11,11 @@ use crate::{Vec2, MAX_LINKS, MAX_OBSTACLES, MIN_LINKS};
 use serde::Deserialize;
 use std::path::Path;
 
-// Bounds on scenario values. Each is far beyond anything the paper or the shipped
-// scenarios use, and tight enough that no value inside them can make a run hang, a
-// buffer sized from the scenario exhaust memory, or the geometry overflow f64.
-
-/// Longest run: an hour.
-pub const MAX_DURATION_S: f64 = 3600.0;
-/// Shortest control period: 10 kHz.
-pub const MIN_PERIOD_S: f64 = 1e-4;
-/// Longest control period: 100 Hz; slower and the discrete adaptive law is not the paper's.
-pub const MAX_PERIOD_S: f64 = 1e-2;
-/// Most control cycles in one run: an hour at the stack's 1 kHz. Records are kept per
-/// cycle, so this bounds every buffer sized from the scenario.
-pub const MAX_CYCLES: u64 = 3_600_000;
-/// Shortest link: below a millimetre the mass matrix is numerically singular.
-pub const MIN_LINK_LENGTH_M: f64 = 1e-3;
-/// Longest link; an arm of 8 such links still spans only 80 m.
-pub const MAX_LINK_LENGTH_M: f64 = 10.0;
-/// Lightest link (a gram), for the same reason as the shortest.
-pub const MIN_LINK_MASS_KG: f64 = 1e-3;
-pub const MAX_LINK_MASS_KG: f64 = 1000.0;
-/// Joint viscous friction and brake damping, N m per rad/s.
-pub const MAX_FRICTION_NMS: f64 = 1e4;
-pub const MAX_BRAKE_DAMPING_NMS: f64 = 1e4;
-pub const MAX_TORQUE_LIMIT_NM: f64 = 1e5;
-/// Initial joint angles, two turns either way; more is the same pose with less precision.
-pub const MAX_ABS_THETA0_RAD: f64 = 4.0 * std::f64::consts::PI;
-/// The adaptation gains k_i, h_i of (10) (the paper uses at most 2).
-pub const MAX_ADAPTATION_GAIN: f64 = 1e3;
-/// The weights W_p, W_v of (10) (the paper uses at most 6000).
-pub const MAX_WEIGHT: f64 = 1e6;
-pub const MAX_SOI_GROWTH_GAIN_S: f64 = 10.0;
-pub const MAX_SOI_GROWTH_M: f64 = 10.0;
-/// Every offset and amplitude of a path, per axis: obstacles may be far from the arm,
-/// but not so far that distances lose all precision.
-pub const MAX_POSITION_M: f64 = 1000.0;
-/// Angular rate of a path; 100 rad/s is well under the Nyquist rate of the slowest period.
-pub const MAX_OMEGA_RAD_S: f64 = 100.0;
-/// A constant-velocity path's speed per axis, m/s.
-pub const MAX_SPEED_M_S: f64 = 100.0;
-/// Disk radius and SOI radius.
-pub const MAX_OBSTACLE_RADIUS_M: f64 = 100.0;
-/// A finite rectangle side (`inf` is allowed as well).
-pub const MAX_RECTANGLE_SIDE_M: f64 = 1000.0;
-pub const MAX_BOUNDARY_LAYER_M: f64 = 10.0;
-/// Longest lifetime an outside sighting may be given: a minute.
-pub const MAX_INPUT_LIFETIME_S: f64 = 60.0;
+// The tables spatial scenarios share are a planar scenario's too, and named as its.
+use crate::sections::default_period;
+pub use crate::sections::{
+    AdaptiveGains, Avoidance, Ball, ControllerGains, Disk, ObstacleInputSpec, OnExpiry, Safety, ScenarioError,
+};
 
 /// One link: a thin uniform rod driven by a joint with viscous friction.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -78,76 +39,6 @@ pub struct Arm {
     pub brake_damping_nms: f64,
 }
 
-/// Gains of one adaptive controller, (10): `k` and `h` are k_1..k_6 and h_1..h_6;
-/// the weights are W_p = wp I and W_v = wv I. All gains start from zero, as in the paper.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct AdaptiveGains {
-    pub k: [f64; 6],
-    pub h: [f64; 6],
-    pub wp: f64,
-    pub wv: f64,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ControllerGains {
-    pub end_effector: AdaptiveGains,
-    /// Used by every (link, obstacle) constraint; feedforward is omitted, (14).
-    pub constraint: AdaptiveGains,
-}
-
-/// How the spaces of influence behave; the same for controller and supervisor.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Avoidance {
-    /// SOI growth with approach speed, seconds (0: fixed SOIs, as in the paper).
-    #[serde(default)]
-    pub soi_growth_gain_s: f64,
-    /// Most the SOI may grow, metres.
-    #[serde(default)]
-    pub soi_growth_max_m: f64,
-}
-
-/// A point grown by a radius, on a path: a disk in the plane, a sphere in space.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Ball<const D: usize = 2> {
-    /// The centre's path (a fixed one gives only `offset`).
-    pub centre: Trajectory<D>,
-    pub radius_m: f64,
-    /// The SOI radius r_0, from the centre.
-    pub soi_radius_m: f64,
-}
-
-/// A disk, as the paper's obstacles are.
-pub type Disk = Ball<2>;
-
-impl<const D: usize> Ball<D> {
-    /// The obstacle at time `t`, moving with its path.
-    pub fn at(&self, t: f64) -> Obstacle<D> {
-        let c = self.centre.sample(t);
-        Obstacle { velocity: c.v, ..Obstacle::ball(c.p, self.radius_m, self.soi_radius_m) }
-    }
-
-    /// Its path, radius and SOI, `field` naming it (`disk[0]`).
-    pub(crate) fn check(&self, field: &str, duration: f64) -> Check {
-        check_path(&format!("{field}.centre"), &self.centre, duration)?;
-        positive(format!("{field}.radius_m"), self.radius_m, MAX_OBSTACLE_RADIUS_M, " m")?;
-        positive(format!("{field}.soi_radius_m"), self.soi_radius_m, MAX_OBSTACLE_RADIUS_M, " m")?;
-        if self.soi_radius_m <= self.radius_m {
-            return bad(
-                format!("{field}.soi_radius_m"),
-                &format!(
-                    "the SOI ({}) must be larger than the obstacle (radius_m = {})",
-                    self.soi_radius_m, self.radius_m
-                ),
-            );
-        }
-        Ok(())
-    }
-}
-
 /// An axis-aligned rectangle; infinite sides make a semi-infinite strip or a quadrant.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -162,56 +53,6 @@ pub struct Rectangle {
     /// meant to reach its face); clearance is measured for the rest of the arm.
     #[serde(default)]
     pub tip_exempt_m: f64,
-}
-
-/// What happens when an outside obstacle is not refreshed within its lifetime.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum OnExpiry {
-    /// Abort the run, the arm braked, naming the obstacle: nobody knows where it is.
-    #[default]
-    Abort,
-    /// Take the obstacle out of the sets and go on (it may come back).
-    Remove,
-}
-
-/// Obstacles from outside the run, on the obstacle input service (docs/obstacle-input.md).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ObstacleInputSpec {
-    /// The ids outside processes may publish; a set with any other id is rejected.
-    pub ids: Vec<u32>,
-    #[serde(default)]
-    pub on_expiry: OnExpiry,
-    /// Longest lifetime a sighting may ask for, s; a longer one is rejected.
-    #[serde(default = "default_max_lifetime")]
-    pub max_lifetime_s: f64,
-}
-
-fn default_max_lifetime() -> f64 {
-    1.0
-}
-
-impl ObstacleInputSpec {
-    /// The table of a scenario whose file has `file_obstacles` obstacles of its own
-    /// (planar and spatial alike): room in a set for every id, no id twice, a bounded
-    /// lifetime.
-    pub(crate) fn check(&self, file_obstacles: usize) -> Check {
-        let room = MAX_OBSTACLES - file_obstacles;
-        if self.ids.is_empty() || self.ids.len() > room {
-            return bad(
-                "obstacle_input.ids".into(),
-                &format!(
-                    "must name 1 to {room} ids ({MAX_OBSTACLES} obstacles in all, {file_obstacles} of them the file's), names {}",
-                    self.ids.len()
-                ),
-            );
-        }
-        if let Some(i) = (1..self.ids.len()).find(|&i| self.ids[..i].contains(&self.ids[i])) {
-            return bad(format!("obstacle_input.ids[{i}]"), &format!("id {} is named twice", self.ids[i]));
-        }
-        positive("obstacle_input.max_lifetime_s".into(), self.max_lifetime_s, MAX_INPUT_LIFETIME_S, " s")
-    }
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -247,227 +88,6 @@ pub struct Scenario {
     pub safety: Safety,
 }
 
-/// The loosest miss tolerance a scenario may declare, cycles. It equals the wire
-/// contract's `ipc_types::contract::MAX_MISSED_LIMIT` (a supervisor test keeps them
-/// equal; this crate has no IPC in it).
-pub const MAX_MISSED_CYCLES: u32 = 100;
-
-/// `[safety]`: how the run treats a torque that does not come.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Safety {
-    /// The run's miss tolerance: the driver holds the last good torque for up to this
-    /// many cycles in a row, then makes a safe stop. `None`: the stack's default (or
-    /// `--max-missed`).
-    pub max_missed_cycles: Option<u32>,
-}
-
-impl Safety {
-    pub(crate) fn check(&self) -> Check {
-        match self.max_missed_cycles {
-            Some(n) if n > MAX_MISSED_CYCLES => bad(
-                "safety.max_missed_cycles".into(),
-                &format!("{n} cycles; at most {MAX_MISSED_CYCLES} (past it the heartbeat rule stops the arm anyway)"),
-            ),
-            _ => Ok(()),
-        }
-    }
-}
-
-fn default_period() -> f64 {
-    0.001
-}
-
-impl AdaptiveGains {
-    /// Every gain bounded, `name` naming the table.
-    pub(crate) fn check(&self, name: &str) -> Check {
-        for i in 0..6 {
-            nonneg(format!("{name}.k[{i}]"), self.k[i], MAX_ADAPTATION_GAIN, "")?;
-            nonneg(format!("{name}.h[{i}]"), self.h[i], MAX_ADAPTATION_GAIN, "")?;
-        }
-        positive(format!("{name}.wp"), self.wp, MAX_WEIGHT, "")?;
-        positive(format!("{name}.wv"), self.wv, MAX_WEIGHT, "")
-    }
-}
-
-impl ControllerGains {
-    pub(crate) fn check(&self) -> Check {
-        self.end_effector.check("controller.end_effector")?;
-        self.constraint.check("controller.constraint")
-    }
-}
-
-impl Avoidance {
-    pub(crate) fn check(&self) -> Check {
-        nonneg("avoidance.soi_growth_gain_s".into(), self.soi_growth_gain_s, MAX_SOI_GROWTH_GAIN_S, " s")?;
-        nonneg("avoidance.soi_growth_max_m".into(), self.soi_growth_max_m, MAX_SOI_GROWTH_M, " m")
-    }
-
-    pub fn growth(&self) -> crate::constraints::SoiGrowth {
-        crate::constraints::SoiGrowth { gain_s: self.soi_growth_gain_s, max_m: self.soi_growth_max_m }
-    }
-}
-
-/// The run's length and period: at least one cycle, at most [`MAX_CYCLES`].
-pub(crate) fn check_timing(duration: f64, period: f64) -> Check {
-    positive("duration_s".into(), duration, MAX_DURATION_S, " s")?;
-    within("period_s".into(), period, MIN_PERIOD_S, MAX_PERIOD_S, false, " s")?;
-    // Both are finite and positive here, so the quotient is too.
-    let cycles = (duration / period).round();
-    if cycles < 1.0 {
-        return bad(
-            "duration_s".into(),
-            &format!("{} s is shorter than one period (period_s = {})", duration, period),
-        );
-    }
-    if cycles > MAX_CYCLES as f64 {
-        return bad(
-            "duration_s".into(),
-            &format!(
-                "{} s at period_s = {} is {cycles} cycles; a run has at most {MAX_CYCLES}",
-                duration, period
-            ),
-        );
-    }
-    Ok(())
-}
-
-/// The torque guard's limit and the safe stop's damping, planar or spatial.
-pub(crate) fn check_guard(torque_limit: f64, brake_damping: f64) -> Check {
-    positive("arm.torque_limit_nm".into(), torque_limit, MAX_TORQUE_LIMIT_NM, " N m")?;
-    nonneg("arm.brake_damping_nms".into(), brake_damping, MAX_BRAKE_DAMPING_NMS, " N m s/rad")
-}
-
-/// What a check says: `Err((field, problem))`.
-pub(crate) type Check = Result<(), (String, String)>;
-
-pub(crate) fn bad(field: String, problem: &str) -> Check {
-    Err((field, problem.to_string()))
-}
-
-/// Every number must be finite and inside [lo, hi] (or (lo, hi] when `open_low`);
-/// NaN fails every comparison, so it is caught here too.
-pub(crate) fn within(field: String, v: f64, lo: f64, hi: f64, open_low: bool, unit: &str) -> Check {
-    let above = if open_low { v > lo } else { v >= lo };
-    if v.is_finite() && above && v <= hi {
-        Ok(())
-    } else {
-        let range = match (lo == 0.0, open_low) {
-            (true, true) => format!("positive and at most {hi}{unit}"),
-            (true, false) => format!("zero or more and at most {hi}{unit}"),
-            (false, _) => format!("in [{lo}, {hi}]{unit}"),
-        };
-        bad(field, &format!("must be {range}, is {}", Num(v)))
-    }
-}
-
-pub(crate) fn positive(field: String, v: f64, hi: f64, unit: &str) -> Check {
-    within(field, v, 0.0, hi, true, unit)
-}
-
-pub(crate) fn nonneg(field: String, v: f64, hi: f64, unit: &str) -> Check {
-    within(field, v, 0.0, hi, false, unit)
-}
-
-pub(crate) fn symmetric(field: String, v: &[f64], max: f64, unit: &str) -> Check {
-    match v.iter().find(|x| x.is_nan() || x.abs() > max) {
-        Some(x) => bad(field, &format!("every entry must be in [-{max}, {max}]{unit}, holds {}", Num(*x))),
-        None => Ok(()),
-    }
-}
-
-/// A path's numbers are bounded, and so is where it goes within `duration` seconds.
-pub(crate) fn check_path<const D: usize>(field: &str, p: &Trajectory<D>, duration: f64) -> Check {
-    match p {
-        Trajectory::Sine(p) => {
-            symmetric(format!("{field}.offset"), &p.offset, MAX_POSITION_M, " m")?;
-            symmetric(format!("{field}.sin_amp"), &p.sin_amp, MAX_POSITION_M, " m")?;
-            symmetric(format!("{field}.cos_amp"), &p.cos_amp, MAX_POSITION_M, " m")?;
-            symmetric(format!("{field}.omega"), &[p.omega], MAX_OMEGA_RAD_S, " rad/s")
-        }
-        Trajectory::Linear { start, velocity } => {
-            symmetric(format!("{field}.start"), start, MAX_POSITION_M, " m")?;
-            symmetric(format!("{field}.velocity"), velocity, MAX_SPEED_M_S, " m/s")?;
-            // Both bounded: so is the end, and it must stay in the bounds too.
-            let end: [f64; D] = core::array::from_fn(|a| start[a] + velocity[a] * duration);
-            if end.iter().any(|x| x.abs() > MAX_POSITION_M) {
-                let shown: Vec<String> = end.iter().map(|x| Num(*x).to_string()).collect();
-                return bad(
-                    format!("{field}.velocity"),
-                    &format!(
-                        "takes the path to [{}] by the end of the run (duration_s = {duration}), beyond {MAX_POSITION_M} m",
-                        shown.join(", ")
-                    ),
-                );
-            }
-            Ok(())
-        }
-        Trajectory::Waypoints { .. } => {
-            let mut last_t = None::<f64>;
-            for (i, (t, w)) in p.waypoints().enumerate() {
-                let at = format!("{field}.waypoints[{i}]");
-                nonneg(format!("{at}[0]"), t, MAX_DURATION_S, " s")?;
-                symmetric(at.clone(), &w, MAX_POSITION_M, " m")?;
-                if let Some(before) = last_t.filter(|&before| t <= before) {
-                    return bad(at, &format!("times must increase: t = {t} s after t = {before} s"));
-                }
-                last_t = Some(t);
-            }
-            Ok(())
-        }
-    }
-}
-
-/// A number as an error shows it: `1e308`, not three hundred digits.
-pub(crate) struct Num(pub f64);
-
-impl std::fmt::Display for Num {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let a = self.0.abs();
-        if a.is_finite() && a != 0.0 && !(1e-4..1e6).contains(&a) {
-            write!(f, "{:e}", self.0)
-        } else {
-            write!(f, "{}", self.0)
-        }
-    }
-}
-
-#[derive(Debug, thiserror::Error)]
-pub enum ScenarioError {
-    #[error("{file}: cannot read: {source}")]
-    Io { file: String, source: std::io::Error },
-    /// TOML syntax, a missing or unknown field, a wrong type: toml's message names the
-    /// field and the line.
-    #[error("{file}: {message}")]
-    Parse { file: String, message: String },
-    #[error("{file}: field `{field}`: {problem}")]
-    Invalid { file: String, field: String, problem: String },
-    #[error("no scenario file or built-in scenario named `{0}` (built-in: {list})", list = builtin_names().join(", "))]
-    Unknown(String),
-}
-
-/// The scenarios shipped in `scenarios/`, built into every binary.
-const BUILTIN: &[(&str, &str)] = &[
-    ("wrap", include_str!("../../scenarios/wrap.toml")),
-    ("two-obstacles", include_str!("../../scenarios/two-obstacles.toml")),
-    ("moving-obstacle", include_str!("../../scenarios/moving-obstacle.toml")),
-    ("rectangle", include_str!("../../scenarios/rectangle.toml")),
-    ("closing-disks", include_str!("../../scenarios/closing-disks.toml")),
-    ("outside-obstacles", include_str!("../../scenarios/outside-obstacles.toml")),
-    ("wrap-oriented", include_str!("../../scenarios/wrap-oriented.toml")),
-    ("elbow", include_str!("../../scenarios/elbow.toml")),
-    ("limits", include_str!("../../scenarios/limits.toml")),
-    ("paper-exact/wrap", include_str!("../../scenarios/paper-exact/wrap.toml")),
-    ("paper-exact/two-obstacles", include_str!("../../scenarios/paper-exact/two-obstacles.toml")),
-    ("paper-exact/moving-obstacle", include_str!("../../scenarios/paper-exact/moving-obstacle.toml")),
-    ("paper-exact/rectangle", include_str!("../../scenarios/paper-exact/rectangle.toml")),
-];
-
-/// Names `Scenario::resolve` accepts besides file paths.
-pub fn builtin_names() -> Vec<&'static str> {
-    BUILTIN.iter().map(|(n, _)| *n).collect()
-}
-
 impl crate::obstacle::ObstaclePaths<2> for Scenario {
     fn obstacles_at(&self, t: f64, out: &mut ObstacleList) {
         Scenario::obstacles_at(self, t, out)
@@ -483,11 +103,8 @@ impl Scenario {
 
     /// The TOML text of a built-in name or file, and the file name errors cite.
     pub fn resolve_source(name_or_path: &str) -> Result<(String, String), ScenarioError> {
-        if let Some((name, text)) = BUILTIN.iter().find(|(n, _)| *n == name_or_path) {
-            return Ok((text.to_string(), format!("scenarios/{name}.toml")));
-        }
-        // A shipped spatial scenario: its text, so that the parse says what it is.
-        if let Some(text) = crate::spatial_scenario::builtin_text(name_or_path) {
+        // A shipped spatial scenario too: its text, so that the parse says what it is.
+        if let Some(text) = planar_text(name_or_path).or_else(|| spatial_text(name_or_path)) {
             return Ok((text.to_string(), format!("scenarios/{name_or_path}.toml")));
         }
         let path = Path::new(name_or_path);
@@ -510,7 +127,7 @@ impl Scenario {
     /// Parses and validates; `file` names the source in errors.
     pub fn from_toml(text: &str, file: &str) -> Result<Scenario, ScenarioError> {
         let scenario: Scenario = toml::from_str(text).map_err(|e| {
-            if crate::spatial_scenario::is_spatial_text(text) {
+            if is_spatial_text(text) {
                 return ScenarioError::Invalid {
                     file: file.to_string(),
                     field: "arm.urdf".into(),

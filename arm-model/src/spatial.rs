@@ -130,14 +130,6 @@ pub struct CapsulePose<const N: usize> {
     pub tip: Vec3,
 }
 
-impl<const N: usize> SpatialArm<N> {
-    /// The arm a URDF describes, with the radius of each link; `None` if `N` is not its
-    /// number of moving joints.
-    pub fn from_urdf(arm: &crate::urdf::UrdfArm, radii: [f64; N]) -> Option<SpatialArm<N>> {
-        Some(SpatialArm { chain: arm.chain::<N>()?, tip: arm.tip.translation.vector, radii })
-    }
-}
-
 impl<const N: usize> Kinematics<3, N> for SpatialArm<N> {
     type Pose = CapsulePose<N>;
 

@@ -2,7 +2,8 @@
 //! from its URDF with a radius per link (capsules), gravity and whether the driver
 //! compensates it, a desired end-effector path in 3-D, spheres and axis-aligned boxes.
 //! The gains, the avoidance settings and every bound are those of planar scenarios
-//! ([`crate::scenario`]), checked by the same functions; a bad file names the field.
+//! ([`crate::sections`], [`crate::bounds`]), checked by the same functions; a bad file
+//! names the field.
 //!
 //! ```toml
 //! [arm]
@@ -15,14 +16,17 @@
 //! gravity_compensation = true  # the driver's (the default)
 //! ```
 
+use crate::bounds::{
+    bad, check_guard, check_path, check_timing, nonneg, positive, symmetric, Check, Num,
+    MAX_BOUNDARY_LAYER_M, MAX_FRICTION_NMS, MAX_RECTANGLE_SIDE_M,
+};
+use crate::builtin::{arm_urdf, is_spatial_text, spatial_text};
 use crate::equality::{check_equalities, EqualitySpec, EqualityTask, Fits};
 use crate::joint_limits::{JointLimitSpec, JointLimits};
 use crate::obstacle::{Obstacle, ObstacleList};
 use crate::path::Trajectory;
-use crate::scenario::{
-    bad, check_guard, check_path, check_timing, nonneg, positive, symmetric, Avoidance, Ball, Check,
-    ControllerGains, Num, ObstacleInputSpec, Safety, ScenarioError, MAX_BOUNDARY_LAYER_M, MAX_FRICTION_NMS,
-    MAX_RECTANGLE_SIDE_M,
+use crate::sections::{
+    default_period, Avoidance, Ball, ControllerGains, ObstacleInputSpec, Safety, ScenarioError,
 };
 use crate::spatial::{SpatialArm, Vec3};
 use crate::urdf::{UrdfArm, UrdfError};
@@ -115,10 +119,6 @@ struct SpatialFile {
     obstacle_input: Option<ObstacleInputSpec>,
 }
 
-fn default_period() -> f64 {
-    0.001
-}
-
 /// A validated spatial scenario, its URDF read.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SpatialScenario {
@@ -145,35 +145,11 @@ pub struct SpatialScenario {
     pub obstacle_input: Option<ObstacleInputSpec>,
 }
 
-/// The spatial scenarios shipped in `scenarios/`, and the arms they name.
-const BUILTIN: &[(&str, &str)] = &[
-    ("panda-wrap", include_str!("../../scenarios/panda-wrap.toml")),
-    ("panda-sweep", include_str!("../../scenarios/panda-sweep.toml")),
-    ("panda-gap", include_str!("../../scenarios/panda-gap.toml")),
-];
-const BUILTIN_ARMS: &[(&str, &str)] = &[("arms/panda.urdf", include_str!("../../scenarios/arms/panda.urdf"))];
-
-/// Names `SpatialScenario::resolve` accepts besides file paths.
-pub fn builtin_spatial_names() -> Vec<&'static str> {
-    BUILTIN.iter().map(|(n, _)| *n).collect()
-}
-
-/// Whether a scenario's text describes a spatial arm (its `[arm]` names a URDF).
-pub(crate) fn is_spatial_text(text: &str) -> bool {
-    let value: Result<toml::Table, _> = toml::from_str(text);
-    value.ok().and_then(|t| t.get("arm")?.get("urdf").cloned()).is_some()
-}
-
 /// Whether a built-in name or a file is a spatial scenario, to be read by
 /// [`SpatialScenario::resolve`] rather than [`crate::scenario::Scenario::resolve`].
 pub fn is_spatial(name_or_path: &str) -> bool {
-    builtin_text(name_or_path).is_some()
+    spatial_text(name_or_path).is_some()
         || std::fs::read_to_string(name_or_path).is_ok_and(|text| is_spatial_text(&text))
-}
-
-/// The text of a shipped spatial scenario.
-pub(crate) fn builtin_text(name: &str) -> Option<&'static str> {
-    BUILTIN.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
 }
 
 impl crate::obstacle::ObstaclePaths<3> for SpatialScenario {
@@ -221,12 +197,10 @@ impl SpatialScenario {
     /// its TOML, `arm.urdf` made [`RUN_URDF`], and the URDF's text. Errors as
     /// [`Self::resolve`]'s.
     pub fn run_copy(name_or_path: &str) -> Result<RunCopy, ScenarioError> {
-        let (text, file, urdf) = match builtin_text(name_or_path) {
+        let (text, file, urdf) = match spatial_text(name_or_path) {
             Some(text) => {
                 let file = format!("scenarios/{name_or_path}.toml");
-                let urdf =
-                    |path: &str| BUILTIN_ARMS.iter().find(|(p, _)| *p == path).map(|(_, t)| t.to_string());
-                (text.to_string(), file, Self::urdf_text(text, &urdf))
+                (text.to_string(), file, Self::urdf_text(text, &arm_urdf))
             }
             None => {
                 let path = Path::new(name_or_path);
@@ -262,9 +236,8 @@ impl SpatialScenario {
 
     /// A built-in name (`panda-wrap`, ...) or the path of a TOML file.
     pub fn resolve(name_or_path: &str) -> Result<SpatialScenario, ScenarioError> {
-        if let Some((name, text)) = BUILTIN.iter().find(|(n, _)| *n == name_or_path) {
-            let urdf = |path: &str| BUILTIN_ARMS.iter().find(|(p, _)| *p == path).map(|(_, t)| t.to_string());
-            return Self::from_toml(text, &format!("scenarios/{name}.toml"), urdf);
+        if let Some(text) = spatial_text(name_or_path) {
+            return Self::from_toml(text, &format!("scenarios/{name_or_path}.toml"), arm_urdf);
         }
         let path = Path::new(name_or_path);
         if !path.exists() {

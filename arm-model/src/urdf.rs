@@ -5,7 +5,7 @@
 //! tip's), its child link's inertial into the moving link it is fixed to (by the
 //! parallel-axis theorem).
 
-use crate::spatial::{Chain, Revolute, Vec3};
+use crate::spatial::{Chain, Revolute, SpatialArm, Vec3};
 use nalgebra::{Isometry3, Matrix3, Translation3, Unit, UnitQuaternion};
 
 /// Most moving joints of an arm (the wire types' joint capacity).
@@ -206,6 +206,15 @@ impl UrdfArm {
     pub fn chain<const N: usize>(&self) -> Option<Chain<N>> {
         let joints: [Revolute; N] = self.joints.clone().try_into().ok()?;
         Some(Chain { joints })
+    }
+}
+
+// Here rather than in `spatial`, which knows nothing of URDF files.
+impl<const N: usize> SpatialArm<N> {
+    /// The arm a URDF describes, with the radius of each link; `None` if `N` is not its
+    /// number of moving joints.
+    pub fn from_urdf(arm: &UrdfArm, radii: [f64; N]) -> Option<SpatialArm<N>> {
+        Some(SpatialArm { chain: arm.chain::<N>()?, tip: arm.tip.translation.vector, radii })
     }
 }
 

@@ -1,7 +1,8 @@
 //! Scenario files: the shipped ones load, and each kind of bad file is an error that
 //! names the file and the field.
 
-use arm_model::scenario::{builtin_names, Scenario, ScenarioError};
+use arm_model::builtin::builtin_names;
+use arm_model::scenario::{Scenario, ScenarioError};
 use std::io::Write;
 
 const WRAP: &str = include_str!("../../scenarios/wrap.toml");

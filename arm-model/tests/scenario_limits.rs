@@ -2,7 +2,8 @@
 //! file and the field (docs/architecture.md, "Faults and bad input"); values inside the
 //! bounds still load.
 
-use arm_model::scenario::{Scenario, ScenarioError, MAX_CYCLES, MAX_DURATION_S};
+use arm_model::bounds::{MAX_CYCLES, MAX_DURATION_S};
+use arm_model::scenario::{Scenario, ScenarioError};
 
 const WRAP: &str = include_str!("../../scenarios/wrap.toml");
 const RECTANGLE: &str = include_str!("../../scenarios/rectangle.toml");
@@ -37,7 +38,7 @@ fn assert_names(text: &str, field: &str) -> String {
 
 #[test]
 fn the_fixture_and_every_builtin_scenario_are_inside_the_bounds() {
-    for name in arm_model::scenario::builtin_names() {
+    for name in arm_model::builtin::builtin_names() {
         Scenario::resolve(name).unwrap_or_else(|e| panic!("{name}: {e}"));
     }
     Scenario::from_toml(THREE_AT_ONCE, "three-at-once.toml").unwrap_or_else(|e| panic!("{e}"));

@@ -2,8 +2,9 @@
 //! ones load with their URDF, a file finds its URDF beside it, and each kind of bad
 //! value names the field.
 
+use arm_model::builtin::builtin_spatial_names;
 use arm_model::scenario::{Scenario, ScenarioError};
-use arm_model::spatial_scenario::{builtin_spatial_names, SpatialScenario};
+use arm_model::spatial_scenario::SpatialScenario;
 
 const WRAP: &str = include_str!("../../scenarios/panda-wrap.toml");
 const PANDA: &str = include_str!("../../scenarios/arms/panda.urdf");

@@ -3,7 +3,8 @@
 //! "Faults and bad input").
 #![no_main]
 
-use arm_model::scenario::{Scenario, MAX_CYCLES};
+use arm_model::bounds::MAX_CYCLES;
+use arm_model::scenario::Scenario;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

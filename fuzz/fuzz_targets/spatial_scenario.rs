@@ -8,7 +8,7 @@
 //! the shipped Panda is read, so mutations of a scenario file alone go deep.
 #![no_main]
 
-use arm_model::scenario::MAX_CYCLES;
+use arm_model::bounds::MAX_CYCLES;
 use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::with_links;
 use libfuzzer_sys::fuzz_target;

@@ -1,7 +1,8 @@
 //! `supervisor`: starts a scenario, records it and writes its results.
 
 use anyhow::{Context, Result};
-use arm_model::scenario::{builtin_names, Scenario};
+use arm_model::builtin::{builtin_names, builtin_spatial_names};
+use arm_model::scenario::Scenario;
 use clap::{Parser, Subcommand, ValueEnum};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -137,7 +138,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                 let s = Scenario::resolve(name)?;
                 say!("{name:<28} {:>6.2} s  {}", s.duration_s, s.description);
             }
-            for name in arm_model::spatial_scenario::builtin_spatial_names() {
+            for name in builtin_spatial_names() {
                 let s = arm_model::spatial_scenario::SpatialScenario::resolve(name)?;
                 say!("{name:<28} {:>6.2} s  {} (spatial, 7 joints)", s.duration_s, s.description);
             }

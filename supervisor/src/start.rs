@@ -400,7 +400,7 @@ mod tests {
 
     #[test]
     fn every_period_a_scenario_may_have_crosses_the_wire() {
-        use arm_model::scenario::{MAX_PERIOD_S, MIN_PERIOD_S};
+        use arm_model::bounds::{MAX_PERIOD_S, MIN_PERIOD_S};
         use ipc_types::{contract, RunTerms};
         // The scenario file and the wire contract bound it alike (two crates, one number).
         assert_eq!(RunTerms::new(0, MIN_PERIOD_S).period_ns, contract::MIN_PERIOD_NS);
@@ -409,7 +409,8 @@ mod tests {
 
     #[test]
     fn the_tolerance_is_the_users_then_the_scenarios_then_the_contracts() {
-        use arm_model::scenario::{Safety, MAX_MISSED_CYCLES};
+        use arm_model::bounds::MAX_MISSED_CYCLES;
+        use arm_model::scenario::Safety;
         use ipc_types::contract::{DEFAULT_MAX_MISSED, MAX_MISSED_LIMIT};
         // The scenario file and the wire contract bound it alike (two crates, one number).
         assert_eq!(MAX_MISSED_CYCLES, MAX_MISSED_LIMIT);

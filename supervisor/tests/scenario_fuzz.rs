@@ -10,11 +10,12 @@
 //! - nothing hangs: a watcher thread fails the test, naming the case, if one case or
 //!   the whole run takes too long.
 
+use arm_model::builtin::{builtin_names, builtin_spatial_names};
 use arm_model::constraints::{active_count, link_obstacle_pairs, min_clearance, Pairs};
 use arm_model::kinematics::Pose;
 use arm_model::obstacle::ObstacleList;
-use arm_model::scenario::{builtin_names, Scenario};
-use arm_model::spatial_scenario::{builtin_spatial_names, SpatialScenario};
+use arm_model::scenario::Scenario;
+use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::{with_links, Joints};
 use controller::ConfigurationController;
 use plant::watchdog::{Incoming, Watchdog};

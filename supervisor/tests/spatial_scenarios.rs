@@ -3,7 +3,8 @@
 //! obstacle, tracking error at most 0.05 m after the first second; and what gravity does
 //! when the driver does not compensate it.
 
-use arm_model::spatial_scenario::{builtin_spatial_names, SpatialScenario};
+use arm_model::builtin::builtin_spatial_names;
+use arm_model::spatial_scenario::SpatialScenario;
 use supervisor::in_process::simulate_spatial as simulate;
 use supervisor::results::{SpatialKeys, Summary};
 

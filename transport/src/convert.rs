@@ -1,11 +1,11 @@
 //! Between the wire types and the model's types: obstacles (supervisor -> controller)
 //! and joint vectors. Exact: values cross bit for bit.
 
-use arm_model::nalgebra::SVector;
-use arm_model::obstacle::{Core, Obstacle};
-use arm_model::scenario::{
+use arm_model::bounds::{
     MAX_BOUNDARY_LAYER_M, MAX_OBSTACLE_RADIUS_M, MAX_POSITION_M, MAX_RECTANGLE_SIDE_M, MAX_SPEED_M_S,
 };
+use arm_model::nalgebra::SVector;
+use arm_model::obstacle::{Core, Obstacle};
 use arm_model::{Joints, MAX_OBSTACLES};
 use arrayvec::ArrayVec;
 use ipc_types::{
