@@ -1,6 +1,6 @@
 //! The supervisor's decisions over a three-process run, as a state machine fed samples,
 //! peer exits, signals and clock ticks (docs/architecture.md, "One cycle" and "Faults and bad input"). It owns no port and no
-//! file: `stack.rs` feeds it what it reads and carries out what it returns, and the
+//! file: `stack/running.rs` feeds it what it reads and carries out what it returns, and the
 //! tests feed it recorded and fuzzed sample streams.
 //!
 //! What it decides: which rows are complete (row k when state k+1 brings the torque
