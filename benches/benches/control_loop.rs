@@ -68,7 +68,7 @@ fn wrap_in_process(c: &mut Criterion) {
             supervisor::in_process::run(
                 black_box(&s),
                 &supervisor::record::RecordTo::Nowhere,
-                &supervisor::signals::Interrupt::manual(),
+                &transport::signals::Interrupt::manual(),
                 None,
             )
             .expect("runs")

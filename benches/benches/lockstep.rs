@@ -38,7 +38,7 @@ fn lockstep_wrap(c: &mut Criterion) {
         driver: Driver::Sim,
         run: None,
         out: None,
-        interrupt: supervisor::signals::Interrupt::manual(),
+        interrupt: transport::signals::Interrupt::manual(),
         progress: false,
         notes_to_stderr: false,
         bin_dir: Some(release_dir()),

@@ -7,7 +7,6 @@ use crate::live::LiveFeed;
 use crate::record::{RecordError, RecordTo, Recorded, Recorder};
 use crate::results::{Outcome, Summary, WriteError};
 use crate::safety::{AbortReason, SafetyMonitor};
-use crate::signals::Interrupt;
 use crate::supervision::{rejected_torques, run_is_over, Row};
 use arm_model::kinematics::PlanarArm;
 use arm_model::links::Kinematics;
@@ -22,6 +21,7 @@ use plant::driver::{Arm, Begin, Driver, Woke};
 use plant::watchdog::{Incoming, Watchdog};
 use plant::Dynamics;
 use transport::convert::to_wire;
+use transport::signals::Interrupt;
 
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {

@@ -1,6 +1,6 @@
 //! The supervisor's logic, without its process plumbing: the c <= r policy
 //! ([`safety`]), the record of a run ([`record`]), the results it writes
-//! ([`results`]), the signals that end a run in order ([`signals`]), and the
+//! ([`results`]), and the
 //! in-process mode that runs plant, controller and supervisor
 //! in one loop ([`in_process`]).
 
@@ -38,7 +38,6 @@ pub mod replay;
 pub mod results;
 pub mod run_mcap;
 pub mod safety;
-pub mod signals;
 pub mod spatial_pictures;
 pub mod stack;
 pub mod start;

@@ -7,11 +7,11 @@ use clap::{Parser, Subcommand, ValueEnum};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use supervisor::results::{self, Summary};
-use supervisor::signals::Interrupt;
 use supervisor::stack::Driver;
 use supervisor::start::{self, Mode, StartOptions, DEFAULT_EXTERNAL_RUN};
 use supervisor::{note, say};
 use transport::args::WaitMode;
+use transport::signals::Interrupt;
 
 #[derive(Parser)]
 #[command(version, about = "Configuration-control stack: run scenarios and write their results")]

@@ -244,7 +244,7 @@ pub enum AbortReason {
     /// A process of the stack is alive but stopped answering.
     PeerHung { peer: &'static str, detail: String },
     /// SIGINT, SIGTERM or SIGHUP.
-    Interrupted(crate::signals::Signal),
+    Interrupted(transport::signals::Signal),
     /// A peer published a sample that failed validation, at the given cycle.
     BadSample { peer: &'static str, fault: transport::validate::SampleFault, cycle: u64 },
     /// A peer's output was rejected by another (torques the driver would not apply).

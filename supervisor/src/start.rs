@@ -6,13 +6,13 @@
 use crate::live::{LiveError, LiveServer};
 use crate::record::RecordTo;
 use crate::results::{RunInfo, Summary, WriteError};
-use crate::signals::Interrupt;
 use crate::stack::{Driver, StackError, StackOptions, StackRun};
 use arm_model::scenario::{Safety, Scenario, ScenarioError};
 use arm_model::spatial_scenario::{SpatialScenario, RUN_URDF};
 use std::path::{Path, PathBuf};
 use transport::args::{CycleMode, WaitMode};
 use transport::domain::DomainError;
+use transport::signals::Interrupt;
 
 /// The run id an external driver uses when none is given (see docs/driver-guide.md).
 pub const DEFAULT_EXTERNAL_RUN: &str = "000000000001";
@@ -421,7 +421,7 @@ mod tests {
             driver: crate::stack::Driver::Sim,
             run: None,
             out: None,
-            interrupt: crate::signals::Interrupt::manual(),
+            interrupt: transport::signals::Interrupt::manual(),
             progress: false,
             notes_to_stderr: false,
             bin_dir: None,

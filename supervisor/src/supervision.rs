@@ -12,7 +12,6 @@ use crate::channels::CycleLatency;
 use crate::host_watch::HostRecord;
 use crate::obstacle_input::{AppliedInput, InputStats, ObstacleFeed, Rejection};
 use crate::safety::{AbortReason, GapSeen, Observation, SafetyMonitor, TorqueTimeout};
-use crate::signals::Signal;
 use crate::timeliness::{StateTiming, Timeliness, TimelinessTracker};
 use arm_model::kinematics::PlanarArm;
 use arm_model::links::Kinematics;
@@ -25,6 +24,7 @@ use ipc_types::{
     contract, driver_fault, ControllerStatus, DriverStatus, JointState, ObstacleInput, Reason, MAX_OBSTACLES,
 };
 use transport::convert::joints;
+use transport::signals::Signal;
 use transport::validate::{SeqRule, StateCheck, StatusCheck};
 
 /// After a bad sample from the driver nothing it says is trusted: the run ends this

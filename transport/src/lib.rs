@@ -1,7 +1,7 @@
 //! How the stack's processes meet over iceoryx2: one domain per run ([`domain`]), the
 //! services with their QoS in one place ([`ports`]), the monotonic clock ([`clock`])
-//! the real-time settings a process asks for ([`rt`]) and how it waits for a sample
-//! ([`wait`]).
+//! the real-time settings a process asks for ([`rt`]), how it waits for a sample
+//! ([`wait`]) and the signals that end a run in order ([`signals`]).
 
 pub mod args;
 pub mod clock;
@@ -12,6 +12,7 @@ pub mod host;
 pub mod inject;
 pub mod ports;
 pub mod rt;
+pub mod signals;
 pub mod validate;
 pub mod wait;
 

@@ -452,7 +452,7 @@ fn markdown(studies: &[Study]) -> String {
 mod tests {
     use super::*;
     use supervisor::record::RecordTo;
-    use supervisor::signals::Interrupt;
+    use transport::signals::Interrupt;
 
     fn wrap() -> Scenario {
         Scenario::resolve("wrap").expect("built-in scenario")

@@ -327,7 +327,7 @@ fn stack_run(out: &Path, cycles: u64, wait: WaitMode) -> Result<stack::StackRun>
         mode: CycleMode::Realtime,
         cores: Some([0, 1]),
         scenario_file,
-        interrupt: supervisor::signals::Interrupt::manual(),
+        interrupt: transport::signals::Interrupt::manual(),
         record: supervisor::record::RecordTo::Nowhere,
         progress: false,
         bin_dir: None,

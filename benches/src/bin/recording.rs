@@ -164,7 +164,7 @@ fn one_run(
         mode: CycleMode::Realtime,
         cores: Some([0, 1]),
         scenario_file: file.to_path_buf(),
-        interrupt: supervisor::signals::Interrupt::manual(),
+        interrupt: transport::signals::Interrupt::manual(),
         record: if v == Variant::Unrecorded { RecordTo::Nowhere } else { RecordTo::Dir(dir) },
         progress: false,
         bin_dir: None,

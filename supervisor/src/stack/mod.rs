@@ -19,7 +19,6 @@ use crate::latency::LatencyRecorder;
 use crate::live::LiveFeed;
 use crate::record::{RecordError, RecordTo, Recorded, Recorder};
 use crate::results::{Outcome, WriteError};
-use crate::signals::Interrupt;
 use crate::supervision::{RunFacts, Supervision};
 use arm_model::links::Kinematics;
 use arm_model::scenario::Scenario;
@@ -30,6 +29,7 @@ use running::Running;
 use std::path::PathBuf;
 use std::time::Duration;
 use transport::args::{CycleMode, WaitMode};
+use transport::signals::Interrupt;
 use transport::RunDomain;
 
 /// Who drives the arm.
