@@ -13,6 +13,7 @@
 //! | (21), (22), (24) E_c, dE_c, J_c | [`constraints`] |
 //! | (5)-(6) Y = [X; Z], Z = g(theta): equality constraints and their Jacobian rows | [`equality`] |
 //! | joint limits as inequality constraints, (13)-(14) with a boundary layer | [`joint_limits`] |
+//! | Section III: c active constraints against the redundancy r, clearances, as the supervisor observes them | [`monitor`] |
 //! | what those need of any arm: its links as segments | [`links`] |
 //! | Section IV desired paths and obstacle motion | [`path`] |
 //! | scenario files: planar, spatial (an arm from its URDF), the tables both share, the bounds on their values, the shipped ones | [`scenario`], [`spatial_scenario`], [`urdf`], [`sections`], [`bounds`], [`builtin`] |
@@ -26,6 +27,7 @@ pub mod equality;
 pub mod joint_limits;
 pub mod kinematics;
 pub mod links;
+pub mod monitor;
 pub mod obstacle;
 pub mod path;
 pub mod scenario;

@@ -53,11 +53,11 @@ fn a_seven_joint_step_with_four_active_constraints_allocates_nothing() {
 /// with an equality constraint: the `limits` and `wrap-oriented` scenarios' own.
 #[test]
 fn joint_limits_and_the_monitor_of_both_kinds_allocate_nothing() {
+    use arm_model::monitor::SafetyMonitor;
     use arm_model::obstacle::ObstacleList;
     use arm_model::scenario::Scenario;
     use arm_model::Joints;
     use controller::ConfigurationController;
-    use supervisor::safety::SafetyMonitor;
     let s = Scenario::resolve("limits").unwrap();
     let mut ctl = ConfigurationController::<4>::from_scenario(&s);
     let mut obstacles = ObstacleList::new();
@@ -84,7 +84,7 @@ fn recording_a_row_of_either_kind_of_arm_allocates_nothing() {
     use arm_model::spatial_scenario::SpatialScenario;
     use arm_model::Joints;
     use supervisor::record::{RecordTo, Recorder};
-    use supervisor::safety::SafetyMonitor;
+    use arm_model::monitor::SafetyMonitor;
     use supervisor::supervision::Row;
     let tmp = tempfile::tempdir().unwrap();
 

@@ -2,9 +2,9 @@
 //! observation of the safety monitor at a time: bounded memory for any duration, the
 //! same for a run in progress and for rows read back from `trajectory.csv`.
 
-use crate::safety::{Observation, SafetyMonitor};
 use arm_model::equality::{KinematicFunction, MAX_EQUALITIES};
 use arm_model::links::Kinematics;
+use arm_model::monitor::{Observation, SafetyMonitor};
 use arm_model::MAX_LINKS;
 use serde::{Deserialize, Serialize};
 

@@ -6,10 +6,11 @@ use crate::channels::Level;
 use crate::live::LiveFeed;
 use crate::record::{RecordError, RecordTo, Recorded, Recorder};
 use crate::results::{Outcome, Summary, WriteError};
-use crate::safety::{AbortReason, SafetyMonitor};
+use crate::safety::AbortReason;
 use crate::supervision::{rejected_torques, run_is_over, Row};
 use arm_model::kinematics::PlanarArm;
 use arm_model::links::Kinematics;
+use arm_model::monitor::SafetyMonitor;
 use arm_model::obstacle::ObstacleList;
 use arm_model::scenario::{Safety, Scenario};
 use arm_model::spatial::SpatialArm;
@@ -183,7 +184,7 @@ fn cycles<const N: usize, const D: usize, K: Kinematics<D, N>, A: Dynamics<N>>(
             abort = Some((AbortReason::Interrupted(signal), t));
         }
         if seen.over_redundancy && abort.is_none() {
-            abort = Some((p.monitor.too_many(), t));
+            abort = Some((AbortReason::TooManyConstraints(Box::new(p.monitor.too_many())), t));
         }
         let (command, braking) = p.control.command(abort.is_none(), t, &q, &qd, &obstacles);
         let torque = JointTorque {

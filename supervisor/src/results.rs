@@ -7,10 +7,11 @@
 use crate::constraint_stats::{ConstraintStats, EqualityError};
 use crate::host_watch::HostReport;
 use crate::obstacle_input::InputStats;
-use crate::safety::{AbortReason, SafetyMonitor};
+use crate::safety::AbortReason;
 use crate::timeliness::Timeliness;
 use crate::trajectory::{read_trajectory, CsvScan, CycleRecord, TRAJECTORY_CSV};
 use arm_model::links::Kinematics;
+use arm_model::monitor::SafetyMonitor;
 use arm_model::scenario::Scenario;
 use arm_model::spatial::SpatialArm;
 use arm_model::spatial_scenario::{is_spatial, SpatialScenario};

@@ -11,10 +11,11 @@
 use crate::channels::CycleLatency;
 use crate::host_watch::HostRecord;
 use crate::obstacle_input::{AppliedInput, InputStats, ObstacleFeed, Rejection};
-use crate::safety::{AbortReason, GapSeen, Observation, SafetyMonitor, TorqueTimeout};
+use crate::safety::{AbortReason, GapSeen, TorqueTimeout};
 use crate::timeliness::{StateTiming, Timeliness, TimelinessTracker};
 use arm_model::kinematics::PlanarArm;
 use arm_model::links::Kinematics;
+use arm_model::monitor::{Observation, SafetyMonitor};
 use arm_model::obstacle::ObstacleList;
 use arm_model::scenario::Scenario;
 use arm_model::spatial::SpatialArm;
@@ -234,7 +235,10 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> Supervision<N, D, K> {
             let obstacles = self.feed.set(p.seq).cloned().unwrap_or_default();
             let seen = self.monitor.observe(p.sim_time_s, &q, &qd, &obstacles);
             // Named once: while the arm brakes, c > r is no news.
-            if seen.over_redundancy && self.abort.is_none() && self.fault(self.monitor.too_many()) {
+            if seen.over_redundancy
+                && self.abort.is_none()
+                && self.fault(AbortReason::TooManyConstraints(Box::new(self.monitor.too_many())))
+            {
                 decision.abort = Some(Reason::TooManyConstraints);
             }
             let tracking = self.abort.is_none();

@@ -224,7 +224,7 @@ fn the_recorder_flushes_by_rows_and_by_time_and_keeps_no_rows() {
     assert_eq!(data_lines(&file), 0, "the header is on disk at once");
     let q = Joints::<4>::from_column_slice(&scenario.arm.theta0);
     let qd = Joints::<4>::zeros();
-    let seen = supervisor::safety::SafetyMonitor::of_scenario(&scenario).observe(0.0, &q, &qd, &[]);
+    let seen = arm_model::monitor::SafetyMonitor::of_scenario(&scenario).observe(0.0, &q, &qd, &[]);
     let row = |t: f64, tracking: bool| supervisor::supervision::Row {
         t,
         q,

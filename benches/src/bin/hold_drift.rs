@@ -27,6 +27,7 @@ use anyhow::{anyhow, ensure, Context, Result};
 use arm_model::constraints::{link_obstacle_pairs, min_clearance, Pairs, SoiGrowth};
 use arm_model::kinematics::PlanarArm;
 use arm_model::links::{Kinematics, LinkSegments};
+use arm_model::monitor::SafetyMonitor;
 use arm_model::nalgebra::SVector;
 use arm_model::obstacle::ObstacleList;
 use arm_model::path::Trajectory;
@@ -41,7 +42,6 @@ use plant::{ArmDynamics, Dynamics, Simulator, SpatialDynamics};
 use serde::Serialize;
 use std::path::PathBuf;
 use supervisor::in_process::CycleControl;
-use supervisor::safety::SafetyMonitor;
 
 #[derive(Parser)]
 #[command(about = "Drift of the arm while the driver holds the last good torque")]
