@@ -67,7 +67,7 @@ fn wrap_in_process(c: &mut Criterion) {
         b.iter(|| {
             supervisor::in_process::run(
                 black_box(&s),
-                &supervisor::record::RecordTo::Nowhere,
+                &recording::record::RecordTo::Nowhere,
                 &transport::signals::Interrupt::manual(),
                 None,
             )

@@ -7,12 +7,12 @@
 //! `JointTorque` and computes nothing.
 
 use ipc_types::{service, JointState, JointTorque};
+use recording::latency::{CycleSample, Series};
 use std::io::{Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::path::Path;
 use std::time::Duration;
 use supervisor::cpu::{CpuWindow, PeerCpu};
-use supervisor::latency::{CycleSample, Series};
 use transport::clock::{now_ns, sleep_until_ns};
 use transport::host::{self, CoreTimes, SchedStat};
 use transport::wait::{EventWait, Plan};

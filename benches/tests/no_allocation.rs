@@ -79,13 +79,12 @@ fn joint_limits_and_the_monitor_of_both_kinds_allocate_nothing() {
 /// recorder's rows of a planar arm and of a spatial one.
 #[test]
 fn recording_a_row_of_either_kind_of_arm_allocates_nothing() {
+    use arm_model::monitor::SafetyMonitor;
     use arm_model::obstacle::ObstacleList;
     use arm_model::scenario::Scenario;
     use arm_model::spatial_scenario::SpatialScenario;
     use arm_model::Joints;
-    use supervisor::record::{RecordTo, Recorder};
-    use arm_model::monitor::SafetyMonitor;
-    use supervisor::supervision::Row;
+    use recording::record::{RecordTo, Recorder, Row};
     let tmp = tempfile::tempdir().unwrap();
 
     let s = Scenario::resolve("wrap").unwrap();

@@ -2,12 +2,7 @@
 //! the same loop for a planar and a spatial arm. The reference the three-process modes
 //! are checked against.
 
-use crate::channels::Level;
-use crate::live::LiveFeed;
-use crate::record::{RecordError, RecordTo, Recorded, Recorder};
-use crate::results::{Outcome, Summary, WriteError};
-use crate::safety::AbortReason;
-use crate::supervision::{rejected_torques, run_is_over, Row};
+use crate::supervision::{rejected_torques, run_is_over};
 use arm_model::kinematics::PlanarArm;
 use arm_model::links::Kinematics;
 use arm_model::monitor::SafetyMonitor;
@@ -21,6 +16,12 @@ use ipc_types::{JointTorque, RunTerms};
 use plant::driver::{Arm, Begin, Driver, Woke};
 use plant::watchdog::{Incoming, Watchdog};
 use plant::Dynamics;
+use recording::abort::AbortReason;
+use recording::channels::Level;
+use recording::live::LiveFeed;
+use recording::record::Row;
+use recording::record::{RecordError, RecordTo, Recorded, Recorder};
+use recording::results::{Outcome, Summary, WriteError};
 use transport::convert::to_wire;
 use transport::signals::Interrupt;
 

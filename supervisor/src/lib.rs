@@ -1,8 +1,8 @@
-//! The supervisor's logic, without its process plumbing: the c <= r policy
-//! ([`safety`]), the record of a run ([`record`]), the results it writes
-//! ([`results`]), and the
-//! in-process mode that runs plant, controller and supervisor
-//! in one loop ([`in_process`]).
+//! The supervisor's logic, without its process plumbing: the decisions of a run, the
+//! c <= r policy among them ([`supervision`]), the three-process stack that carries
+//! them out ([`stack`]), the in-process mode that runs plant, controller and
+//! supervisor in one loop ([`in_process`]), starting a run ([`start`]), replay, the
+//! host's watch and the driver check. What a run records is the `recording` crate's.
 
 /// `println!` that a closed stdout (`supervisor list | head -1`) cannot turn into a
 /// panic: the results are on disk, and only the printing is lost.
@@ -23,24 +23,14 @@ macro_rules! note {
     }};
 }
 
-pub mod channels;
 pub mod conformance;
-pub mod constraint_stats;
 pub mod cpu;
 pub mod doctor;
 pub mod host_watch;
 pub mod in_process;
-pub mod latency;
-pub mod live;
 pub mod obstacle_input;
-pub mod record;
 pub mod replay;
-pub mod results;
-pub mod run_mcap;
-pub mod safety;
 pub mod spatial_pictures;
 pub mod stack;
 pub mod start;
 pub mod supervision;
-pub mod timeliness;
-pub mod trajectory;

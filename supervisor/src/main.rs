@@ -4,9 +4,9 @@ use anyhow::{Context, Result};
 use arm_model::builtin::{builtin_names, builtin_spatial_names};
 use arm_model::scenario::Scenario;
 use clap::{Parser, Subcommand, ValueEnum};
+use recording::results::{self, Summary};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
-use supervisor::results::{self, Summary};
 use supervisor::stack::Driver;
 use supervisor::start::{self, Mode, StartOptions, DEFAULT_EXTERNAL_RUN};
 use supervisor::{note, say};
@@ -49,7 +49,7 @@ enum Command {
         wait: WaitMode,
         /// Serve the run's channels to Foxglove over its WebSocket protocol while it goes
         /// (open "ws://ADDR" in Foxglove or Lichtblick).
-        #[arg(long, num_args = 0..=1, default_missing_value = supervisor::live::DEFAULT_ADDR, value_name = "ADDR")]
+        #[arg(long, num_args = 0..=1, default_missing_value = recording::live::DEFAULT_ADDR, value_name = "ADDR")]
         live: Option<std::net::SocketAddr>,
         /// The miss tolerance: cycles in a row the driver bridges a missing torque with
         /// the last good one before it makes a safe stop (default: the scenario's

@@ -11,16 +11,17 @@
 //! guard, as the recorded torques were.
 
 use crate::in_process::CycleControl;
-use crate::obstacle_input::{AppliedInput, Merge};
-use crate::results::SCENARIO_TOML;
-use crate::run_mcap::{read_run, Recorded, RUN_MCAP};
-use crate::trajectory::{read_trajectory, CycleRecord, TRAJECTORY_CSV};
+use crate::obstacle_input::Merge;
 use arm_model::links::Kinematics;
 use arm_model::obstacle::{ObstacleList, ObstaclePaths};
 use arm_model::scenario::{ObstacleInputSpec, Scenario};
 use arm_model::spatial::SpatialArm;
 use arm_model::spatial_scenario::{AnyScenario, SpatialScenario};
 use arm_model::{with_links, Joints};
+use recording::input::AppliedInput;
+use recording::results::SCENARIO_TOML;
+use recording::run_mcap::{read_run, Recorded, RUN_MCAP};
+use recording::trajectory::{read_trajectory, CycleRecord, TRAJECTORY_CSV};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;

@@ -3,7 +3,6 @@
 //! and again by `supervisor report DIR`: the file holds every angle bit for bit, so
 //! both draw the same picture. (A planar run's pictures are the `report` crate's.)
 
-use crate::trajectory::{padded_slice, read_trajectory, TRAJECTORY_CSV};
 use arm_model::equality::MAX_EQUALITIES;
 use arm_model::links::Kinematics;
 use arm_model::monitor::{Observation, SafetyMonitor};
@@ -11,6 +10,7 @@ use arm_model::obstacle::ObstacleList;
 use arm_model::spatial::{SpatialArm, Vec3};
 use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::{with_links, Joints, MAX_LINKS};
+use recording::trajectory::{padded_slice, read_trajectory, TRAJECTORY_CSV};
 use report::spatial_figures::SpatialPicture;
 use std::path::{Path, PathBuf};
 

@@ -3,12 +3,12 @@
 //! whole run, pictures included) both go through [`run`], so the benchmark times what a
 //! user waits for.
 
-use crate::live::{LiveError, LiveServer};
-use crate::record::RecordTo;
-use crate::results::{RunInfo, Summary, WriteError};
 use crate::stack::{Driver, StackError, StackOptions, StackRun};
 use arm_model::scenario::{Safety, Scenario, ScenarioError};
 use arm_model::spatial_scenario::{SpatialScenario, RUN_URDF};
+use recording::live::{LiveError, LiveServer};
+use recording::record::RecordTo;
+use recording::results::{RunInfo, Summary, WriteError};
 use std::path::{Path, PathBuf};
 use transport::args::{CycleMode, WaitMode};
 use transport::domain::DomainError;
@@ -121,7 +121,7 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
     let dir = opts.out.clone().unwrap_or_else(|| default_out_dir(&s.name));
     // The run's own copy of its scenario: the processes load it, pictures use it.
     std::fs::create_dir_all(&dir).map_err(io("creating", &dir))?;
-    let scenario_file = dir.join(crate::results::SCENARIO_TOML);
+    let scenario_file = dir.join(recording::results::SCENARIO_TOML);
     std::fs::write(&scenario_file, &text).map_err(io("writing", &scenario_file))?;
     let three_process = opts.mode != Mode::InProcess;
     // Chosen here, not by the stack, so that run.json can name it.
@@ -157,8 +157,8 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
 /// the end of `run.mcap` and of the live view.
 fn finish(
     dir: &Path,
-    outcome: &crate::results::Outcome,
-    mut recorded: crate::record::Recorded,
+    outcome: &recording::results::Outcome,
+    mut recorded: recording::record::Recorded,
     period_s: f64,
     live: Option<LiveServer>,
     opts: &StartOptions,
@@ -210,7 +210,7 @@ pub fn run_spatial(scenario: &str, opts: &StartOptions) -> Result<Started, Start
     let feed = live.as_ref().and_then(LiveServer::feed);
     let dir = opts.out.clone().unwrap_or_else(|| default_out_dir(&named.name));
     std::fs::create_dir_all(&dir).map_err(io("creating", &dir))?;
-    let scenario_file = dir.join(crate::results::SCENARIO_TOML);
+    let scenario_file = dir.join(recording::results::SCENARIO_TOML);
     std::fs::write(&scenario_file, &copy.scenario_toml).map_err(io("writing", &scenario_file))?;
     let urdf_file = dir.join(RUN_URDF);
     std::fs::write(&urdf_file, &copy.urdf).map_err(io("writing", &urdf_file))?;
@@ -302,13 +302,13 @@ fn on_stack<Rec>(
     mode: CycleMode,
     dir: &Path,
     run_id: Option<String>,
-    live: Option<crate::live::LiveFeed>,
+    live: Option<recording::live::LiveFeed>,
     max_missed: u32,
     run: impl FnOnce(&StackOptions) -> Result<StackRun<Rec>, StackError>,
 ) -> Result<StackRun<Rec>, StartError> {
     let realtime = mode == CycleMode::Realtime;
     // The run's own copy of its scenario, which the processes load.
-    let scenario_file = &dir.join(crate::results::SCENARIO_TOML);
+    let scenario_file = &dir.join(recording::results::SCENARIO_TOML);
     let stack = StackOptions {
         mode,
         wait: opts.wait,

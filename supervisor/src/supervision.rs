@@ -8,22 +8,23 @@
 //! is bad (every sample from another process is validated), when a silent peer counts
 //! as hung, and when the run is over.
 
-use crate::channels::CycleLatency;
 use crate::host_watch::HostRecord;
-use crate::obstacle_input::{AppliedInput, InputStats, ObstacleFeed, Rejection};
-use crate::safety::{AbortReason, GapSeen, TorqueTimeout};
-use crate::timeliness::{StateTiming, Timeliness, TimelinessTracker};
+use crate::obstacle_input::ObstacleFeed;
 use arm_model::kinematics::PlanarArm;
 use arm_model::links::Kinematics;
-use arm_model::monitor::{Observation, SafetyMonitor};
+use arm_model::monitor::SafetyMonitor;
 use arm_model::obstacle::ObstacleList;
 use arm_model::scenario::Scenario;
 use arm_model::spatial::SpatialArm;
 use arm_model::spatial_scenario::SpatialScenario;
-use arm_model::Joints;
 use ipc_types::{
     contract, driver_fault, ControllerStatus, DriverStatus, JointState, ObstacleInput, Reason, MAX_OBSTACLES,
 };
+use recording::abort::{AbortReason, GapSeen, TorqueTimeout};
+use recording::channels::CycleLatency;
+use recording::input::{AppliedInput, InputStats, Rejection};
+use recording::record::Row;
+use recording::timeliness::{StateTiming, Timeliness, TimelinessTracker};
 use transport::convert::joints;
 use transport::signals::Signal;
 use transport::validate::{SeqRule, StateCheck, StatusCheck};
@@ -34,23 +35,6 @@ use transport::validate::{SeqRule, StateCheck, StatusCheck};
 pub const BAD_SAMPLE_GRACE_NS: u64 = 250_000_000;
 /// Realtime: a driver with no valid state for this long is hung (200 cycles).
 pub const REALTIME_HANG_NS: u64 = 200_000_000;
-
-/// A complete row: the state at t_k and the torque applied over [t_k, t_k+1).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Row<const N: usize, const D: usize = 2> {
-    pub t: f64,
-    pub q: Joints<N>,
-    pub qd: Joints<N>,
-    pub tau: Joints<N>,
-    pub seen: Observation,
-    /// The task was running (false while braking after an abort or a fault).
-    pub tracking: bool,
-    /// What the driver reported of the cycle's timing (three-process modes; none
-    /// in-process).
-    pub latency: Option<CycleLatency>,
-    /// The obstacle set of cycle k, as the controller was given it.
-    pub obstacles: ObstacleList<D>,
-}
 
 /// What the supervisor must do after an event.
 #[derive(Debug, Clone, PartialEq)]
@@ -496,6 +480,7 @@ mod rng;
 mod tests {
     use super::rng;
     use super::*;
+    use arm_model::Joints;
     use controller::ConfigurationController;
     use plant::{ArmDynamics, Simulator};
     use transport::convert::to_wire;

@@ -234,7 +234,7 @@ fn random_damage_to_a_run_mcap_is_refused_or_read_never_a_crash() {
             }
         }
         let mut links = Vec::new();
-        match supervisor::run_mcap::read_cycles(&bytes, 4, |r| links.push(r.links)) {
+        match recording::run_mcap::read_cycles(&bytes, 4, |r| links.push(r.links)) {
             Ok(_) => accepted += 1,
             Err(_) => refused += 1,
         }

@@ -7,10 +7,10 @@
 use crate::common::*;
 use crate::python;
 use ipc_types::{service, InputObstacle, ObstacleInput, ObstacleKind};
+use recording::run_mcap::{read_run, Recorded};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
-use supervisor::run_mcap::{read_run, Recorded};
 
 fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
@@ -60,7 +60,7 @@ fn run_fed(
 }
 
 /// The accepted inputs that run.mcap recorded.
-fn recorded_inputs(dir: &Path) -> Vec<supervisor::obstacle_input::AppliedInput> {
+fn recorded_inputs(dir: &Path) -> Vec<recording::input::AppliedInput> {
     let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
     let mut inputs = Vec::new();
     read_run(&bytes, 4, |item| {

@@ -6,12 +6,12 @@
 use crate::common::*;
 use arm_model::scenario::Scenario;
 use arm_model::{Joints, MAX_LINKS};
+use recording::record::{RecordTo, Recorder, FLUSH_INTERVAL, FLUSH_ROWS};
+use recording::results::{stats_of_csv, RunStats};
+use recording::trajectory::{read_trajectory, trajectory_csv, CycleRecord};
 use std::path::Path;
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
-use supervisor::record::{RecordTo, Recorder, FLUSH_INTERVAL, FLUSH_ROWS};
-use supervisor::results::{stats_of_csv, RunStats};
-use supervisor::trajectory::{read_trajectory, trajectory_csv, CycleRecord};
 
 // --- The accumulator and the reader -----------------------------------------------
 
@@ -225,7 +225,7 @@ fn the_recorder_flushes_by_rows_and_by_time_and_keeps_no_rows() {
     let q = Joints::<4>::from_column_slice(&scenario.arm.theta0);
     let qd = Joints::<4>::zeros();
     let seen = arm_model::monitor::SafetyMonitor::of_scenario(&scenario).observe(0.0, &q, &qd, &[]);
-    let row = |t: f64, tracking: bool| supervisor::supervision::Row {
+    let row = |t: f64, tracking: bool| recording::record::Row {
         t,
         q,
         qd,
@@ -377,7 +377,7 @@ fn a_killed_realtime_supervisor_leaves_its_rows_up_to_its_last_flush() {
 fn mcap_keeps_the_rows(dir: &Path, ts: &[f64], behind: usize) {
     let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
     let mut times = Vec::new();
-    let truncated = supervisor::run_mcap::read_cycles(&bytes, 4, |r| times.push(r.t)).unwrap();
+    let truncated = recording::run_mcap::read_cycles(&bytes, 4, |r| times.push(r.t)).unwrap();
     assert!(truncated, "a killed supervisor wrote no MCAP footer");
     assert!(
         times.len() <= ts.len() && times.len() + behind >= ts.len(),

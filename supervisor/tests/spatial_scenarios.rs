@@ -5,8 +5,8 @@
 
 use arm_model::builtin::builtin_spatial_names;
 use arm_model::spatial_scenario::SpatialScenario;
+use recording::results::{SpatialKeys, Summary};
 use supervisor::in_process::simulate_spatial as simulate;
-use supervisor::results::{SpatialKeys, Summary};
 
 /// What only a spatial arm's summary has.
 fn spatial(s: &Summary) -> &SpatialKeys {

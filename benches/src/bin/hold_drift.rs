@@ -451,7 +451,7 @@ fn markdown(studies: &[Study]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use supervisor::record::RecordTo;
+    use recording::record::RecordTo;
     use transport::signals::Interrupt;
 
     fn wrap() -> Scenario {
@@ -511,9 +511,9 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let to = RecordTo::Dir(dir.path().to_path_buf());
         supervisor::in_process::run_spatial(&s, &to, &Interrupt::manual(), None).unwrap();
-        let csv = std::fs::File::open(dir.path().join(supervisor::trajectory::TRAJECTORY_CSV)).unwrap();
+        let csv = std::fs::File::open(dir.path().join(recording::trajectory::TRAJECTORY_CSV)).unwrap();
         let mut k = 0;
-        supervisor::trajectory::read_trajectory(std::io::BufReader::new(csv), |row| {
+        recording::trajectory::read_trajectory(std::io::BufReader::new(csv), |row| {
             if k < rec.tau.len() {
                 assert_eq!(
                     (row.theta(), row.tau()),

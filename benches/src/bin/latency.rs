@@ -22,12 +22,12 @@ use arm_model::scenario::Scenario;
 use benches::conditions::Conditions;
 use benches::floors::{self, Floor, HostTaken, Waiting};
 use clap::Parser;
+use recording::latency::{CycleSample, Series};
 use serde_json::{json, Map, Value};
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use supervisor::cpu::PeerCpu;
-use supervisor::latency::{CycleSample, Series};
 use supervisor::stack::{self, Driver, StackOptions};
 use transport::args::{CycleMode, WaitMode};
 use transport::host;
@@ -328,7 +328,7 @@ fn stack_run(out: &Path, cycles: u64, wait: WaitMode) -> Result<stack::StackRun>
         cores: Some([0, 1]),
         scenario_file,
         interrupt: transport::signals::Interrupt::manual(),
-        record: supervisor::record::RecordTo::Nowhere,
+        record: recording::record::RecordTo::Nowhere,
         progress: false,
         bin_dir: None,
         driver: Driver::Sim,

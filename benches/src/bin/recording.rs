@@ -16,13 +16,13 @@
 use anyhow::{Context, Result};
 use arm_model::scenario::Scenario;
 use clap::Parser;
+use recording::latency::Series;
+use recording::live::LiveServer;
+use recording::record::RecordTo;
 use serde_json::{json, Value};
 use std::net::{SocketAddr, TcpStream};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
-use supervisor::latency::Series;
-use supervisor::live::LiveServer;
-use supervisor::record::RecordTo;
 use supervisor::stack::{self, Driver, StackOptions};
 use transport::args::{CycleMode, WaitMode};
 use transport::rt::CoreLock;

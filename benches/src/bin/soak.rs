@@ -17,6 +17,7 @@
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
+use recording::results::Summary;
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::io::{Read, Seek, SeekFrom};
@@ -24,7 +25,6 @@ use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitCode, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
-use supervisor::results::Summary;
 
 #[derive(Parser)]
 #[command(
@@ -661,8 +661,8 @@ fn supervisor_signalled(
             Mode::Lockstep => w.sim_time_at(at),
         };
         let flush_s = match case.mode {
-            Mode::Realtime => supervisor::record::FLUSH_INTERVAL.as_secs_f64(),
-            Mode::Lockstep => f64::from(supervisor::record::FLUSH_ROWS) * PERIOD_S,
+            Mode::Realtime => recording::record::FLUSH_INTERVAL.as_secs_f64(),
+            Mode::Lockstep => f64::from(recording::record::FLUSH_ROWS) * PERIOD_S,
         };
         check_rows(case, out, expected.map(|e| (e, flush_s + ROW_SLACK_S)));
         // Its summary is rebuilt by `supervisor report`.

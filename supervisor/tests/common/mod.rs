@@ -43,7 +43,7 @@ pub fn start_with_env(args: &[&str], env: &[(&str, &str)], out: &Path) -> Output
 /// writes it again to the byte (every test that reads a summary checks its kind).
 pub fn summary(dir: &Path) -> Value {
     let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json written");
-    let typed = supervisor::results::Summary::read(dir).expect("summary.json reads as a Summary");
+    let typed = recording::results::Summary::read(dir).expect("summary.json reads as a Summary");
     assert_eq!(
         serde_json::to_string_pretty(&typed).unwrap() + "\n",
         text,

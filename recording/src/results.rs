@@ -4,10 +4,10 @@
 //! (from a [`RunStats`] accumulated row by row, so it can be rebuilt from the CSV
 //! alone when the supervisor died).
 
+use crate::abort::AbortReason;
 use crate::constraint_stats::{ConstraintStats, EqualityError};
-use crate::host_watch::HostReport;
-use crate::obstacle_input::InputStats;
-use crate::safety::AbortReason;
+use crate::host::HostReport;
+use crate::input::InputStats;
 use crate::timeliness::Timeliness;
 use crate::trajectory::{read_trajectory, CsvScan, CycleRecord, TRAJECTORY_CSV};
 use arm_model::links::Kinematics;

@@ -8,7 +8,7 @@
 //! about half a microsecond, less than handing it to another thread on two cores.
 
 use crate::channels::{control_state_time_and_tracking, time_ns, Encoder, Topic};
-use crate::obstacle_input::AppliedInput;
+use crate::input::AppliedInput;
 use crate::results::WriteError;
 use crate::trajectory::CycleRecord;
 use foxglove::schemas::JointStates;

@@ -10,27 +10,45 @@
 //! supervisor leaves every row up to its last flush (docs/architecture.md,
 //! "Faults and bad input").
 
-use crate::channels::{Cycle, Encoder, Level};
+use crate::channels::{Cycle, CycleLatency, Encoder, Level};
 use crate::constraint_stats::ConstraintStats;
-use crate::host_watch::HostWindow;
+use crate::host::HostWindow;
+use crate::input::{AppliedInput, Rejection};
 use crate::live::LiveFeed;
-use crate::obstacle_input::{AppliedInput, Rejection};
 use crate::results::{ArmModel, Outcome, RunStats, Summary, WriteError};
 use crate::run_mcap::RunMcap;
-use crate::supervision::Row;
 use crate::trajectory::{csv_header, csv_row, padded, CycleRecord, TRAJECTORY_CSV};
 use arm_model::kinematics::PlanarArm;
 use arm_model::links::{Kinematics, LinkSegments};
-use arm_model::monitor::SafetyMonitor;
+use arm_model::monitor::{Observation, SafetyMonitor};
 use arm_model::nalgebra::SVector;
+use arm_model::obstacle::ObstacleList;
 use arm_model::path::Trajectory;
 use arm_model::scenario::Scenario;
 use arm_model::spatial::SpatialArm;
 use arm_model::spatial_scenario::SpatialScenario;
+use arm_model::Joints;
 use arm_model::MAX_LINKS;
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
+
+/// A complete row: the state at t_k and the torque applied over [t_k, t_k+1).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row<const N: usize, const D: usize = 2> {
+    pub t: f64,
+    pub q: Joints<N>,
+    pub qd: Joints<N>,
+    pub tau: Joints<N>,
+    pub seen: Observation,
+    /// The task was running (false while braking after an abort or a fault).
+    pub tracking: bool,
+    /// What the driver reported of the cycle's timing (three-process modes; none
+    /// in-process).
+    pub latency: Option<CycleLatency>,
+    /// The obstacle set of cycle k, as the controller was given it.
+    pub obstacles: ObstacleList<D>,
+}
 
 /// Rows are flushed to the file at least this often...
 pub const FLUSH_INTERVAL: Duration = Duration::from_millis(100);

@@ -26,7 +26,7 @@ pub enum AbortReason {
     DriverSafeStop { peer: &'static str, cause: &'static str },
     /// An outside obstacle was not refreshed within its lifetime, and the scenario says
     /// to abort for that (the default).
-    ObstacleExpired(crate::obstacle_input::Expired),
+    ObstacleExpired(crate::input::Expired),
     /// The driver made a safe stop: no valid torque came for more cycles in a row than
     /// the run's tolerance, and the controller had not answered (boxed: it carries the
     /// evidence of who kept the answer from coming).
@@ -48,7 +48,7 @@ pub struct TorqueTimeout {
     /// controller answers none).
     pub gap: Option<GapSeen>,
     /// What the host did to the controller over the gap (realtime runs watch it).
-    pub evidence: Option<crate::host_watch::HostEvidence>,
+    pub evidence: Option<crate::host::HostEvidence>,
 }
 
 /// The controller's silence, as the states' stamps time it.
@@ -163,7 +163,7 @@ mod tests {
 
     #[test]
     fn a_stop_for_missing_torques_names_who_kept_the_answer_from_coming() {
-        use crate::host_watch::HostEvidence;
+        use crate::host::HostEvidence;
         const MS: u64 = 1_000_000;
         let gap = GapSeen { from_ns: 100 * MS, to_ns: 125 * MS, at_s: 3.41 };
         let evidence = |steal_ms: u64, run_delay_ms: u64, on_cpu_ms: u64| HostEvidence {

@@ -9,7 +9,7 @@
 //! backlog per client ([`CLIENT_BACKLOG`]; the SDK drops a slow client's oldest).
 
 use crate::channels::{Cycle, Encoder, Level, Topic};
-use crate::obstacle_input::AppliedInput;
+use crate::input::AppliedInput;
 use arm_model::scenario::Scenario;
 use arm_model::spatial_scenario::SpatialScenario;
 use foxglove::{Context, PartialMetadata, RawChannel, WebSocketServer, WebSocketServerHandle};

@@ -7,8 +7,8 @@
 //! for the rest, their descriptors derived from the structs below; Foxglove and
 //! Lichtblick decode both with no plug-in. Every message is stamped with its sim time.
 
-use crate::host_watch::HostWindow;
-use crate::obstacle_input::AppliedInput;
+use crate::host::HostWindow;
+use crate::input::AppliedInput;
 use crate::trajectory::CycleRecord;
 use arm_model::nalgebra::SVector;
 use arm_model::obstacle::{Core, Obstacle};
