@@ -1,7 +1,7 @@
 //! The controller's cycle with no port and no clock: [`decide`] (given what it knows of
 //! the state it took: control, brake, or wait) and [`Controlling`], the state machine
 //! around it (the commands, the obstacle sets and the states it takes, the torque it
-//! answers with, its status). The binary (`src/main.rs`) is a thin loop over this and
+//! answers with, its status). The binary (`src/bin/controller/`) is a thin loop over this and
 //! its iceoryx2 ports.
 
 use crate::configuration::{braking_torque, ConfigurationController};

@@ -1,6 +1,6 @@
 //! The plant's per-cycle decisions as plain functions: when a cycle starts, how long
 //! it waits for its torque, what of an arrived torque may be applied, and when an
-//! orphaned plant may leave. The binary (`src/main.rs`) is a thin loop over these and
+//! orphaned plant may leave. The binary (`src/bin/plant/`) is a thin loop over these and
 //! its iceoryx2 ports.
 
 use crate::watchdog::Incoming;
