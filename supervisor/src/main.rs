@@ -228,14 +228,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                     s.abort_time_s.map_or("-".into(), |t| format!("{t:.3} s")),
                 );
             }
-            let copy = dir.join(results::SCENARIO_TOML);
-            let written = if arm_model::spatial_scenario::is_spatial(&copy.to_string_lossy()) {
-                let s = arm_model::spatial_scenario::SpatialScenario::load(&copy)?;
-                supervisor::spatial_pictures::draw(&s, &dir)?
-            } else {
-                report::redraw(&dir)?
-            };
-            for file in written {
+            for file in start::redraw(&dir)? {
                 say!("{}", file.display());
             }
             Ok(std::process::ExitCode::SUCCESS)
@@ -253,7 +246,6 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             max_missed,
             no_probe,
         } => {
-            let spatial = arm_model::spatial_scenario::is_spatial(&scenario);
             // Before the first cycle: a signal from here on ends the run in order.
             let interrupt = Interrupt::install().context("installing the signal handlers")?;
             let opts = StartOptions {
@@ -276,8 +268,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                 max_missed,
                 probe: !no_probe,
             };
-            let started =
-                if spatial { start::run_spatial(&scenario, &opts)? } else { start::run(&scenario, &opts)? };
+            let started = start::run(&scenario, &opts)?;
             report(&started.summary, &started.dir)
         }
     }

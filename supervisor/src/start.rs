@@ -5,10 +5,12 @@
 
 use crate::stack::{Driver, StackError, StackOptions, StackRun};
 use arm_model::scenario::{Safety, Scenario, ScenarioError};
-use arm_model::spatial_scenario::{SpatialScenario, RUN_URDF};
+use arm_model::spatial_scenario::{is_spatial, SpatialScenario, RUN_URDF};
+use recording::live::LiveFeed;
 use recording::live::{LiveError, LiveServer};
 use recording::record::RecordTo;
-use recording::results::{RunInfo, Summary, WriteError};
+use recording::record::Recorded;
+use recording::results::{Outcome, RunInfo, Summary, WriteError, SCENARIO_TOML};
 use std::path::{Path, PathBuf};
 use transport::args::{CycleMode, WaitMode};
 use transport::domain::DomainError;
@@ -103,53 +105,172 @@ fn io<'a>(what: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> 
     move |source| StartError::Io { what, path: path.display().to_string(), source }
 }
 
-/// Runs `scenario` (a built-in name or a TOML file) and writes its results:
-/// `scenario.toml` and `run.json` first, `trajectory.csv` as it goes, then
-/// `summary.json`, the latency histograms, the pictures and `index.html`.
+/// Runs `scenario` (a built-in name or a TOML file, planar or spatial) in any mode and
+/// writes its results: `scenario.toml` (with its URDF beside it for a spatial arm) and
+/// `run.json` first, `trajectory.csv` and `run.mcap` as it goes, then `summary.json`,
+/// the latency histograms (three-process modes) and the pictures.
 pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
-    let (text, file) = Scenario::resolve_source(scenario)?;
-    let mut s = Scenario::from_toml(&text, &file)?;
-    // The run's tolerance, resolved once (user > scenario > contract): an in-process
-    // run's guard reads it from here.
-    s.safety.max_missed_cycles = Some(opts.max_missed(&s.safety));
-    if s.obstacle_input.is_some() && opts.mode != Mode::Realtime {
-        return Err(StartError::InputNeedsRealtime(file));
+    if is_spatial(scenario) {
+        run_kind::<SpatialScenario>(scenario, opts)
+    } else {
+        run_kind::<Scenario>(scenario, opts)
+    }
+}
+
+/// A scenario of either kind as [`run`] starts it: the files of its run copy, what
+/// `run.json` says of it, and how each mode runs it. One implementation per kind of
+/// arm; everything else of a start is [`run_kind`]'s, once for both.
+trait Runnable: Sized {
+    /// The scenario `name_or_path` names, checked, and the files of its run copy
+    /// (what the processes load), by their names in the run's directory.
+    fn resolve(name_or_path: &str) -> Result<(Self, CopyFiles), StartError>;
+    /// The run's copy, as the processes read it.
+    fn load(copy: &Path) -> Result<Self, StartError>;
+    fn name(&self) -> &str;
+    fn safety(&mut self) -> &mut Safety;
+    /// Whether outside processes may publish obstacles into the run.
+    fn takes_input(&self) -> bool;
+    /// `base` with what the scenario says of the run: its name, redundancy, cycles,
+    /// period and joints.
+    fn describe(&self, base: RunInfo) -> RunInfo;
+    fn live(&self, addr: std::net::SocketAddr) -> Result<LiveServer, LiveError>;
+    fn in_process(&self, to: &RecordTo, interrupt: &Interrupt, live: Option<LiveFeed>) -> InProcessRun;
+    fn on_stack(&self, stack: &StackOptions) -> Result<StackRun, StackError>;
+}
+
+type InProcessRun = Result<(Outcome, Recorded), crate::in_process::RunError>;
+/// The files of a run's copy of its scenario, by their names in the run's directory.
+type CopyFiles = Vec<(&'static str, String)>;
+
+impl Runnable for Scenario {
+    fn resolve(name_or_path: &str) -> Result<(Self, CopyFiles), StartError> {
+        let (text, file) = Scenario::resolve_source(name_or_path)?;
+        let s = Scenario::from_toml(&text, &file)?;
+        Ok((s, vec![(SCENARIO_TOML, text)]))
+    }
+    fn load(copy: &Path) -> Result<Self, StartError> {
+        Ok(Scenario::load(copy)?)
+    }
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn safety(&mut self) -> &mut Safety {
+        &mut self.safety
+    }
+    fn takes_input(&self) -> bool {
+        self.obstacle_input.is_some()
+    }
+    fn describe(&self, base: RunInfo) -> RunInfo {
+        let (redundancy, planned_cycles, links) = (self.redundancy(), self.cycles(), self.links());
+        RunInfo {
+            scenario: self.name.clone(),
+            redundancy,
+            planned_cycles,
+            period_s: self.period_s,
+            links,
+            ..base
+        }
+    }
+    fn live(&self, addr: std::net::SocketAddr) -> Result<LiveServer, LiveError> {
+        LiveServer::start(addr, self)
+    }
+    fn in_process(&self, to: &RecordTo, interrupt: &Interrupt, live: Option<LiveFeed>) -> InProcessRun {
+        crate::in_process::run(self, to, interrupt, live)
+    }
+    fn on_stack(&self, stack: &StackOptions) -> Result<StackRun, StackError> {
+        crate::stack::run(self, stack)
+    }
+}
+
+impl Runnable for SpatialScenario {
+    fn resolve(name_or_path: &str) -> Result<(Self, CopyFiles), StartError> {
+        let copy = SpatialScenario::run_copy(name_or_path)?;
+        let s = SpatialScenario::resolve(name_or_path)?;
+        Ok((s, vec![(SCENARIO_TOML, copy.scenario_toml), (RUN_URDF, copy.urdf)]))
+    }
+    fn load(copy: &Path) -> Result<Self, StartError> {
+        Ok(SpatialScenario::load(copy)?)
+    }
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn safety(&mut self) -> &mut Safety {
+        &mut self.safety
+    }
+    fn takes_input(&self) -> bool {
+        self.obstacle_input.is_some()
+    }
+    fn describe(&self, base: RunInfo) -> RunInfo {
+        let (redundancy, planned_cycles, links) = (self.redundancy(), self.cycles(), self.joints());
+        RunInfo {
+            scenario: self.name.clone(),
+            redundancy,
+            planned_cycles,
+            period_s: self.period_s,
+            links,
+            ..base
+        }
+    }
+    fn live(&self, addr: std::net::SocketAddr) -> Result<LiveServer, LiveError> {
+        LiveServer::start_spatial(addr, self)
+    }
+    fn in_process(&self, to: &RecordTo, interrupt: &Interrupt, live: Option<LiveFeed>) -> InProcessRun {
+        crate::in_process::run_spatial(self, to, interrupt, live)
+    }
+    fn on_stack(&self, stack: &StackOptions) -> Result<StackRun, StackError> {
+        crate::stack::run_spatial(self, stack)
+    }
+}
+
+/// [`run`] for a scenario of kind `S`.
+fn run_kind<S: Runnable>(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
+    let (named, files) = S::resolve(scenario)?;
+    if named.takes_input() && opts.mode != Mode::Realtime {
+        return Err(StartError::InputNeedsRealtime(scenario.to_string()));
     }
     let external = claim(opts)?;
     // Before anything is written: an address in use is refused with nothing left behind.
-    let live = start_live(opts, |addr| LiveServer::start(addr, &s))?;
-    let dir = opts.out.clone().unwrap_or_else(|| default_out_dir(&s.name));
+    let live = start_live(opts, |addr| named.live(addr))?;
+    let feed = live.as_ref().and_then(LiveServer::feed);
+    let dir = opts.out.clone().unwrap_or_else(|| default_out_dir(named.name()));
     // The run's own copy of its scenario: the processes load it, pictures use it.
     std::fs::create_dir_all(&dir).map_err(io("creating", &dir))?;
-    let scenario_file = dir.join(recording::results::SCENARIO_TOML);
-    std::fs::write(&scenario_file, &text).map_err(io("writing", &scenario_file))?;
-    let three_process = opts.mode != Mode::InProcess;
+    for (name, text) in &files {
+        let file = dir.join(name);
+        std::fs::write(&file, text).map_err(io("writing", &file))?;
+    }
+    // The supervisor reads what its peers read. The run's tolerance, resolved once
+    // (user > scenario > contract): an in-process run's guard reads it from here.
+    let mut s = S::load(&dir.join(SCENARIO_TOML))?;
+    let tolerance = opts.max_missed(s.safety());
+    s.safety().max_missed_cycles = Some(tolerance);
     // Chosen here, not by the stack, so that run.json can name it.
-    let run_id = three_process.then(|| stack_run_id(opts));
-    let info = RunInfo {
-        scenario: s.name.clone(),
-        redundancy: s.redundancy(),
-        planned_cycles: s.cycles(),
-        period_s: s.period_s,
-        links: s.links(),
-        ..run_info(opts, external, run_id.clone(), &s.safety)
-    };
+    let run_id = (opts.mode != Mode::InProcess).then(|| stack_run_id(opts));
+    let info = s.describe(run_info(opts, external, run_id.clone(), tolerance));
     info.write(&dir).map_err(StartError::RunInfo)?;
     let mut notes = Vec::new();
-    let feed = live.as_ref().and_then(LiveServer::feed);
     let (outcome, recorded) = match opts.mode.cycling() {
-        None => crate::in_process::run(&s, &RecordTo::Dir(dir.clone()), &opts.interrupt, feed)?,
+        None => s.in_process(&RecordTo::Dir(dir.clone()), &opts.interrupt, feed)?,
         Some(mode) => {
-            let tolerance = opts.max_missed(&s.safety);
-            let run =
-                on_stack(opts, mode, &dir, run_id, feed, tolerance, |stack| crate::stack::run(&s, stack))?;
+            let run = on_stack(opts, mode, &dir, run_id, feed, tolerance, |stack| s.on_stack(stack))?;
             notes = run.notes;
             (run.outcome, run.recorded)
         }
     };
-    let summary = finish(&dir, &outcome, recorded, s.period_s, live, opts, &mut notes)?;
-    report::redraw(&dir)?;
+    let summary = finish(&dir, &outcome, recorded, info.period_s, live, opts, &mut notes)?;
+    redraw(&dir)?;
     Ok(Started { dir, summary, notes })
+}
+
+/// Draws the pictures of the run in `dir` from its files (a planar run's with its
+/// `index.html`): after a run, and again by `supervisor report DIR`. The files written.
+pub fn redraw(dir: &Path) -> Result<Vec<PathBuf>, StartError> {
+    let copy = dir.join(SCENARIO_TOML);
+    if is_spatial(&copy.to_string_lossy()) {
+        Ok(crate::spatial_pictures::draw(&SpatialScenario::load(&copy)?, dir)?)
+    } else {
+        Ok(report::redraw(dir)?)
+    }
 }
 
 /// Writes what a run leaves once its outcome is known, for either kind of arm: the
@@ -157,8 +278,8 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
 /// the end of `run.mcap` and of the live view.
 fn finish(
     dir: &Path,
-    outcome: &recording::results::Outcome,
-    mut recorded: recording::record::Recorded,
+    outcome: &Outcome,
+    mut recorded: Recorded,
     period_s: f64,
     live: Option<LiveServer>,
     opts: &StartOptions,
@@ -178,8 +299,9 @@ fn finish(
 }
 
 /// What `run.json` says of how a run of `opts` goes (mode, wait strategy, driver, run id,
-/// miss tolerance), for either kind of scenario; the caller adds what its scenario says.
-fn run_info(opts: &StartOptions, external: bool, run_id: Option<String>, safety: &Safety) -> RunInfo {
+/// miss tolerance), for either kind of scenario; [`Runnable::describe`] adds what its
+/// scenario says.
+fn run_info(opts: &StartOptions, external: bool, run_id: Option<String>, max_missed: u32) -> RunInfo {
     let three_process = opts.mode != Mode::InProcess;
     RunInfo {
         scenario: String::new(),
@@ -191,57 +313,8 @@ fn run_info(opts: &StartOptions, external: bool, run_id: Option<String>, safety:
         planned_cycles: 0,
         period_s: 0.0,
         links: 0,
-        max_missed_cycles: three_process.then(|| opts.max_missed(safety)),
+        max_missed_cycles: three_process.then_some(max_missed),
     }
-}
-
-/// Runs a spatial scenario (docs/architecture.md, "Spatial arms"; a built-in name or a
-/// TOML file) in any mode with the simulated arm, and writes `scenario.toml` with its
-/// URDF beside it (what the processes load), `trajectory.csv`, `summary.json`,
-/// `configurations.svg` and, in the three-process modes, the latency histograms.
-pub fn run_spatial(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
-    let copy = SpatialScenario::run_copy(scenario)?;
-    let named = SpatialScenario::resolve(scenario)?;
-    if named.obstacle_input.is_some() && opts.mode != Mode::Realtime {
-        return Err(StartError::InputNeedsRealtime(scenario.to_string()));
-    }
-    let external = claim(opts)?;
-    let live = start_live(opts, |addr| LiveServer::start_spatial(addr, &named))?;
-    let feed = live.as_ref().and_then(LiveServer::feed);
-    let dir = opts.out.clone().unwrap_or_else(|| default_out_dir(&named.name));
-    std::fs::create_dir_all(&dir).map_err(io("creating", &dir))?;
-    let scenario_file = dir.join(recording::results::SCENARIO_TOML);
-    std::fs::write(&scenario_file, &copy.scenario_toml).map_err(io("writing", &scenario_file))?;
-    let urdf_file = dir.join(RUN_URDF);
-    std::fs::write(&urdf_file, &copy.urdf).map_err(io("writing", &urdf_file))?;
-    // The supervisor reads what its peers read.
-    let mut s = SpatialScenario::load(&scenario_file)?;
-    s.safety.max_missed_cycles = Some(opts.max_missed(&s.safety));
-    let run_id = (opts.mode != Mode::InProcess).then(|| stack_run_id(opts));
-    let info = RunInfo {
-        scenario: s.name.clone(),
-        redundancy: s.redundancy(),
-        planned_cycles: s.cycles(),
-        period_s: s.period_s,
-        links: s.joints(),
-        ..run_info(opts, external, run_id.clone(), &s.safety)
-    };
-    info.write(&dir).map_err(StartError::RunInfo)?;
-    let mut notes = Vec::new();
-    let (outcome, recorded) = match opts.mode.cycling() {
-        None => crate::in_process::run_spatial(&s, &RecordTo::Dir(dir.clone()), &opts.interrupt, feed)?,
-        Some(mode) => {
-            let tolerance = opts.max_missed(&s.safety);
-            let run = on_stack(opts, mode, &dir, run_id, feed, tolerance, |stack| {
-                crate::stack::run_spatial(&s, stack)
-            })?;
-            notes = run.notes;
-            (run.outcome, run.recorded)
-        }
-    };
-    let summary = finish(&dir, &outcome, recorded, s.period_s, live, opts, &mut notes)?;
-    crate::spatial_pictures::draw(&s, &dir)?;
-    Ok(Started { dir, summary, notes })
 }
 
 /// The live view the options ask for, serving, its address said at once: a viewer (or
@@ -308,7 +381,7 @@ fn on_stack<Rec>(
 ) -> Result<StackRun<Rec>, StartError> {
     let realtime = mode == CycleMode::Realtime;
     // The run's own copy of its scenario, which the processes load.
-    let scenario_file = &dir.join(recording::results::SCENARIO_TOML);
+    let scenario_file = &dir.join(SCENARIO_TOML);
     let stack = StackOptions {
         mode,
         wait: opts.wait,
