@@ -3,14 +3,16 @@
 //! whole run, pictures included) both go through [`run`], so the benchmark times what a
 //! user waits for.
 
+mod runnable;
+
 use crate::stack::{Driver, StackError, StackOptions, StackRun};
 use arm_model::scenario::{Safety, Scenario, ScenarioError};
-use arm_model::spatial_scenario::{is_spatial, SpatialScenario, RUN_URDF};
-use recording::live::LiveFeed;
+use arm_model::spatial_scenario::{is_spatial, SpatialScenario};
 use recording::live::{LiveError, LiveServer};
 use recording::record::RecordTo;
 use recording::record::Recorded;
 use recording::results::{Outcome, RunInfo, Summary, WriteError, SCENARIO_TOML};
+use runnable::Runnable;
 use std::path::{Path, PathBuf};
 use transport::args::{CycleMode, WaitMode};
 use transport::domain::DomainError;
@@ -114,111 +116,6 @@ pub fn run(scenario: &str, opts: &StartOptions) -> Result<Started, StartError> {
         run_kind::<SpatialScenario>(scenario, opts)
     } else {
         run_kind::<Scenario>(scenario, opts)
-    }
-}
-
-/// A scenario of either kind as [`run`] starts it: the files of its run copy, what
-/// `run.json` says of it, and how each mode runs it. One implementation per kind of
-/// arm; everything else of a start is [`run_kind`]'s, once for both.
-trait Runnable: Sized {
-    /// The scenario `name_or_path` names, checked, and the files of its run copy
-    /// (what the processes load), by their names in the run's directory.
-    fn resolve(name_or_path: &str) -> Result<(Self, CopyFiles), StartError>;
-    /// The run's copy, as the processes read it.
-    fn load(copy: &Path) -> Result<Self, StartError>;
-    fn name(&self) -> &str;
-    fn safety(&mut self) -> &mut Safety;
-    /// Whether outside processes may publish obstacles into the run.
-    fn takes_input(&self) -> bool;
-    /// `base` with what the scenario says of the run: its name, redundancy, cycles,
-    /// period and joints.
-    fn describe(&self, base: RunInfo) -> RunInfo;
-    fn live(&self, addr: std::net::SocketAddr) -> Result<LiveServer, LiveError>;
-    fn in_process(&self, to: &RecordTo, interrupt: &Interrupt, live: Option<LiveFeed>) -> InProcessRun;
-    fn on_stack(&self, stack: &StackOptions) -> Result<StackRun, StackError>;
-}
-
-type InProcessRun = Result<(Outcome, Recorded), crate::in_process::RunError>;
-/// The files of a run's copy of its scenario, by their names in the run's directory.
-type CopyFiles = Vec<(&'static str, String)>;
-
-impl Runnable for Scenario {
-    fn resolve(name_or_path: &str) -> Result<(Self, CopyFiles), StartError> {
-        let (text, file) = Scenario::resolve_source(name_or_path)?;
-        let s = Scenario::from_toml(&text, &file)?;
-        Ok((s, vec![(SCENARIO_TOML, text)]))
-    }
-    fn load(copy: &Path) -> Result<Self, StartError> {
-        Ok(Scenario::load(copy)?)
-    }
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn safety(&mut self) -> &mut Safety {
-        &mut self.safety
-    }
-    fn takes_input(&self) -> bool {
-        self.obstacle_input.is_some()
-    }
-    fn describe(&self, base: RunInfo) -> RunInfo {
-        let (redundancy, planned_cycles, links) = (self.redundancy(), self.cycles(), self.links());
-        RunInfo {
-            scenario: self.name.clone(),
-            redundancy,
-            planned_cycles,
-            period_s: self.period_s,
-            links,
-            ..base
-        }
-    }
-    fn live(&self, addr: std::net::SocketAddr) -> Result<LiveServer, LiveError> {
-        LiveServer::start(addr, self)
-    }
-    fn in_process(&self, to: &RecordTo, interrupt: &Interrupt, live: Option<LiveFeed>) -> InProcessRun {
-        crate::in_process::run(self, to, interrupt, live)
-    }
-    fn on_stack(&self, stack: &StackOptions) -> Result<StackRun, StackError> {
-        crate::stack::run(self, stack)
-    }
-}
-
-impl Runnable for SpatialScenario {
-    fn resolve(name_or_path: &str) -> Result<(Self, CopyFiles), StartError> {
-        let copy = SpatialScenario::run_copy(name_or_path)?;
-        let s = SpatialScenario::resolve(name_or_path)?;
-        Ok((s, vec![(SCENARIO_TOML, copy.scenario_toml), (RUN_URDF, copy.urdf)]))
-    }
-    fn load(copy: &Path) -> Result<Self, StartError> {
-        Ok(SpatialScenario::load(copy)?)
-    }
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn safety(&mut self) -> &mut Safety {
-        &mut self.safety
-    }
-    fn takes_input(&self) -> bool {
-        self.obstacle_input.is_some()
-    }
-    fn describe(&self, base: RunInfo) -> RunInfo {
-        let (redundancy, planned_cycles, links) = (self.redundancy(), self.cycles(), self.joints());
-        RunInfo {
-            scenario: self.name.clone(),
-            redundancy,
-            planned_cycles,
-            period_s: self.period_s,
-            links,
-            ..base
-        }
-    }
-    fn live(&self, addr: std::net::SocketAddr) -> Result<LiveServer, LiveError> {
-        LiveServer::start_spatial(addr, self)
-    }
-    fn in_process(&self, to: &RecordTo, interrupt: &Interrupt, live: Option<LiveFeed>) -> InProcessRun {
-        crate::in_process::run_spatial(self, to, interrupt, live)
-    }
-    fn on_stack(&self, stack: &StackOptions) -> Result<StackRun, StackError> {
-        crate::stack::run_spatial(self, stack)
     }
 }
 
