@@ -22,6 +22,12 @@ use foxglove::schemas::{
 };
 use foxglove::{Encode, Schema};
 
+mod decode;
+mod scene;
+
+pub use decode::control_state_time_and_tracking;
+use scene::{at, rgba, FRAME};
+
 /// Every channel a run has.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Topic {
@@ -235,22 +241,6 @@ pub struct Encoder {
     buf: Vec<u8>,
 }
 
-const FRAME: &str = "world";
-
-fn rgba(r: f64, g: f64, b: f64, a: f64) -> Option<Color> {
-    Some(Color { r, g, b, a })
-}
-
-fn at(x: f64, y: f64, z: f64) -> Option<Pose> {
-    Some(Pose {
-        position: Some(Vector3 { x, y, z }),
-        orientation: Some(Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 }),
-    })
-}
-
-/// An infinite side (a quadrant) is drawn this long.
-const DRAWN_INFINITY_M: f64 = 20.0;
-
 /// Points of the desired path along the run, for the scene.
 const DESIRED_POINTS: usize = 400;
 
@@ -354,72 +344,6 @@ impl Encoder {
         }
     }
 
-    /// The arm as a line strip with its joints, the obstacles, their SOIs and the target:
-    /// refilled in place, so a scene allocates nothing once the first is built.
-    fn scene(&mut self, c: &Cycle, ns: u64, out: &mut impl FnMut(Topic, u64, &[u8])) {
-        let r = &c.record;
-        let mut scene = std::mem::take(&mut self.scene);
-        if scene.entities.is_empty() {
-            scene.entities = ["arm", "target", "obstacles", "soi"]
-                .map(|id| SceneEntity { frame_id: FRAME.into(), id: id.into(), ..Default::default() })
-                .into();
-            scene.entities[0].lines.push(LinePrimitive {
-                r#type: line_primitive::Type::LineStrip as i32,
-                pose: at(0.0, 0.0, 0.0),
-                thickness: 6.0,
-                scale_invariant: true,
-                ..Default::default()
-            });
-        }
-        for e in &mut scene.entities {
-            e.timestamp = stamp(ns);
-            e.spheres.clear();
-            e.cylinders.clear();
-            e.cubes.clear();
-        }
-        if let [arm, target, obstacles, soi] = scene.entities.as_mut_slice() {
-            let points = &c.points[..=r.links];
-            let line = &mut arm.lines[0];
-            line.points.clear();
-            line.points.extend(points.iter().map(|p| Point3 { x: p[0], y: p[1], z: p[2] }));
-            line.color = if r.tracking { rgba(0.2, 0.4, 0.9, 1.0) } else { rgba(0.9, 0.2, 0.2, 1.0) };
-            arm.spheres.extend(points.iter().map(|p| SpherePrimitive {
-                pose: at(p[0], p[1], p[2]),
-                size: Some(Vector3 { x: 0.06, y: 0.06, z: 0.06 }),
-                color: rgba(0.1, 0.1, 0.1, 1.0),
-            }));
-            target.spheres.push(SpherePrimitive {
-                pose: at(r.x_d[0], r.x_d[1], r.x_d[2]),
-                size: Some(Vector3 { x: 0.08, y: 0.08, z: 0.08 }),
-                color: rgba(0.1, 0.7, 0.2, 1.0),
-            });
-            let (solid, zone) = (rgba(0.8, 0.2, 0.1, 0.9), rgba(1.0, 0.6, 0.1, 0.25));
-            // The obstacles of this instant, as the controller was given them.
-            for o in c.obstacles() {
-                match o.core {
-                    Core::Point if self.spatial => {
-                        obstacles.spheres.push(ball(o, o.radius, solid));
-                        soi.spheres.push(ball(o, o.soi, zone));
-                    }
-                    Core::Box { size } if self.spatial => {
-                        obstacles.cubes.push(solid_box(o, size.into(), 0.0, solid));
-                        soi.cubes.push(solid_box(o, size.into(), o.soi, zone));
-                    }
-                    Core::Point => {
-                        obstacles.cylinders.push(disk(o, o.radius, -0.01, solid));
-                        soi.cylinders.push(disk(o, o.soi, -0.02, zone));
-                    }
-                    Core::Box { size } => {
-                        obstacles.cubes.push(rectangle(o, [size.x, size.y], 0.0, solid));
-                        soi.cubes.push(rectangle(o, [size.x, size.y], o.soi, zone));
-                    }
-                }
-            }
-        }
-        self.emit(Topic::Scene, ns, &scene, out);
-        self.scene = scene;
-    }
-
     /// An accepted outside input, merged at sim time `t_s`.
     pub fn input(&mut self, t_s: f64, input: &AppliedInput, out: &mut impl FnMut(Topic, u64, &[u8])) {
         self.buf.clear();
@@ -459,98 +383,6 @@ impl Encoder {
         self.command(t_s, level, outcome, out);
         out(Topic::Summary, time_ns(t_s), json.as_bytes());
     }
-}
-
-/// A sphere of `radius` about a spatial obstacle's centre.
-fn ball(o: &Obstacle<3>, radius: f64, color: Option<Color>) -> SpherePrimitive {
-    let d = 2.0 * radius;
-    SpherePrimitive {
-        pose: at(o.position.x, o.position.y, o.position.z),
-        size: Some(Vector3 { x: d, y: d, z: d }),
-        color,
-    }
-}
-
-/// A box (grown by `by` on every side); infinite sides drawn long.
-fn solid_box(o: &Obstacle<3>, size: [f64; 3], by: f64, color: Option<Color>) -> CubePrimitive {
-    let side = |s: f64| if s.is_finite() { s } else { DRAWN_INFINITY_M } + 2.0 * by;
-    let [w, h, d] = size.map(side);
-    let p = o.position;
-    CubePrimitive {
-        pose: at(p.x - by + w / 2.0, p.y - by + h / 2.0, p.z - by + d / 2.0),
-        size: Some(Vector3 { x: w, y: h, z: d }),
-        color,
-    }
-}
-
-/// A disk as a flat cylinder, below the arm's plane so the arm stays visible.
-fn disk(o: &Obstacle<3>, radius: f64, z: f64, color: Option<Color>) -> CylinderPrimitive {
-    let d = 2.0 * radius;
-    CylinderPrimitive {
-        pose: at(o.position.x, o.position.y, z),
-        size: Some(Vector3 { x: d, y: d, z: 0.005 }),
-        bottom_scale: 1.0,
-        top_scale: 1.0,
-        color,
-    }
-}
-
-/// A rectangle (grown by `by` on every side) as a flat box; infinite sides drawn long.
-fn rectangle(o: &Obstacle<3>, size: [f64; 2], by: f64, color: Option<Color>) -> CubePrimitive {
-    let side = |s: f64| if s.is_finite() { s } else { DRAWN_INFINITY_M } + 2.0 * by;
-    let (w, h) = (side(size[0]), side(size[1]));
-    CubePrimitive {
-        pose: at(o.position.x - by + w / 2.0, o.position.y - by + h / 2.0, -0.01 - by.min(0.01)),
-        size: Some(Vector3 { x: w, y: h, z: 0.005 }),
-        color,
-    }
-}
-
-/// Reads back what replay needs of a `/control_state` message: (t_s, tracking).
-/// Protobuf leaves out fields at their defaults (0, false), so a missing field is that
-/// default.
-pub fn control_state_time_and_tracking(payload: &[u8]) -> Option<(f64, bool)> {
-    let (mut t_s, mut tracking) = (0.0, false);
-    let mut b = payload;
-    while !b.is_empty() {
-        let key = varint(&mut b)?;
-        match (key >> 3, key & 7) {
-            (STATE_T_S, 1) => t_s = f64::from_le_bytes(b.get(..8)?.try_into().ok()?),
-            (STATE_TRACKING, 0) => tracking = varint(&mut { b })? != 0,
-            _ => {}
-        }
-        // Skip the value, whatever it is.
-        match key & 7 {
-            0 => {
-                varint(&mut b)?;
-            }
-            1 => b = b.get(8..)?,
-            2 => {
-                let len = usize::try_from(varint(&mut b)?).ok()?;
-                b = b.get(len..)?;
-            }
-            5 => b = b.get(4..)?,
-            _ => return None,
-        }
-    }
-    Some((t_s, tracking))
-}
-
-/// Field numbers of [`ControlState`], in declaration order as the derive numbers them.
-const STATE_T_S: u64 = 1;
-const STATE_TRACKING: u64 = 12;
-
-fn varint(b: &mut &[u8]) -> Option<u64> {
-    let mut v = 0u64;
-    for shift in (0..64).step_by(7) {
-        let (&byte, rest) = b.split_first()?;
-        *b = rest;
-        v |= u64::from(byte & 0x7f) << shift;
-        if byte & 0x80 == 0 {
-            return Some(v);
-        }
-    }
-    None
 }
 
 #[cfg(test)]
