@@ -1,4 +1,4 @@
-//! Fault injection for the fault tests and the soak (`benches/src/bin/soak.rs`): a
+//! Fault injection for the fault tests and the soak (`benches/src/bin/soak/`): a
 //! process of the stack misbehaves on purpose from a given cycle on, as a faulty driver
 //! or controller would, so the rest of the stack can be shown to catch it.
 //!
