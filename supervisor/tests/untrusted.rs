@@ -281,6 +281,30 @@ fn a_stopped_supervisor_is_outlived_safely_and_names_what_happened_when_it_wakes
     assert!(shm_files_of(s["run_id"].as_str().unwrap()).is_empty());
 }
 
+/// A supervisor held off in the middle of its loop, between taking a state and handling
+/// it, for longer than its lockstep peers wait for it: they brake and leave, and when
+/// it runs again the states it finds (the driver's safe stop for the torques that did
+/// not come) are not mistaken for a controller's fault: it names its own stall. Once,
+/// a stop that landed mid-pass was blamed on the controller (the soak's stop-supervisor,
+/// 5 of 12 lockstep cases).
+#[test]
+fn a_supervisor_held_mid_pass_names_its_own_stall_not_what_followed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let scenario = shortened("wrap", 4.0, tmp.path());
+    let held = ipc_types::contract::LOCKSTEP_HEARTBEAT_TIMEOUT_NS / 1_000_000 + 500;
+    let inject = format!("supervisor:stall-{held}@500");
+    let args = [scenario.to_str().unwrap(), "--mode", "lockstep"];
+    let o = start_with_env(&args, &[("CCS_INJECT", inject.as_str())], &dir);
+    let err = stderr(&o);
+    assert!(!o.status.success(), "{err}");
+    assert!(err.contains("no heartbeat from the supervisor"), "the peers said why they left: {err}");
+    let s = summary(&dir);
+    assert_eq!(s["completed"], false);
+    let reason = s["abort_reason"].as_str().unwrap();
+    assert!(reason.starts_with("the supervisor stalled for"), "{reason}");
+}
+
 #[test]
 fn an_external_driver_orphaned_by_its_supervisor_brakes_and_leaves() {
     let tmp = tempfile::tempdir().unwrap();

@@ -8,7 +8,7 @@
 //! each from that cycle on; `plant:own-period` (cycles at `contract::PERIOD_NS` whatever
 //! the start command says, as a driver that paces by a constant of its own would); and `plant:stall-<D>`, `controller:stall-<D>` or
 //! `supervisor:stall-<D>`, once: the process is kept off its work for D ms at that
-//! cycle (it sleeps, as a process the host or the kernel held off its core would), so
+//! cycle (the supervisor at that row, between taking a state and handling it; it sleeps, as a process the host or the kernel held off its core would), so
 //! the miss tolerance, the safe stop, their naming and the supervisor's falling behind
 //! can be tested without waiting for a noisy host.
 //! Unset, nothing changes and the loop pays one comparison per cycle.

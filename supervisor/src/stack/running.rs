@@ -43,7 +43,7 @@ pub(super) struct Running<'a, const N: usize, const D: usize, K: Kinematics<D, N
     /// How far the obstacle sets run ahead of the plant's last state, cycles.
     window: u64,
     started_ns: u64,
-    last_loop_ns: u64,
+    looked: LastLooked,
     next_progress_ns: u64,
     abort_recorded: bool,
     inject: Injection,
@@ -60,7 +60,8 @@ impl<'a, const N: usize, const D: usize, K: Kinematics<D, N>> Running<'a, N, D, 
         domain: &'a RunDomain,
     ) -> Result<Self, StackError> {
         // A test's stall of this process (CCS_INJECT=supervisor:stall-D@row): the peers
-        // run on while the supervisor is held off its loop, as a busy host would hold it.
+        // run on while the supervisor is held in the middle of its loop, between taking
+        // a state and handling it, as a busy host (or SIGSTOP) may hold it.
         let inject = Injection::from_env("supervisor")?;
         let node = domain.node("supervisor")?;
         let services = Services::open(&node, domain, plan)?;
@@ -111,7 +112,7 @@ impl<'a, const N: usize, const D: usize, K: Kinematics<D, N>> Running<'a, N, D, 
             realtime,
             window,
             started_ns: now,
-            last_loop_ns: now,
+            looked: LastLooked(now),
             next_progress_ns: now,
             abort_recorded: false,
             inject,
@@ -123,7 +124,6 @@ impl<'a, const N: usize, const D: usize, K: Kinematics<D, N>> Running<'a, N, D, 
         let poll = if self.realtime { Duration::from_micros(1000) } else { Duration::from_micros(100) };
         while !self.sup.is_over(now_ns()) {
             std::thread::sleep(poll);
-            self.inject.stall(self.sup.rows());
             let now = now_ns();
             self.pass(now)?;
             if self.opts.progress && now >= self.next_progress_ns {
@@ -148,8 +148,7 @@ impl<'a, const N: usize, const D: usize, K: Kinematics<D, N>> Running<'a, N, D, 
         self.recorder.flush_if_due(std::time::Instant::now());
         let mut aborts: [Option<Reason>; 6] = [None; 6];
         // First: had this process itself stopped running (SIGSTOP, starved)?
-        aborts[4] = self.sup.on_loop_gap(now.saturating_sub(self.last_loop_ns));
-        self.last_loop_ns = now;
+        aborts[4] = self.sup.on_loop_gap(self.looked.gap(now));
         [aborts[0], aborts[1], aborts[2]] = self.peers_and_signals();
         aborts[3] = self.drain()?;
         if let Some(k) = self.sup.last_seq() {
@@ -194,11 +193,18 @@ impl<'a, const N: usize, const D: usize, K: Kinematics<D, N>> Running<'a, N, D, 
         let mut status_abort = None;
         let Services { state_in, status_in, input_in, .. } = &self.services;
         while let Some(s) = status_in.receive().map_err(ipc("reading controller status"))? {
-            status_abort = status_abort.or(self.sup.on_status(&s).abort);
+            status_abort = status_abort
+                .or(self.sup.on_loop_gap(self.looked.gap(now_ns())))
+                .or(self.sup.on_status(&s).abort);
         }
         let period_ns = self.out.commands.terms.period_ns;
         while let Some(s) = state_in.receive().map_err(ipc("reading the joint state"))? {
-            let d = self.sup.on_state(&s, now_ns());
+            self.inject.stall(self.sup.rows());
+            let now = now_ns();
+            if let Some(reason) = self.sup.on_loop_gap(self.looked.gap(now)) {
+                self.out.commands.send(CommandKind::Abort, reason)?;
+            }
+            let d = self.sup.on_state(&s, now);
             if d.accepted {
                 self.latency.record(&s, self.realtime, period_ns);
             }
@@ -297,5 +303,20 @@ impl<'a, const N: usize, const D: usize, K: Kinematics<D, N>> Running<'a, N, D, 
         }
         peers.finish(hung);
         Ok(StackRun { outcome, recorded: recorder, latency, cpu, notes })
+    }
+}
+
+/// When the loop last looked at what came in. A gap since then longer than its peers
+/// wait for it means they have given it up, and the supervisor names its own stall
+/// before anything that followed from it; it is looked at before every sample too, so a
+/// stop that lands in the middle of a pass is not read as its peers' fault.
+struct LastLooked(u64);
+
+impl LastLooked {
+    /// The gap up to `now`, which becomes the last look.
+    fn gap(&mut self, now: u64) -> u64 {
+        let gap = now.saturating_sub(self.0);
+        self.0 = now;
+        gap
     }
 }
