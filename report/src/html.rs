@@ -2,7 +2,7 @@
 //! in units, then the pictures, then everything `summary.json` holds. Opened straight
 //! from disk (relative links, no scripts).
 
-use crate::{ReportError, RunData};
+use crate::ReportError;
 use serde_json::Value;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -64,6 +64,7 @@ fn caption(file: &str) -> &'static str {
         "tracking.svg" => "End-effector tracking: the desired and actual path, and the error against time.",
         "safety.svg" => "Clearance of each link to the nearest obstacle, and the active constraints against the redundancy r.",
         "latency.svg" => "Latency distributions of the run: rtt, the controller's compute time, the plant's wake lateness.",
+        "equalities.svg" => "Each equality constraint's Z = g(theta) against its desired value Z_d(t).",
         _ => "",
     }
 }
@@ -75,6 +76,18 @@ fn key_figures(s: &Value) -> Vec<(&'static str, String)> {
     let mut rows = Vec::new();
     if let (Some(max), Some(rms)) = (f("tracking_error_max_m"), f("tracking_error_rms_m")) {
         rows.push(("tracking error", format!("max {}, rms {}", mm(max), mm(rms))));
+    }
+    if let (Some(max), Some(rms), Some(first)) =
+        (f("tracking_error_max_after_1s_m"), f("tracking_error_rms_after_1s_m"), f("start_error_max_m"))
+    {
+        // A spatial arm's gains build up over the first second: its errors apart.
+        rows.push((
+            "tracking error after 1 s",
+            format!("max {}, rms {} (first second: max {})", mm(max), mm(rms), mm(first)),
+        ));
+    }
+    if let (Some(arm), Some(joints)) = (s["arm"].as_str(), u("joints")) {
+        rows.push(("arm", format!("{arm}, {joints} joints")));
     }
     if let Some(c) = f("min_clearance_m") {
         let mut text = mm(c);
@@ -140,9 +153,16 @@ fn outcome(s: &Value) -> (bool, String) {
     }
 }
 
-pub fn index(run: &RunData, pictures: &[PathBuf], dir: &Path) -> Result<PathBuf, ReportError> {
-    let s = &run.summary;
-    let name = escape(&run.scenario.name);
+/// Writes `index.html` of the run in `dir`, planar or spatial: the scenario's `name`
+/// and `description`, its summary `s`, and the `pictures` already drawn beside it.
+pub fn index(
+    name: &str,
+    description: &str,
+    s: &Value,
+    pictures: &[PathBuf],
+    dir: &Path,
+) -> Result<PathBuf, ReportError> {
+    let name = escape(name);
     let (ok, outcome) = outcome(s);
     let mut html = String::new();
     let _ = write!(
@@ -156,7 +176,7 @@ pub fn index(run: &RunData, pictures: &[PathBuf], dir: &Path) -> Result<PathBuf,
          .key td{{font-size:1.1em}}.meta{{color:#555}}\
          img{{max-width:100%;border:1px solid #eee}}figure{{margin:1.5em 0}}figcaption{{color:#555}}\
          </style></head>\n<body>\n<h1>{name}</h1>\n<p>{}</p>\n",
-        escape(&run.scenario.description)
+        escape(description)
     );
     let _ =
         writeln!(html, "<div class=\"outcome {}\">{}</div>", if ok { "ok" } else { "bad" }, escape(&outcome));

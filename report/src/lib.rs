@@ -43,13 +43,7 @@ pub fn redraw(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
             s.spawn(move || figures::configurations(run, &dir.join("configurations.svg")).map(Some)),
             s.spawn(move || figures::tracking(run, &dir.join("tracking.svg")).map(Some)),
             s.spawn(move || figures::safety(run, &dir.join("safety.svg")).map(Some)),
-            s.spawn(move || {
-                let latency = hgrm::load_dir(&dir.join("latency"))?;
-                if latency.is_empty() {
-                    return Ok(None);
-                }
-                figures::latency(&latency, "Latency of the run", &dir.join("latency.svg")).map(Some)
-            }),
+            s.spawn(move || latency_picture(dir)),
         ];
         jobs.map(|j| j.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))).into()
     });
@@ -57,6 +51,16 @@ pub fn redraw(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
     for picture in drawn {
         written.extend(picture?);
     }
-    written.push(html::index(run, &written, dir)?);
+    written.push(html::index(&run.scenario.name, &run.scenario.description, &run.summary, &written, dir)?);
     Ok(written)
+}
+
+/// `latency.svg` of the run in `dir` from its `latency/*.hgrm`, for either kind of arm;
+/// `None` for a run that has none (in-process).
+pub fn latency_picture(dir: &Path) -> Result<Option<PathBuf>, ReportError> {
+    let latency = hgrm::load_dir(&dir.join("latency"))?;
+    if latency.is_empty() {
+        return Ok(None);
+    }
+    figures::latency(&latency, "Latency of the run", &dir.join("latency.svg")).map(Some)
 }

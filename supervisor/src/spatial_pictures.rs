@@ -1,7 +1,8 @@
 //! A spatial run's pictures (`configurations.svg`, and `equalities.svg` for a scenario
 //! with equality constraints), drawn from its `trajectory.csv` once the run is over,
 //! and again by `supervisor report DIR`: the file holds every angle bit for bit, so
-//! both draw the same picture. (A planar run's pictures are the `report` crate's.)
+//! both draw the same picture; then `latency.svg` and `index.html`, the `report` crate's
+//! as a planar run's. (A planar run's pictures are all the `report` crate's.)
 
 use arm_model::equality::MAX_EQUALITIES;
 use arm_model::links::Kinematics;
@@ -10,6 +11,7 @@ use arm_model::obstacle::ObstacleList;
 use arm_model::spatial::{SpatialArm, Vec3};
 use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::{with_links, Joints, MAX_LINKS};
+use recording::results::SUMMARY_JSON;
 use recording::trajectory::{padded_slice, read_trajectory, TRAJECTORY_CSV};
 use report::spatial_figures::SpatialPicture;
 use std::path::{Path, PathBuf};
@@ -22,12 +24,24 @@ pub enum PictureError {
     Rows(String),
     #[error("drawing the pictures: {0}")]
     Draw(#[from] report::ReportError),
+    #[error("{0}")]
+    Summary(String),
 }
 
-/// Draws the pictures of the spatial run of `s` in `dir` from its `trajectory.csv`;
-/// the files written.
+/// Draws the pictures of the spatial run of `s` in `dir` from its `trajectory.csv`
+/// (and `latency.svg` from its histograms), then its `index.html` from `summary.json`,
+/// as a planar run's; the files written.
 pub fn draw(s: &SpatialScenario, dir: &Path) -> Result<Vec<PathBuf>, PictureError> {
-    with_links!(s.joints(), N => draw_n::<N>(s, dir)).unwrap_or(Err(PictureError::Joints(s.joints())))
+    let mut written =
+        with_links!(s.joints(), N => draw_n::<N>(s, dir)).unwrap_or(Err(PictureError::Joints(s.joints())))?;
+    written.extend(report::latency_picture(dir)?);
+    let path = dir.join(SUMMARY_JSON);
+    let summary = std::fs::read_to_string(&path)
+        .map_err(|e| e.to_string())
+        .and_then(|text| serde_json::from_str(&text).map_err(|e| e.to_string()))
+        .map_err(|e| PictureError::Summary(format!("{}: {e}", path.display())))?;
+    written.push(report::html::index(&s.name, &s.description, &summary, &written, dir)?);
+    Ok(written)
 }
 
 fn draw_n<const N: usize>(s: &SpatialScenario, dir: &Path) -> Result<Vec<PathBuf>, PictureError> {

@@ -89,6 +89,12 @@ fn supervisor_start_runs_a_spatial_scenario_in_process_and_replay_reads_its_rows
     );
     let svg = std::fs::read_to_string(out.join("configurations.svg")).unwrap();
     assert!(svg.contains("top (x-y)") && svg.contains("side (x-z)"));
+    // The page a person reads first, as a planar run's: the outcome, the errors after
+    // the first second, the arm's model, the pictures.
+    let html = std::fs::read_to_string(out.join("index.html")).unwrap();
+    assert!(html.contains("Completed: 10 000 cycles"), "{html}");
+    assert!(html.contains("tracking error after 1 s") && html.contains("7 joints"), "{html}");
+    assert!(html.contains("<img src=\"configurations.svg\""), "{html}");
 
     assert!(out.join("run.mcap").exists());
 
@@ -106,6 +112,7 @@ fn supervisor_start_runs_a_spatial_scenario_in_process_and_replay_reads_its_rows
     let o = report();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(std::fs::read_to_string(out.join("configurations.svg")).unwrap(), svg);
+    assert_eq!(std::fs::read_to_string(out.join("index.html")).unwrap(), html);
     // ...and, when the supervisor died before writing it, rebuilds summary.json from
     // the rows and run.json: what the rows decide is the run's own.
     std::fs::remove_file(out.join("summary.json")).unwrap();

@@ -126,9 +126,9 @@ pub fn report(s: &Summary, dir: &Path) -> Result<ExitCode> {
         .min_clearance_m
         .map_or("n/a".to_string(), |c| format!("{c:.4} m (link {})", s.min_clearance_link.unwrap_or(0)));
     match &s.spatial {
-        // A spatial run's errors after the first second, and no index.html (yet).
+        // A spatial run's errors after the first second apart.
         Some(k) => say!(
-            "{}: {} cycles, tracking error after 1 s max {:.4} m rms {:.4} m (first second {:.4} m), min clearance {clearance}, max active {}/{}, peak torque {:.1} N m -> {}",
+            "{}: {} cycles, tracking error after 1 s max {:.4} m rms {:.4} m (first second {:.4} m), min clearance {clearance}, max active {}/{}, peak torque {:.1} N m -> {}/index.html",
             s.scenario, s.cycles, k.tracking_error_max_after_1s_m, k.tracking_error_rms_after_1s_m, k.start_error_max_m,
             s.max_active_constraints, s.redundancy, s.peak_torque_nm, dir.display()
         ),
