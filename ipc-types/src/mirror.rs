@@ -244,59 +244,85 @@ from typing import NamedTuple
 
 /// `ccs_wire.py`, as the committed file must read.
 pub fn python() -> String {
-    let mut py = String::from(HEAD);
-    let mut line = |s: &str| {
-        py.push_str(s);
-        py.push('\n');
-    };
-    line("# Capacities of the fixed-size fields.");
+    let mut py = Py(String::from(HEAD));
+    limits(&mut py);
+    timing(&mut py);
+    services(&mut py);
+    codes_section(&mut py);
+    bits_section(&mut py);
+    structs_section(&mut py);
+    py.line(LAYOUT);
+    py.0
+}
+
+/// The text of `ccs_wire.py` as it is written, a line at a time.
+struct Py(String);
+
+impl Py {
+    fn line(&mut self, s: &str) {
+        self.0.push_str(s);
+        self.0.push('\n');
+    }
+}
+
+/// The capacities of the fixed-size fields.
+fn limits(py: &mut Py) {
+    py.line("# Capacities of the fixed-size fields.");
     for (name, value) in [
         ("MAX_JOINTS", MAX_JOINTS),
         ("MAX_OBSTACLES", MAX_OBSTACLES),
         ("SPACE_DIM", SPACE_DIM),
         ("SUMMARY_BYTES", SUMMARY_BYTES),
     ] {
-        line(&format!("{name} = {}", Number::Int(value as u64)));
+        py.line(&format!("{name} = {}", Number::Int(value as u64)));
     }
-    line("LIMITS = {\"MAX_JOINTS\": MAX_JOINTS, \"MAX_OBSTACLES\": MAX_OBSTACLES, \"SPACE_DIM\": SPACE_DIM, \"SUMMARY_BYTES\": SUMMARY_BYTES}");
+    py.line("LIMITS = {\"MAX_JOINTS\": MAX_JOINTS, \"MAX_OBSTACLES\": MAX_OBSTACLES, \"SPACE_DIM\": SPACE_DIM, \"SUMMARY_BYTES\": SUMMARY_BYTES}");
+}
 
-    line("\n# The contract's timing (ipc_types::contract).");
+/// The contract's timing.
+fn timing(py: &mut Py) {
+    py.line("\n# The contract's timing (ipc_types::contract).");
     let timing = contract();
     for (name, value) in &timing {
-        line(&format!("{name} = {value}"));
+        py.line(&format!("{name} = {value}"));
     }
-    line("CONTRACT = {");
+    py.line("CONTRACT = {");
     for (name, _) in &timing {
-        line(&format!("    \"{name}\": {name},"));
+        py.line(&format!("    \"{name}\": {name},"));
     }
-    line("}");
+    py.line("}");
+}
 
-    line("\n# The services of a run, relative to its prefix: \"ccs/<run>/<name>\" (ipc_types::service).");
+/// The services of a run and their QoS, and the names of a run's services.
+fn services(py: &mut Py) {
+    py.line("\n# The services of a run, relative to its prefix: \"ccs/<run>/<name>\" (ipc_types::service).");
     let topics = service::topics();
     for t in &topics {
-        line(&format!("{} = \"{}\"", t.name.to_uppercase(), t.name));
+        py.line(&format!("{} = \"{}\"", t.name.to_uppercase(), t.name));
     }
     for e in &service::EVENTS {
-        line(&format!("{} = \"{}\"", e.name.to_uppercase(), e.name));
+        py.line(&format!("{} = \"{}\"", e.name.to_uppercase(), e.name));
     }
-    line("SERVICES = {");
+    py.line("SERVICES = {");
     for n in topics.iter().map(|t| t.name).chain(service::EVENTS.iter().map(|e| e.name)) {
-        line(&format!("    \"{}\": {},", n.to_uppercase(), n.to_uppercase()));
+        py.line(&format!("    \"{}\": {},", n.to_uppercase(), n.to_uppercase()));
     }
-    line("}");
-    line("\n\nclass Topic(NamedTuple):");
-    line("    \"\"\"A publish-subscribe service and its QoS (ipc_types::Topic): a subscriber keeps at most");
-    line("    `buffer` samples, one recording every sample keeps `buffer`, the cycle's own reader `depth`.\"\"\"");
+    py.line("}");
+    py.line("\n\nclass Topic(NamedTuple):");
+    py.line(
+        "    \"\"\"A publish-subscribe service and its QoS (ipc_types::Topic): a subscriber keeps at most",
+    );
+    py.line("    `buffer` samples, one recording every sample keeps `buffer`, the cycle's own reader `depth`.\"\"\"");
     for field in ["name: str", "payload: str", "buffer: int", "depth: int", "history: int", "publishers: int"]
     {
-        line(&format!("    {field}"));
+        py.line(&format!("    {field}"));
     }
-    line("    subscribers: int\n    nodes: int\n\n\nclass Event(NamedTuple):");
-    line("    \"\"\"An event service and its QoS (ipc_types::Event).\"\"\"");
-    line("    name: str\n    notifiers: int\n    listeners: int\n    nodes: int\n\n");
-    line("TOPICS = {");
+    py.line("    subscribers: int\n    nodes: int\n\n\nclass Event(NamedTuple):");
+    py.line("    \"\"\"An event service and its QoS (ipc_types::Event).\"\"\"");
+    py.line("    name: str\n    notifiers: int\n    listeners: int\n    nodes: int\n\n");
+    py.line("TOPICS = {");
     for t in &topics {
-        line(&format!(
+        py.line(&format!(
             "    {}: Topic({}, \"{}\", buffer={}, depth={}, history={}, publishers={}, subscribers={}, nodes={}),",
             t.name.to_uppercase(),
             t.name.to_uppercase(),
@@ -309,9 +335,9 @@ pub fn python() -> String {
             t.nodes
         ));
     }
-    line("}\nEVENTS = {");
+    py.line("}\nEVENTS = {");
     for e in &service::EVENTS {
-        line(&format!(
+        py.line(&format!(
             "    {}: Event({}, notifiers={}, listeners={}, nodes={}),",
             e.name.to_uppercase(),
             e.name.to_uppercase(),
@@ -320,71 +346,81 @@ pub fn python() -> String {
             e.nodes
         ));
     }
-    line("}\n\n");
-    line("def topic_qos(name: str) -> Topic:");
-    line("    \"\"\"The topic `name` of the contract; KeyError for any other name.\"\"\"");
-    line("    if name not in TOPICS:");
-    line("        raise KeyError(f\"{name!r} is not a topic of the contract\")");
-    line("    return TOPICS[name]\n\n");
-    line("def service_name(run: str, name: str) -> str:");
-    line("    return f\"ccs/{run}/{name}\"\n\n");
-    line("def domain_prefix(run: str) -> str:");
-    line("    return f\"ccs{run}_\"\n");
+    py.line("}\n\n");
+    py.line("def topic_qos(name: str) -> Topic:");
+    py.line("    \"\"\"The topic `name` of the contract; KeyError for any other name.\"\"\"");
+    py.line("    if name not in TOPICS:");
+    py.line("        raise KeyError(f\"{name!r} is not a topic of the contract\")");
+    py.line("    return TOPICS[name]\n\n");
+    py.line("def service_name(run: str, name: str) -> str:");
+    py.line("    return f\"ccs/{run}/{name}\"\n\n");
+    py.line("def domain_prefix(run: str) -> str:");
+    py.line("    return f\"ccs{run}_\"\n");
+}
 
+/// Every typed code, as an IntEnum, and its members by name.
+fn codes_section(py: &mut Py) {
     let codes = codes();
     for (name, field, members) in &codes {
-        line(&format!("\nclass {name}(enum.IntEnum):"));
-        line(&format!("    \"\"\"{field} (ipc_types::{name}).\"\"\""));
+        py.line(&format!("\nclass {name}(enum.IntEnum):"));
+        py.line(&format!("    \"\"\"{field} (ipc_types::{name}).\"\"\""));
         for (member, value) in members {
             let py_name = if *member == "None" { "None_" } else { member };
-            line(&format!("    {py_name} = {value}"));
+            py.line(&format!("    {py_name} = {value}"));
         }
-        line("");
+        py.line("");
     }
-    line(&format!("\nCODES = [{}]", codes.iter().map(|c| c.0).collect::<Vec<_>>().join(", ")));
-    line("# The members a driver sets or tests, by their SCREAMING names too (READY, SAFE_STOP, START,");
-    line("# DISK, ...); a reason is read through Reason.");
+    py.line(&format!("\nCODES = [{}]", codes.iter().map(|c| c.0).collect::<Vec<_>>().join(", ")));
+    py.line("# The members a driver sets or tests, by their SCREAMING names too (READY, SAFE_STOP, START,");
+    py.line("# DISK, ...); a reason is read through Reason.");
     for (name, _, members) in codes.iter().filter(|c| c.0 != "Reason") {
         for (member, _) in members {
-            line(&format!("{} = {name}.{member}", screaming(member)));
+            py.line(&format!("{} = {name}.{member}", screaming(member)));
         }
     }
-    line("\n\ndef code_name(member) -> str:");
-    line("    \"\"\"The member's name as Rust spells it (`None` is a Python keyword).\"\"\"");
-    line("    return member.name.rstrip(\"_\")\n\n");
-    line("def from_wire(code, value):");
-    line(
+    py.line("\n\ndef code_name(member) -> str:");
+    py.line("    \"\"\"The member's name as Rust spells it (`None` is a Python keyword).\"\"\"");
+    py.line("    return member.name.rstrip(\"_\")\n\n");
+    py.line("def from_wire(code, value):");
+    py.line(
         "    \"\"\"The member of `code` for a wire value, None for a value the contract does not know.\"\"\"",
     );
-    line("    try:\n        return code(value)\n    except ValueError:\n        return None\n");
+    py.line("    try:\n        return code(value)\n    except ValueError:\n        return None\n");
+}
 
+/// Every set of flag bits, by name.
+fn bits_section(py: &mut Py) {
     for (module, field, names) in bits() {
-        line(&format!("\n# {field} (ipc_types::{module}).\n{} = {{", module.to_uppercase()));
+        py.line(&format!("\n# {field} (ipc_types::{module}).\n{} = {{", module.to_uppercase()));
         for (bit, value) in names {
-            line(&format!("    \"{bit}\": 1 << {},", value.trailing_zeros()));
+            py.line(&format!("    \"{bit}\": 1 << {},", value.trailing_zeros()));
         }
-        line("}");
+        py.line("}");
     }
-    line("BITS = {\"driver_fault\": DRIVER_FAULT, \"controller_fault\": CONTROLLER_FAULT, \"rt_granted\": RT_GRANTED}");
-    line("# The driver's own bits by name, as a driver sets them.");
+    py.line("BITS = {\"driver_fault\": DRIVER_FAULT, \"controller_fault\": CONTROLLER_FAULT, \"rt_granted\": RT_GRANTED}");
+    py.line("# The driver's own bits by name, as a driver sets them.");
     for (bit, _) in driver_fault::NAMES {
-        line(&format!("{bit} = DRIVER_FAULT[\"{bit}\"]"));
+        py.line(&format!("{bit} = DRIVER_FAULT[\"{bit}\"]"));
     }
+}
 
+/// Every wire type, as a ctypes structure.
+fn structs_section(py: &mut Py) {
     let structs = structs();
     for s in &structs {
-        line(&format!("\n\nclass {}(ctypes.Structure):", s.name));
-        line(&format!("    \"\"\"{}\"\"\"", s.doc));
-        line("    _fields_ = [");
+        py.line(&format!("\n\nclass {}(ctypes.Structure):", s.name));
+        py.line(&format!("    \"\"\"{}\"\"\"", s.doc));
+        py.line("    _fields_ = [");
         for f in &s.fields {
-            line(&format!("        (\"{}\", {}),", f.name, f.ctype));
+            py.line(&format!("        (\"{}\", {}),", f.name, f.ctype));
         }
-        line("    ]\n\n    @staticmethod\n    def type_name() -> str:");
-        line(&format!("        return \"{}\"", s.type_name));
+        py.line("    ]\n\n    @staticmethod\n    def type_name() -> str:");
+        py.line(&format!("        return \"{}\"", s.type_name));
     }
-    line(&format!("\n\nSTRUCTS = [{}]\n\n", structs.iter().map(|s| s.name).collect::<Vec<_>>().join(", ")));
-    line(LAYOUT);
-    py
+    py.line(&format!(
+        "\n\nSTRUCTS = [{}]\n\n",
+        structs.iter().map(|s| s.name).collect::<Vec<_>>().join(", ")
+    ));
 }
 
 const LAYOUT: &str = r#"def layout() -> dict:
