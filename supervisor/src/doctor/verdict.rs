@@ -22,16 +22,24 @@ impl Probe {
         self.cores.iter().map(|c| c.core).collect()
     }
 
+    /// The figures read as one verdict: likely or not to hold a 1 ms cycle with the
+    /// tolerance, why, and what to do about it.
     pub fn verdict(&self) -> Verdict {
-        let n = self.max_missed;
-        let secs = self.window.as_secs_f64();
         let worst = self.worst_stall();
         let stall = worst.map_or(0, CoreProbe::longest_stall_cycles);
         let steal = self.max_steal();
-        let stalled = stall >= u64::from(n);
+        let stalled = stall >= u64::from(self.max_missed);
         let noisy = steal.is_some_and(|(_, s)| s > NOISY_STEAL);
-        let likely = !stalled && !noisy;
+        let j = Judged { worst, stall, steal, stalled, noisy, likely: !stalled && !noisy };
+        let mut advice = self.timing_advice(&j);
+        advice.extend(self.settings_advice());
+        Verdict { likely: j.likely, sentence: self.sentence(&j), advice }
+    }
 
+    /// The verdict's sentence: likely or not, because of the stall and the steal seen.
+    fn sentence(&self, j: &Judged) -> String {
+        let Judged { worst, stall, steal, stalled, noisy, likely } = *j;
+        let (n, secs) = (self.max_missed, self.window.as_secs_f64());
         let mut because = Vec::new();
         if stalled || !noisy {
             because.push(match worst {
@@ -60,12 +68,18 @@ impl Probe {
             Some((core, s)) => format!("steal was at most {}% (core {core})", percent(s)),
             None => "steal could not be read".into(),
         });
-        let sentence = format!(
+        format!(
             "holds a 1 ms cycle with {n} missed cycles tolerated: {}, because {}",
             if likely { "likely" } else { "unlikely" },
             because.join(" and ")
-        );
+        )
+    }
 
+    /// What to do about the timing seen: lockstep, a tolerance, cores of their own, a
+    /// calmer host.
+    fn timing_advice(&self, j: &Judged) -> Vec<String> {
+        let Judged { stall, stalled, noisy, likely, .. } = *j;
+        let (n, secs) = (self.max_missed, self.window.as_secs_f64());
         let mut advice = Vec::new();
         if !likely {
             advice.push(
@@ -98,6 +112,13 @@ impl Probe {
                     .into(),
             );
         }
+        advice
+    }
+
+    /// What to do about the machine's settings: real-time scheduling, memory locking,
+    /// pinning, idle states, throttling, other processes.
+    fn settings_advice(&self) -> Vec<String> {
+        let mut advice = Vec::new();
         let refused: Vec<usize> =
             self.cores.iter().filter(|c| c.granted & rt_granted::SCHED_FIFO == 0).map(|c| c.core).collect();
         if !refused.is_empty() {
@@ -150,7 +171,7 @@ impl Probe {
                 core_list(&self.core_numbers())
             ));
         }
-        Verdict { likely, sentence, advice }
+        advice
     }
 
     /// The figures as a table, then the machine's settings, the verdict and the advice.
@@ -292,4 +313,16 @@ impl Probe {
             || started.elapsed(),
         )
     }
+}
+
+/// What a verdict is made of: the longest stall and where, the worst steal, and how
+/// they read against the tolerance.
+#[derive(Clone, Copy)]
+struct Judged<'a> {
+    worst: Option<&'a CoreProbe>,
+    stall: u64,
+    steal: Option<(usize, f64)>,
+    stalled: bool,
+    noisy: bool,
+    likely: bool,
 }
