@@ -206,6 +206,38 @@ impl Scenario {
         let path = |field: &str, p: &Trajectory| check_path(field, p, duration);
 
         check_timing(self.duration_s, self.period_s)?;
+        self.check_arm()?;
+        check_guard(self.arm.torque_limit_nm, self.arm.brake_damping_nms)?;
+        path("desired", &self.desired)?;
+        self.desired_within_reach()?;
+        self.controller.check()?;
+        self.avoidance.check()?;
+        self.safety.check()?;
+        if self.obstacle_count() > MAX_OBSTACLES {
+            return bad(
+                "disk".into(),
+                &format!("{} obstacles in all; at most {MAX_OBSTACLES}", self.obstacle_count()),
+            );
+        }
+        if let Some(input) = &self.obstacle_input {
+            input.check(self.obstacle_count())?;
+        }
+        for (i, d) in self.disk.iter().enumerate() {
+            d.check(&format!("disk[{i}]"), duration)?;
+        }
+        let lengths: Vec<f64> = self.arm.links.iter().map(|l| l.length_m).collect();
+        let fits =
+            Fits { lengths: &lengths, redundancy: self.redundancy(), planar: true, duration_s: duration };
+        check_equalities(&self.equality, &fits)?;
+        if let Some(limits) = &self.joint_limits {
+            limits.check(None, &self.arm.theta0)?;
+        }
+        self.check_rectangles()?;
+        Ok(())
+    }
+
+    /// `[arm]`: the link count, each link's length, mass and friction, the start angles.
+    fn check_arm(&self) -> Check {
         let n = self.arm.links.len();
         if !(MIN_LINKS..=MAX_LINKS).contains(&n) {
             return bad(
@@ -240,32 +272,14 @@ impl Scenario {
         for (i, &a) in self.arm.theta0.iter().enumerate() {
             within(format!("arm.theta0[{i}]"), a, -MAX_ABS_THETA0_RAD, MAX_ABS_THETA0_RAD, false, " rad")?;
         }
-        check_guard(self.arm.torque_limit_nm, self.arm.brake_damping_nms)?;
-        path("desired", &self.desired)?;
-        self.desired_within_reach()?;
-        self.controller.check()?;
-        self.avoidance.check()?;
-        self.safety.check()?;
-        if self.obstacle_count() > MAX_OBSTACLES {
-            return bad(
-                "disk".into(),
-                &format!("{} obstacles in all; at most {MAX_OBSTACLES}", self.obstacle_count()),
-            );
-        }
-        if let Some(input) = &self.obstacle_input {
-            input.check(self.obstacle_count())?;
-        }
-        for (i, d) in self.disk.iter().enumerate() {
-            d.check(&format!("disk[{i}]"), duration)?;
-        }
-        let lengths: Vec<f64> = self.arm.links.iter().map(|l| l.length_m).collect();
-        let fits =
-            Fits { lengths: &lengths, redundancy: self.redundancy(), planar: true, duration_s: duration };
-        check_equalities(&self.equality, &fits)?;
-        if let Some(limits) = &self.joint_limits {
-            limits.check(None, &self.arm.theta0)?;
-        }
-        let last = self.arm.links[n - 1].length_m;
+        Ok(())
+    }
+
+    /// Each `[[rectangle]]`: its corner's path, its sides, its layer, its exempt tip.
+    fn check_rectangles(&self) -> Check {
+        let duration = self.duration_s;
+        let path = |field: &str, p: &Trajectory| check_path(field, p, duration);
+        let last = self.arm.links.last().map_or(0.0, |l| l.length_m);
         for (i, r) in self.rectangle.iter().enumerate() {
             path(&format!("rectangle[{i}].corner"), &r.corner)?;
             for (k, s) in r.size_m.iter().enumerate() {
