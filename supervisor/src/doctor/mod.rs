@@ -115,34 +115,12 @@ pub fn probe_holding(
     if cycles == 0 {
         return Err(DoctorError::TooShort(duration));
     }
-    let online = host::core_times()?;
-    for core in cores {
-        if online.get(core).is_none_or(|t| t.total_ns() == 0) {
-            return Err(DoctorError::NoSuchCore { core, online: online.len() });
-        }
-    }
+    check_online(cores)?;
     // mlockall lasts for the process: undo it afterwards unless memory was locked
     // before, so a supervisor that probes before its run is left as it was.
     let was_locked = locked_kb().is_none_or(|kb| kb > 0);
 
-    let (ready_tx, ready_rx) = mpsc::channel();
-    let mut threads = Vec::new();
-    for core in cores {
-        let (go_tx, go_rx) = mpsc::channel::<u64>();
-        let ready = ready_tx.clone();
-        let handle = std::thread::Builder::new()
-            .name(format!("doctor-core{core}"))
-            .spawn(move || run_core(core, cycles, ready, go_rx))
-            .map_err(|source| DoctorError::Spawn { core, source })?;
-        threads.push((core, go_tx, handle));
-    }
-    drop(ready_tx);
-    // Every thread has applied its settings (or died) before the clock starts.
-    for _ in &threads {
-        if ready_rx.recv().is_err() {
-            break;
-        }
-    }
+    let threads = spawn_loops(cores, cycles)?;
     let before = host::core_times()?;
     // A whole period ahead, on a period boundary: both loops tick together.
     let start = (now_ns() / PERIOD_NS + 2) * PERIOD_NS;
@@ -166,26 +144,7 @@ pub fn probe_holding(
         unsafe { libc::munlockall() };
     }
 
-    let cores = runs
-        .into_iter()
-        .map(|(core, r)| CoreProbe {
-            core,
-            granted: r.granted,
-            cycles: r.lateness.len() as u64,
-            wake_p50_ns: quantile(&r.lateness, 0.5),
-            wake_p99_ns: quantile(&r.lateness, 0.99),
-            wake_max_ns: r.lateness.last().copied().unwrap_or(0),
-            late_cycles: r.late_cycles,
-            longest_late_streak: r.longest_late_streak,
-            longest_gap_ns: r.longest_gap_ns,
-            times: match (after.get(core), before.get(core)) {
-                (Some(a), Some(b)) => a.since(b),
-                _ => CoreTimes::default(),
-            },
-            run_delay_ns: r.run_delay_ns,
-            cpufreq_governor: host::cpufreq_governor(core),
-        })
-        .collect();
+    let cores = runs.into_iter().map(|(core, r)| r.probe(core, &before, &after)).collect();
     Ok(Probe {
         window,
         max_missed,
@@ -204,6 +163,67 @@ fn locked_kb() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = status.lines().find(|l| l.starts_with("VmLck:"))?;
     line.split_ascii_whitespace().nth(1)?.parse().ok()
+}
+
+/// A probing loop's thread: its core, the sender of its start time, its run.
+type LoopThread = (usize, mpsc::Sender<u64>, std::thread::JoinHandle<Option<CoreRun>>);
+
+/// Each of `cores` is online (its times are read).
+fn check_online(cores: [usize; 2]) -> Result<(), DoctorError> {
+    let online = host::core_times()?;
+    for core in cores {
+        if online.get(core).is_none_or(|t| t.total_ns() == 0) {
+            return Err(DoctorError::NoSuchCore { core, online: online.len() });
+        }
+    }
+    Ok(())
+}
+
+/// A loop's thread on each of `cores`, for `cycles` cycles, waiting for its start time;
+/// returned once every thread has applied its settings (or died), so the clock starts
+/// after.
+fn spawn_loops(cores: [usize; 2], cycles: u64) -> Result<Vec<LoopThread>, DoctorError> {
+    let (ready_tx, ready_rx) = mpsc::channel();
+    let mut threads = Vec::new();
+    for core in cores {
+        let (go_tx, go_rx) = mpsc::channel::<u64>();
+        let ready = ready_tx.clone();
+        let handle = std::thread::Builder::new()
+            .name(format!("doctor-core{core}"))
+            .spawn(move || run_core(core, cycles, ready, go_rx))
+            .map_err(|source| DoctorError::Spawn { core, source })?;
+        threads.push((core, go_tx, handle));
+    }
+    drop(ready_tx);
+    for _ in &threads {
+        if ready_rx.recv().is_err() {
+            break;
+        }
+    }
+    Ok(threads)
+}
+
+impl CoreRun {
+    /// What the loop on `core` saw, with the core's times between `before` and `after`.
+    fn probe(self, core: usize, before: &[CoreTimes], after: &[CoreTimes]) -> CoreProbe {
+        CoreProbe {
+            core,
+            granted: self.granted,
+            cycles: self.lateness.len() as u64,
+            wake_p50_ns: quantile(&self.lateness, 0.5),
+            wake_p99_ns: quantile(&self.lateness, 0.99),
+            wake_max_ns: self.lateness.last().copied().unwrap_or(0),
+            late_cycles: self.late_cycles,
+            longest_late_streak: self.longest_late_streak,
+            longest_gap_ns: self.longest_gap_ns,
+            times: match (after.get(core), before.get(core)) {
+                (Some(a), Some(b)) => a.since(b),
+                _ => CoreTimes::default(),
+            },
+            run_delay_ns: self.run_delay_ns,
+            cpufreq_governor: host::cpufreq_governor(core),
+        }
+    }
 }
 
 /// One probe thread's figures; `lateness` sorted.
