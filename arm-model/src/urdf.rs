@@ -110,14 +110,9 @@ fn inertial_of(link: &urdf_rs::Link) -> Result<Inertial, UrdfError> {
     Ok(Inertial { mass: i.mass.value, com: Vec3::zeros(), inertia }.moved(&isometry(&i.origin)))
 }
 
-/// Reads the arm from the root link to link `tip` of the URDF `text`.
-pub fn read(text: &str, tip: &str) -> Result<UrdfArm, UrdfError> {
-    use urdf_rs::JointType;
-    let robot = urdf_rs::read_from_string(text).map_err(|e| UrdfError::Parse(e.to_string()))?;
-    let link = |name: &str| {
-        robot.links.iter().find(|l| l.name == name).ok_or_else(|| UrdfError::NoLink(name.into()))
-    };
-    link(tip)?;
+/// The joints from the root link down to link `tip`, in order; an error for a tree
+/// that branches or a chain that loops.
+fn joints_to<'a>(robot: &'a urdf_rs::Robot, tip: &str) -> Result<Vec<&'a urdf_rs::Joint>, UrdfError> {
     for l in &robot.links {
         if robot.joints.iter().filter(|j| j.parent.link == l.name).count() > 1 {
             return Err(UrdfError::Branch(l.name.clone()));
@@ -134,6 +129,41 @@ pub fn read(text: &str, tip: &str) -> Result<UrdfArm, UrdfError> {
         at = j.parent.link.clone();
     }
     path.reverse();
+    Ok(path)
+}
+
+/// A moving joint's range: infinite for a continuous one, else its finite, ordered
+/// limits.
+fn limits_of(j: &urdf_rs::Joint) -> Result<[f64; 2], UrdfError> {
+    let continuous = j.joint_type == urdf_rs::JointType::Continuous;
+    let limits = if continuous { [f64::NEG_INFINITY, f64::INFINITY] } else { [j.limit.lower, j.limit.upper] };
+    let ordered = limits[0] <= limits[1];
+    let finite = continuous || limits.iter().all(|v| v.is_finite());
+    if !(ordered && finite) {
+        return Err(UrdfError::Limits { joint: j.name.clone(), lower: limits[0], upper: limits[1] });
+    }
+    Ok(limits)
+}
+
+/// A moving joint's effort limit, N m; infinite where none is given (urdf-rs reads a
+/// missing effort as 0).
+fn effort_of(j: &urdf_rs::Joint) -> Result<f64, UrdfError> {
+    let effort = j.limit.effort;
+    if !(effort.is_finite() && effort >= 0.0) {
+        return Err(UrdfError::Effort { joint: j.name.clone(), effort });
+    }
+    Ok(if effort > 0.0 { effort } else { f64::INFINITY })
+}
+
+/// Reads the arm from the root link to link `tip` of the URDF `text`.
+pub fn read(text: &str, tip: &str) -> Result<UrdfArm, UrdfError> {
+    use urdf_rs::JointType;
+    let robot = urdf_rs::read_from_string(text).map_err(|e| UrdfError::Parse(e.to_string()))?;
+    let link = |name: &str| {
+        robot.links.iter().find(|l| l.name == name).ok_or_else(|| UrdfError::NoLink(name.into()))
+    };
+    link(tip)?;
+    let path = joints_to(&robot, tip)?;
 
     let mut arm = UrdfArm {
         name: robot.name.clone(),
@@ -161,29 +191,11 @@ pub fn read(text: &str, tip: &str) -> Result<UrdfArm, UrdfError> {
                 if !(axis.iter().all(|v| v.is_finite()) && axis.norm() > 0.0) {
                     return Err(UrdfError::Axis(j.name.clone()));
                 }
-                let limits = match j.joint_type {
-                    JointType::Continuous => [f64::NEG_INFINITY, f64::INFINITY],
-                    _ => [j.limit.lower, j.limit.upper],
-                };
-                let ordered = limits[0] <= limits[1];
-                let finite = j.joint_type == JointType::Continuous || limits.iter().all(|v| v.is_finite());
-                if !(ordered && finite) {
-                    return Err(UrdfError::Limits {
-                        joint: j.name.clone(),
-                        lower: limits[0],
-                        upper: limits[1],
-                    });
-                }
                 arm.joints.push(Revolute { origin, axis: Unit::new_normalize(axis) });
                 arm.joint_names.push(j.name.clone());
                 arm.inertials.push(inertial_of(child)?);
-                arm.limits.push(limits);
-                // urdf-rs reads a missing effort as 0: no limit given.
-                let effort = j.limit.effort;
-                if !(effort.is_finite() && effort >= 0.0) {
-                    return Err(UrdfError::Effort { joint: j.name.clone(), effort });
-                }
-                arm.efforts.push(if effort > 0.0 { effort } else { f64::INFINITY });
+                arm.limits.push(limits_of(j)?);
+                arm.efforts.push(effort_of(j)?);
                 pending = Isometry3::identity();
             }
             ref kind => {
