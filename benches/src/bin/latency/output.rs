@@ -1,352 +1,16 @@
-//! `latency`: the 1 ms loop on this machine, beside the floors it cannot beat.
-//!
-//! `cargo run --release -p benches --bin latency -- [--cycles N] [--rounds R]
-//! [--waits sleep,hybrid,spin] [--out DIR]`
-//!
-//! In one invocation: the stack in realtime mode once per wait strategy (plant on core
-//! 0, controller on core 1, SCHED_FIFO and mlockall asked for; the supervisor is this
-//! process, unpinned, so it disturbs least), and the floors: a bare iceoryx2 event
-//! ping-pong of the same payloads between two pinned processes, the same with busy
-//! polling, a cyclictest-style empty 1 ms loop, and a Unix-domain-socket ping-pong.
-//! Each series is measured in `--rounds` slices taken round-robin with the others and
-//! merged, so the machine's own stalls fall on all of them alike. It prints a table and
-//! writes `DIR/latency.json` (percentiles, misses, CPU share of every pinned process,
-//! what the host took: steal on the pinned cores, each process's time waiting for its
-//! CPU and the leader's longest gap between cycles; the ratios and targets of
-//! docs/architecture.md, "Performance targets"), one `.hgrm` per series and metric,
-//! `DIR/<series>-cycles.csv` (every cycle), `DIR/latency.svg` (distributions) and
-//! `DIR/latency-timeline.svg` (every cycle against time).
+//! The report of a latency run: its JSON, its CSV of cycles, its pictures' series, the
+//! targets and ratios, and the table printed at the end.
 
-use anyhow::{Context, Result};
-use arm_model::scenario::Scenario;
-use benches::conditions::Conditions;
-use benches::floors::{self, Floor, HostTaken, Waiting};
-use clap::Parser;
-use recording::latency::{CycleSample, Series};
-use serde_json::{json, Map, Value};
-use std::io::Write as _;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
-use supervisor::cpu::PeerCpu;
-use supervisor::stack::{self, Driver, StackOptions};
-use transport::args::{CycleMode, WaitMode};
-use transport::host;
-use transport::rt::{self, CoreLock, RtRequest};
-use transport::RunDomain;
-
-#[derive(Parser)]
-#[command(about = "Latency of the 1 ms loop beside the floors of this machine")]
-struct Cli {
-    /// Cycles per measured series (default: one minute).
-    #[arg(long, default_value_t = 60_000)]
-    cycles: u64,
-    /// Each series is measured in this many slices, round-robin with the others.
-    #[arg(long, default_value_t = 4)]
-    rounds: u64,
-    /// The stack's wait strategies, each its own series (`stack_<wait>`).
-    #[arg(long, value_enum, value_delimiter = ',', default_value = "sleep,hybrid,spin")]
-    waits: Vec<WaitMode>,
-    /// Where to write latency.json, the .hgrm and .csv files and the pictures.
-    #[arg(long, default_value = "runs/latency")]
-    out: PathBuf,
-    /// Internal: run as the follower of a floor.
-    #[arg(long, hide = true)]
-    follower: Option<String>,
-    #[arg(long, hide = true)]
-    run: Option<String>,
-    #[arg(long, hide = true)]
-    socket: Option<PathBuf>,
-}
-
-const LEADER: RtRequest = RtRequest { core: Some(0), fifo_priority: Some(80), lock_memory: true };
-const FOLLOWER: RtRequest = RtRequest { core: Some(1), fifo_priority: Some(79), lock_memory: true };
-const PERIOD_NS: u64 = 1_000_000;
-
-fn main() -> Result<()> {
-    let cli = Cli::parse();
-    if let Some(kind) = &cli.follower {
-        return follower(kind, &cli);
-    }
-    ensure_peers()?;
-    let _cores = CoreLock::acquire().context("taking the realtime lock")?;
-    std::fs::create_dir_all(&cli.out).with_context(|| format!("creating {}", cli.out.display()))?;
-    let mut waits = cli.waits.clone();
-    waits.dedup();
-    let mut got = Collected::default();
-    let me = std::env::current_exe()?;
-    // Round-robin: each series measured in `rounds` slices, so that the machine's
-    // stalls fall on all of them alike and the ratios compare like with like.
-    let rounds = cli.rounds.clamp(1, cli.cycles.max(1));
-    for round in 0..rounds {
-        let cycles = cli.cycles / rounds + u64::from(round < cli.cycles % rounds);
-        let first = round == 0;
-        eprintln!("latency: round {} of {rounds}, {cycles} cycles per series", round + 1);
-
-        for &wait in &waits {
-            let name = format!("stack_{}", wait.as_str());
-            let before = host::core_times().unwrap_or_default();
-            let run = stack_run(&cli.out, cycles, wait)?;
-            let after = host::core_times().unwrap_or_default();
-            let taken = stack_host(&run, &before, &after);
-            if first {
-                got.granted
-                    .extend(run.notes.iter().filter(|n| n.contains("(pid")).map(|n| format!("{name} {n}")));
-            }
-            if run.latency.trace.dropped > 0 {
-                eprintln!("latency: {name}: {} cycles beyond the trace's room", run.latency.trace.dropped);
-            }
-            let s = got.series(&name, "deadline_misses");
-            s.wait = Some(wait);
-            if let Some((reason, at_s)) = &run.outcome.abort {
-                eprintln!("latency: {name}: round {round}: the run ended early at {at_s:.3} s: {reason}");
-                s.aborted.push(json!({ "round": round, "at_s": at_s, "reason": reason.to_string() }));
-            }
-            s.misses += run.outcome.deadline_misses;
-            *s.overruns.get_or_insert(0) += run.outcome.overruns;
-            s.add("rtt", run.latency.rtt);
-            s.add("compute", run.latency.compute);
-            s.add("wake_lateness", run.latency.wake_lateness);
-            s.add_cpu(&run.cpu);
-            s.host.merge(&taken);
-            s.cycles.push((round, run.latency.trace.cycles));
-        }
-
-        for (name, kind, waiting) in
-            [("iceoryx2_event", "event", Waiting::Event), ("iceoryx2_busy", "busy", Waiting::Busy)]
-        {
-            let domain = RunDomain::new_unique();
-            let floor = {
-                let mut child = spawn_follower(&me, &["--follower", kind, "--run", domain.run_id()])?;
-                let pid = child.id();
-                let (floor, leader) =
-                    as_leader(|| floors::iceoryx2_leader(&domain, cycles, waiting, Some(pid)));
-                if first {
-                    got.granted.push(format!("{name} leader: {}", rt::describe(&LEADER, leader)));
-                }
-                let _ = child.wait();
-                floor??
-            };
-            domain.remove_leftovers();
-            got.floor(name, round, floor);
-        }
-
-        let (floor, leader) = as_leader(|| floors::empty_loop(cycles));
-        if first {
-            got.granted.push(format!("empty_loop: {}", rt::describe(&LEADER, leader)));
-        }
-        got.floor("empty_loop", round, floor?);
-
-        let path = std::env::temp_dir().join(format!("ccs-latency-{}.sock", std::process::id()));
-        let _ = std::fs::remove_file(&path);
-        let listener = std::os::unix::net::UnixListener::bind(&path)?;
-        let socket = path.to_str().context("the socket's path is not UTF-8")?;
-        let mut child = spawn_follower(&me, &["--follower", "uds", "--socket", socket])?;
-        let pid = child.id();
-        let (floor, leader) = as_leader(|| floors::uds_leader(listener, cycles, Some(pid)));
-        if first {
-            got.granted.push(format!("uds leader: {}", rt::describe(&LEADER, leader)));
-        }
-        let _ = child.wait();
-        let _ = std::fs::remove_file(&path);
-        got.floor("uds", round, floor??);
-    }
-
-    let conditions = Conditions::of_this_machine(std::mem::take(&mut got.granted));
-    let report = write_report(&cli, &waits, &got.all, &conditions, rounds)?;
-    print_table(&report);
-    eprintln!("latency: wrote {}", cli.out.join("latency.json").display());
-    Ok(())
-}
-
-/// One series, merged across rounds.
-struct Measured {
-    name: String,
-    wait: Option<WaitMode>,
-    metrics: Vec<(&'static str, Series)>,
-    /// `deadline_misses` (ping-pongs, the stack) or `overruns` (the empty loop).
-    misses_key: &'static str,
-    misses: u64,
-    /// The stack only: cycles the plant itself started more than a period late.
-    overruns: Option<u64>,
-    /// Per process, summed over rounds.
-    cpu: Vec<PeerCpu>,
-    /// (round, every cycle of that round's slice).
-    cycles: Vec<(u64, Vec<CycleSample>)>,
-    /// The stack only: slices whose run ended before its last cycle, and why.
-    aborted: Vec<Value>,
-    /// Steal on the pinned cores and each process's wait for its CPU, summed over rounds.
-    host: HostTaken,
-}
-
-impl Measured {
-    fn add(&mut self, metric: &'static str, s: Series) {
-        match self.metrics.iter_mut().find(|(m, _)| *m == metric) {
-            Some((_, have)) => have.merge(&s),
-            None => self.metrics.push((metric, s)),
-        }
-    }
-
-    fn add_cpu(&mut self, cpu: &[PeerCpu]) {
-        for c in cpu {
-            match self.cpu.iter_mut().find(|have| have.name == c.name) {
-                Some(have) => have.merge(c),
-                None => self.cpu.push(c.clone()),
-            }
-        }
-    }
-
-    fn metric(&self, metric: &str) -> Option<&Series> {
-        self.metrics.iter().find(|(m, _)| *m == metric).map(|(_, s)| s)
-    }
-
-    fn cpu_percent(&self, name: &str) -> Option<f64> {
-        self.cpu.iter().find(|c| c.name == name).and_then(PeerCpu::cpu_percent)
-    }
-}
-
-#[derive(Default)]
-struct Collected {
-    all: Vec<Measured>,
-    granted: Vec<String>,
-}
-
-impl Collected {
-    fn series(&mut self, name: &str, misses_key: &'static str) -> &mut Measured {
-        let i = match self.all.iter().position(|m| m.name == name) {
-            Some(i) => i,
-            None => {
-                self.all.push(Measured {
-                    name: name.to_string(),
-                    wait: None,
-                    metrics: Vec::new(),
-                    misses_key,
-                    misses: 0,
-                    overruns: None,
-                    cpu: Vec::new(),
-                    cycles: Vec::new(),
-                    aborted: Vec::new(),
-                    host: HostTaken::default(),
-                });
-                self.all.len() - 1
-            }
-        };
-        &mut self.all[i]
-    }
-
-    fn floor(&mut self, name: &str, round: u64, floor: Floor) {
-        let s = self.series(name, if name == "empty_loop" { "overruns" } else { "deadline_misses" });
-        s.misses += floor.misses;
-        if let Some(rtt) = floor.rtt {
-            s.add("rtt", rtt);
-        }
-        s.add("wake_lateness", floor.wake_lateness);
-        s.add_cpu(&floor.cpu);
-        s.host.merge(&floor.host);
-        s.cycles.push((round, floor.cycles));
-    }
-}
-
-/// Runs a floor's leader on a thread of its own, pinned at SCHED_FIFO with memory
-/// locked (returns what it was granted). The main thread, which is the stack's
-/// supervisor in the next slice, must stay unpinned and ordinary, as in `supervisor
-/// start`: pinned at the plant's priority on the plant's core it held that core for
-/// milliseconds at a time, and the plant, at the same priority, waited behind it.
-fn as_leader<T: Send>(leader: impl FnOnce() -> T + Send) -> (Result<T>, u32) {
-    let (result, granted) = std::thread::scope(|s| {
-        s.spawn(|| {
-            let granted = rt::apply(&LEADER);
-            (leader(), granted)
-        })
-        .join()
-        .map_or((None, 0), |(r, g)| (Some(r), g))
-    });
-    // mlockall is the whole process's: undo it once the floor is measured.
-    // SAFETY: plain syscall; failure leaves the locks as they were.
-    unsafe { libc::munlockall() };
-    (result.context("a floor's leader thread panicked"), granted)
-}
-
-fn follower(kind: &str, cli: &Cli) -> Result<()> {
-    rt::apply(&FOLLOWER);
-    match kind {
-        "event" | "busy" => {
-            let domain = RunDomain::join(cli.run.as_deref().unwrap_or_default())?;
-            let waiting = if kind == "event" { Waiting::Event } else { Waiting::Busy };
-            floors::iceoryx2_follower(&domain, waiting)
-        }
-        "uds" => floors::uds_follower(cli.socket.as_deref().context("--socket")?),
-        other => anyhow::bail!("unknown follower {other}"),
-    }
-}
-
-/// The stack's `plant` and `controller` must sit beside this binary; `cargo run -p
-/// benches` does not build them, so build them here if they are missing.
-fn ensure_peers() -> Result<()> {
-    let me = std::env::current_exe()?;
-    let dir = me.parent().context("own directory")?;
-    if ["plant", "controller"].iter().all(|p| dir.join(p).exists()) {
-        return Ok(());
-    }
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let mut cmd = Command::new(cargo);
-    cmd.args(["build", "-p", "plant", "-p", "controller"]);
-    if dir.ends_with("release") {
-        cmd.arg("--release");
-    }
-    eprintln!("latency: building the stack's plant and controller first");
-    let status = cmd.status().context("running cargo build")?;
-    anyhow::ensure!(status.success(), "cargo build -p plant -p controller failed");
-    Ok(())
-}
-
-fn spawn_follower(me: &Path, args: &[&str]) -> Result<std::process::Child> {
-    Command::new(me).args(args).stdin(Stdio::null()).spawn().context("starting the follower")
-}
-
-/// The stack in realtime mode on a minute-long, periodic version of `moving-obstacle`
-/// (the constraint comes and goes; the arm stays clear however long it runs).
-fn stack_run(out: &Path, cycles: u64, wait: WaitMode) -> Result<stack::StackRun> {
-    let (text, file) = Scenario::resolve_source("moving-obstacle")?;
-    let duration = cycles as f64 / 1000.0;
-    let text =
-        text.lines()
-            .map(|l| {
-                if l.starts_with("duration_s =") {
-                    format!("duration_s = {duration}")
-                } else {
-                    l.to_string()
-                }
-            })
-            .collect::<Vec<_>>()
-            .join("\n");
-    let scenario = Scenario::from_toml(&text, &file)?;
-    let scenario_file = std::path::absolute(out.join("scenario.toml"))?;
-    std::fs::write(&scenario_file, &text)?;
-    let opts = StackOptions {
-        wait,
-        mode: CycleMode::Realtime,
-        cores: Some([0, 1]),
-        scenario_file,
-        interrupt: transport::signals::Interrupt::manual(),
-        record: recording::record::RecordTo::Nowhere,
-        progress: false,
-        bin_dir: None,
-        driver: Driver::Sim,
-        run_id: None,
-        live: None,
-        trace_cycles: true,
-        max_missed: ipc_types::contract::DEFAULT_MAX_MISSED,
-        findable: false,
-    };
-    // A run that ended early (a peer stalled past the hold cycles, say) is a
-    // measurement too: its cycles are kept and the abort is reported.
-    Ok(stack::run(&scenario, &opts)?)
-}
+use super::*;
 
 /// What the host took from a stack slice: steal on the pinned cores from before the
 /// run to after it (start-up included: the peers' pids are the stack's own), and the
 /// peers' time waiting for their cores as the supervisor's host watch read it.
-fn stack_host(run: &stack::StackRun, before: &[host::CoreTimes], after: &[host::CoreTimes]) -> HostTaken {
+pub(crate) fn stack_host(
+    run: &stack::StackRun,
+    before: &[host::CoreTimes],
+    after: &[host::CoreTimes],
+) -> HostTaken {
     let peers = run.outcome.timing.as_ref().and_then(|t| t.host.as_ref()).map(|h| h.peers.as_slice());
     HostTaken {
         cores: HostTaken::cores_between(before, after),
@@ -359,7 +23,7 @@ fn stack_host(run: &stack::StackRun, before: &[host::CoreTimes], after: &[host::
 }
 
 /// latency.json's `steal` of a series: per pinned core, ms and % of the core's time.
-fn steal_json(h: &HostTaken) -> Value {
+pub(crate) fn steal_json(h: &HostTaken) -> Value {
     let cores: Map<String, Value> = floors::CORES
         .iter()
         .zip(&h.cores)
@@ -373,7 +37,7 @@ fn steal_json(h: &HostTaken) -> Value {
 
 /// latency.json's `longest_gap`: the leader's longest stretch between two cycles, over
 /// every round's slice.
-fn gap_json(m: &Measured) -> Value {
+pub(crate) fn gap_json(m: &Measured) -> Value {
     m.cycles
         .iter()
         .filter_map(|(round, cs)| Some((*round, floors::longest_gap(cs)?)))
@@ -388,15 +52,15 @@ fn gap_json(m: &Measured) -> Value {
         })
 }
 
-fn percentiles(s: &Series) -> Value {
+pub(crate) fn percentiles(s: &Series) -> Value {
     let p = s.percentiles();
     json!({ "p50": p.p50, "p90": p.p90, "p99": p.p99, "p999": p.p999, "p9999": p.p9999, "max": p.max, "count": p.count })
 }
 
 /// `DIR/<series>-cycles.csv`: one row per measured cycle, rounds in order.
-const CSV_HEADER: &str = "round,cycle,due_ns,wake_lateness_us,rtt_us,compute_us,missed,overrun";
+pub(crate) const CSV_HEADER: &str = "round,cycle,due_ns,wake_lateness_us,rtt_us,compute_us,missed,overrun";
 
-fn write_cycles(file: &Path, m: &Measured) -> Result<u64> {
+pub(crate) fn write_cycles(file: &Path, m: &Measured) -> Result<u64> {
     let f = std::fs::File::create(file).with_context(|| format!("creating {}", file.display()))?;
     let mut w = std::io::BufWriter::new(f);
     let us = |v: Option<u64>| v.map_or(String::new(), |v| format!("{:.3}", v as f64 / 1e3));
@@ -423,7 +87,7 @@ fn write_cycles(file: &Path, m: &Measured) -> Result<u64> {
 }
 
 /// The cycle that woke latest, to find a stall in the CSV and in a trace.
-fn worst_wake(m: &Measured) -> Value {
+pub(crate) fn worst_wake(m: &Measured) -> Value {
     m.cycles
         .iter()
         .flat_map(|(round, cs)| cs.iter().map(move |c| (*round, c)))
@@ -434,7 +98,7 @@ fn worst_wake(m: &Measured) -> Value {
 }
 
 /// The panel of one series: time is measured time, the slices back to back.
-fn timeline(m: &Measured) -> report::figures::Timeline {
+pub(crate) fn timeline(m: &Measured) -> report::figures::Timeline {
     let (mut wake, mut rtt, mut compute, mut breaks) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut offset = 0.0;
     for (_, cycles) in &m.cycles {
@@ -459,13 +123,13 @@ fn timeline(m: &Measured) -> report::figures::Timeline {
 }
 
 /// A target of docs/architecture.md, "Performance targets": `ratio` at most `limit`.
-struct Target {
-    key: &'static str,
-    ratio: &'static str,
-    limit: f64,
+pub(crate) struct Target {
+    pub(crate) key: &'static str,
+    pub(crate) ratio: &'static str,
+    pub(crate) limit: f64,
 }
 
-const TARGETS: [Target; 7] = [
+pub(crate) const TARGETS: [Target; 7] = [
     Target {
         key: "rtt_p50_stack_hybrid_within_2.5x_of_iceoryx2_busy",
         ratio: "rtt_p50_stack_hybrid_over_iceoryx2_busy",
@@ -503,9 +167,9 @@ const TARGETS: [Target; 7] = [
     },
 ];
 /// The one target that compares counts, not a ratio.
-const MISSES_TARGET: &str = "deadline_misses_stack_hybrid_no_more_than_iceoryx2_event";
+pub(crate) const MISSES_TARGET: &str = "deadline_misses_stack_hybrid_no_more_than_iceoryx2_event";
 
-fn ratios_and_targets(all: &[Measured]) -> (Map<String, Value>, Map<String, Value>) {
+pub(crate) fn ratios_and_targets(all: &[Measured]) -> (Map<String, Value>, Map<String, Value>) {
     let find = |name: &str| all.iter().find(|m| m.name == name);
     let metric = |name: &str, metric: &str| find(name).and_then(|m| m.metric(metric));
     let ratio = |a: Option<&Series>, b: Option<&Series>, q: f64| match (a, b) {
@@ -545,7 +209,7 @@ fn ratios_and_targets(all: &[Measured]) -> (Map<String, Value>, Map<String, Valu
     (ratios, targets)
 }
 
-fn write_report(
+pub(crate) fn write_report(
     cli: &Cli,
     waits: &[WaitMode],
     all: &[Measured],
@@ -618,7 +282,7 @@ fn write_report(
     Ok(report)
 }
 
-fn print_table(report: &Value) {
+pub(crate) fn print_table(report: &Value) {
     println!(
         "{:<15} {:<14} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>8}",
         "series", "metric (us)", "p50", "p90", "p99", "p99.9", "p99.99", "max", "misses", "overruns"
@@ -719,7 +383,7 @@ fn print_table(report: &Value) {
     }
 }
 
-fn verdict(v: &Value) -> &'static str {
+pub(crate) fn verdict(v: &Value) -> &'static str {
     match v.as_bool() {
         Some(true) => "met",
         Some(false) => "MISSED",
