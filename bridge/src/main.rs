@@ -14,14 +14,19 @@
 use anyhow::{bail, Context, Result};
 use bridge::{carried, key, session, DEFAULT_ENDPOINT};
 use clap::Parser;
-use ipc_types::{service, ObstacleInput};
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use ipc_types::{service, ControllerStatus, JointState, ObstacleInput, RunCommand, RunSummary};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 use transport::clock::now_ns;
 use transport::validate::{as_bytes, from_bytes};
 use transport::{ports, RunDomain};
+use zenoh::handlers::RingChannelHandler;
 use zenoh::qos::CongestionControl;
+use zenoh::sample::Sample;
 use zenoh::Wait;
 
 /// The node's name: an obstacle-input node never holds a run (`transport::domain`).
@@ -60,6 +65,128 @@ struct Counts {
     commands: u64,
 }
 
+type Ipc = ipc::Service;
+
+/// The bridge's ports on the run's iceoryx2 services.
+struct RunSide {
+    states: Subscriber<Ipc, JointState, ()>,
+    statuses: Subscriber<Ipc, ControllerStatus, ()>,
+    commands: Subscriber<Ipc, RunCommand, ()>,
+    summaries: Subscriber<Ipc, RunSummary, ()>,
+    input_out: Publisher<Ipc, ObstacleInput, ()>,
+}
+
+impl RunSide {
+    fn open(node: &Node<Ipc>, domain: &RunDomain) -> Result<RunSide> {
+        Ok(RunSide {
+            // As deep as the supervisor's: a bridge starved of CPU for a few seconds (the
+            // plant and controller may hold both cores) still forwards every state.
+            states: ports::recorder(node, domain, service::JOINT_STATE)?,
+            statuses: ports::recorder(node, domain, service::CONTROLLER_STATUS)?,
+            commands: ports::subscriber(node, domain, service::COMMAND)?,
+            summaries: ports::subscriber(node, domain, service::SUMMARY)?,
+            input_out: ports::publisher(node, domain, service::OBSTACLE_INPUT)?,
+        })
+    }
+}
+
+/// The bridge's keys on Zenoh: the remote inputs in, the run's samples and summary out.
+struct RemoteSide {
+    inbound: zenoh::pubsub::Subscriber<RingChannelHandler<Sample>>,
+    state_out: zenoh::pubsub::Publisher<'static>,
+    status_out: zenoh::pubsub::Publisher<'static>,
+    command_out: zenoh::pubsub::Publisher<'static>,
+    summary_out: zenoh::pubsub::Publisher<'static>,
+}
+
+fn zerr(e: zenoh::Error) -> anyhow::Error {
+    anyhow::anyhow!("zenoh: {e}")
+}
+
+impl RemoteSide {
+    fn open(z: &zenoh::Session, run: &str) -> Result<RemoteSide> {
+        let inbound = z
+            .declare_subscriber(key(run, carried::IN[0]))
+            .with(zenoh::handlers::RingChannel::new(INBOUND_DEPTH))
+            .wait()
+            .map_err(zerr)?;
+        let per_cycle = |name: &str| {
+            z.declare_publisher(key(run, name))
+                .congestion_control(CongestionControl::Drop)
+                .wait()
+                .map_err(zerr)
+        };
+        Ok(RemoteSide {
+            inbound,
+            state_out: per_cycle(service::JOINT_STATE.name)?,
+            status_out: per_cycle(service::CONTROLLER_STATUS.name)?,
+            command_out: per_cycle(service::COMMAND.name)?,
+            summary_out: z
+                .declare_publisher(key(run, service::SUMMARY.name))
+                .congestion_control(CongestionControl::Block)
+                .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+                .wait()
+                .map_err(zerr)?,
+        })
+    }
+}
+
+/// Remote -> run: each input restamped on arrival. The content is the supervisor's to
+/// judge; its size is ours.
+fn carry_in(remote: &RemoteSide, run: &RunSide, n: &mut Counts) -> Result<()> {
+    while let Ok(Some(sample)) = remote.inbound.try_recv() {
+        let bytes = sample.payload().to_bytes();
+        if bytes.len() != core::mem::size_of::<ObstacleInput>() {
+            n.refused += 1;
+            if n.refused == 1 {
+                eprintln!(
+                    "bridge: refused a {}-byte message on {}: a ccs::v2::ObstacleInput has {} bytes",
+                    bytes.len(),
+                    sample.key_expr(),
+                    core::mem::size_of::<ObstacleInput>()
+                );
+            }
+            continue;
+        }
+        let mut input: ObstacleInput = from_bytes(&bytes);
+        input.stamp_ns = now_ns();
+        run.input_out.send_copy(input).map_err(|e| anyhow::anyhow!("publishing obstacle input: {e:?}"))?;
+        n.inputs += 1;
+    }
+    Ok(())
+}
+
+/// Run -> remote; whether the summary went out. A put that fails (no route yet) loses
+/// that message only. The summary is taken first and sent last: what the supervisor
+/// published before it (the stop command) is then in its queue already and goes out
+/// ahead of it, so a remote end that leaves on the summary has seen the whole run.
+fn carry_out(run: &RunSide, remote: &RemoteSide, n: &mut Counts) -> Result<bool> {
+    let mut summary = None;
+    while let Some(s) = run.summaries.receive().map_err(|e| anyhow::anyhow!("reading the summary: {e:?}"))? {
+        match s.text() {
+            Some(json) => summary = Some(json.to_string()),
+            None => eprintln!("bridge: a summary sample that is not UTF-8 of its length: not forwarded"),
+        }
+    }
+    while let Some(s) = run.states.receive().map_err(|e| anyhow::anyhow!("reading joint state: {e:?}"))? {
+        let _ = remote.state_out.put(as_bytes(&*s)).wait();
+        n.states += 1;
+    }
+    while let Some(s) =
+        run.statuses.receive().map_err(|e| anyhow::anyhow!("reading controller status: {e:?}"))?
+    {
+        let _ = remote.status_out.put(as_bytes(&*s)).wait();
+        n.statuses += 1;
+    }
+    while let Some(c) = run.commands.receive().map_err(|e| anyhow::anyhow!("reading commands: {e:?}"))? {
+        let _ = remote.command_out.put(as_bytes(&*c)).wait();
+        n.commands += 1;
+    }
+    let Some(json) = summary else { return Ok(false) };
+    remote.summary_out.put(json).wait().map_err(zerr)?;
+    Ok(true)
+}
+
 fn main() -> Result<()> {
     let args = Args::parse();
     let stop = Arc::new(AtomicBool::new(false));
@@ -69,43 +196,14 @@ fn main() -> Result<()> {
 
     let domain = RunDomain::join(&args.run)?;
     let node = domain.node(NODE)?;
-    // As deep as the supervisor's: a bridge starved of CPU for a few seconds (the plant
-    // and controller may hold both cores) still forwards every state.
-    let states = ports::recorder(&node, &domain, service::JOINT_STATE)?;
-    let statuses = ports::recorder(&node, &domain, service::CONTROLLER_STATUS)?;
-    let commands = ports::subscriber(&node, &domain, service::COMMAND)?;
-    let summaries = ports::subscriber(&node, &domain, service::SUMMARY)?;
-    let input_out = ports::publisher(&node, &domain, service::OBSTACLE_INPUT)?;
-
+    let run = RunSide::open(&node, &domain)?;
     let listen = if args.listen.is_empty() && args.connect.is_empty() {
         vec![DEFAULT_ENDPOINT.to_string()]
     } else {
         args.listen.clone()
     };
     let z = session(&listen, &args.connect)?;
-    let zerr = |e: zenoh::Error| anyhow::anyhow!("zenoh: {e}");
-    let inbound = z
-        .declare_subscriber(key(&args.run, carried::IN[0]))
-        .with(zenoh::handlers::RingChannel::new(INBOUND_DEPTH))
-        .wait()
-        .map_err(zerr)?;
-    let per_cycle = |name: &str| {
-        z.declare_publisher(key(&args.run, name))
-            .congestion_control(CongestionControl::Drop)
-            .wait()
-            .map_err(zerr)
-    };
-    let (state_out, status_out, command_out) = (
-        per_cycle(service::JOINT_STATE.name)?,
-        per_cycle(service::CONTROLLER_STATUS.name)?,
-        per_cycle(service::COMMAND.name)?,
-    );
-    let summary_out = z
-        .declare_publisher(key(&args.run, service::SUMMARY.name))
-        .congestion_control(CongestionControl::Block)
-        .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
-        .wait()
-        .map_err(zerr)?;
+    let remote = RemoteSide::open(&z, &args.run)?;
     eprintln!(
         "bridge: run {} on zenoh (listening on {}; connecting to {}): in {}, out {}",
         args.run,
@@ -132,55 +230,8 @@ fn main() -> Result<()> {
             supervisor_gone = (supervisor_seen || n.states > 0) && !up;
             supervisor_seen |= up;
         }
-        // Remote -> run. The content is the supervisor's to judge; its size is ours.
-        while let Ok(Some(sample)) = inbound.try_recv() {
-            let bytes = sample.payload().to_bytes();
-            if bytes.len() != core::mem::size_of::<ObstacleInput>() {
-                n.refused += 1;
-                if n.refused == 1 {
-                    eprintln!(
-                        "bridge: refused a {}-byte message on {}: a ccs::v2::ObstacleInput has {} bytes",
-                        bytes.len(),
-                        sample.key_expr(),
-                        core::mem::size_of::<ObstacleInput>()
-                    );
-                }
-                continue;
-            }
-            let mut input: ObstacleInput = from_bytes(&bytes);
-            input.stamp_ns = now_ns();
-            input_out.send_copy(input).map_err(|e| anyhow::anyhow!("publishing obstacle input: {e:?}"))?;
-            n.inputs += 1;
-        }
-        // Run -> remote. A put that fails (no route yet) loses that message only. The
-        // summary is taken first and sent last: what the supervisor published before it
-        // (the stop command) is then in its queue already and goes out ahead of it, so a
-        // remote end that leaves on the summary has seen the whole run.
-        let mut summary = None;
-        while let Some(s) = summaries.receive().map_err(|e| anyhow::anyhow!("reading the summary: {e:?}"))? {
-            match s.text() {
-                Some(json) => summary = Some(json.to_string()),
-                None => eprintln!("bridge: a summary sample that is not UTF-8 of its length: not forwarded"),
-            }
-        }
-        while let Some(s) = states.receive().map_err(|e| anyhow::anyhow!("reading joint state: {e:?}"))? {
-            let _ = state_out.put(as_bytes(&*s)).wait();
-            n.states += 1;
-        }
-        while let Some(s) =
-            statuses.receive().map_err(|e| anyhow::anyhow!("reading controller status: {e:?}"))?
-        {
-            let _ = status_out.put(as_bytes(&*s)).wait();
-            n.statuses += 1;
-        }
-        while let Some(c) = commands.receive().map_err(|e| anyhow::anyhow!("reading commands: {e:?}"))? {
-            let _ = command_out.put(as_bytes(&*c)).wait();
-            n.commands += 1;
-        }
-        if let Some(json) = summary {
-            summary_out.put(json).wait().map_err(zerr)?;
-            summary_sent = true;
-        }
+        carry_in(&remote, &run, &mut n)?;
+        summary_sent |= carry_out(&run, &remote, &mut n)?;
         std::thread::sleep(POLL);
     }
     if summary_sent {
@@ -195,7 +246,7 @@ fn main() -> Result<()> {
         n.commands,
         if summary_sent { ", and the summary" } else { "" }
     );
-    drop((states, statuses, commands, summaries, input_out));
+    drop(run);
     drop(node);
     domain.remove_leftovers();
     if !summary_sent && !stop.load(Ordering::Relaxed) {
