@@ -109,47 +109,14 @@ fn main() -> Result<ExitCode> {
         }
         return Ok(ExitCode::SUCCESS);
     }
-    let only_fault = match &cli.fault {
-        Some(n) => Some(
-            FAULTS
-                .into_iter()
-                .find(|f| f.name() == n)
-                .with_context(|| format!("no fault `{n}` (see --list-faults)"))?,
-        ),
-        None => None,
-    };
-    let only_mode = match cli.mode.as_deref() {
-        None => None,
-        Some("realtime") => Some(Mode::Realtime),
-        Some("lockstep") => Some(Mode::Lockstep),
-        Some(m) => bail!("--mode {m}: realtime or lockstep"),
-    };
-    let bin =
-        std::env::current_exe()?.parent().context("no directory of the soak's executable")?.to_path_buf();
-    for peer in ["supervisor", "plant", "controller"] {
-        if !bin.join(peer).exists() {
-            bail!("{peer} is not built in {}: run `cargo build --release` first", bin.display());
-        }
-    }
+    let (only_fault, only_mode) = chosen(&cli)?;
     let seed = cli.seed.unwrap_or_else(|| {
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(1, |d| d.as_nanos() as u64)
     });
     println!("soak: seed {seed} (rerun with --seed {seed}), {} min", cli.minutes);
     let mut rng = Rng(seed);
-
     let tmp = tempfile::tempdir().context("creating a temporary directory")?;
-    let wrap = tmp.path().join("wrap-soak.toml");
-    std::fs::write(&wrap, shortened("wrap", WRAP_S)?).context("writing the wrap scenario")?;
-    let rectangle = tmp.path().join("rectangle-soak.toml");
-    std::fs::write(&rectangle, shortened("rectangle", RECTANGLE_S)?)
-        .context("writing the rectangle scenario")?;
-    let cases_dir = cli.out.join("cases");
-    // Old cases of an earlier soak would be mistaken for this one's.
-    if cases_dir.exists() {
-        std::fs::remove_dir_all(&cases_dir).with_context(|| format!("removing {}", cases_dir.display()))?;
-    }
-    std::fs::create_dir_all(&cases_dir).with_context(|| format!("creating {}", cases_dir.display()))?;
-    let setup = Setup { supervisor: bin.join("supervisor"), wrap, rectangle, cases_dir };
+    let setup = prepare(&cli, tmp.path())?;
 
     let budget = Duration::from_secs_f64(cli.minutes.max(0.0) * 60.0);
     let began = Instant::now();
@@ -171,23 +138,7 @@ fn main() -> Result<ExitCode> {
         cases.push(case);
     }
     if !pending.is_empty() {
-        // One more start, only to clean the dead runs, then the check.
-        let dir = setup.cases_dir.join("cleanup");
-        let log = setup.cases_dir.join("cleanup.txt");
-        let cleanup = tmp.path().join("wrap-cleanup.toml");
-        std::fs::write(&cleanup, shortened("wrap", 0.2)?).context("writing the clean-up scenario")?;
-        let r = run_bounded(
-            Command::new(&setup.supervisor)
-                .arg("start")
-                .arg(&cleanup)
-                .args(["--mode", "lockstep", "--out"])
-                .arg(&dir),
-            Duration::from_secs(60),
-            &log,
-        );
-        let said = std::fs::read_to_string(&log).unwrap_or_default();
-        let note = format!("after a clean-up start ({})", r.map_or_else(|e| format!("{e:#}"), describe));
-        check_pending(&mut cases, &mut pending, &note, &said);
+        clean_up(&setup, tmp.path(), &mut cases, &mut pending)?;
     }
     for case in &cases {
         if case.passed() {
@@ -195,13 +146,84 @@ fn main() -> Result<ExitCode> {
             let _ = std::fs::remove_dir_all(&case.dir);
         }
     }
-
     let table = table(&cases);
     print_table(&table, &cases);
+    write_report(&cli, seed, began.elapsed(), &cases, table)?;
+    let failed = cases.iter().any(|c| !c.passed());
+    Ok(if failed || cases.is_empty() { ExitCode::FAILURE } else { ExitCode::SUCCESS })
+}
+
+/// The fault and the mode the user asked for only, if any.
+fn chosen(cli: &Cli) -> Result<(Option<Fault>, Option<Mode>)> {
+    let only_fault = match &cli.fault {
+        Some(n) => Some(
+            FAULTS
+                .into_iter()
+                .find(|f| f.name() == n)
+                .with_context(|| format!("no fault `{n}` (see --list-faults)"))?,
+        ),
+        None => None,
+    };
+    let only_mode = match cli.mode.as_deref() {
+        None => None,
+        Some("realtime") => Some(Mode::Realtime),
+        Some("lockstep") => Some(Mode::Lockstep),
+        Some(m) => bail!("--mode {m}: realtime or lockstep"),
+    };
+    Ok((only_fault, only_mode))
+}
+
+/// The binaries beside the soak's own, the shortened scenarios in `tmp`, and an empty
+/// directory for the cases.
+fn prepare(cli: &Cli, tmp: &Path) -> Result<Setup> {
+    let bin =
+        std::env::current_exe()?.parent().context("no directory of the soak's executable")?.to_path_buf();
+    for peer in ["supervisor", "plant", "controller"] {
+        if !bin.join(peer).exists() {
+            bail!("{peer} is not built in {}: run `cargo build --release` first", bin.display());
+        }
+    }
+    let wrap = tmp.join("wrap-soak.toml");
+    std::fs::write(&wrap, shortened("wrap", WRAP_S)?).context("writing the wrap scenario")?;
+    let rectangle = tmp.join("rectangle-soak.toml");
+    std::fs::write(&rectangle, shortened("rectangle", RECTANGLE_S)?)
+        .context("writing the rectangle scenario")?;
+    let cases_dir = cli.out.join("cases");
+    // Old cases of an earlier soak would be mistaken for this one's.
+    if cases_dir.exists() {
+        std::fs::remove_dir_all(&cases_dir).with_context(|| format!("removing {}", cases_dir.display()))?;
+    }
+    std::fs::create_dir_all(&cases_dir).with_context(|| format!("creating {}", cases_dir.display()))?;
+    Ok(Setup { supervisor: bin.join("supervisor"), wrap, rectangle, cases_dir })
+}
+
+/// One more start, only to clean the dead runs of killed supervisors, then their check.
+fn clean_up(setup: &Setup, tmp: &Path, cases: &mut [Case], pending: &mut Vec<usize>) -> Result<()> {
+    let dir = setup.cases_dir.join("cleanup");
+    let log = setup.cases_dir.join("cleanup.txt");
+    let cleanup = tmp.join("wrap-cleanup.toml");
+    std::fs::write(&cleanup, shortened("wrap", 0.2)?).context("writing the clean-up scenario")?;
+    let r = run_bounded(
+        Command::new(&setup.supervisor)
+            .arg("start")
+            .arg(&cleanup)
+            .args(["--mode", "lockstep", "--out"])
+            .arg(&dir),
+        Duration::from_secs(60),
+        &log,
+    );
+    let said = std::fs::read_to_string(&log).unwrap_or_default();
+    let note = format!("after a clean-up start ({})", r.map_or_else(|e| format!("{e:#}"), describe));
+    check_pending(cases, pending, &note, &said);
+    Ok(())
+}
+
+/// `soak.json`: the seed, the budget, every case, the table, the failures.
+fn write_report(cli: &Cli, seed: u64, wall: Duration, cases: &[Case], table: Vec<Value>) -> Result<()> {
     let report = json!({
         "seed": seed,
         "minutes": cli.minutes,
-        "wall_s": began.elapsed().as_secs_f64(),
+        "wall_s": wall.as_secs_f64(),
         "cases": cases.iter().map(Case::to_json).collect::<Vec<_>>(),
         "table": table,
         "failed": cases.iter().filter(|c| !c.passed()).count(),
@@ -210,8 +232,7 @@ fn main() -> Result<ExitCode> {
     std::fs::write(&path, serde_json::to_string_pretty(&report)?)
         .with_context(|| format!("writing {}", path.display()))?;
     println!("soak: wrote {}", path.display());
-    let failed = cases.iter().any(|c| !c.passed());
-    Ok(if failed || cases.is_empty() { ExitCode::FAILURE } else { ExitCode::SUCCESS })
+    Ok(())
 }
 
 /// The shared memory of killed supervisors' runs, once another start has run.
