@@ -79,88 +79,98 @@ fn main() -> Result<()> {
     let mut waits = cli.waits.clone();
     waits.dedup();
     let mut got = Collected::default();
-    let me = std::env::current_exe()?;
     // Round-robin: each series measured in `rounds` slices, so that the machine's
     // stalls fall on all of them alike and the ratios compare like with like.
     let rounds = cli.rounds.clamp(1, cli.cycles.max(1));
     for round in 0..rounds {
         let cycles = cli.cycles / rounds + u64::from(round < cli.cycles % rounds);
-        let first = round == 0;
         eprintln!("latency: round {} of {rounds}, {cycles} cycles per series", round + 1);
-
         for &wait in &waits {
-            let name = format!("stack_{}", wait.as_str());
-            let before = host::core_times().unwrap_or_default();
-            let run = stack_run(&cli.out, cycles, wait)?;
-            let after = host::core_times().unwrap_or_default();
-            let taken = stack_host(&run, &before, &after);
-            if first {
-                got.granted
-                    .extend(run.notes.iter().filter(|n| n.contains("(pid")).map(|n| format!("{name} {n}")));
-            }
-            if run.latency.trace.dropped > 0 {
-                eprintln!("latency: {name}: {} cycles beyond the trace's room", run.latency.trace.dropped);
-            }
-            let s = got.series(&name, "deadline_misses");
-            s.wait = Some(wait);
-            if let Some((reason, at_s)) = &run.outcome.abort {
-                eprintln!("latency: {name}: round {round}: the run ended early at {at_s:.3} s: {reason}");
-                s.aborted.push(json!({ "round": round, "at_s": at_s, "reason": reason.to_string() }));
-            }
-            s.misses += run.outcome.deadline_misses;
-            *s.overruns.get_or_insert(0) += run.outcome.overruns;
-            s.add("rtt", run.latency.rtt);
-            s.add("compute", run.latency.compute);
-            s.add("wake_lateness", run.latency.wake_lateness);
-            s.add_cpu(&run.cpu);
-            s.host.merge(&taken);
-            s.cycles.push((round, run.latency.trace.cycles));
+            stack_round(&cli, &mut got, round, cycles, wait)?;
         }
-
-        for (name, kind, waiting) in
-            [("iceoryx2_event", "event", Waiting::Event), ("iceoryx2_busy", "busy", Waiting::Busy)]
-        {
-            let domain = RunDomain::new_unique();
-            let floor = {
-                let mut child = spawn_follower(&me, &["--follower", kind, "--run", domain.run_id()])?;
-                let pid = child.id();
-                let (floor, leader) =
-                    as_leader(|| floors::iceoryx2_leader(&domain, cycles, waiting, Some(pid)));
-                if first {
-                    got.granted.push(format!("{name} leader: {}", rt::describe(&LEADER, leader)));
-                }
-                let _ = child.wait();
-                floor??
-            };
-            domain.remove_leftovers();
-            got.floor(name, round, floor);
-        }
-
-        let (floor, leader) = as_leader(|| floors::empty_loop(cycles));
-        if first {
-            got.granted.push(format!("empty_loop: {}", rt::describe(&LEADER, leader)));
-        }
-        got.floor("empty_loop", round, floor?);
-
-        let path = std::env::temp_dir().join(format!("ccs-latency-{}.sock", std::process::id()));
-        let _ = std::fs::remove_file(&path);
-        let listener = std::os::unix::net::UnixListener::bind(&path)?;
-        let socket = path.to_str().context("the socket's path is not UTF-8")?;
-        let mut child = spawn_follower(&me, &["--follower", "uds", "--socket", socket])?;
-        let pid = child.id();
-        let (floor, leader) = as_leader(|| floors::uds_leader(listener, cycles, Some(pid)));
-        if first {
-            got.granted.push(format!("uds leader: {}", rt::describe(&LEADER, leader)));
-        }
-        let _ = child.wait();
-        let _ = std::fs::remove_file(&path);
-        got.floor("uds", round, floor??);
+        floor_round(&mut got, round, cycles)?;
     }
 
     let conditions = Conditions::of_this_machine(std::mem::take(&mut got.granted));
     let report = write_report(&cli, &waits, &got.all, &conditions, rounds)?;
     print_table(&report);
     eprintln!("latency: wrote {}", cli.out.join("latency.json").display());
+    Ok(())
+}
+
+/// One round's slice of the stack's series with wait strategy `wait`: `cycles` cycles.
+fn stack_round(cli: &Cli, got: &mut Collected, round: u64, cycles: u64, wait: WaitMode) -> Result<()> {
+    let first = round == 0;
+    let name = format!("stack_{}", wait.as_str());
+    let before = host::core_times().unwrap_or_default();
+    let run = stack_run(&cli.out, cycles, wait)?;
+    let after = host::core_times().unwrap_or_default();
+    let taken = stack_host(&run, &before, &after);
+    if first {
+        got.granted.extend(run.notes.iter().filter(|n| n.contains("(pid")).map(|n| format!("{name} {n}")));
+    }
+    if run.latency.trace.dropped > 0 {
+        eprintln!("latency: {name}: {} cycles beyond the trace's room", run.latency.trace.dropped);
+    }
+    let s = got.series(&name, "deadline_misses");
+    s.wait = Some(wait);
+    if let Some((reason, at_s)) = &run.outcome.abort {
+        eprintln!("latency: {name}: round {round}: the run ended early at {at_s:.3} s: {reason}");
+        s.aborted.push(json!({ "round": round, "at_s": at_s, "reason": reason.to_string() }));
+    }
+    s.misses += run.outcome.deadline_misses;
+    *s.overruns.get_or_insert(0) += run.outcome.overruns;
+    s.add("rtt", run.latency.rtt);
+    s.add("compute", run.latency.compute);
+    s.add("wake_lateness", run.latency.wake_lateness);
+    s.add_cpu(&run.cpu);
+    s.host.merge(&taken);
+    s.cycles.push((round, run.latency.trace.cycles));
+    Ok(())
+}
+
+/// One round's slice of every floor: the iceoryx2 event and busy ping-pongs, the empty
+/// loop, the Unix socket ping-pong.
+fn floor_round(got: &mut Collected, round: u64, cycles: u64) -> Result<()> {
+    let first = round == 0;
+    let me = std::env::current_exe()?;
+    for (name, kind, waiting) in
+        [("iceoryx2_event", "event", Waiting::Event), ("iceoryx2_busy", "busy", Waiting::Busy)]
+    {
+        let domain = RunDomain::new_unique();
+        let floor = {
+            let mut child = spawn_follower(&me, &["--follower", kind, "--run", domain.run_id()])?;
+            let pid = child.id();
+            let (floor, leader) = as_leader(|| floors::iceoryx2_leader(&domain, cycles, waiting, Some(pid)));
+            if first {
+                got.granted.push(format!("{name} leader: {}", rt::describe(&LEADER, leader)));
+            }
+            let _ = child.wait();
+            floor??
+        };
+        domain.remove_leftovers();
+        got.floor(name, round, floor);
+    }
+
+    let (floor, leader) = as_leader(|| floors::empty_loop(cycles));
+    if first {
+        got.granted.push(format!("empty_loop: {}", rt::describe(&LEADER, leader)));
+    }
+    got.floor("empty_loop", round, floor?);
+
+    let path = std::env::temp_dir().join(format!("ccs-latency-{}.sock", std::process::id()));
+    let _ = std::fs::remove_file(&path);
+    let listener = std::os::unix::net::UnixListener::bind(&path)?;
+    let socket = path.to_str().context("the socket's path is not UTF-8")?;
+    let mut child = spawn_follower(&me, &["--follower", "uds", "--socket", socket])?;
+    let pid = child.id();
+    let (floor, leader) = as_leader(|| floors::uds_leader(listener, cycles, Some(pid)));
+    if first {
+        got.granted.push(format!("uds leader: {}", rt::describe(&LEADER, leader)));
+    }
+    let _ = child.wait();
+    let _ = std::fs::remove_file(&path);
+    got.floor("uds", round, floor??);
     Ok(())
 }
 
