@@ -312,46 +312,8 @@ pub(crate) fn print_table(report: &Value) {
             );
         }
     }
-    println!("cpu (% of one core, over the cycling):");
-    for &(name, metrics) in &series {
-        if let Value::Object(cpu) = &metrics["cpu_percent"] {
-            let parts: Vec<String> = cpu
-                .iter()
-                .map(|(who, p)| format!("{who} {}", p.as_f64().map_or("-".into(), |p| format!("{p:.1}%"))))
-                .collect();
-            println!("  {name:<15} {}", parts.join(", "));
-        }
-    }
-    println!("host (steal per pinned core; the leader's longest gap between cycles; waiting for a CPU):");
-    for &(name, metrics) in &series {
-        let steal: Vec<String> = metrics["steal"]
-            .as_object()
-            .into_iter()
-            .flatten()
-            .map(|(core, v)| {
-                let pct = v["percent"].as_f64().map_or("-".into(), |p| format!("{p:.1}%"));
-                format!("{core} {pct}")
-            })
-            .collect();
-        let g = &metrics["longest_gap"];
-        let gap = match (g["ms"].as_f64(), g["beyond_period_ms"].as_f64()) {
-            (Some(ms), Some(beyond)) => {
-                format!(
-                    "gap {ms:.1} ms ({beyond:.1} beyond the period, round {}, cycle {})",
-                    g["round"], g["cycle"]
-                )
-            }
-            _ => "gap -".into(),
-        };
-        let waited: Vec<String> = metrics["run_delay_ms"]
-            .as_object()
-            .into_iter()
-            .flatten()
-            .map(|(who, ms)| format!("{who} {}", ms.as_f64().map_or("-".into(), |ms| format!("{ms:.1} ms"))))
-            .collect();
-        let waited = if waited.is_empty() { "-".to_string() } else { waited.join(", ") };
-        println!("  {name:<15} steal {}; {gap}; waiting {waited}", steal.join(", "));
-    }
+    print_cpu(&series);
+    print_host(&series);
     println!("worst wake lateness (round, cycle):");
     for &(name, metrics) in &series {
         let w = &metrics["worst_wake_lateness"];
@@ -380,6 +342,55 @@ pub(crate) fn print_table(report: &Value) {
         for line in g {
             println!("  {}", line.as_str().unwrap_or_default());
         }
+    }
+}
+
+/// Each series' CPU share, per process.
+fn print_cpu(series: &[(&str, &Value)]) {
+    println!("cpu (% of one core, over the cycling):");
+    for &(name, metrics) in series {
+        if let Value::Object(cpu) = &metrics["cpu_percent"] {
+            let parts: Vec<String> = cpu
+                .iter()
+                .map(|(who, p)| format!("{who} {}", p.as_f64().map_or("-".into(), |p| format!("{p:.1}%"))))
+                .collect();
+            println!("  {name:<15} {}", parts.join(", "));
+        }
+    }
+}
+
+/// Each series' steal per pinned core, the leader's longest gap and the time waiting
+/// for a CPU.
+fn print_host(series: &[(&str, &Value)]) {
+    println!("host (steal per pinned core; the leader's longest gap between cycles; waiting for a CPU):");
+    for &(name, metrics) in series {
+        let steal: Vec<String> = metrics["steal"]
+            .as_object()
+            .into_iter()
+            .flatten()
+            .map(|(core, v)| {
+                let pct = v["percent"].as_f64().map_or("-".into(), |p| format!("{p:.1}%"));
+                format!("{core} {pct}")
+            })
+            .collect();
+        let g = &metrics["longest_gap"];
+        let gap = match (g["ms"].as_f64(), g["beyond_period_ms"].as_f64()) {
+            (Some(ms), Some(beyond)) => {
+                format!(
+                    "gap {ms:.1} ms ({beyond:.1} beyond the period, round {}, cycle {})",
+                    g["round"], g["cycle"]
+                )
+            }
+            _ => "gap -".into(),
+        };
+        let waited: Vec<String> = metrics["run_delay_ms"]
+            .as_object()
+            .into_iter()
+            .flatten()
+            .map(|(who, ms)| format!("{who} {}", ms.as_f64().map_or("-".into(), |ms| format!("{ms:.1} ms"))))
+            .collect();
+        let waited = if waited.is_empty() { "-".to_string() } else { waited.join(", ") };
+        println!("  {name:<15} steal {}; {gap}; waiting {waited}", steal.join(", "));
     }
 }
 
