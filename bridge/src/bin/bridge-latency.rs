@@ -152,9 +152,19 @@ fn main() -> Result<()> {
     Ok(())
 }
 
-/// One run, measured for up to `seconds` or until it ends: adds to `measured` and
-/// returns the seconds measured.
-fn measure(args: &Args, seconds: f64, tmp: &std::path::Path, measured: &mut [Measured; 2]) -> Result<f64> {
+/// A run on the stack with its bridge, started for a measurement: the run's first row is
+/// on disk.
+struct Started {
+    run: String,
+    endpoint: String,
+    out_dir: PathBuf,
+    _bridge: Killed,
+    supervisor: Killed,
+}
+
+/// Starts the shipped `outside-obstacles`, as long as a measurement of `seconds` needs,
+/// with a bridge listening on a free port; returns once the run's first row is written.
+fn start_run(seconds: f64, tmp: &std::path::Path) -> Result<Started> {
     // The shipped scenario, as long as the measurement needs.
     let (text, _) = arm_model::scenario::Scenario::resolve_source("outside-obstacles")?;
     let duration = seconds + 4.0;
@@ -164,13 +174,13 @@ fn measure(args: &Args, seconds: f64, tmp: &std::path::Path, measured: &mut [Mea
     let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let out_dir = tmp.join(format!("run-{run}"));
-    let _bridge = Killed(
+    let bridge = Killed(
         Command::new(beside("bridge")?)
             .args(["--run", &run, "--listen", &endpoint])
             .stdin(Stdio::null())
             .spawn()?,
     );
-    let mut supervisor = Killed(
+    let supervisor = Killed(
         Command::new(beside("supervisor")?)
             .args(["start", scenario.to_str().context("a UTF-8 temp path")?, "--run", &run, "--out"])
             .arg(&out_dir)
@@ -185,6 +195,37 @@ fn measure(args: &Args, seconds: f64, tmp: &std::path::Path, measured: &mut [Mea
         std::thread::sleep(Duration::from_millis(10));
     }
 
+    Ok(Started { run, endpoint, out_dir, _bridge: bridge, supervisor })
+}
+
+/// Adds what `paths` saw to `measured`: each marker's time to its first set and to the
+/// cycle of that set (`due`: each state's due time by seq); a marker sent so late
+/// before `end` that no set could show it is left out.
+fn tally(paths: &[MarkerPath; 2], due: &HashMap<u64, u64>, end: Instant, measured: &mut [Measured; 2]) {
+    // A marker sent in the last moments of a run that ended early had no set to be seen in.
+    let cut =
+        now_ns().saturating_sub(Instant::now().saturating_duration_since(end).as_nanos() as u64 + 50_000_000);
+    for (p, m) in paths.iter().zip(measured.iter_mut()) {
+        for (&sent, seen) in p.sent.iter().zip(&p.seen) {
+            match seen {
+                Some((at, seq)) => {
+                    m.to_set.push(at.saturating_sub(sent));
+                    if let Some(d) = due.get(seq) {
+                        m.to_cycle.push(d.saturating_sub(sent));
+                    }
+                }
+                None if sent >= cut => continue,
+                None => {}
+            }
+            m.sent += 1;
+        }
+    }
+}
+
+/// One run, measured for up to `seconds` or until it ends: adds to `measured` and
+/// returns the seconds measured.
+fn measure(args: &Args, seconds: f64, tmp: &std::path::Path, measured: &mut [Measured; 2]) -> Result<f64> {
+    let Started { run, endpoint, out_dir, _bridge, mut supervisor } = start_run(seconds, tmp)?;
     let z = session(&[], &[endpoint])?;
     if !wait_for_peer(&z, CONNECT_TIMEOUT) {
         bail!("the bridge did not answer");
@@ -255,24 +296,7 @@ fn measure(args: &Args, seconds: f64, tmp: &std::path::Path, measured: &mut [Mea
         std::thread::sleep(Duration::from_millis(100));
     }
     let _ = std::fs::remove_dir_all(&out_dir);
-    // A marker sent in the last moments of a run that ended early had no set to be seen in.
-    let cut =
-        now_ns().saturating_sub(Instant::now().saturating_duration_since(end).as_nanos() as u64 + 50_000_000);
-    for (p, m) in paths.iter().zip(measured.iter_mut()) {
-        for (&sent, seen) in p.sent.iter().zip(&p.seen) {
-            match seen {
-                Some((at, seq)) => {
-                    m.to_set.push(at.saturating_sub(sent));
-                    if let Some(d) = due.get(seq) {
-                        m.to_cycle.push(d.saturating_sub(sent));
-                    }
-                }
-                None if sent >= cut => continue,
-                None => {}
-            }
-            m.sent += 1;
-        }
-    }
+    tally(&paths, &due, end, measured);
     Ok((end - start).as_secs_f64())
 }
 
