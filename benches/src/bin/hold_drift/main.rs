@@ -287,6 +287,43 @@ where
         Seen { points, error: (pose.tip() - self.desired.sample(t).p).norm(), clearance }
     }
 
+    /// Each row's worst over holds from every start cycle before `starts`: the link
+    /// drift, the clearance lost and the least clearance held, each with its start.
+    fn worst_of_every_start(
+        &self,
+        rec: &Record<N>,
+        controlled: &[Seen<D>],
+        starts: usize,
+        longest: u32,
+        pairs: &mut Pairs<N, D>,
+        rows: &mut [HoldRow],
+    ) -> Result<()> {
+        for k in 0..starts {
+            // Worst so far within this hold, shown to each row as its length is reached.
+            let mut running = Worst::NONE;
+            self.hold(rec, k, longest, pairs, |n, held| {
+                let c = &controlled[k + 1 + n as usize];
+                running.link_drift_mm = running.link_drift_mm.max(1e3 * held.drift(c));
+                running.clearance_lost_mm = running.clearance_lost_mm.max(1e3 * clearance_lost(c, held));
+                running.least_held_clearance_mm = running.least_held_clearance_mm.min(1e3 * held.clearance);
+                for row in rows.iter_mut().filter(|r| r.held_cycles == n) {
+                    let w = &mut row.worst;
+                    if running.link_drift_mm > w.link_drift_mm {
+                        (w.link_drift_mm, w.link_drift_cycle) = (running.link_drift_mm, k);
+                    }
+                    if running.clearance_lost_mm > w.clearance_lost_mm {
+                        (w.clearance_lost_mm, w.clearance_lost_cycle) = (running.clearance_lost_mm, k);
+                    }
+                    if running.least_held_clearance_mm < w.least_held_clearance_mm {
+                        (w.least_held_clearance_mm, w.least_held_clearance_cycle) =
+                            (running.least_held_clearance_mm, k);
+                    }
+                }
+            })?;
+        }
+        Ok(())
+    }
+
     /// From cycle `k`'s state, the driver gets that cycle's torque and then `held`
     /// missing ones; `each(n, seen)` is shown the held arm after n of them (at cycle
     /// k + 1 + n), n = 0 being the controlled arm's own step.
@@ -359,29 +396,7 @@ where
             row.clearance_held_mm = 1e3 * held.clearance;
         }
     })?;
-    for k in 0..starts {
-        // Worst so far within this hold, shown to each row as its length is reached.
-        let mut running = Worst::NONE;
-        arm.hold(&rec, k, longest, &mut pairs, |n, held| {
-            let c = &controlled[k + 1 + n as usize];
-            running.link_drift_mm = running.link_drift_mm.max(1e3 * held.drift(c));
-            running.clearance_lost_mm = running.clearance_lost_mm.max(1e3 * clearance_lost(c, held));
-            running.least_held_clearance_mm = running.least_held_clearance_mm.min(1e3 * held.clearance);
-            for row in rows.iter_mut().filter(|r| r.held_cycles == n) {
-                let w = &mut row.worst;
-                if running.link_drift_mm > w.link_drift_mm {
-                    (w.link_drift_mm, w.link_drift_cycle) = (running.link_drift_mm, k);
-                }
-                if running.clearance_lost_mm > w.clearance_lost_mm {
-                    (w.clearance_lost_mm, w.clearance_lost_cycle) = (running.clearance_lost_mm, k);
-                }
-                if running.least_held_clearance_mm < w.least_held_clearance_mm {
-                    (w.least_held_clearance_mm, w.least_held_clearance_cycle) =
-                        (running.least_held_clearance_mm, k);
-                }
-            }
-        })?;
-    }
+    arm.worst_of_every_start(&rec, &controlled, starts, longest, &mut pairs, &mut rows)?;
 
     let mut obstacles = ObstacleList::<D>::new();
     (arm.obstacles_at)(0.0, &mut obstacles);
