@@ -143,6 +143,30 @@ impl ProcessArgs {
     }
 }
 
+/// The whole of a stack process's `main` around its `run`: iceoryx2's own messages
+/// quiet (errors only, unless IOX2_LOG_LEVEL asks for more), an error said on stderr as
+/// `name: ...` with exit status 1, and then, as the last one out of a run may be this
+/// process (an external driver may outlive its supervisor), what iceoryx2 leaves of the
+/// run's domain removed.
+pub fn process_main<E: std::fmt::Display>(
+    name: &str,
+    args: ProcessArgs,
+    run: impl FnOnce(&ProcessArgs) -> Result<(), E>,
+) -> std::process::ExitCode {
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    let result = run(&args);
+    if let Ok(domain) = crate::RunDomain::join(&args.run) {
+        domain.remove_leftovers();
+    }
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{name}: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -117,19 +117,26 @@ fn ipc<E: core::fmt::Debug>(what: &str) -> impl Fn(E) -> StackError + '_ {
     move |e| StackError::Ipc(format!("{what}: {e:?}"))
 }
 
+/// The [`Plan`] of a scenario of either kind: the fields it takes are named alike.
+macro_rules! plan_of {
+    ($s:expr) => {
+        Plan {
+            name: &$s.name,
+            period_s: $s.period_s,
+            duration_s: $s.duration_s,
+            planned_cycles: $s.cycles(),
+            redundancy: $s.redundancy(),
+            input_ids: $s.obstacle_input.as_ref().map(|i| i.ids.clone()),
+        }
+    };
+}
+
 pub fn run(scenario: &Scenario, opts: &StackOptions) -> Result<StackRun, StackError> {
     let outsiders = scenario.obstacle_input.is_some();
     with_domain(opts, outsiders, |domain| {
         with_links!(scenario.links(), N => {
             let recorder = || Ok(Recorder::<N>::new(scenario, &opts.record, opts.live.clone())?);
-            let plan = Plan {
-                name: &scenario.name,
-                period_s: scenario.period_s,
-                duration_s: scenario.duration_s,
-                planned_cycles: scenario.cycles(),
-                redundancy: scenario.redundancy(),
-                input_ids: scenario.obstacle_input.as_ref().map(|i| i.ids.clone()),
-            };
+            let plan = plan_of!(scenario);
             let supervision = |facts, now| Ok(Supervision::<N>::new(scenario, facts, now));
             run_n(&plan, supervision, recorder, opts, domain).map(|run| run.map(Recorder::finish))
         })
@@ -151,14 +158,7 @@ pub fn run_spatial(scenario: &SpatialScenario, opts: &StackOptions) -> Result<St
                     },
                 )
             };
-            let plan = Plan {
-                name: &scenario.name,
-                period_s: scenario.period_s,
-                duration_s: scenario.duration_s,
-                planned_cycles: scenario.cycles(),
-                redundancy: scenario.redundancy(),
-                input_ids: scenario.obstacle_input.as_ref().map(|i| i.ids.clone()),
-            };
+            let plan = plan_of!(scenario);
             let supervision = |facts, now| {
                 Supervision::<N, 3, SpatialArm<N>>::spatial(scenario, facts, now)
                     .ok_or(StackError::Links(scenario.joints()))

@@ -35,6 +35,33 @@ pub(super) type InProcessRun = Result<(Outcome, Recorded), crate::in_process::Ru
 /// The files of a run's copy of its scenario, by their names in the run's directory.
 pub(super) type CopyFiles = Vec<(&'static str, String)>;
 
+/// What both kinds of scenario answer alike, their fields being named alike; `$joints`
+/// is how each counts its arm's joints.
+macro_rules! alike {
+    ($joints:ident) => {
+        fn name(&self) -> &str {
+            &self.name
+        }
+        fn safety(&mut self) -> &mut Safety {
+            &mut self.safety
+        }
+        fn takes_input(&self) -> bool {
+            self.obstacle_input.is_some()
+        }
+        fn describe(&self, base: RunInfo) -> RunInfo {
+            let (redundancy, planned_cycles, links) = (self.redundancy(), self.cycles(), self.$joints());
+            RunInfo {
+                scenario: self.name.clone(),
+                redundancy,
+                planned_cycles,
+                period_s: self.period_s,
+                links,
+                ..base
+            }
+        }
+    };
+}
+
 impl Runnable for Scenario {
     fn resolve(name_or_path: &str) -> Result<(Self, CopyFiles), StartError> {
         let (text, file) = Scenario::resolve_source(name_or_path)?;
@@ -44,26 +71,7 @@ impl Runnable for Scenario {
     fn load(copy: &Path) -> Result<Self, StartError> {
         Ok(Scenario::load(copy)?)
     }
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn safety(&mut self) -> &mut Safety {
-        &mut self.safety
-    }
-    fn takes_input(&self) -> bool {
-        self.obstacle_input.is_some()
-    }
-    fn describe(&self, base: RunInfo) -> RunInfo {
-        let (redundancy, planned_cycles, links) = (self.redundancy(), self.cycles(), self.links());
-        RunInfo {
-            scenario: self.name.clone(),
-            redundancy,
-            planned_cycles,
-            period_s: self.period_s,
-            links,
-            ..base
-        }
-    }
+    alike!(links);
     fn live(&self, addr: std::net::SocketAddr) -> Result<LiveServer, LiveError> {
         LiveServer::start(addr, self)
     }
@@ -84,26 +92,7 @@ impl Runnable for SpatialScenario {
     fn load(copy: &Path) -> Result<Self, StartError> {
         Ok(SpatialScenario::load(copy)?)
     }
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn safety(&mut self) -> &mut Safety {
-        &mut self.safety
-    }
-    fn takes_input(&self) -> bool {
-        self.obstacle_input.is_some()
-    }
-    fn describe(&self, base: RunInfo) -> RunInfo {
-        let (redundancy, planned_cycles, links) = (self.redundancy(), self.cycles(), self.joints());
-        RunInfo {
-            scenario: self.name.clone(),
-            redundancy,
-            planned_cycles,
-            period_s: self.period_s,
-            links,
-            ..base
-        }
-    }
+    alike!(joints);
     fn live(&self, addr: std::net::SocketAddr) -> Result<LiveServer, LiveError> {
         LiveServer::start_spatial(addr, self)
     }

@@ -28,20 +28,13 @@ struct Cli {
 }
 
 fn main() -> std::process::ExitCode {
-    // iceoryx2's own messages: errors unless IOX2_LOG_LEVEL asks for more.
-    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
-    match run(Cli::parse().args) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("controller: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    transport::args::process_main("controller", Cli::parse().args, run)
 }
 
-fn run(args: ProcessArgs) -> Result<()> {
-    let result = match AnyScenario::load(&args.scenario)? {
-        AnyScenario::Planar(s) => with_links!(s.links(), N => run_n(&args, Setup {
+/// Runs the scenario the arguments name, of either kind of arm.
+fn run(args: &ProcessArgs) -> Result<()> {
+    match AnyScenario::load(&args.scenario)? {
+        AnyScenario::Planar(s) => with_links!(s.links(), N => run_n(args, Setup {
             ctl: ConfigurationController::<N>::from_scenario(&s),
             period_s: s.period_s,
             brake_damping_nms: s.arm.brake_damping_nms,
@@ -51,7 +44,7 @@ fn run(args: ProcessArgs) -> Result<()> {
         AnyScenario::Spatial(s) => with_links!(s.joints(), N => {
             let ctl = ConfigurationController::<N, 3, _>::from_spatial_scenario(&s)
                 .context("the URDF's chain does not match its joint count")?;
-            run_n(&args, Setup {
+            run_n(args, Setup {
                 ctl,
                 period_s: s.period_s,
                 brake_damping_nms: s.arm.brake_damping_nms,
@@ -59,13 +52,7 @@ fn run(args: ProcessArgs) -> Result<()> {
             })
         })
         .unwrap_or_else(|| bail!("{} joints are not supported", s.joints())),
-    };
-    // The last one out of a run (an external driver may outlive its supervisor)
-    // removes what iceoryx2 leaves of the run's domain.
-    if let Ok(domain) = RunDomain::join(&args.run) {
-        domain.remove_leftovers();
     }
-    result
 }
 
 /// What the loop needs of a run's scenario, planar or spatial.

@@ -35,32 +35,19 @@ struct Cli {
 }
 
 fn main() -> std::process::ExitCode {
-    // iceoryx2's own messages: errors unless IOX2_LOG_LEVEL asks for more.
-    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
-    match run(Cli::parse().args) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("plant: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    transport::args::process_main("plant", Cli::parse().args, run)
 }
 
-fn run(args: ProcessArgs) -> Result<()> {
-    let result = match AnyScenario::load(&args.scenario)? {
-        AnyScenario::Planar(s) => with_links!(s.links(), N => run_n(&args, Arm::<N, _>::planar(&s)))
+/// Runs the scenario the arguments name, of either kind of arm.
+fn run(args: &ProcessArgs) -> Result<()> {
+    match AnyScenario::load(&args.scenario)? {
+        AnyScenario::Planar(s) => with_links!(s.links(), N => run_n(args, Arm::<N, _>::planar(&s)))
             .unwrap_or_else(|| bail!("{} links are not supported", s.links())),
         AnyScenario::Spatial(s) => {
-            with_links!(s.joints(), N => Arm::<N, _>::spatial(&s).map_err(Into::into).and_then(|a| run_n(&args, a)))
+            with_links!(s.joints(), N => Arm::<N, _>::spatial(&s).map_err(Into::into).and_then(|a| run_n(args, a)))
                 .unwrap_or_else(|| bail!("{} joints are not supported", s.joints()))
         }
-    };
-    // The last one out of a run (an external driver may outlive its supervisor)
-    // removes what iceoryx2 leaves of the run's domain.
-    if let Ok(domain) = RunDomain::join(&args.run) {
-        domain.remove_leftovers();
     }
-    result
 }
 
 fn run_n<const N: usize, A: Dynamics<N>>(args: &ProcessArgs, arm: Arm<N, A>) -> Result<()> {
