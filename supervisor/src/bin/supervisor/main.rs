@@ -1,135 +1,17 @@
 //! `supervisor`: starts a scenario, records it and writes its results.
 
+mod cli;
 mod commands;
 
 use anyhow::{Context, Result};
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::Parser;
+use cli::{Cli, Command, DriverKind, ReplaySource, StartArgs};
 use std::io::IsTerminal;
-use std::path::PathBuf;
 use std::process::ExitCode;
 use supervisor::note;
 use supervisor::stack::Driver;
-use supervisor::start::{self, Mode, StartOptions, DEFAULT_EXTERNAL_RUN};
-use transport::args::WaitMode;
+use supervisor::start::{self, StartOptions};
 use transport::signals::Interrupt;
-
-#[derive(Parser)]
-#[command(version, about = "Configuration-control stack: run scenarios and write their results")]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
-
-#[derive(Subcommand)]
-enum Command {
-    /// Run a scenario (a built-in name or a TOML file) and write its results.
-    Start(StartArgs),
-    /// List the built-in scenarios.
-    List,
-    /// Redraw the pictures and index.html of a results directory; first rebuild its
-    /// summary.json from run.json and trajectory.csv if the supervisor died.
-    Report { dir: PathBuf },
-    /// Feed a recorded run's joint states and obstacle sets to this build's controller
-    /// and compare its torques with the recorded ones, cycle by cycle.
-    Replay {
-        dir: PathBuf,
-        /// Where replay.json and torques.svg go (default DIR/replay/).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// The record to replay (default: run.mcap if the run has one, else
-        /// trajectory.csv).
-        #[arg(long, value_enum)]
-        from: Option<ReplaySource>,
-    },
-    /// Check a running driver against every duty of the driver contract.
-    CheckDriver {
-        /// The run id the driver was started with.
-        #[arg(long, default_value = DEFAULT_EXTERNAL_RUN)]
-        run: String,
-        /// How long to wait for the driver to be ready, seconds.
-        #[arg(long, default_value_t = 30.0)]
-        timeout: f64,
-    },
-    /// What this machine gives a 1 ms loop right now: an empty loop on the realtime
-    /// cores, steal, idle policy and busy processes, and whether a realtime run is
-    /// likely to hold its cycle.
-    Doctor {
-        /// How long to measure, seconds.
-        #[arg(long, default_value_t = 3.0)]
-        seconds: f64,
-        /// The two cores to measure, e.g. `0,1` (default: the realtime runs' 0,1).
-        #[arg(long, value_parser = parse_cores)]
-        cores: Option<[usize; 2]>,
-        /// The miss tolerance to judge by (default 20, as `start`'s).
-        #[arg(long)]
-        max_missed: Option<u32>,
-        /// Print the figures and the verdict as JSON.
-        #[arg(long)]
-        json: bool,
-    },
-}
-
-#[derive(clap::Args)]
-struct StartArgs {
-    scenario: String,
-    #[arg(long, value_enum, default_value_t = Mode::Realtime)]
-    mode: Mode,
-    /// Results directory (default runs/<scenario>-<UTC time>/).
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// Cores for the plant and the controller, e.g. `0,1` (realtime default: 0,1).
-    #[arg(long, value_parser = parse_cores)]
-    cores: Option<[usize; 2]>,
-    /// `sim` spawns the simulated plant; `external` waits for a driver process.
-    #[arg(long, value_enum, default_value_t = DriverKind::Sim)]
-    driver: DriverKind,
-    /// How long to wait for an external driver, seconds.
-    #[arg(long, default_value_t = 30.0)]
-    driver_timeout: f64,
-    /// The run's id, 12 hex digits (default: fresh; with --driver external:
-    /// 000000000001, the id drivers use by default). A run given an id keeps its
-    /// services where outside processes (the Zenoh bridge, a publisher) find them.
-    #[arg(long)]
-    run: Option<String>,
-    /// How the plant and the controller wait for their samples (README.md, "Modes").
-    #[arg(long, value_enum, default_value_t = WaitMode::Hybrid)]
-    wait: WaitMode,
-    /// Serve the run's channels to Foxglove over its WebSocket protocol while it goes
-    /// (open "ws://ADDR" in Foxglove or Lichtblick).
-    #[arg(long, num_args = 0..=1, default_missing_value = recording::live::DEFAULT_ADDR, value_name = "ADDR")]
-    live: Option<std::net::SocketAddr>,
-    /// The miss tolerance: cycles in a row the driver bridges a missing torque with
-    /// the last good one before it makes a safe stop (default: the scenario's
-    /// `[safety] max_missed_cycles`, else 20, as libfranka's 1 kHz interface; at
-    /// most 100).
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(0..=i64::from(ipc_types::contract::MAX_MISSED_LIMIT)))]
-    max_missed: Option<u32>,
-    /// Realtime: start at once, without first probing the cores for a second
-    /// (`supervisor doctor` is the long form of that probe).
-    #[arg(long)]
-    no_probe: bool,
-}
-
-#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum ReplaySource {
-    Mcap,
-    Csv,
-}
-
-impl ReplaySource {
-    fn source(self) -> supervisor::replay::Source {
-        match self {
-            ReplaySource::Mcap => supervisor::replay::Source::Mcap,
-            ReplaySource::Csv => supervisor::replay::Source::Csv,
-        }
-    }
-}
-
-#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum DriverKind {
-    Sim,
-    External,
-}
 
 fn main() -> ExitCode {
     // iceoryx2's own messages: errors unless IOX2_LOG_LEVEL asks for more.
@@ -181,15 +63,4 @@ fn start(a: StartArgs) -> Result<ExitCode> {
     };
     let started = start::run(&a.scenario, &opts)?;
     commands::report(&started.summary, &started.dir)
-}
-
-fn parse_cores(s: &str) -> Result<[usize; 2], String> {
-    let parts: Vec<&str> = s.split(',').collect();
-    match parts.as_slice() {
-        [a, b] => Ok([
-            a.trim().parse().map_err(|e| format!("{a}: {e}"))?,
-            b.trim().parse().map_err(|e| format!("{b}: {e}"))?,
-        ]),
-        _ => Err(format!("expected two cores, A,B (plant, controller); got `{s}`")),
-    }
 }
