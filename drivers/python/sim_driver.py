@@ -49,6 +49,9 @@ import numpy as np
 import ccs_ports
 import ccs_wire as w
 
+# How this driver names itself on stderr (a driver built on this one names itself).
+NAME = "sim_driver"
+
 TORQUE_PTR = ctypes.POINTER(w.JointTorque)
 COMMAND_PTR = ctypes.POINTER(w.RunCommand)
 HEARTBEAT_PTR = ctypes.POINTER(w.Heartbeat)
@@ -186,7 +189,7 @@ class Ports:
         except Exception as e:
             # joint_state takes one publisher: iceoryx2 refuses a second driver on a run.
             if "ExceedsMaxSupportedPublishers" in repr(e):
-                raise SystemExit(f"sim_driver: another driver already publishes joint_state on run {run}") from None
+                raise SystemExit(f"{NAME}: another driver already publishes joint_state on run {run}") from None
             raise
         self.torque_in = ccs_ports.subscriber(self.topic(run, w.JOINT_TORQUE, w.JointTorque), w.JOINT_TORQUE)
         self.commands = ccs_ports.subscriber(self.topic(run, w.COMMAND, w.RunCommand), w.COMMAND)
@@ -223,7 +226,7 @@ class Ports:
                     or not w.MIN_PERIOD_NS <= c.period_ns <= w.MAX_PERIOD_NS or c.seq <= self.last_command_seq):
                 if not self.reported_bad_command:
                     self.reported_bad_command = True
-                    print(f"sim_driver: ignoring a command: seq {c.seq} (after {self.last_command_seq}), "
+                    print(f"{NAME}: ignoring a command: seq {c.seq} (after {self.last_command_seq}), "
                           f"command {c.command}, reason {c.reason}, max_missed {c.max_missed}, "
                           f"period_ns {c.period_ns}", file=sys.stderr)
                 continue
@@ -295,7 +298,7 @@ class EventWait:
         self.fd = self.own_socket(service, open_fds() - before)
         self.waitset = None
         if self.fd is None:
-            print("sim_driver: no file descriptor for the driver_wake listener; waiting in a WaitSet, "
+            print(f"{NAME}: no file descriptor for the driver_wake listener; waiting in a WaitSet, "
                   "whose deadlines overshoot by up to 1 ms", file=sys.stderr)
             self.waitset = (iox2.WaitSetBuilder.new().signal_handling_mode(iox2.SignalHandlingMode.Disabled)
                             .create(iox2.ServiceType.Ipc))
@@ -365,8 +368,8 @@ def torque_poll_until(wait, lockstep, published_ns, until_ns):
     return 0
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(arm_of=None, description=__doc__.splitlines()[0]):
+    ap = argparse.ArgumentParser(description=description)
     ap.add_argument("--scenario", required=True, help="scenario TOML file (the arm is read from it)")
     ap.add_argument("--run", default="000000000001", help="the run id the supervisor uses (12 hex digits)")
     ap.add_argument("--mode", choices=["realtime", "lockstep"], default="realtime",
@@ -378,13 +381,27 @@ def main():
     ap.add_argument("--fifo", type=int, help="ask for SCHED_FIFO at this priority")
     ap.add_argument("--mlock", action="store_true", help="ask for mlockall: no page faults in the loop")
     args = ap.parse_args()
-    code = drive(args)
+    code = drive(args, arm_of or planar_arm)
     # drive's node is gone with its frame (no reference cycles hold it).
     ccs_ports.remove_leftovers(args.run)
     return code
 
 
-def drive(args):
+def planar_arm(scenario, path):
+    """The arm of a planar scenario; None, said in one line, for a spatial one."""
+    if "urdf" in scenario.get("arm", {}):
+        # A spatial arm needs rigid-body dynamics from its URDF, which this port of the
+        # planar plant does not have: refuse in one line rather than fail half-way.
+        print(f"{NAME}: {path} is a spatial arm's scenario (arm.urdf); this driver "
+              "simulates planar arms only: drive it with the Rust plant (--driver sim)", file=sys.stderr)
+        return None
+    return Arm(scenario["arm"]["links"])
+
+
+def drive(args, arm_of=planar_arm):
+    """The driver contract's duties over `arm_of(scenario, path)`'s arm: anything with `n`
+    joints and `step(q, qd, tau, dt) -> (q, qd)` over one period with the torque held
+    (None: the scenario cannot be driven, already said)."""
 
     granted = 0
     if args.core is not None:
@@ -392,30 +409,26 @@ def drive(args):
             os.sched_setaffinity(0, {args.core})
             granted |= 1
         except OSError as e:
-            print(f"sim_driver: core {args.core} refused: {e}", file=sys.stderr)
+            print(f"{NAME}: core {args.core} refused: {e}", file=sys.stderr)
     if args.fifo is not None:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.fifo))
             granted |= 2
         except OSError as e:
-            print(f"sim_driver: SCHED_FIFO refused: {e}", file=sys.stderr)
+            print(f"{NAME}: SCHED_FIFO refused: {e}", file=sys.stderr)
     if args.mlock:
         libc = ctypes.CDLL(None, use_errno=True)
         MCL_CURRENT, MCL_FUTURE = 1, 2
         if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
             granted |= 4
         else:
-            print(f"sim_driver: mlockall refused: errno {ctypes.get_errno()}", file=sys.stderr)
+            print(f"{NAME}: mlockall refused: errno {ctypes.get_errno()}", file=sys.stderr)
 
     with open(args.scenario, "rb") as f:
         scenario = tomllib.load(f)
-    if "urdf" in scenario.get("arm", {}):
-        # A spatial arm needs rigid-body dynamics from its URDF, which this port of the
-        # planar plant does not have: refuse in one line rather than fail half-way.
-        print(f"sim_driver: {args.scenario} is a spatial arm's scenario (arm.urdf); this driver "
-              "simulates planar arms only: drive it with the Rust plant (--driver sim)", file=sys.stderr)
+    arm = arm_of(scenario, args.scenario)
+    if arm is None:
         return 2
-    arm = Arm(scenario["arm"]["links"])
     limit = float(scenario["arm"]["torque_limit_nm"])
     brake = float(scenario["arm"]["brake_damping_nms"])
     n = arm.n
@@ -446,7 +459,7 @@ def drive(args):
             return 0
         silent = watch.silent_ns(now)
         if silent is not None and silent >= w.NO_PROGRESS_NS:
-            print(f"sim_driver: no heartbeat from the supervisor for {silent / 1e9:.1f} s before the start "
+            print(f"{NAME}: no heartbeat from the supervisor for {silent / 1e9:.1f} s before the start "
                   "command: leaving", file=sys.stderr)
             return 1
 
@@ -498,12 +511,12 @@ def drive(args):
         if not alive and not orphaned:
             orphaned = safe_stop = True
             faults |= w.SUPERVISOR_TIMEOUT
-            print(f"sim_driver: no heartbeat from the supervisor for {watch.silent_ns(woke) // 1_000_000} ms: "
+            print(f"{NAME}: no heartbeat from the supervisor for {watch.silent_ns(woke) // 1_000_000} ms: "
                   "safe stop, held until a start command after heartbeats resume", file=sys.stderr)
         braking_cycles = braking_cycles + 1 if safe_stop else 0
         silent = watch.silent_ns(woke)
         if orphaned and silent >= w.NO_PROGRESS_NS and (at_rest(qd) or braking_cycles * period_s >= w.MAX_BRAKING_S):
-            print(f"sim_driver: the supervisor has been silent for {silent / 1e9:.1f} s; braked the arm to rest "
+            print(f"{NAME}: the supervisor has been silent for {silent / 1e9:.1f} s; braked the arm to rest "
                   f"in {braking_cycles * period_s:.3f} s: leaving", file=sys.stderr)
             return 1
 

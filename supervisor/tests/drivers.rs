@@ -99,6 +99,32 @@ fn python_driver(run: &str, scenario: &Path, mode: &str, wait: &str) -> DriverPr
     DriverProcess(child)
 }
 
+/// The MuJoCo driver (drivers/mujoco): the Python driver's duties over a MuJoCo arm.
+fn mujoco_driver(run: &str, scenario: &Path, mode: &str) -> DriverProcess {
+    let child = Command::new(python::interpreter())
+        .arg(repo().join("drivers/mujoco/mujoco_driver.py"))
+        .args(["--run", run, "--mode", mode, "--scenario"])
+        .arg(scenario)
+        .stdin(Stdio::null())
+        .spawn()
+        .unwrap();
+    DriverProcess(child)
+}
+
+/// Every joint angle of every row of a run's `trajectory.csv`.
+fn joint_angles(dir: &Path) -> Vec<Vec<f64>> {
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let theta: Vec<usize> = (0..header.len())
+        .filter(|&i| header[i].starts_with("theta_") && !header[i].starts_with("theta_dot"))
+        .collect();
+    lines
+        .map(|l| l.split(',').collect::<Vec<&str>>())
+        .map(|c| theta.iter().map(|&i| c[i].parse().unwrap()).collect())
+        .collect()
+}
+
 #[test]
 fn a_python_with_the_pinned_packages_is_provided() {
     let o = Command::new(python::interpreter())
@@ -124,6 +150,65 @@ fn the_python_driver_refuses_a_spatial_scenario_in_one_line() {
     assert_eq!(o.status.code(), Some(2), "{said}");
     assert_eq!(said.lines().count(), 1, "{said}");
     assert!(said.contains("is a spatial arm's scenario (arm.urdf)") && said.contains("Rust plant"), "{said}");
+    assert!(shm_files_of(&run).is_empty());
+}
+
+/// MuJoCo, a physics engine written elsewhere, as the plant: the arm MuJoCo builds from
+/// wrap's links (hinges about z, thin rods, the friction as damping, RK4 at the run's
+/// period) moves as the Rust plant's to rounding, cycle for cycle, with this stack's
+/// controller closing the loop in lockstep for 14 000 cycles.
+#[test]
+fn the_mujoco_driver_drives_wrap_as_the_rust_plant_does() {
+    let _turn = one_driver_at_a_time();
+    let tmp = tempfile::tempdir().unwrap();
+    let run = fresh_run();
+    let scenario = repo().join("scenarios/wrap.toml");
+    let mut driver = mujoco_driver(&run, &scenario, "lockstep");
+    let (o, s) = external_run(&scenario, &run, "lockstep", &tmp.path().join("mujoco"));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(driver.0.wait().unwrap().success(), "the driver left on the stop command");
+    assert!(shm_files_of(&run).is_empty(), "{:?}", shm_files_of(&run));
+    assert_eq!((s["completed"].as_bool(), s["cycles"].as_u64()), (Some(true), Some(14_000)));
+    let rust = tmp.path().join("rust");
+    let r = start(&[scenario.to_str().unwrap(), "--mode", "in-process"], &rust);
+    assert!(r.status.success(), "{}", stderr(&r));
+    let (mujoco, rust) = (joint_angles(&tmp.path().join("mujoco")), joint_angles(&rust));
+    assert_eq!(mujoco.len(), rust.len());
+    let largest = mujoco
+        .iter()
+        .zip(&rust)
+        .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+        .fold(0.0, f64::max);
+    assert!(largest < 1e-9, "the largest joint-angle difference from the Rust plant is {largest:e} rad");
+}
+
+/// The MuJoCo driver drives planar arms so far: a spatial scenario is refused in one
+/// line, before any port is opened.
+#[test]
+fn the_mujoco_driver_refuses_a_spatial_scenario_in_one_line() {
+    let run = fresh_run();
+    let o = Command::new(python::interpreter())
+        .arg(repo().join("drivers/mujoco/mujoco_driver.py"))
+        .args(["--run", &run, "--mode", "lockstep", "--scenario"])
+        .arg(repo().join("scenarios/panda-wrap.toml"))
+        .output()
+        .unwrap();
+    let said = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{said}");
+    assert_eq!(said.lines().count(), 1, "{said}");
+    assert!(said.starts_with("mujoco_driver: ") && said.contains("planar arms only so far"), "{said}");
+    assert!(shm_files_of(&run).is_empty());
+}
+
+#[test]
+fn the_mujoco_driver_passes_check_driver() {
+    let _turn = one_driver_at_a_time();
+    let run = fresh_run();
+    let scenario = repo().join("scenarios/wrap.toml");
+    let mut driver = mujoco_driver(&run, &scenario, "realtime");
+    let o = check_driver(&run);
+    assert_all_duties_pass(&o, "the MuJoCo driver");
+    assert!(driver.0.wait().unwrap().success(), "it shut down cleanly on the stop command");
     assert!(shm_files_of(&run).is_empty());
 }
 

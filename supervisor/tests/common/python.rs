@@ -1,5 +1,5 @@
-//! A Python interpreter with the packages the tests use (the Python driver's, and the
-//! independent MCAP reader's), provisioned by the tests themselves, so
+//! A Python interpreter with the packages the tests use (the Python driver's, the
+//! MuJoCo driver's, and the independent MCAP reader's), provisioned by the tests themselves, so
 //! `cargo test --workspace` needs only the Rust toolchain and python3.
 //!
 //! The system `python3` is taken when it already has exactly the versions pinned in
@@ -34,7 +34,8 @@ pub fn interpreter() -> &'static Path {
 }
 
 /// The requirements files, from the repository's root: one venv serves them all.
-pub const REQUIREMENTS: [&str; 2] = ["drivers/python/requirements.txt", "scripts/requirements.txt"];
+pub const REQUIREMENTS: [&str; 3] =
+    ["drivers/python/requirements.txt", "drivers/mujoco/requirements.txt", "scripts/requirements.txt"];
 
 fn requirements() -> Vec<PathBuf> {
     REQUIREMENTS.iter().map(|r| Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(r)).collect()

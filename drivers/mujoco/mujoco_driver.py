@@ -1,0 +1,88 @@
+#!/usr/bin/env python3
+"""A driver on MuJoCo: the arm of a planar scenario simulated by a physics engine written
+elsewhere, behind the same driver contract as the Rust plant (docs/driver-guide.md).
+
+    python3 drivers/mujoco/mujoco_driver.py --scenario FILE.toml [--run ID]
+        [--mode realtime|lockstep] [--wait sleep|hybrid|spin] [--core N] [--fifo PRIO] [--mlock]
+
+The contract's duties (pacing on absolute deadlines, the torque guard, the watchdog's hold
+and safe stop, heartbeats, the orphan rule) are the Python driver's (sim_driver.drive);
+what this file brings is the arm. From the scenario's links it writes an MJCF: one body
+per link on a hinge about z at the end of the previous link, the link a thin uniform rod
+(its mass at mid-length, m l^2 / 12 about its centre, nothing about its own axis) as the
+Rust plant takes it, the link's friction as the joint's damping, no gravity (the arm
+moves in a horizontal plane), no contacts. Each period is one MuJoCo step of the run's
+period with the RK4 integrator, the applied torque held over it as generalized force:
+the Rust plant's method (plant/src/simulator.rs), so the two agree to rounding.
+
+A spatial scenario (its arm from a URDF) is refused in one line: MuJoCo compiles the
+project's URDF, but the spatial driver is not built yet.
+"""
+
+import os
+import sys
+
+import mujoco
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "python"))
+import sim_driver  # noqa: E402
+
+sim_driver.NAME = "mujoco_driver"
+
+# A thin rod has no inertia about its own axis; MuJoCo wants a positive one. Rotation is
+# about z only, so this value never enters the motion.
+AXIAL_INERTIA = 1e-9
+
+
+def planar_mjcf(links):
+    """The MJCF of a planar arm of thin uniform rods (length_m, mass_kg, friction_nms)."""
+    body = ""
+    for i, link in reversed(list(enumerate(links))):
+        length, mass, friction = float(link["length_m"]), float(link["mass_kg"]), float(link["friction_nms"])
+        at = 0.0 if i == 0 else float(links[i - 1]["length_m"])
+        rod = mass * length * length / 12.0
+        body = (
+            f'<body name="link{i + 1}" pos="{at!r} 0 0">'
+            f'<joint name="joint{i + 1}" type="hinge" axis="0 0 1" damping="{friction!r}"/>'
+            f'<inertial pos="{length / 2.0!r} 0 0" mass="{mass!r}" diaginertia="{AXIAL_INERTIA} {rod!r} {rod!r}"/>'
+            f'<geom type="capsule" fromto="0 0 0 {length!r} 0 0" size="0.01" contype="0" conaffinity="0"/>'
+            f"{body}</body>"
+        )
+    return (
+        '<mujoco model="planar-arm"><compiler angle="radian" inertiafromgeom="false"/>'
+        '<option gravity="0 0 0" integrator="RK4" timestep="0.001"/>'
+        f"<worldbody>{body}</worldbody></mujoco>"
+    )
+
+
+class MujocoArm:
+    """A planar scenario's arm in MuJoCo, stepped one period at a time."""
+
+    def __init__(self, links):
+        self.model = mujoco.MjModel.from_xml_string(planar_mjcf(links))
+        self.data = mujoco.MjData(self.model)
+        self.n = self.model.nv
+
+    def step(self, q, qd, tau, dt):
+        """One period of `dt` from (q, qd) with `tau` held over it."""
+        m, d = self.model, self.data
+        m.opt.timestep = dt
+        d.qpos[:] = q
+        d.qvel[:] = qd
+        d.qfrc_applied[:] = tau
+        mujoco.mj_step(m, d)
+        return d.qpos.tolist(), d.qvel.tolist()
+
+
+def mujoco_arm(scenario, path):
+    """The MuJoCo arm of a planar scenario; None, said in one line, for a spatial one."""
+    if "urdf" in scenario.get("arm", {}):
+        print(f"mujoco_driver: {path} is a spatial arm's scenario (arm.urdf); this driver drives planar "
+              "arms only so far: drive it with the Rust plant (--driver sim)", file=sys.stderr)
+        return None
+    return MujocoArm(scenario["arm"]["links"])
+
+
+if __name__ == "__main__":
+    sys.exit(sim_driver.main(mujoco_arm, __doc__.splitlines()[0]))
