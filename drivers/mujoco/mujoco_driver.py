@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""A driver on MuJoCo: the arm of a planar scenario simulated by a physics engine written
+"""A driver on MuJoCo: the arm of a scenario simulated by a physics engine written
 elsewhere, behind the same driver contract as the Rust plant (docs/driver-guide.md).
 
     python3 drivers/mujoco/mujoco_driver.py --scenario FILE.toml [--run ID]
@@ -15,12 +15,16 @@ moves in a horizontal plane), no contacts. Each period is one MuJoCo step of the
 period with the RK4 integrator, the applied torque held over it as generalized force:
 the Rust plant's method (plant/src/simulator.rs), so the two agree to rounding.
 
-A spatial scenario (its arm from a URDF) is refused in one line: MuJoCo compiles the
-project's URDF, but the spatial driver is not built yet.
+A spatial scenario's arm is its URDF as MuJoCo compiles it (MujocoSpatialArm): the
+scenario's friction as joint damping (MuJoCo ignores the URDF's), no hard joint stops,
+no contacts, the scenario's gravity, and the driver's gravity compensation from MuJoCo's
+own bias force, each joint's torque limit its URDF effort capped by torque_limit_nm.
 """
 
+import math
 import os
 import sys
+import xml.etree.ElementTree as ET
 
 import mujoco
 import numpy as np
@@ -75,12 +79,66 @@ class MujocoArm:
         return d.qpos.tolist(), d.qvel.tolist()
 
 
+class MujocoSpatialArm:
+    """A spatial scenario's arm in MuJoCo, compiled from its URDF as it is: the URDF's
+    joint damping (which MuJoCo ignores) is the scenario's friction, its joint ranges are
+    not hard stops (the controller keeps them as constraints, as with the Rust plant),
+    nothing touches anything, gravity is the scenario's. When the scenario says the
+    driver compensates gravity, MuJoCo's own bias force at the state (qfrc_bias at rest)
+    is added to the torque over the period, as the Rust plant adds its g(q)."""
+
+    def __init__(self, scenario, path):
+        arm = scenario["arm"]
+        urdf = os.path.join(os.path.dirname(os.path.abspath(path)), arm["urdf"])
+        self.model = mujoco.MjModel.from_xml_path(urdf)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.n = m.nv
+        m.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
+        m.opt.gravity[:] = [float(g) for g in arm.get("gravity_m_s2", [0.0, 0.0, -9.81])]
+        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+        m.dof_damping[:] = [float(c) for c in arm["friction_nms"]]
+        m.jnt_limited[:] = 0
+        self.compensate = bool(arm.get("gravity_compensation", True))
+        # Each joint's limit: its URDF effort, capped by the scenario's torque_limit_nm.
+        efforts = urdf_efforts(urdf)
+        cap = float(arm["torque_limit_nm"])
+        self.torque_limits = [min(efforts.get(m.joint(j).name, math.inf), cap) for j in range(m.njnt)]
+
+    def gravity(self, q):
+        """The joint torques that hold the arm still against gravity at `q`."""
+        m, d = self.model, self.data
+        d.qpos[:] = q
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        return d.qfrc_bias.copy()
+
+    def step(self, q, qd, tau, dt):
+        """One period of `dt` from (q, qd) with `tau` (and the gravity at q) held over it."""
+        m, d = self.model, self.data
+        drive = np.asarray(tau, dtype=float) + (self.gravity(q) if self.compensate else 0.0)
+        m.opt.timestep = dt
+        d.qpos[:] = q
+        d.qvel[:] = qd
+        d.qfrc_applied[:] = drive
+        mujoco.mj_step(m, d)
+        return d.qpos.tolist(), d.qvel.tolist()
+
+
+def urdf_efforts(urdf):
+    """Each joint's `effort` limit in the URDF, by name (an effort of 0 is none given)."""
+    efforts = {}
+    for joint in ET.parse(urdf).getroot().iter("joint"):
+        limit = joint.find("limit")
+        effort = float(limit.get("effort", "0")) if limit is not None else 0.0
+        efforts[joint.get("name")] = effort if effort > 0.0 else math.inf
+    return efforts
+
+
 def mujoco_arm(scenario, path):
-    """The MuJoCo arm of a planar scenario; None, said in one line, for a spatial one."""
+    """The MuJoCo arm of a scenario: from its links (planar) or its URDF (spatial)."""
     if "urdf" in scenario.get("arm", {}):
-        print(f"mujoco_driver: {path} is a spatial arm's scenario (arm.urdf); this driver drives planar "
-              "arms only so far: drive it with the Rust plant (--driver sim)", file=sys.stderr)
-        return None
+        return MujocoSpatialArm(scenario, path)
     return MujocoArm(scenario["arm"]["links"])
 
 

@@ -171,9 +171,10 @@ def at_rest(qd):
     return all(abs(v) < w.AT_REST_RAD_S for v in qd)
 
 
-def check_torque(tau, n, limit):
-    """The fault bit of the first bad value, or 0 when every joint's torque is good."""
-    for t in tau[:n]:
+def check_torque(tau, n, limits):
+    """The fault bit of the first bad value, or 0 when every joint's torque is good
+    (`limits`: each joint's)."""
+    for t, limit in zip(tau[:n], limits):
         if not math.isfinite(t):
             return w.TORQUE_NOT_FINITE
         if abs(t) > limit:
@@ -429,7 +430,8 @@ def drive(args, arm_of=planar_arm):
     arm = arm_of(scenario, args.scenario)
     if arm is None:
         return 2
-    limit = float(scenario["arm"]["torque_limit_nm"])
+    # One limit per joint: the arm's own (a spatial arm's URDF efforts), else the scenario's.
+    limit = getattr(arm, "torque_limits", None) or [float(scenario["arm"]["torque_limit_nm"])] * arm.n
     brake = float(scenario["arm"]["brake_damping_nms"])
     n = arm.n
     q = [float(x) for x in scenario["arm"]["theta0"]]

@@ -153,51 +153,48 @@ fn the_python_driver_refuses_a_spatial_scenario_in_one_line() {
     assert!(shm_files_of(&run).is_empty());
 }
 
-/// MuJoCo, a physics engine written elsewhere, as the plant: the arm MuJoCo builds from
-/// wrap's links (hinges about z, thin rods, the friction as damping, RK4 at the run's
-/// period) moves as the Rust plant's to rounding, cycle for cycle, with this stack's
-/// controller closing the loop in lockstep for 14 000 cycles.
-#[test]
-fn the_mujoco_driver_drives_wrap_as_the_rust_plant_does() {
+/// `scenario` in lockstep with the MuJoCo driver as its plant, and in-process with the
+/// Rust plant: both complete their `cycles`, and the largest difference of any joint
+/// angle in any row.
+fn mujoco_beside_rust(scenario: &Path, cycles: u64) -> f64 {
     let _turn = one_driver_at_a_time();
     let tmp = tempfile::tempdir().unwrap();
     let run = fresh_run();
-    let scenario = repo().join("scenarios/wrap.toml");
-    let mut driver = mujoco_driver(&run, &scenario, "lockstep");
-    let (o, s) = external_run(&scenario, &run, "lockstep", &tmp.path().join("mujoco"));
+    let mut driver = mujoco_driver(&run, scenario, "lockstep");
+    let (o, s) = external_run(scenario, &run, "lockstep", &tmp.path().join("mujoco"));
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(driver.0.wait().unwrap().success(), "the driver left on the stop command");
     assert!(shm_files_of(&run).is_empty(), "{:?}", shm_files_of(&run));
-    assert_eq!((s["completed"].as_bool(), s["cycles"].as_u64()), (Some(true), Some(14_000)));
+    assert_eq!((s["completed"].as_bool(), s["cycles"].as_u64()), (Some(true), Some(cycles)));
     let rust = tmp.path().join("rust");
     let r = start(&[scenario.to_str().unwrap(), "--mode", "in-process"], &rust);
     assert!(r.status.success(), "{}", stderr(&r));
     let (mujoco, rust) = (joint_angles(&tmp.path().join("mujoco")), joint_angles(&rust));
     assert_eq!(mujoco.len(), rust.len());
-    let largest = mujoco
+    mujoco
         .iter()
         .zip(&rust)
         .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
-        .fold(0.0, f64::max);
+        .fold(0.0, f64::max)
+}
+
+/// MuJoCo, a physics engine written elsewhere, as the plant: the arm MuJoCo builds from
+/// wrap's links (hinges about z, thin rods, the friction as damping, RK4 at the run's
+/// period) moves as the Rust plant's to rounding, cycle for cycle, with this stack's
+/// controller closing the loop in lockstep for 14 000 cycles (1.5e-15 rad when measured).
+#[test]
+fn the_mujoco_driver_drives_wrap_as_the_rust_plant_does() {
+    let largest = mujoco_beside_rust(&repo().join("scenarios/wrap.toml"), 14_000);
     assert!(largest < 1e-9, "the largest joint-angle difference from the Rust plant is {largest:e} rad");
 }
 
-/// The MuJoCo driver drives planar arms so far: a spatial scenario is refused in one
-/// line, before any port is opened.
+/// The Panda as MuJoCo compiles its URDF (the scenario's friction as damping, no hard
+/// joint stops, gravity compensated by MuJoCo's own bias force) moves as the Rust
+/// plant's Panda to rounding over panda-wrap's 12 000 cycles (2.5e-14 rad when measured).
 #[test]
-fn the_mujoco_driver_refuses_a_spatial_scenario_in_one_line() {
-    let run = fresh_run();
-    let o = Command::new(python::interpreter())
-        .arg(repo().join("drivers/mujoco/mujoco_driver.py"))
-        .args(["--run", &run, "--mode", "lockstep", "--scenario"])
-        .arg(repo().join("scenarios/panda-wrap.toml"))
-        .output()
-        .unwrap();
-    let said = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{said}");
-    assert_eq!(said.lines().count(), 1, "{said}");
-    assert!(said.starts_with("mujoco_driver: ") && said.contains("planar arms only so far"), "{said}");
-    assert!(shm_files_of(&run).is_empty());
+fn the_mujoco_driver_drives_the_panda_from_its_urdf_as_the_rust_plant_does() {
+    let largest = mujoco_beside_rust(&repo().join("scenarios/panda-wrap.toml"), 12_000);
+    assert!(largest < 1e-9, "the largest joint-angle difference from the Rust plant is {largest:e} rad");
 }
 
 #[test]
