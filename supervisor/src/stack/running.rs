@@ -147,8 +147,10 @@ impl<'a, const N: usize, const D: usize, K: Kinematics<D, N>> Running<'a, N, D, 
         }
         self.recorder.flush_if_due(std::time::Instant::now());
         let mut aborts: [Option<Reason>; 6] = [None; 6];
-        // First: had this process itself stopped running (SIGSTOP, starved)?
-        aborts[4] = self.sup.on_loop_gap(self.looked.gap(now));
+        // First: had this process itself stopped running (SIGSTOP, starved)? Read the
+        // clock afresh: a stop during the chores above (a flush to a slow disk) must be
+        // named before the peers' exits that followed from it.
+        aborts[4] = self.sup.on_loop_gap(self.looked.gap(now_ns()));
         [aborts[0], aborts[1], aborts[2]] = self.peers_and_signals();
         aborts[3] = self.drain()?;
         if let Some(k) = self.sup.last_seq() {
