@@ -60,6 +60,17 @@ def planar_mjcf(links):
     )
 
 
+def step(m, d, q, qd, tau, dt):
+    """One MuJoCo step of `dt` from the published state (q, qd), `tau` held as generalized
+    force: the engine's state is the state the controller saw, so nothing drifts."""
+    m.opt.timestep = dt
+    d.qpos[:] = q
+    d.qvel[:] = qd
+    d.qfrc_applied[:] = tau
+    mujoco.mj_step(m, d)
+    return d.qpos.tolist(), d.qvel.tolist()
+
+
 class MujocoArm:
     """A planar scenario's arm in MuJoCo, stepped one period at a time."""
 
@@ -70,13 +81,7 @@ class MujocoArm:
 
     def step(self, q, qd, tau, dt):
         """One period of `dt` from (q, qd) with `tau` held over it."""
-        m, d = self.model, self.data
-        m.opt.timestep = dt
-        d.qpos[:] = q
-        d.qvel[:] = qd
-        d.qfrc_applied[:] = tau
-        mujoco.mj_step(m, d)
-        return d.qpos.tolist(), d.qvel.tolist()
+        return step(self.model, self.data, q, qd, tau, dt)
 
 
 class MujocoSpatialArm:
@@ -115,14 +120,8 @@ class MujocoSpatialArm:
 
     def step(self, q, qd, tau, dt):
         """One period of `dt` from (q, qd) with `tau` (and the gravity at q) held over it."""
-        m, d = self.model, self.data
         drive = np.asarray(tau, dtype=float) + (self.gravity(q) if self.compensate else 0.0)
-        m.opt.timestep = dt
-        d.qpos[:] = q
-        d.qvel[:] = qd
-        d.qfrc_applied[:] = drive
-        mujoco.mj_step(m, d)
-        return d.qpos.tolist(), d.qvel.tolist()
+        return step(self.model, self.data, q, qd, drive, dt)
 
 
 def urdf_efforts(urdf):

@@ -19,11 +19,13 @@ mod case;
 mod checks;
 mod faults;
 mod procs;
+mod signalled;
 
 use case::*;
 use checks::*;
 use faults::*;
 use procs::*;
+use signalled::*;
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
