@@ -86,12 +86,15 @@ fn rust_driver(run: &str, scenario: &Path, mode: &str) -> DriverProcess {
     DriverProcess(child)
 }
 
-/// The Python driver with wait strategy `wait` (sleep, hybrid or spin).
-fn python_driver(run: &str, scenario: &Path, mode: &str, wait: &str) -> DriverProcess {
-    // The system python3 if it has the pinned packages, else a venv the tests build.
+/// A driver written in Python, `script` from the repository's root, on `run` in `mode`
+/// (and `wait`, when given); the system python3 if it has the pinned packages, else a
+/// venv the tests build.
+fn python_script(script: &str, run: &str, scenario: &Path, mode: &str, wait: Option<&str>) -> DriverProcess {
     let child = Command::new(python::interpreter())
-        .arg(repo().join("drivers/python/sim_driver.py"))
-        .args(["--run", run, "--mode", mode, "--wait", wait, "--scenario"])
+        .arg(repo().join(script))
+        .args(["--run", run, "--mode", mode])
+        .args(wait.map(|w| ["--wait", w]).into_iter().flatten())
+        .arg("--scenario")
         .arg(scenario)
         .stdin(Stdio::null())
         .spawn()
@@ -99,16 +102,14 @@ fn python_driver(run: &str, scenario: &Path, mode: &str, wait: &str) -> DriverPr
     DriverProcess(child)
 }
 
+/// The Python driver with wait strategy `wait` (sleep, hybrid or spin).
+fn python_driver(run: &str, scenario: &Path, mode: &str, wait: &str) -> DriverProcess {
+    python_script("drivers/python/sim_driver.py", run, scenario, mode, Some(wait))
+}
+
 /// The MuJoCo driver (drivers/mujoco): the Python driver's duties over a MuJoCo arm.
 fn mujoco_driver(run: &str, scenario: &Path, mode: &str) -> DriverProcess {
-    let child = Command::new(python::interpreter())
-        .arg(repo().join("drivers/mujoco/mujoco_driver.py"))
-        .args(["--run", run, "--mode", mode, "--scenario"])
-        .arg(scenario)
-        .stdin(Stdio::null())
-        .spawn()
-        .unwrap();
-    DriverProcess(child)
+    python_script("drivers/mujoco/mujoco_driver.py", run, scenario, mode, None)
 }
 
 /// Every joint angle of every row of a run's `trajectory.csv`.
