@@ -194,6 +194,13 @@ fn apply_joint_rule<const N: usize, const D: usize>(
     }
 }
 
+/// Avoidance off (`[avoidance] enabled = false`): every pair stays measured, its
+/// clearance recorded, and none is a constraint, so none is active in (20) and none
+/// pushes in (11).
+pub fn disregard<const N: usize, const D: usize>(pairs: &mut Pairs<N, D>) {
+    pairs.iter_mut().for_each(|p| p.counted = false);
+}
+
 /// c, the number of active constraints, (20).
 pub fn active_count<const N: usize, const D: usize>(pairs: &Pairs<N, D>) -> usize {
     pairs.iter().filter(|p| p.is_active()).count()

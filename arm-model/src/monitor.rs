@@ -8,7 +8,7 @@
 //! ([`crate::constraints`]), so the two can never disagree about what "active" means.
 
 use crate::constraints::{
-    active_count, link_clearances, link_obstacle_pairs, min_clearance, Inequality, Pairs, SoiGrowth,
+    active_count, disregard, link_clearances, link_obstacle_pairs, min_clearance, Inequality, Pairs,
 };
 use crate::equality::{EqualityTask, KinematicFunction, MAX_EQUALITIES};
 use crate::joint_limits::{JointLimits, Side};
@@ -16,7 +16,7 @@ use crate::kinematics::PlanarArm;
 use crate::links::Kinematics;
 use crate::obstacle::Obstacle;
 use crate::path::Trajectory;
-use crate::scenario::Scenario;
+use crate::scenario::{Avoidance, Scenario};
 use crate::spatial::SpatialArm;
 use crate::spatial_scenario::SpatialScenario;
 use crate::{Joints, MAX_LINKS};
@@ -49,7 +49,7 @@ pub struct Observation {
 #[derive(Debug, Clone)]
 pub struct SafetyMonitor<const N: usize, const D: usize = 2, K = PlanarArm<N>> {
     arm: K,
-    growth: SoiGrowth,
+    avoidance: Avoidance,
     redundancy: usize,
     pairs: Pairs<N, D>,
     equalities: ArrayVec<(KinematicFunction, Trajectory<1>), MAX_EQUALITIES>,
@@ -60,14 +60,14 @@ pub struct SafetyMonitor<const N: usize, const D: usize = 2, K = PlanarArm<N>> {
 }
 
 impl<const N: usize> SafetyMonitor<N> {
-    pub fn new(lengths: [f64; N], growth: SoiGrowth, redundancy: usize) -> Self {
-        SafetyMonitor::of_arm(PlanarArm { lengths }, growth, redundancy)
+    pub fn new(lengths: [f64; N], avoidance: Avoidance, redundancy: usize) -> Self {
+        SafetyMonitor::of_arm(PlanarArm { lengths }, avoidance, redundancy)
     }
 
     /// The monitor of a planar scenario's run: its obstacles, equality constraints and
     /// joint limits. `N` must be its link count.
     pub fn of_scenario(s: &Scenario) -> Self {
-        SafetyMonitor::new(s.lengths(), s.avoidance_growth(), s.redundancy())
+        SafetyMonitor::new(s.lengths(), s.avoidance, s.redundancy())
             .with_constraints(s.equality_tasks(), s.joint_limits())
     }
 }
@@ -75,16 +75,16 @@ impl<const N: usize> SafetyMonitor<N> {
 impl<const N: usize> SafetyMonitor<N, 3, SpatialArm<N>> {
     /// The monitor of a spatial scenario's run; `None` if `N` is not its joint count.
     pub fn of_spatial(s: &SpatialScenario) -> Option<Self> {
-        let monitor = SafetyMonitor::of_arm(s.spatial_arm::<N>()?, s.avoidance.growth(), s.redundancy());
+        let monitor = SafetyMonitor::of_arm(s.spatial_arm::<N>()?, s.avoidance, s.redundancy());
         Some(monitor.with_constraints(s.equality_tasks(), s.joint_limits()))
     }
 }
 
 impl<const N: usize, const D: usize, K: Kinematics<D, N>> SafetyMonitor<N, D, K> {
-    pub fn of_arm(arm: K, growth: SoiGrowth, redundancy: usize) -> Self {
+    pub fn of_arm(arm: K, avoidance: Avoidance, redundancy: usize) -> Self {
         SafetyMonitor {
             arm,
-            growth,
+            avoidance,
             redundancy,
             pairs: Pairs::new(),
             equalities: ArrayVec::new(),
@@ -114,6 +114,11 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> SafetyMonitor<N, D, K>
         self.equalities.iter().map(|(f, _)| *f)
     }
 
+    /// Whether the obstacles are constraints (`[avoidance] enabled`), or only measured.
+    pub fn avoiding(&self) -> bool {
+        self.avoidance.enabled
+    }
+
     /// How many joints' limit margins it observes: all of them, or none.
     pub fn limited_joints(&self) -> usize {
         if self.limits.is_some() {
@@ -132,7 +137,10 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> SafetyMonitor<N, D, K>
         obstacles: &[Obstacle<D>],
     ) -> Observation {
         let pose = self.arm.pose(q);
-        link_obstacle_pairs(&pose, qd, obstacles, self.growth, &mut self.pairs);
+        link_obstacle_pairs(&pose, qd, obstacles, self.avoidance.growth(), &mut self.pairs);
+        if !self.avoidance.enabled {
+            disregard(&mut self.pairs);
+        }
         let mut link_clearance = [f64::INFINITY; MAX_LINKS];
         link_clearance[..N].copy_from_slice(&link_clearances(&self.pairs));
         let (mut z, mut z_d) = ([0.0; MAX_EQUALITIES], [0.0; MAX_EQUALITIES]);

@@ -29,9 +29,14 @@ pub struct ControllerGains {
 }
 
 /// How the spaces of influence behave; the same for controller and supervisor.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Avoidance {
+    /// Whether the obstacles are constraints at all (default true). Off, the arm tracks
+    /// with no constraint force: the clearances are still measured and recorded, so a
+    /// run shows what the paper's method prevents (docs/architecture.md, "Control law", Avoidance off).
+    #[serde(default = "enabled")]
+    pub enabled: bool,
     /// SOI growth with approach speed, seconds (0: fixed SOIs, as in the paper).
     #[serde(default)]
     pub soi_growth_gain_s: f64,
@@ -172,6 +177,16 @@ impl ControllerGains {
     pub(crate) fn check(&self) -> Check {
         self.end_effector.check("controller.end_effector")?;
         self.constraint.check("controller.constraint")
+    }
+}
+
+fn enabled() -> bool {
+    true
+}
+
+impl Default for Avoidance {
+    fn default() -> Self {
+        Avoidance { enabled: true, soi_growth_gain_s: 0.0, soi_growth_max_m: 0.0 }
     }
 }
 

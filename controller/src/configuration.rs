@@ -9,7 +9,7 @@
 //! T = J_e' F_e + J_c' F_c.
 
 use crate::adaptive::{AdaptiveLaw, Sample};
-use arm_model::constraints::{link_obstacle_pairs, Inequality, Pairs, SoiGrowth};
+use arm_model::constraints::{disregard, link_obstacle_pairs, Inequality, Pairs, SoiGrowth};
 pub use arm_model::equality::{EqualityTask, MAX_EQUALITIES};
 use arm_model::joint_limits::{JointLimits, Side};
 use arm_model::kinematics::PlanarArm;
@@ -52,6 +52,8 @@ pub struct ControllerSettings {
     pub end_effector: AdaptiveGains,
     pub constraint: AdaptiveGains,
     pub growth: SoiGrowth,
+    /// `[avoidance] enabled`: off, the obstacles exert no constraint force.
+    pub avoid: bool,
 }
 
 /// Adaptive configuration controller for an `N`-joint arm `K` whose end-effector
@@ -83,6 +85,7 @@ impl ControllerSettings {
             end_effector: gains.end_effector,
             constraint: gains.constraint,
             growth: avoidance.growth(),
+            avoid: avoidance.enabled,
         }
     }
 }
@@ -206,6 +209,9 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> ConfigurationControlle
 
         // Constraints, (13)-(14), and (11)'s second term row by row.
         link_obstacle_pairs(&pose, qd, obstacles, self.settings.growth, &mut self.pairs);
+        if !self.settings.avoid {
+            disregard(&mut self.pairs);
+        }
         // Obstacles gone from the set leave their pairs' SOIs too.
         for row in &mut self.constraint {
             row.iter_mut().skip(obstacles.len()).for_each(|slot| *slot = None);
@@ -278,6 +284,26 @@ mod tests {
         let out = c.step(0.0, &q, &Joints::zeros(), &[]);
         assert_eq!(out.tau, Joints::<4>::zeros());
         assert_eq!(out.active, 0);
+    }
+
+    /// Avoidance off, an obstacle deep in the SOI changes nothing: the torques are those
+    /// of no obstacle at all, and no constraint is active.
+    #[test]
+    fn with_avoidance_off_an_obstacle_exerts_no_force() {
+        let mut s = wrap();
+        s.avoidance.enabled = false;
+        let (mut off, mut none) = (
+            ConfigurationController::<4>::from_scenario(&s),
+            ConfigurationController::<4>::from_scenario(&s),
+        );
+        let q = Joints::<4>::zeros();
+        let o = [Obstacle::disk(Vec2::new(1.5, 0.6), 0.4, 0.7)];
+        for k in 0..5 {
+            let t = k as f64 * 1e-3;
+            let (a, b) = (off.step(t, &q, &Joints::zeros(), &o), none.step(t, &q, &Joints::zeros(), &[]));
+            assert_eq!((a.tau, a.active), (b.tau, 0));
+        }
+        assert!(off.pairs().iter().any(|p| p.g < 0.0), "the obstacle is inside an SOI, measured");
     }
 
     /// With a constraint active, its row pushes the link away from the obstacle: the

@@ -20,6 +20,8 @@ pub struct ConstraintStats {
     /// How many joints have limits: the arm's, or none.
     limited: usize,
     margin: [f64; MAX_LINKS],
+    /// `[avoidance] enabled`: whether the obstacles were constraints or only measured.
+    avoiding: bool,
 }
 
 impl Default for ConstraintStats {
@@ -42,7 +44,10 @@ pub struct EqualityError {
 impl ConstraintStats {
     /// An empty tally of what `monitor` observes of its equalities and limits.
     pub fn of<const N: usize, const D: usize, K: Kinematics<D, N>>(monitor: &SafetyMonitor<N, D, K>) -> Self {
-        ConstraintStats::new(monitor.equality_functions(), monitor.limited_joints())
+        ConstraintStats {
+            avoiding: monitor.avoiding(),
+            ..ConstraintStats::new(monitor.equality_functions(), monitor.limited_joints())
+        }
     }
 
     /// For the equalities `functions` and, if `limited` > 0, that many joints' limits.
@@ -58,6 +63,7 @@ impl ConstraintStats {
             tracking_rows: 0,
             limited,
             margin: [f64::INFINITY; MAX_LINKS],
+            avoiding: true,
         }
     }
 
@@ -95,6 +101,11 @@ impl ConstraintStats {
                 })
             })
             .collect()
+    }
+
+    /// Whether the obstacles were constraints (`[avoidance] enabled`).
+    pub fn avoiding(&self) -> bool {
+        self.avoiding
     }
 
     /// Each joint's smallest margin to its limits, rad (negative: passed); `None`

@@ -96,6 +96,9 @@ fn key_figures(s: &Value) -> Vec<(&'static str, String)> {
         }
         rows.push(("min clearance", text));
     }
+    if s["avoidance"].as_bool() == Some(false) {
+        rows.push(("avoidance", "off: the obstacles were measured, not avoided".into()));
+    }
     if let (Some(c), Some(r)) = (u("max_active_constraints"), u("redundancy")) {
         rows.push(("active constraints c / r", format!("at most {c} of r = {r}")));
     }

@@ -10,6 +10,7 @@ mod python;
 #[path = "../../testing/rng.rs"]
 mod rng;
 
+mod avoidance_off;
 mod constraints;
 mod doctor;
 mod golden;

@@ -103,6 +103,10 @@ pub struct Summary {
     pub min_clearance_link: Option<usize>,
     pub max_active_constraints: usize,
     pub redundancy: usize,
+    /// `false` when the scenario turned avoidance off (`[avoidance] enabled = false`):
+    /// the obstacles were measured, never constraints. Written only then.
+    #[serde(default = "avoiding", skip_serializing_if = "is_avoiding")]
+    pub avoidance: bool,
     pub peak_torque_nm: f64,
     /// Null when the supervisor died and the count died with it.
     pub deadline_misses: Option<u64>,
@@ -247,6 +251,7 @@ impl Summary {
             min_clearance_link: closest.map(|c| c.link + 1),
             max_active_constraints: stats.max_active,
             redundancy,
+            avoidance: stats.constraints.avoiding(),
             peak_torque_nm: stats.peak_torque,
             deadline_misses: None,
             overruns: None,
@@ -280,6 +285,14 @@ impl Summary {
             self.sim_time_s,
         )
     }
+}
+
+fn avoiding() -> bool {
+    true
+}
+
+fn is_avoiding(on: &bool) -> bool {
+    *on
 }
 
 /// A run's outcome in a sentence, as `run.mcap` ends with it: `completed: ...`, or why

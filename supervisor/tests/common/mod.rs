@@ -74,12 +74,29 @@ pub const LOOSEST_TOLERANCE: [&str; 2] = ["--max-missed", "100"];
 
 /// A copy of a shipped scenario with its duration changed, in `dir`.
 pub fn shortened(name: &str, duration_s: f64, dir: &Path) -> PathBuf {
+    variant(name, "short", dir, |text| {
+        let start = text.find("duration_s = ").unwrap();
+        let end = start + text[start..].find('\n').unwrap();
+        format!("{}duration_s = {duration_s}{}", &text[..start], &text[end..])
+    })
+}
+
+/// A copy of a shipped scenario with avoidance off (`[avoidance] enabled = false`), in
+/// `dir`.
+pub fn unavoided(name: &str, dir: &Path) -> PathBuf {
+    variant(name, "unavoided", dir, |text| match text.find("[avoidance]\n") {
+        Some(at) => format!("{}[avoidance]\nenabled = false\n{}", &text[..at], &text[at + 12..]),
+        None => format!("{text}\n[avoidance]\nenabled = false\n"),
+    })
+}
+
+/// A copy of a shipped scenario, its text changed by `edit`, in `dir` as
+/// `<name>-<tag>.toml`; a spatial scenario's URDF goes beside it, where its `arm.urdf`
+/// looks.
+pub fn variant(name: &str, tag: &str, dir: &Path, edit: impl FnOnce(&str) -> String) -> PathBuf {
     let (text, _) = arm_model::scenario::Scenario::resolve_source(name).unwrap();
-    let start = text.find("duration_s = ").unwrap();
-    let end = start + text[start..].find('\n').unwrap();
-    let text = format!("{}duration_s = {duration_s}{}", &text[..start], &text[end..]);
-    let path = dir.join(format!("{}-short.toml", name.replace('/', "-")));
-    // A spatial scenario's URDF goes beside it, where its `arm.urdf` looks.
+    let text = edit(&text);
+    let path = dir.join(format!("{}-{tag}.toml", name.replace('/', "-")));
     if let Some(line) = text.lines().find(|l| l.trim_start().starts_with("urdf = \"")) {
         let urdf = line.split('"').nth(1).unwrap();
         let from = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(urdf);

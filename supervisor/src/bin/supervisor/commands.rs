@@ -122,9 +122,11 @@ pub fn report_dir(dir: &Path) -> Result<ExitCode> {
 /// One line on stdout for a completed run; the reason on stderr and a non-zero exit
 /// code otherwise.
 pub fn report(s: &Summary, dir: &Path) -> Result<ExitCode> {
-    let clearance = s
-        .min_clearance_m
-        .map_or("n/a".to_string(), |c| format!("{c:.4} m (link {})", s.min_clearance_link.unwrap_or(0)));
+    let clearance = s.min_clearance_m.map_or("n/a".to_string(), |c| {
+        // Avoidance off, a negative clearance is the arm inside an obstacle, by design.
+        let off = if s.avoidance { "" } else { ", avoidance off" };
+        format!("{c:.4} m (link {}{off})", s.min_clearance_link.unwrap_or(0))
+    });
     match &s.spatial {
         // A spatial run's errors after the first second apart.
         Some(k) => say!(
