@@ -28,6 +28,7 @@ const SPATIAL: &[(&str, &str)] = &[
     ("panda-wrap", include_str!("../../scenarios/panda-wrap.toml")),
     ("panda-sweep", include_str!("../../scenarios/panda-sweep.toml")),
     ("panda-gap", include_str!("../../scenarios/panda-gap.toml")),
+    ("panda-block", include_str!("../../scenarios/panda-block.toml")),
 ];
 
 /// The URDFs the shipped spatial scenarios name, by the path they name them with.
