@@ -4,6 +4,7 @@ elsewhere, behind the same driver contract as the Rust plant (docs/driver-guide.
 
     python3 drivers/mujoco/mujoco_driver.py --scenario FILE.toml [--run ID]
         [--mode realtime|lockstep] [--wait sleep|hybrid|spin] [--core N] [--fifo PRIO] [--mlock]
+        [--out DIR]
 
 The contract's duties (pacing on absolute deadlines, the torque guard, the watchdog's hold
 and safe stop, heartbeats, the orphan rule) are the Python driver's (sim_driver.drive);
@@ -19,6 +20,10 @@ A spatial scenario's arm is its URDF as MuJoCo compiles it (MujocoSpatialArm): t
 scenario's friction as joint damping (MuJoCo ignores the URDF's), no hard joint stops,
 no contacts, the scenario's gravity, and the driver's gravity compensation from MuJoCo's
 own bias force, each joint's torque limit its URDF effort capped by torque_limit_nm.
+
+Both arms carry the run's obstacles and capsules on their links, which MuJoCo measures
+every cycle and never feels (clearance.py): with --out DIR the driver writes the contacts,
+the deepest penetration and the smallest distance it found to DIR/mujoco.json.
 """
 
 import math
@@ -32,6 +37,8 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "python"))
 import sim_driver  # noqa: E402
 
+import clearance  # noqa: E402
+
 sim_driver.NAME = "mujoco_driver"
 
 # A thin rod has no inertia about its own axis; MuJoCo wants a positive one. Rotation is
@@ -40,8 +47,9 @@ AXIAL_INERTIA = 1e-9
 
 
 def planar_mjcf(links):
-    """The MJCF of a planar arm of thin uniform rods (length_m, mass_kg, friction_nms)."""
-    body = ""
+    """The MJCF of a planar arm of thin uniform rods (length_m, mass_kg, friction_nms),
+    its tip a body at the end of the last link."""
+    body = f'<body name="tip" pos="{float(links[-1]["length_m"])!r} 0 0"/>'
     for i, link in reversed(list(enumerate(links))):
         length, mass, friction = float(link["length_m"]), float(link["mass_kg"]), float(link["friction_nms"])
         at = 0.0 if i == 0 else float(links[i - 1]["length_m"])
@@ -50,7 +58,6 @@ def planar_mjcf(links):
             f'<body name="link{i + 1}" pos="{at!r} 0 0">'
             f'<joint name="joint{i + 1}" type="hinge" axis="0 0 1" damping="{friction!r}"/>'
             f'<inertial pos="{length / 2.0!r} 0 0" mass="{mass!r}" diaginertia="{AXIAL_INERTIA} {rod!r} {rod!r}"/>'
-            f'<geom type="capsule" fromto="0 0 0 {length!r} 0 0" size="0.01" contype="0" conaffinity="0"/>'
             f"{body}</body>"
         )
     return (
@@ -71,13 +78,40 @@ def step(m, d, q, qd, tau, dt):
     return d.qpos.tolist(), d.qvel.tolist()
 
 
+class Onlooker:
+    """The MuJoCo driver's look at each cycle: the clearance MuJoCo measures, written to
+    --out DIR/mujoco.json when the driver leaves."""
+
+    def __init__(self, clearance):
+        self.clearance = clearance
+
+    def listen(self, ports):
+        self.clearance.listen(ports)
+
+    def observe(self, k, q, dt):
+        self.clearance.observe(k, q, dt)
+
+    def finish(self, args):
+        if args.out is not None:
+            self.clearance.write(args.out)
+
+
+def planned_cycles(scenario):
+    """The cycles the scenario asks for (its duration over its period)."""
+    return round(float(scenario["duration_s"]) / float(scenario.get("period_s", 0.001)))
+
+
 class MujocoArm:
     """A planar scenario's arm in MuJoCo, stepped one period at a time."""
 
-    def __init__(self, links):
-        self.model = mujoco.MjModel.from_xml_string(planar_mjcf(links))
+    def __init__(self, scenario):
+        links = scenario["arm"]["links"]
+        spec = mujoco.MjSpec.from_string(planar_mjcf(links))
+        radii = [clearance.PLANAR_RADIUS_M] * len(links)
+        self.model, world = clearance.add_world(spec, radii, "tip", clearance.tip_exemptions(scenario), planar=True)
         self.data = mujoco.MjData(self.model)
         self.n = self.model.nv
+        self.onlooker = Onlooker(clearance.Clearance(self.model, world, planned_cycles(scenario)))
 
     def step(self, q, qd, tau, dt):
         """One period of `dt` from (q, qd) with `tau` held over it."""
@@ -95,7 +129,16 @@ class MujocoSpatialArm:
     def __init__(self, scenario, path):
         arm = scenario["arm"]
         urdf = os.path.join(os.path.dirname(os.path.abspath(path)), arm["urdf"])
-        self.model = mujoco.MjModel.from_xml_path(urdf)
+        spec = mujoco.MjSpec.from_file(urdf)
+        # The URDF's fixed links stay bodies, so the tip is one (the dynamics are the same).
+        spec.compiler.fusestatic = False
+        # The capsules and obstacles touch nothing, which a URDF's compile takes for visual
+        # geoms and drops unless told not to.
+        spec.compiler.discardvisual = False
+        spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+        radii = [float(r) for r in arm["radii_m"]]
+        self.model, world = clearance.add_world(spec, radii, arm["tip"], clearance.tip_exemptions(scenario),
+                                                planar=False)
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.n = m.nv
@@ -109,6 +152,7 @@ class MujocoSpatialArm:
         efforts = urdf_efforts(urdf)
         cap = float(arm["torque_limit_nm"])
         self.torque_limits = [min(efforts.get(m.joint(j).name, math.inf), cap) for j in range(m.njnt)]
+        self.onlooker = Onlooker(clearance.Clearance(self.model, world, planned_cycles(scenario)))
 
     def gravity(self, q):
         """The joint torques that hold the arm still against gravity at `q`."""
@@ -138,8 +182,13 @@ def mujoco_arm(scenario, path):
     """The MuJoCo arm of a scenario: from its links (planar) or its URDF (spatial)."""
     if "urdf" in scenario.get("arm", {}):
         return MujocoSpatialArm(scenario, path)
-    return MujocoArm(scenario["arm"]["links"])
+    return MujocoArm(scenario)
+
+
+def arguments(ap):
+    ap.add_argument("--out", help="write what MuJoCo measured of the clearance to DIR/mujoco.json when the "
+                                  "driver leaves (the supervisor's --out, beside the run's files)")
 
 
 if __name__ == "__main__":
-    sys.exit(sim_driver.main(mujoco_arm, __doc__.splitlines()[0]))
+    sys.exit(sim_driver.main(mujoco_arm, __doc__.splitlines()[0], arguments))

@@ -184,6 +184,7 @@ def check_torque(tau, n, limits):
 
 class Ports:
     def __init__(self, run):
+        self.run = run
         self.node = ccs_ports.node(run, "py-sim-driver")
         try:
             self.state_out = self.topic(run, w.JOINT_STATE, w.JointState).publisher_builder().max_loaned_samples(2).create()
@@ -369,7 +370,8 @@ def torque_poll_until(wait, lockstep, published_ns, until_ns):
     return 0
 
 
-def main(arm_of=None, description=__doc__.splitlines()[0]):
+def main(arm_of=None, description=__doc__.splitlines()[0], arguments=None):
+    """The driver's command line (`arguments(ap)` adds a derived driver's own) and its run."""
     ap = argparse.ArgumentParser(description=description)
     ap.add_argument("--scenario", required=True, help="scenario TOML file (the arm is read from it)")
     ap.add_argument("--run", default="000000000001", help="the run id the supervisor uses (12 hex digits)")
@@ -381,6 +383,8 @@ def main(arm_of=None, description=__doc__.splitlines()[0]):
     ap.add_argument("--core", type=int, help="pin to this core")
     ap.add_argument("--fifo", type=int, help="ask for SCHED_FIFO at this priority")
     ap.add_argument("--mlock", action="store_true", help="ask for mlockall: no page faults in the loop")
+    if arguments is not None:
+        arguments(ap)
     args = ap.parse_args()
     code = drive(args, arm_of or planar_arm)
     # drive's node is gone with its frame (no reference cycles hold it).
@@ -402,7 +406,12 @@ def planar_arm(scenario, path):
 def drive(args, arm_of=planar_arm):
     """The driver contract's duties over `arm_of(scenario, path)`'s arm: anything with `n`
     joints and `step(q, qd, tau, dt) -> (q, qd)` over one period with the torque held
-    (None: the scenario cannot be driven, already said)."""
+    (None: the scenario cannot be driven, already said).
+
+    An arm may also have an `onlooker`, which looks at every cycle from outside the
+    contract (the MuJoCo driver's clearance): `listen(ports)` once the ports are open,
+    `observe(k, q, dt)` after cycle k's step (off the torque's path), `finish(args)` when
+    the driver leaves."""
 
     granted = 0
     if args.core is not None:
@@ -430,14 +439,26 @@ def drive(args, arm_of=planar_arm):
     arm = arm_of(scenario, args.scenario)
     if arm is None:
         return 2
+    ports = Ports(args.run)
+    onlooker = getattr(arm, "onlooker", None)
+    if onlooker is not None:
+        onlooker.listen(ports)
+    try:
+        return cycle(args, scenario, arm, ports, onlooker, granted)
+    finally:
+        if onlooker is not None:
+            onlooker.finish(args)
+
+
+def cycle(args, scenario, arm, ports, onlooker, granted):
+    """Ready until the start command, then the run's cycles until the stop command (or
+    until the supervisor is gone); the exit code."""
     # One limit per joint: the arm's own (a spatial arm's URDF efforts), else the scenario's.
     limit = getattr(arm, "torque_limits", None) or [float(scenario["arm"]["torque_limit_nm"])] * arm.n
     brake = float(scenario["arm"]["brake_damping_nms"])
     n = arm.n
     q = [float(x) for x in scenario["arm"]["theta0"]]
     qd = [0.0] * n
-
-    ports = Ports(args.run)
     state = w.JointState(links=n, status=w.READY, rt_granted=granted)
     state.q[:n] = q
 
@@ -579,7 +600,10 @@ def drive(args, arm_of=planar_arm):
                 faults |= w.CONTROLLER_TIMEOUT
             safe_stop = True
             applied = [-brake * v for v in qd]
+        stepped_from = q
         q, qd = arm.step(q, qd, applied, period_s)
+        if onlooker is not None:
+            onlooker.observe(k, stepped_from, period_s)
         k += 1
 
 

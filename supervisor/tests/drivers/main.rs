@@ -2,9 +2,12 @@
 //! `check-driver` and run scenarios through `--driver external`, with no change to the
 //! controller or the supervisor.
 
+#[path = "../common/mod.rs"]
 mod common;
-#[path = "common/python.rs"]
+#[path = "../common/python.rs"]
 mod python;
+
+mod mujoco;
 
 use common::*;
 use std::path::{Path, PathBuf};
@@ -87,13 +90,19 @@ fn rust_driver(run: &str, scenario: &Path, mode: &str) -> DriverProcess {
 }
 
 /// A driver written in Python, `script` from the repository's root, on `run` in `mode`
-/// (and `wait`, when given); the system python3 if it has the pinned packages, else a
+/// (and `more` arguments); the system python3 if it has the pinned packages, else a
 /// venv the tests build.
-fn python_script(script: &str, run: &str, scenario: &Path, mode: &str, wait: Option<&str>) -> DriverProcess {
+fn python_script(
+    script: &str,
+    run: &str,
+    scenario: &Path,
+    mode: &str,
+    more: &[&std::ffi::OsStr],
+) -> DriverProcess {
     let child = Command::new(python::interpreter())
         .arg(repo().join(script))
         .args(["--run", run, "--mode", mode])
-        .args(wait.map(|w| ["--wait", w]).into_iter().flatten())
+        .args(more)
         .arg("--scenario")
         .arg(scenario)
         .stdin(Stdio::null())
@@ -104,12 +113,7 @@ fn python_script(script: &str, run: &str, scenario: &Path, mode: &str, wait: Opt
 
 /// The Python driver with wait strategy `wait` (sleep, hybrid or spin).
 fn python_driver(run: &str, scenario: &Path, mode: &str, wait: &str) -> DriverProcess {
-    python_script("drivers/python/sim_driver.py", run, scenario, mode, Some(wait))
-}
-
-/// The MuJoCo driver (drivers/mujoco): the Python driver's duties over a MuJoCo arm.
-fn mujoco_driver(run: &str, scenario: &Path, mode: &str) -> DriverProcess {
-    python_script("drivers/mujoco/mujoco_driver.py", run, scenario, mode, None)
+    python_script("drivers/python/sim_driver.py", run, scenario, mode, &["--wait".as_ref(), wait.as_ref()])
 }
 
 /// Every joint angle of every row of a run's `trajectory.csv`.
@@ -151,62 +155,6 @@ fn the_python_driver_refuses_a_spatial_scenario_in_one_line() {
     assert_eq!(o.status.code(), Some(2), "{said}");
     assert_eq!(said.lines().count(), 1, "{said}");
     assert!(said.contains("is a spatial arm's scenario (arm.urdf)") && said.contains("Rust plant"), "{said}");
-    assert!(shm_files_of(&run).is_empty());
-}
-
-/// `scenario` in lockstep with the MuJoCo driver as its plant, and in-process with the
-/// Rust plant: both complete their `cycles`, and the largest difference of any joint
-/// angle in any row.
-fn mujoco_beside_rust(scenario: &Path, cycles: u64) -> f64 {
-    let _turn = one_driver_at_a_time();
-    let tmp = tempfile::tempdir().unwrap();
-    let run = fresh_run();
-    let mut driver = mujoco_driver(&run, scenario, "lockstep");
-    let (o, s) = external_run(scenario, &run, "lockstep", &tmp.path().join("mujoco"));
-    assert!(o.status.success(), "{}", stderr(&o));
-    assert!(driver.0.wait().unwrap().success(), "the driver left on the stop command");
-    assert!(shm_files_of(&run).is_empty(), "{:?}", shm_files_of(&run));
-    assert_eq!((s["completed"].as_bool(), s["cycles"].as_u64()), (Some(true), Some(cycles)));
-    let rust = tmp.path().join("rust");
-    let r = start(&[scenario.to_str().unwrap(), "--mode", "in-process"], &rust);
-    assert!(r.status.success(), "{}", stderr(&r));
-    let (mujoco, rust) = (joint_angles(&tmp.path().join("mujoco")), joint_angles(&rust));
-    assert_eq!(mujoco.len(), rust.len());
-    mujoco
-        .iter()
-        .zip(&rust)
-        .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
-        .fold(0.0, f64::max)
-}
-
-/// MuJoCo, a physics engine written elsewhere, as the plant: the arm MuJoCo builds from
-/// wrap's links (hinges about z, thin rods, the friction as damping, RK4 at the run's
-/// period) moves as the Rust plant's to rounding, cycle for cycle, with this stack's
-/// controller closing the loop in lockstep for 14 000 cycles (1.5e-15 rad when measured).
-#[test]
-fn the_mujoco_driver_drives_wrap_as_the_rust_plant_does() {
-    let largest = mujoco_beside_rust(&repo().join("scenarios/wrap.toml"), 14_000);
-    assert!(largest < 1e-9, "the largest joint-angle difference from the Rust plant is {largest:e} rad");
-}
-
-/// The Panda as MuJoCo compiles its URDF (the scenario's friction as damping, no hard
-/// joint stops, gravity compensated by MuJoCo's own bias force) moves as the Rust
-/// plant's Panda to rounding over panda-wrap's 12 000 cycles (2.5e-14 rad when measured).
-#[test]
-fn the_mujoco_driver_drives_the_panda_from_its_urdf_as_the_rust_plant_does() {
-    let largest = mujoco_beside_rust(&repo().join("scenarios/panda-wrap.toml"), 12_000);
-    assert!(largest < 1e-9, "the largest joint-angle difference from the Rust plant is {largest:e} rad");
-}
-
-#[test]
-fn the_mujoco_driver_passes_check_driver() {
-    let _turn = one_driver_at_a_time();
-    let run = fresh_run();
-    let scenario = repo().join("scenarios/wrap.toml");
-    let mut driver = mujoco_driver(&run, &scenario, "realtime");
-    let o = check_driver(&run);
-    assert_all_duties_pass(&o, "the MuJoCo driver");
-    assert!(driver.0.wait().unwrap().success(), "it shut down cleanly on the stop command");
     assert!(shm_files_of(&run).is_empty());
 }
 
