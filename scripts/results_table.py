@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Runs the four planar scenarios, shipped and paper-exact, the three with equality
-constraints and joint limits, and the three spatial ones in-process, and prints the
+constraints and joint limits, and the four spatial ones in-process, and prints the
 README's results table from their summary.json files; then runs the spatial ones and the
 constraint ones in all three modes and prints the tables of "Spatial arms" and of
 "Equality constraints and joint limits".
@@ -16,7 +16,7 @@ import tempfile
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 SUPERVISOR = ROOT / "target" / "release" / "supervisor"
 SCENARIOS = ["wrap", "two-obstacles", "moving-obstacle", "rectangle"]
-SPATIAL = ["panda-wrap", "panda-sweep", "panda-gap"]
+SPATIAL = ["panda-wrap", "panda-sweep", "panda-gap", "panda-block"]
 CONSTRAINED = ["wrap-oriented", "elbow", "limits"]
 
 

@@ -41,6 +41,9 @@ FAR_M = 10.0
 # A cycle with no set of its own is measured against the newest earlier set moved along
 # its velocities, as the realtime controller does, for at most this many cycles.
 EXTRAPOLATE_CYCLES = 10
+# The supervisor publishes sets at most 192 cycles ahead (lockstep); one further ahead
+# than this is refused, so no publisher can make the sets kept grow without bound.
+MAX_AHEAD_CYCLES = 1000
 
 SET_PTR = ctypes.POINTER(w.ObstacleSet)
 
@@ -168,6 +171,7 @@ class Clearance:
         self.deepest = 0.0
         self.closest = None  # (distance, t, link, obstacle)
         self.subscriber = None
+        self.cycle = 0
 
     def listen(self, ports):
         """Subscribes to the run's obstacle sets (read only) on the driver's node."""
@@ -182,6 +186,8 @@ class Clearance:
                 return
             s = ctypes.cast(sample.payload_ptr, SET_PTR).contents
             obstacles, why = parse_set(s)
+            if obstacles is not None and s.seq > self.cycle + MAX_AHEAD_CYCLES:
+                obstacles, why = None, f"{s.seq - self.cycle} cycles ahead of cycle {self.cycle}"
             if obstacles is None:
                 self.rejected += 1
                 if self.first_rejection is None:
@@ -205,6 +211,7 @@ class Clearance:
 
     def observe(self, k, q, dt):
         """Measures the state q of cycle k against the obstacles of cycle k."""
+        self.cycle = k
         self.take()
         if k >= self.planned:
             return

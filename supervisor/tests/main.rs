@@ -1,7 +1,7 @@
 //! The supervisor's integration tests, one binary: each file of `tests/` is a module
 //! here (a test is `stack::a_short_realtime_run_completes_with_latency_data`), and the
 //! helpers are declared once for all of them. Linking one binary instead of one per
-//! file is most of what building the tests costs. `drivers.rs` is a binary of its own
+//! file is most of what building the tests costs. `drivers/main.rs` is a binary of its own
 //! (see Cargo.toml).
 
 mod common;

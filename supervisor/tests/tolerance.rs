@@ -2,7 +2,7 @@
 //! runs: a controller kept off its work for less than the run's tolerance is bridged by
 //! the driver and counted; for longer, the arm stops safely and the stop names the gap.
 //! The stalls are injected (`CCS_INJECT=controller:stall-<ms>@<cycle>`), never waited
-//! for; the Python driver's side of it is in `drivers.rs`.
+//! for; the Python driver's side of it is in `drivers/main.rs`.
 
 use crate::common::*;
 use serde_json::Value;

@@ -170,8 +170,8 @@ fn the_mujoco_driver_passes_check_driver() {
 }
 
 /// Obstacle sets are untrusted input to the driver too: a set with a NaN, one of 99
-/// obstacles and one of an unknown kind are each rejected and counted, the first named
-/// on stderr, and the driver goes on; a disk on the first link, in the sets that follow,
+/// obstacles, one of an unknown kind and one 100 000 cycles ahead are each rejected and
+/// counted, the first named on stderr, and the driver goes on; a disk on the first link, in the sets that follow,
 /// is a contact for every cycle it is there, as deep as the disk's radius.
 #[test]
 fn the_mujoco_driver_rejects_bad_obstacle_sets_and_counts_a_contact() {
@@ -238,6 +238,8 @@ fn the_mujoco_driver_rejects_bad_obstacle_sets_and_counts_a_contact() {
                     for k in 0..60 {
                         obstacles.send_copy(set(k)).unwrap();
                     }
+                    // Good, but too far ahead to be kept: sets must not pile up.
+                    obstacles.send_copy(set(100_000)).unwrap();
                     send(1, CommandKind::Start);
                 }
                 continue;
@@ -256,7 +258,7 @@ fn the_mujoco_driver_rejects_bad_obstacle_sets_and_counts_a_contact() {
     assert!(!err.contains("Traceback"), "{err}");
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(tmp.path().join("mujoco.json")).unwrap()).unwrap();
-    assert_eq!(m["obstacle_sets_rejected"], 3, "{m}");
+    assert_eq!(m["obstacle_sets_rejected"], 4, "{m}");
     // Cycles 0-2 had no good set of their own nor an earlier one: not measured.
     assert_eq!(m["cycles_unmeasured"], 3, "{m}");
     let measured = m["cycles_measured"].as_u64().unwrap();
