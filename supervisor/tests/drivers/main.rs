@@ -43,6 +43,57 @@ impl PlayedSupervisor {
         }
     }
 
+    /// A command with a tolerance of 3 cycles and the contract's period, the driver woken.
+    fn send(&self, seq: u64, command: ipc_types::CommandKind) {
+        use ipc_types::{Reason, RunCommand, RunTerms};
+        let terms = RunTerms { max_missed: 3, period_ns: ipc_types::contract::PERIOD_NS };
+        let c = RunCommand::new(seq, transport::clock::now_ns(), command, Reason::None, terms);
+        self.commands.send_copy(c).unwrap();
+        let _ = self.wake.notify();
+    }
+
+    /// Plays a lockstep run's supervisor: a heartbeat every `tick`, the start command
+    /// (after `before_start()`) at the first ready state, each state after it handed to
+    /// `each` (`answer`: a zero torque for it, the driver woken) until `each` says done.
+    /// Panics after `within`.
+    fn play(
+        &self,
+        tick: std::time::Duration,
+        within: std::time::Duration,
+        before_start: impl FnOnce(),
+        mut each: impl FnMut(&ipc_types::JointState, &dyn Fn()) -> bool,
+    ) {
+        use ipc_types::{CommandKind, DriverStatus, Heartbeat, JointTorque};
+        let until = std::time::Instant::now() + within;
+        let (mut beats, mut before_start) = (0, Some(before_start));
+        loop {
+            assert!(std::time::Instant::now() < until, "the run did not end within {within:?}");
+            beats += 1;
+            self.heartbeat
+                .send_copy(Heartbeat { seq: beats, issued_ns: transport::clock::now_ns() })
+                .unwrap();
+            while let Some(s) = self.states.receive().unwrap() {
+                if s.driver_status() == Some(DriverStatus::Ready) {
+                    if let Some(f) = before_start.take() {
+                        f();
+                        self.send(1, CommandKind::Start);
+                    }
+                    continue;
+                }
+                let answer = || {
+                    self.torque
+                        .send_copy(JointTorque { seq: s.seq, links: s.links, ..Default::default() })
+                        .unwrap();
+                    let _ = self.wake.notify();
+                };
+                if each(&s, &answer) {
+                    return;
+                }
+            }
+            std::thread::sleep(tick);
+        }
+    }
+
     /// Closes the ports and the node, then removes what iceoryx2 left of the run.
     fn close(self) {
         let PlayedSupervisor { states, commands, heartbeat, torque, wake, node, domain } = self;
@@ -99,16 +150,26 @@ fn python_script(
     mode: &str,
     more: &[&std::ffi::OsStr],
 ) -> DriverProcess {
-    let child = Command::new(python::interpreter())
+    DriverProcess(python_command(script, run, scenario, mode, more).spawn().unwrap())
+}
+
+/// The command [`python_script`] spawns, for a test that also reads its stderr.
+fn python_command(
+    script: &str,
+    run: &str,
+    scenario: &Path,
+    mode: &str,
+    more: &[&std::ffi::OsStr],
+) -> Command {
+    let mut command = Command::new(python::interpreter());
+    command
         .arg(repo().join(script))
         .args(["--run", run, "--mode", mode])
         .args(more)
         .arg("--scenario")
         .arg(scenario)
-        .stdin(Stdio::null())
-        .spawn()
-        .unwrap();
-    DriverProcess(child)
+        .stdin(Stdio::null());
+    command
 }
 
 /// The Python driver with wait strategy `wait` (sleep, hybrid or spin).
@@ -169,16 +230,21 @@ fn assert_all_duties_pass(o: &Output, who: &str) {
     assert!(out.contains("check-driver: 7 of 7 duties met"), "{out}");
 }
 
-#[test]
-fn the_rust_simulator_passes_check_driver() {
+/// The driver `spawn(run, scenario)` starts, on wrap in realtime, passes every duty of
+/// check-driver and shuts down cleanly on its stop command, leaving nothing behind.
+fn passes_check_driver(who: &str, spawn: impl FnOnce(&str, &Path) -> DriverProcess) {
     let _turn = one_driver_at_a_time();
     let run = fresh_run();
-    let scenario = repo().join("scenarios/wrap.toml");
-    let mut driver = rust_driver(&run, &scenario, "realtime");
+    let mut driver = spawn(&run, &repo().join("scenarios/wrap.toml"));
     let o = check_driver(&run);
-    assert_all_duties_pass(&o, "the Rust simulator");
+    assert_all_duties_pass(&o, who);
     assert!(driver.0.wait().unwrap().success(), "it shut down cleanly on the stop command");
     assert!(shm_files_of(&run).is_empty());
+}
+
+#[test]
+fn the_rust_simulator_passes_check_driver() {
+    passes_check_driver("the Rust simulator", |run, scenario| rust_driver(run, scenario, "realtime"));
 }
 
 /// check-driver validates every state as the supervisor does: a driver whose seq
@@ -241,14 +307,9 @@ fn check_driver_rejects_a_driver_that_paces_by_its_own_period() {
 
 #[test]
 fn the_python_driver_passes_check_driver() {
-    let _turn = one_driver_at_a_time();
-    let run = fresh_run();
-    let scenario = repo().join("scenarios/wrap.toml");
-    let mut driver = python_driver(&run, &scenario, "realtime", "hybrid");
-    let o = check_driver(&run);
-    assert_all_duties_pass(&o, "the Python driver");
-    assert!(driver.0.wait().unwrap().success(), "it shut down cleanly on the stop command");
-    assert!(shm_files_of(&run).is_empty());
+    passes_check_driver("the Python driver", |run, scenario| {
+        python_driver(run, scenario, "realtime", "hybrid")
+    });
 }
 
 /// The Python driver against a test that plays supervisor and controller by hand: it
@@ -266,11 +327,7 @@ fn the_python_driver_validates_what_it_reads_and_leaves_when_orphaned() {
 
     let run = fresh_run();
     let scenario = repo().join("scenarios/wrap.toml");
-    let child = Command::new(python::interpreter())
-        .arg(repo().join("drivers/python/sim_driver.py"))
-        .args(["--run", &run, "--scenario"])
-        .arg(&scenario)
-        .stdin(Stdio::null())
+    let child = python_command("drivers/python/sim_driver.py", &run, &scenario, "realtime", &[])
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
@@ -364,49 +421,29 @@ fn the_python_driver_validates_what_it_reads_and_leaves_when_orphaned() {
 #[test]
 fn a_safe_stopped_lockstep_python_driver_keeps_no_schedule() {
     let _turn = one_driver_at_a_time();
-    use ipc_types::{
-        driver_fault, CommandKind, DriverStatus, Heartbeat, JointState, JointTorque, Reason, RunCommand,
-        RunTerms,
-    };
-    use std::time::{Duration, Instant};
-    use transport::clock::now_ns;
+    use ipc_types::{driver_fault, CommandKind, DriverStatus, JointState};
+    use std::time::Duration;
 
     let run = fresh_run();
     let mut driver = python_driver(&run, &repo().join("scenarios/wrap.toml"), "lockstep", "hybrid");
     let played = PlayedSupervisor::open(&run);
-    let PlayedSupervisor { states, commands, heartbeat, torque, wake, .. } = &played;
-    let send = |seq: u64, command: CommandKind| {
-        // A tolerance of 3, which a missing torque in lockstep does not wait for.
-        let terms = RunTerms { max_missed: 3, period_ns: ipc_types::contract::PERIOD_NS };
-        let c = RunCommand::new(seq, now_ns(), command, Reason::None, terms);
-        commands.send_copy(c).unwrap();
-        let _ = wake.notify();
-    };
     // Answers the first 20 running states with a zero torque, then none: it safe-stops
-    // after the lockstep timeout of the first missed torque. Heartbeats every 5 ms.
-    let (mut beats, mut started, mut seen) = (0, false, Vec::<JointState>::new());
-    let until = Instant::now() + Duration::from_secs(10);
-    while seen.iter().filter(|s| s.driver_status() == Some(DriverStatus::SafeStop)).count() < 20 {
-        assert!(Instant::now() < until, "no safe stop within 10 s: {:?}", seen.last());
-        beats += 1;
-        heartbeat.send_copy(Heartbeat { seq: beats, issued_ns: now_ns() }).unwrap();
-        while let Some(s) = states.receive().unwrap() {
-            if s.driver_status() == Some(DriverStatus::Ready) {
-                if !started {
-                    started = true;
-                    send(1, CommandKind::Start);
-                }
-                continue;
-            }
+    // after the lockstep timeout of the first missed torque (a tolerance of 3, which a
+    // missing torque in lockstep does not wait for). Heartbeats every 5 ms.
+    let mut seen = Vec::<JointState>::new();
+    played.play(
+        Duration::from_millis(5),
+        Duration::from_secs(10),
+        || {},
+        |s, answer| {
             if s.seq < 20 {
-                torque.send_copy(JointTorque { seq: s.seq, links: s.links, ..Default::default() }).unwrap();
-                let _ = wake.notify();
+                answer();
             }
             seen.push(*s);
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    send(2, CommandKind::Stop);
+            seen.iter().filter(|s| s.driver_status() == Some(DriverStatus::SafeStop)).count() >= 20
+        },
+    );
+    played.send(2, CommandKind::Stop);
     assert!(driver.0.wait().unwrap().success(), "it left on the stop command");
     let last = seen.last().unwrap();
     assert_ne!(last.faults & driver_fault::CONTROLLER_TIMEOUT, 0, "{last:?}");

@@ -78,16 +78,26 @@ fn largest_difference_from_rust(scenario: &Path, mujoco: &MujocoRun, tmp: &Path)
 /// less the links' 1 um capsule radius (a planar link is a segment to the stack).
 #[test]
 fn the_mujoco_driver_drives_wrap_as_the_rust_plant_does() {
+    let gap = lockstep_beside_rust("wrap", 14_000);
+    assert!((gap + 1e-6).abs() < 1e-9, "MuJoCo's distance less the supervisor's clearance: {gap:e} m");
+}
+
+/// `name` in lockstep with the MuJoCo driver, which must find no contact and measure
+/// every cycle, beside the Rust plant's run of it: under 1e-9 rad apart in every row.
+/// Returns MuJoCo's smallest distance less the supervisor's min clearance.
+fn lockstep_beside_rust(name: &str, cycles: u64) -> f64 {
     let _turn = one_driver_at_a_time();
     let tmp = tempfile::tempdir().unwrap();
-    let scenario = repo().join("scenarios/wrap.toml");
-    let run = mujoco_run(&scenario, "lockstep", &[], 14_000, tmp.path());
+    let scenario = repo().join(format!("scenarios/{name}.toml"));
+    let run = mujoco_run(&scenario, "lockstep", &[], cycles, tmp.path());
     let largest = largest_difference_from_rust(&scenario, &run, tmp.path());
-    assert!(largest < 1e-9, "the largest joint-angle difference from the Rust plant is {largest:e} rad");
-    assert_eq!(run.contacts(), 0, "{}", run.measured);
-    assert_eq!(run.measured["cycles_measured"], 14_000, "every cycle against its own obstacle set");
-    let gap = run.distance_less_clearance();
-    assert!((gap + 1e-6).abs() < 1e-9, "MuJoCo's distance less the supervisor's clearance: {gap:e} m");
+    assert!(
+        largest < 1e-9,
+        "{name}: the largest joint-angle difference from the Rust plant is {largest:e} rad"
+    );
+    assert_eq!(run.contacts(), 0, "{name}: {}", run.measured);
+    assert_eq!(run.measured["cycles_measured"], cycles, "every cycle against its own obstacle set");
+    run.distance_less_clearance()
 }
 
 /// The Panda as MuJoCo compiles its URDF (the scenario's friction as damping, no hard
@@ -97,14 +107,7 @@ fn the_mujoco_driver_drives_wrap_as_the_rust_plant_does() {
 /// supervisor says (the same to the last bit when measured).
 #[test]
 fn the_mujoco_driver_drives_the_panda_from_its_urdf_as_the_rust_plant_does() {
-    let _turn = one_driver_at_a_time();
-    let tmp = tempfile::tempdir().unwrap();
-    let scenario = repo().join("scenarios/panda-wrap.toml");
-    let run = mujoco_run(&scenario, "lockstep", &[], 12_000, tmp.path());
-    let largest = largest_difference_from_rust(&scenario, &run, tmp.path());
-    assert!(largest < 1e-9, "the largest joint-angle difference from the Rust plant is {largest:e} rad");
-    assert_eq!(run.contacts(), 0, "{}", run.measured);
-    let gap = run.distance_less_clearance();
+    let gap = lockstep_beside_rust("panda-wrap", 12_000);
     assert!(gap.abs() < 1e-9, "MuJoCo's distance less the supervisor's clearance: {gap:e} m");
 }
 
@@ -158,50 +161,34 @@ fn the_mujoco_driver_completes_wrap_and_panda_wrap_in_realtime() {
 
 #[test]
 fn the_mujoco_driver_passes_check_driver() {
-    let _turn = one_driver_at_a_time();
     let tmp = tempfile::tempdir().unwrap();
-    let run = fresh_run();
-    let scenario = repo().join("scenarios/wrap.toml");
-    let mut driver = mujoco_driver(&run, &scenario, "realtime", tmp.path());
-    let o = check_driver(&run);
-    assert_all_duties_pass(&o, "the MuJoCo driver");
-    assert!(driver.0.wait().unwrap().success(), "it shut down cleanly on the stop command");
-    assert!(shm_files_of(&run).is_empty());
+    passes_check_driver("the MuJoCo driver", |run, scenario| {
+        mujoco_driver(run, scenario, "realtime", tmp.path())
+    });
 }
 
 /// Obstacle sets are untrusted input to the driver too: a set with a NaN, one of 99
 /// obstacles, one of an unknown kind and one 100 000 cycles ahead are each rejected and
-/// counted, the first named on stderr, and the driver goes on; a disk on the first link, in the sets that follow,
-/// is a contact for every cycle it is there, as deep as the disk's radius.
+/// counted, the first named on stderr, and the driver goes on; a disk on the first
+/// link, in the sets that follow, is a contact for every cycle it is there, as deep as
+/// the disk's radius.
 #[test]
 fn the_mujoco_driver_rejects_bad_obstacle_sets_and_counts_a_contact() {
     let _turn = one_driver_at_a_time();
-    use ipc_types::{service, CommandKind, Heartbeat, JointTorque, ObstacleSample, ObstacleSet, Reason};
-    use ipc_types::{DriverStatus, ObstacleKind, RunCommand, RunTerms};
-    use std::time::{Duration, Instant};
-    use transport::clock::now_ns;
+    use ipc_types::{service, CommandKind, ObstacleKind, ObstacleSample, ObstacleSet};
+    use std::time::Duration;
 
     let tmp = tempfile::tempdir().unwrap();
     let run = fresh_run();
-    let child = Command::new(python::interpreter())
-        .arg(repo().join("drivers/mujoco/mujoco_driver.py"))
-        .args(["--run", &run, "--mode", "lockstep", "--out"])
-        .arg(tmp.path())
-        .arg("--scenario")
-        .arg(repo().join("scenarios/wrap.toml"))
-        .stdin(Stdio::null())
+    let scenario = repo().join("scenarios/wrap.toml");
+    let out = ["--out".as_ref(), tmp.path().as_os_str()];
+    let child = python_command("drivers/mujoco/mujoco_driver.py", &run, &scenario, "lockstep", &out)
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let mut driver = DriverProcess(child);
     let played = PlayedSupervisor::open(&run);
     let obstacles = transport::ports::publisher(&played.node, &played.domain, service::OBSTACLES).unwrap();
-    let PlayedSupervisor { states, commands, heartbeat, torque, wake, .. } = &played;
-    let send = |seq: u64, command: CommandKind| {
-        let terms = RunTerms { max_missed: 3, period_ns: ipc_types::contract::PERIOD_NS };
-        commands.send_copy(RunCommand::new(seq, now_ns(), command, Reason::None, terms)).unwrap();
-        let _ = wake.notify();
-    };
     // Cycle k's set: bad for k = 0, 1, 2; then a disk of radius 0.1 centred on link 1 of
     // wrap's arm as it starts (0.5 m out along theta1 = -0.313 rad), which no torque
     // moves: the arm is 0.1 m into it, less the link capsule's 1 um.
@@ -224,33 +211,21 @@ fn the_mujoco_driver_rejects_bad_obstacle_sets_and_counts_a_contact() {
         }
         s
     };
-    let (mut beats, mut started, mut answered) = (0, false, 0u64);
-    let until = Instant::now() + Duration::from_secs(20);
-    while answered < 50 {
-        assert!(Instant::now() < until, "50 cycles did not pass within 20 s");
-        beats += 1;
-        heartbeat.send_copy(Heartbeat { seq: beats, issued_ns: now_ns() }).unwrap();
-        while let Some(s) = states.receive().unwrap() {
-            if s.driver_status() == Some(DriverStatus::Ready) {
-                if !started {
-                    started = true;
-                    // The sets come ahead of the states, as the supervisor's do.
-                    for k in 0..60 {
-                        obstacles.send_copy(set(k)).unwrap();
-                    }
-                    // Good, but too far ahead to be kept: sets must not pile up.
-                    obstacles.send_copy(set(100_000)).unwrap();
-                    send(1, CommandKind::Start);
-                }
-                continue;
-            }
-            torque.send_copy(JointTorque { seq: s.seq, links: s.links, ..Default::default() }).unwrap();
-            let _ = wake.notify();
-            answered += 1;
+    let mut answered = 0;
+    let sets_ahead = || {
+        // The sets come ahead of the states, as the supervisor's do.
+        for k in 0..60 {
+            obstacles.send_copy(set(k)).unwrap();
         }
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    send(2, CommandKind::Stop);
+        // Good, but too far ahead to be kept: sets must not pile up.
+        obstacles.send_copy(set(100_000)).unwrap();
+    };
+    played.play(Duration::from_millis(1), Duration::from_secs(20), sets_ahead, |_, answer| {
+        answer();
+        answered += 1;
+        answered == 50
+    });
+    played.send(2, CommandKind::Stop);
     assert!(driver.0.wait().unwrap().success(), "it left on the stop command");
     let mut err = String::new();
     std::io::Read::read_to_string(driver.0.stderr.as_mut().unwrap(), &mut err).unwrap();
