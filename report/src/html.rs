@@ -96,6 +96,22 @@ fn key_figures(s: &Value) -> Vec<(&'static str, String)> {
         }
         rows.push(("min clearance", text));
     }
+    // An aborted run's phases apart: what happened while tracking, and while braking.
+    for (label, key) in [("while tracking", "tracking"), ("while braking", "braking")] {
+        let p = &s["phases"][key];
+        if let (Some(from), Some(c), Some(max)) =
+            (p["from_s"].as_f64(), p["max_active_constraints"].as_u64(), p["tracking_error_max_m"].as_f64())
+        {
+            let clearance = p["min_clearance_m"].as_f64().map_or("no obstacle".into(), mm);
+            rows.push((
+                label,
+                format!(
+                    "from t = {from:.3} s: min clearance {clearance}, c at most {c}, |X_d - X| max {}",
+                    mm(max)
+                ),
+            ));
+        }
+    }
     if s["avoidance"].as_bool() == Some(false) {
         rows.push(("avoidance", "off: the obstacles were measured, not avoided".into()));
     }

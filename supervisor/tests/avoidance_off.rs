@@ -29,6 +29,7 @@ fn with_avoidance_off_wrap_runs_through_its_disk_and_the_summary_says_so() {
     assert!(start(&["wrap", "--mode", "in-process"], &on).status.success());
     let s = summary(&on);
     assert!(s.get("avoidance").is_none(), "{s}");
+    assert!(s.get("phases").is_none(), "a completed run has one phase, and no such key: {s}");
     assert!(s["min_clearance_m"].as_f64().unwrap() > 0.0);
     assert!(s["max_active_constraints"].as_u64().unwrap() > 0);
 }

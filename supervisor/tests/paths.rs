@@ -27,3 +27,42 @@ fn closing_disks_abort_at_the_cycle_c_exceeds_r_in_every_mode() {
     // Lockstep is in-process, bit for bit, so the cycle is the same one.
     assert_eq!(abort_at[0], abort_at[1], "{abort_at:?}");
 }
+
+/// An aborted run's summary tells the tracking before the abort from the braking after
+/// it (issue 26): closing-disks keeps clear of its disks while it tracks (c at most 2),
+/// and only while the arm brakes do the disks, which close on, reach it (c = 3 at the
+/// abort, clearance below 0). The phases split the rows between them; lockstep's are
+/// in-process's; a rebuilt summary has them too; index.html shows both.
+#[test]
+fn an_aborted_runs_summary_gives_its_tracking_and_braking_phases_apart() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (ip, ls) = (tmp.path().join("in-process"), tmp.path().join("lockstep"));
+    assert!(!start(&["closing-disks", "--mode", "in-process"], &ip).status.success());
+    assert!(!start(&["closing-disks", "--mode", "lockstep"], &ls).status.success());
+    let s = summary(&ip);
+    let (tracking, braking) = (&s["phases"]["tracking"], &s["phases"]["braking"]);
+    let f = |v: &serde_json::Value| v.as_f64().unwrap();
+    assert_eq!(
+        tracking["cycles"].as_u64().unwrap() + braking["cycles"].as_u64().unwrap(),
+        s["cycles"].as_u64().unwrap()
+    );
+    assert_eq!(f(&tracking["from_s"]), 0.0);
+    assert_eq!(f(&braking["from_s"]), f(&s["abort_time_s"]), "braking from the abort's cycle");
+    assert!(tracking["max_active_constraints"].as_u64().unwrap() <= 2, "{s}");
+    assert_eq!(braking["max_active_constraints"], 3);
+    assert!(f(&tracking["min_clearance_m"]) > 0.0, "clear while tracking: {s}");
+    assert!(f(&braking["min_clearance_m"]) < 0.0, "the disks reach the braked arm: {s}");
+    assert_eq!(
+        f(&braking["min_clearance_m"]),
+        f(&s["min_clearance_m"]),
+        "the run's closest is the braking one"
+    );
+    assert_eq!(s["phases"], summary(&ls)["phases"], "lockstep is in-process");
+    let page = std::fs::read_to_string(ip.join("index.html")).unwrap();
+    assert!(page.contains("while tracking") && page.contains("while braking"));
+    // Rebuilt from trajectory.csv, as for a supervisor that died: the same phases.
+    std::fs::remove_file(ip.join("summary.json")).unwrap();
+    let o = std::process::Command::new(SUPERVISOR).arg("report").arg(&ip).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(summary(&ip)["phases"], s["phases"]);
+}

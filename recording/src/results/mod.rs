@@ -128,6 +128,10 @@ pub struct Summary {
     /// Three-process runs only: the tolerance, the missed streaks, the host.
     #[serde(flatten, skip_serializing_if = "Option::is_none")]
     pub timing: Option<StackTiming>,
+    /// An aborted run's tracking and braking phases apart: only for a run whose arm
+    /// braked after an abort.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phases: Option<Phases>,
     /// Spatial arms only: the arm's model, and the errors of the first second apart.
     #[serde(flatten, skip_serializing_if = "Option::is_none")]
     pub spatial: Option<SpatialKeys>,
@@ -261,6 +265,7 @@ impl Summary {
             equality_constraints: stats.constraints.equalities(),
             joint_limit_margins_rad: stats.constraints.margins(),
             timing: None,
+            phases: stats.phases(),
             spatial: arm.map(|a| a.keys(stats)),
         }
     }
@@ -341,6 +346,10 @@ pub struct RunStats {
     pub closest: Option<Closest>,
     pub max_active: usize,
     pub peak_torque: f64,
+    /// The same figures for the rows while the task ran and for the rows after an abort,
+    /// while the arm braked (docs/architecture.md, "Results of a run").
+    pub tracking_phase: PhaseStats,
+    pub braking_phase: PhaseStats,
     /// The largest tracking error in the first second, while the adaptive gains build
     /// up; and the largest, the sum of squares and the count of the rows from then on.
     pub start_error_max: f64,
@@ -377,10 +386,88 @@ impl RunStats {
         }
         self.max_active = self.max_active.max(r.active);
         self.peak_torque = r.tau().iter().fold(self.peak_torque, |m, t| m.max(t.abs()));
+        if r.tracking { &mut self.tracking_phase } else { &mut self.braking_phase }.add(r);
     }
 
     pub fn tracking_error_rms(&self) -> f64 {
         rms(self.tracking_error_sq_sum, self.tracking_rows)
+    }
+}
+
+/// One phase of a run, accumulated a row at a time: its rows, its first row's time, its
+/// closest approach, its largest c and its tracking errors.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PhaseStats {
+    pub rows: u64,
+    pub from_t: Option<f64>,
+    pub closest: Option<Closest>,
+    pub max_active: usize,
+    pub error_max: f64,
+    pub error_sq_sum: f64,
+}
+
+impl PhaseStats {
+    fn add(&mut self, r: &CycleRecord) {
+        self.rows += 1;
+        self.from_t.get_or_insert(r.t);
+        if r.min_clearance.is_finite()
+            && self.closest.is_none_or(|c| r.min_clearance.total_cmp(&c.clearance).is_lt())
+        {
+            self.closest = Some(Closest { clearance: r.min_clearance, t: r.t, link: r.min_clearance_link });
+        }
+        self.max_active = self.max_active.max(r.active);
+        let e = r.tracking_error();
+        self.error_max = self.error_max.max(e);
+        self.error_sq_sum += e * e;
+    }
+
+    fn summary(&self) -> PhaseSummary {
+        PhaseSummary {
+            cycles: self.rows,
+            from_s: self.from_t.unwrap_or(0.0),
+            min_clearance_m: self.closest.map(|c| c.clearance),
+            min_clearance_time_s: self.closest.map(|c| c.t),
+            min_clearance_link: self.closest.map(|c| c.link + 1),
+            max_active_constraints: self.max_active,
+            tracking_error_max_m: self.error_max,
+            tracking_error_rms_m: rms(self.error_sq_sum, self.rows),
+        }
+    }
+}
+
+/// What an aborted run's `summary.json` says of each phase apart (`phases`): the
+/// tracking before the abort and the braking after it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Phases {
+    pub tracking: PhaseSummary,
+    pub braking: PhaseSummary,
+}
+
+/// One phase of an aborted run: its cycles and the time of its first, its closest
+/// approach, its largest c and the distance from X to X_d (while braking, X_d moves on
+/// as the arm stops).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PhaseSummary {
+    pub cycles: u64,
+    pub from_s: f64,
+    pub min_clearance_m: Option<f64>,
+    pub min_clearance_time_s: Option<f64>,
+    /// 1-based.
+    pub min_clearance_link: Option<usize>,
+    pub max_active_constraints: usize,
+    pub tracking_error_max_m: f64,
+    pub tracking_error_rms_m: f64,
+}
+
+impl RunStats {
+    /// Both phases apart, if the arm braked after an abort; `None` for a run that
+    /// tracked to its end, whose summary is then what it was before phases were told
+    /// apart.
+    pub fn phases(&self) -> Option<Phases> {
+        (self.braking_phase.rows > 0).then(|| Phases {
+            tracking: self.tracking_phase.summary(),
+            braking: self.braking_phase.summary(),
+        })
     }
 }
 
