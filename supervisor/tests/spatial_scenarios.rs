@@ -40,24 +40,54 @@ fn every_spatial_scenario_completes_clear_of_its_obstacles_and_on_its_path() {
     }
 }
 
-/// docs/architecture.md, "Spatial arms", item 5: the paper's law alone picks up the
-/// end-effector's share of gravity, but T = J_e' F_e + J_c' F_c cannot hold the
-/// self-motion against it: with the driver's compensation off, the Panda's joints run
-/// past their limits.
-#[test]
-fn without_the_drivers_gravity_compensation_the_self_motion_falls_past_the_limits() {
-    let text = include_str!("../../scenarios/panda-wrap.toml")
+/// panda-wrap without the driver's gravity compensation, its URDF's joint efforts (and
+/// the scenario's cap) replaced by `effort` N m.
+fn uncompensated(effort: Option<f64>) -> SpatialScenario {
+    let mut text = include_str!("../../scenarios/panda-wrap.toml")
         .replace("gravity_compensation = true", "gravity_compensation = false");
-    let urdf = |p: &str| {
-        (p == "arms/panda.urdf").then(|| include_str!("../../scenarios/arms/panda.urdf").to_string())
-    };
+    let mut urdf_text = include_str!("../../scenarios/arms/panda.urdf").to_string();
+    if let Some(e) = effort {
+        text = text.replace("torque_limit_nm = 87.0", &format!("torque_limit_nm = {e:?}"));
+        for limit in ["87", "12"] {
+            urdf_text = urdf_text.replace(&format!("effort=\"{limit}\""), &format!("effort=\"{e}\""));
+        }
+    }
+    let urdf = |p: &str| (p == "arms/panda.urdf").then(|| urdf_text.clone());
     let s = SpatialScenario::from_toml(&text, "panda-wrap (uncompensated)", urdf).unwrap();
     assert!(!s.arm.gravity_compensation);
-    let out = simulate(&s).unwrap();
+    s
+}
+
+/// docs/architecture.md, "Spatial arms", item 5: the paper's law alone picks up the
+/// end-effector's share of gravity, but without the driver's compensation joint 2's
+/// limit constraint asks for more than the joint's 87 N m (130 N m at 1.789 s): the
+/// torque guard stops the arm, and the braked arm, uncompensated, falls past the limit.
+#[test]
+fn without_the_drivers_gravity_compensation_the_guard_stops_the_arm_and_it_falls_past_a_limit() {
+    let out = simulate(&uncompensated(None)).unwrap();
     println!("uncompensated: {out:?}");
     let with = run("panda-wrap");
     assert!(spatial(&out).start_error_max_m > 3.0 * spatial(&with).start_error_max_m, "{out:?}");
+    assert!(
+        !out.completed && out.abort_reason.as_deref().is_some_and(|r| r.contains("over the limit")),
+        "{out:?}"
+    );
+    assert!((out.abort_time_s.unwrap() - 1.809).abs() < 1e-9, "{out:?}");
     assert!(spatial(&out).min_joint_limit_margin_rad.unwrap() < 0.0, "{out:?}");
+}
+
+/// The same arm with limits the guard never reaches: the limit constraint holds joint 2
+/// (0.059 rad to spare when measured) at up to 223 N m, so the fall above is the guard's
+/// stop, not the law's failure.
+#[test]
+fn without_compensation_or_a_guard_in_reach_the_limit_constraint_holds_the_arm() {
+    let out = simulate(&uncompensated(Some(10_000.0))).unwrap();
+    println!("uncompensated, limits out of reach: {out:?}");
+    assert!(out.completed, "{out:?}");
+    let margins = out.joint_limit_margins_rad.clone().unwrap();
+    assert!(margins.iter().all(|m| *m > 0.0), "{margins:?}");
+    assert!((margins[1] - 0.059).abs() < 0.001, "joint 2's margin: {margins:?}");
+    assert!(out.peak_torque_nm > 130.0, "more than joint 2's 87 N m: {out:?}");
 }
 
 /// `supervisor start` takes a spatial scenario in-process and writes its summary, its
