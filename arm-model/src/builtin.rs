@@ -29,6 +29,7 @@ const SPATIAL: &[(&str, &str)] = &[
     ("panda-sweep", include_str!("../../scenarios/panda-sweep.toml")),
     ("panda-gap", include_str!("../../scenarios/panda-gap.toml")),
     ("panda-block", include_str!("../../scenarios/panda-block.toml")),
+    ("panda-elbow", include_str!("../../scenarios/panda-elbow.toml")),
 ];
 
 /// The URDFs the shipped spatial scenarios name, by the path they name them with.

@@ -14,7 +14,8 @@ use std::path::Path;
 // The tables spatial scenarios share are a planar scenario's too, and named as its.
 use crate::sections::default_period;
 pub use crate::sections::{
-    AdaptiveGains, Avoidance, Ball, ControllerGains, Disk, ObstacleInputSpec, OnExpiry, Safety, ScenarioError,
+    AdaptiveGains, Avoidance, Ball, ControllerGains, Disk, ObstacleInputSpec, OnExpiry, Safety,
+    ScenarioError, Structure,
 };
 
 /// One link: a thin uniform rod driven by a joint with viscous friction.

@@ -23,9 +23,26 @@ pub struct AdaptiveGains {
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerGains {
+    /// How the configuration Y = [X; Z] is controlled (default: decentralized).
+    #[serde(default)]
+    pub structure: Structure,
     pub end_effector: AdaptiveGains,
     /// Used by every (link, obstacle) constraint; feedforward is omitted, (14).
     pub constraint: AdaptiveGains,
+}
+
+/// The paper's two forms of configuration control (Section II): one adaptive law on
+/// the whole configuration error E = Y_d - Y, Y = [X; Z] (centralized), or a law per
+/// task, the end-effector's on X and one on each equality's Z (decentralized). The
+/// inequality constraints have a law each in both.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Structure {
+    #[default]
+    Decentralized,
+    /// One law (9)-(10) on Y, the end-effector's k and h, W_p and W_v diagonal with
+    /// each coordinate's own task's weights.
+    Centralized,
 }
 
 /// How the spaces of influence behave; the same for controller and supervisor.

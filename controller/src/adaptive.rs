@@ -24,6 +24,12 @@ pub struct Sample<const D: usize> {
 }
 
 impl<const D: usize> Sample<D> {
+    /// No error and no reference: what an unused coordinate of a law sees.
+    pub fn zero() -> Self {
+        let z = SVector::zeros();
+        Sample { e: z, e_dot: z, y_d: z, y_d_dot: z, y_d_ddot: z }
+    }
+
     /// A feedback-only sample, (14): the reference is Z_d = 0.
     pub fn feedback(e: SVector<f64, D>, e_dot: SVector<f64, D>) -> Self {
         let z = SVector::zeros();
@@ -39,9 +45,26 @@ struct Integrands<const D: usize> {
     outer: [SMatrix<f64, D, D>; 5],
 }
 
+/// The weights of (10)'s q = Wp E + Wv E', diagonal: one per coordinate. A law of one
+/// task weighs every coordinate alike (W_p = wp I); the centralized law on Y = [X; Z]
+/// weighs each coordinate with its own task's weights.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Weights<const D: usize> {
+    pub wp: SVector<f64, D>,
+    pub wv: SVector<f64, D>,
+}
+
+impl<const D: usize> Weights<D> {
+    /// W_p = wp I, W_v = wv I.
+    pub fn uniform(g: &AdaptiveGains) -> Self {
+        Weights { wp: SVector::repeat(g.wp), wv: SVector::repeat(g.wv) }
+    }
+}
+
 impl<const D: usize> Integrands<D> {
-    fn of(g: &AdaptiveGains, s: &Sample<D>) -> Self {
-        let q = s.e * g.wp + s.e_dot * g.wv;
+    fn of(w: &Weights<D>, s: &Sample<D>) -> Self {
+        // Component by component, as wp * e for a scalar wp: the same bits.
+        let q = s.e.component_mul(&w.wp) + s.e_dot.component_mul(&w.wv);
         let signals = [s.e, s.e_dot, s.y_d, s.y_d_dot, s.y_d_ddot];
         Integrands { q, outer: signals.map(|x| q * x.transpose()) }
     }
@@ -70,7 +93,18 @@ impl<const D: usize> AdaptiveLaw<D> {
     /// Takes one sample, advances the integrals by the trapezoid rule over the period
     /// `dt` since the last sample (nothing on the first), and returns the force (9).
     pub fn force(&mut self, gains: &AdaptiveGains, s: &Sample<D>, dt: f64) -> SVector<f64, D> {
-        let now = Integrands::of(gains, s);
+        self.weighted_force(gains, &Weights::uniform(gains), s, dt)
+    }
+
+    /// [`AdaptiveLaw::force`] with the k and h of `gains` and a weight per coordinate.
+    pub fn weighted_force(
+        &mut self,
+        gains: &AdaptiveGains,
+        weights: &Weights<D>,
+        s: &Sample<D>,
+        dt: f64,
+    ) -> SVector<f64, D> {
+        let now = Integrands::of(weights, s);
         if let Some(last) = &self.last {
             let half = 0.5 * dt;
             self.integral.q += (now.q + last.q) * half;

@@ -8,20 +8,21 @@
 //! whatever dimension the active set has. Forces map to torques by (11):
 //! T = J_e' F_e + J_c' F_c.
 
-use crate::adaptive::{AdaptiveLaw, Sample};
+use crate::adaptive::{AdaptiveLaw, Sample, Weights};
 use arm_model::constraints::{disregard, link_obstacle_pairs, Inequality, Pairs, SoiGrowth};
 pub use arm_model::equality::{EqualityTask, MAX_EQUALITIES};
 use arm_model::joint_limits::{JointLimits, Side};
 use arm_model::kinematics::PlanarArm;
 use arm_model::links::{Kinematics, LinkSegments};
 use arm_model::obstacle::Obstacle;
+use arm_model::path::PathSample;
 use arm_model::path::Trajectory;
-use arm_model::scenario::{AdaptiveGains, Avoidance, ControllerGains, Scenario};
+use arm_model::scenario::{AdaptiveGains, Avoidance, ControllerGains, Scenario, Structure};
 use arm_model::spatial::SpatialArm;
 use arm_model::spatial_scenario::SpatialScenario;
 use arm_model::{Joints, MAX_OBSTACLES};
 use arrayvec::ArrayVec;
-use nalgebra::{SVector, Vector1};
+use nalgebra::{SMatrix, SVector, Vector1};
 
 /// What one control step produced.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -54,6 +55,8 @@ pub struct ControllerSettings {
     pub growth: SoiGrowth,
     /// `[avoidance] enabled`: off, the obstacles exert no constraint force.
     pub avoid: bool,
+    /// One law on Y = [X; Z], or one per task.
+    pub structure: Structure,
 }
 
 /// Adaptive configuration controller for an `N`-joint arm `K` whose end-effector
@@ -65,6 +68,9 @@ pub struct ConfigurationController<const N: usize, const D: usize = 2, K = Plana
     settings: ControllerSettings,
     desired: Trajectory<D>,
     end_effector: AdaptiveLaw<D>,
+    /// The centralized law on Y = [X; Z] (`Structure::Centralized`), X in its first D
+    /// coordinates, the equalities' Z in the next, the rest unused.
+    central: AdaptiveLaw<Y_MAX>,
     /// One adaptive state per (link, obstacle) pair while it is active.
     constraint: [[Option<AdaptiveLaw<1>>; MAX_OBSTACLES]; N],
     pairs: Pairs<N, D>,
@@ -86,6 +92,7 @@ impl ControllerSettings {
             constraint: gains.constraint,
             growth: avoidance.growth(),
             avoid: avoidance.enabled,
+            structure: gains.structure,
         }
     }
 }
@@ -120,6 +127,7 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> ConfigurationControlle
             settings,
             desired,
             end_effector: AdaptiveLaw::new(),
+            central: AdaptiveLaw::new(),
             constraint: [[None; MAX_OBSTACLES]; N],
             pairs: Pairs::new(),
             equalities: ArrayVec::new(),
@@ -174,38 +182,14 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> ConfigurationControlle
         obstacles: &[Obstacle<D>],
     ) -> ControlOutput<N, D> {
         let pose = self.arm.pose(q);
-        let je = pose.tip_jacobian();
-        let tip = pose.tip();
         let desired = self.desired.sample(t);
         let period = self.settings.period;
 
-        // End-effector task, (9)-(10): E = X_d - X.
-        let sample = Sample {
-            e: desired.p - tip,
-            e_dot: desired.v - je * qd,
-            y_d: desired.p,
-            y_d_dot: desired.v,
-            y_d_ddot: desired.a,
+        // The end-effector task and the equality constraints, (9)-(11).
+        let mut tau = match self.settings.structure {
+            Structure::Decentralized => self.per_task(t, &pose, q, qd, &desired),
+            Structure::Centralized => self.centralized(t, &pose, q, qd, &desired),
         };
-        let f_e = self.end_effector.force(&self.settings.end_effector, &sample, period);
-        // (11), first term.
-        let mut tau = je.transpose() * f_e;
-
-        // Equality constraints, Section II: each row of Z = g(theta) tracks Z_d(t) with
-        // the law (9)-(10) and its feed-forward, E = Z_d - Z; (11) maps F_z by its row.
-        for (task, law) in &mut self.equalities {
-            let g = task.function.evaluate(&pose, q);
-            let z_d = task.desired.sample(t);
-            let sample = Sample {
-                e: Vector1::new(z_d.p[0] - g.z),
-                e_dot: Vector1::new(z_d.v[0] - (g.row * qd)[0]),
-                y_d: z_d.p,
-                y_d_dot: z_d.v,
-                y_d_ddot: z_d.a,
-            };
-            let f_z = law.force(&task.gains, &sample, period)[0];
-            tau += g.row.transpose() * f_z;
-        }
 
         // Constraints, (13)-(14), and (11)'s second term row by row.
         link_obstacle_pairs(&pose, qd, obstacles, self.settings.growth, &mut self.pairs);
@@ -241,7 +225,89 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> ConfigurationControlle
                 }
             }
         }
-        ControlOutput { tau, active, x: tip, x_d: desired.p }
+        ControlOutput { tau, active, x: pose.tip(), x_d: desired.p }
+    }
+}
+
+/// The dimension of the centralized law's Y = [X; Z]: a spatial end-effector's three
+/// coordinates and the most equality constraints a controller holds.
+pub const Y_MAX: usize = 3 + MAX_EQUALITIES;
+
+impl<const N: usize, const D: usize, K: Kinematics<D, N>> ConfigurationController<N, D, K> {
+    /// Decentralized, (9)-(10) per task: the end-effector's law on E = X_d - X, and each
+    /// equality's on its E = Z_d - Z; (11) maps each force by its own rows.
+    fn per_task(
+        &mut self,
+        t: f64,
+        pose: &K::Pose,
+        q: &Joints<N>,
+        qd: &Joints<N>,
+        desired: &PathSample<D>,
+    ) -> Joints<N> {
+        let (je, tip, period) = (pose.tip_jacobian(), pose.tip(), self.settings.period);
+        let sample = Sample {
+            e: desired.p - tip,
+            e_dot: desired.v - je * qd,
+            y_d: desired.p,
+            y_d_dot: desired.v,
+            y_d_ddot: desired.a,
+        };
+        let f_e = self.end_effector.force(&self.settings.end_effector, &sample, period);
+        // (11), first term.
+        let mut tau = je.transpose() * f_e;
+
+        // Equality constraints, Section II: each row of Z = g(theta) tracks Z_d(t) with
+        // the law (9)-(10) and its feed-forward, E = Z_d - Z; (11) maps F_z by its row.
+        for (task, law) in &mut self.equalities {
+            let g = task.function.evaluate(pose, q);
+            let z_d = task.desired.sample(t);
+            let sample = Sample {
+                e: Vector1::new(z_d.p[0] - g.z),
+                e_dot: Vector1::new(z_d.v[0] - (g.row * qd)[0]),
+                y_d: z_d.p,
+                y_d_dot: z_d.v,
+                y_d_ddot: z_d.a,
+            };
+            let f_z = law.force(&task.gains, &sample, period)[0];
+            tau += g.row.transpose() * f_z;
+        }
+        tau
+    }
+
+    /// Centralized, the paper's main form: one law (9)-(10) on E = Y_d - Y with
+    /// Y = [X; Z], the end-effector's k and h, W_p and W_v diagonal with each
+    /// coordinate's own task's weights; (11) maps F by J_Y = [J_e; the equalities' rows].
+    /// The coordinates past the last equality stay zero and give no force.
+    fn centralized(
+        &mut self,
+        t: f64,
+        pose: &K::Pose,
+        q: &Joints<N>,
+        qd: &Joints<N>,
+        desired: &PathSample<D>,
+    ) -> Joints<N> {
+        let (je, tip, ee) = (pose.tip_jacobian(), pose.tip(), self.settings.end_effector);
+        let mut s = Sample::<Y_MAX>::zero();
+        let mut w = Weights { wp: SVector::zeros(), wv: SVector::zeros() };
+        let mut jy = SMatrix::<f64, Y_MAX, N>::zeros();
+        let x_dot = je * qd;
+        for i in 0..D {
+            s.e[i] = desired.p[i] - tip[i];
+            s.e_dot[i] = desired.v[i] - x_dot[i];
+            (s.y_d[i], s.y_d_dot[i], s.y_d_ddot[i]) = (desired.p[i], desired.v[i], desired.a[i]);
+            (w.wp[i], w.wv[i]) = (ee.wp, ee.wv);
+            jy.row_mut(i).copy_from(&je.row(i));
+        }
+        for (j, (task, _)) in self.equalities.iter().enumerate() {
+            let (i, g, z_d) = (D + j, task.function.evaluate(pose, q), task.desired.sample(t));
+            s.e[i] = z_d.p[0] - g.z;
+            s.e_dot[i] = z_d.v[0] - (g.row * qd)[0];
+            (s.y_d[i], s.y_d_dot[i], s.y_d_ddot[i]) = (z_d.p[0], z_d.v[0], z_d.a[0]);
+            (w.wp[i], w.wv[i]) = (task.gains.wp, task.gains.wv);
+            jy.row_mut(i).copy_from(&g.row);
+        }
+        let f = self.central.weighted_force(&ee, &w, &s, self.settings.period);
+        jy.transpose() * f
     }
 }
 
@@ -284,6 +350,24 @@ mod tests {
         let out = c.step(0.0, &q, &Joints::zeros(), &[]);
         assert_eq!(out.tau, Joints::<4>::zeros());
         assert_eq!(out.active, 0);
+    }
+
+    /// With no equality constraint Y is X: the centralized law is the end-effector's,
+    /// torque for torque (its unused coordinates add nothing), obstacles included.
+    #[test]
+    fn without_equalities_the_centralized_law_is_the_end_effectors() {
+        let mut s = wrap();
+        let mut per_task = ConfigurationController::<4>::from_scenario(&s);
+        s.controller.structure = Structure::Centralized;
+        let mut central = ConfigurationController::<4>::from_scenario(&s);
+        let o = [Obstacle::disk(Vec2::new(1.5, 0.6), 0.4, 0.7)];
+        let (mut q, qd) = (Joints::<4>::from_column_slice(&s.arm.theta0), Joints::<4>::from_element(0.1));
+        for k in 0..50 {
+            let t = k as f64 * 1e-3;
+            let (a, b) = (central.step(t, &q, &qd, &o), per_task.step(t, &q, &qd, &o));
+            assert_eq!(a, b, "step {k}");
+            q += qd * 1e-3;
+        }
     }
 
     /// Avoidance off, an obstacle deep in the SOI changes nothing: the torques are those

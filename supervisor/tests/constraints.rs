@@ -193,3 +193,44 @@ fn a_rebuilt_summary_keeps_the_equality_errors_and_limit_margins() {
         );
     }
 }
+
+/// A copy of a shipped scenario whose controller is `structure = "centralized"`.
+fn centralized(name: &str, dir: &std::path::Path) -> std::path::PathBuf {
+    variant(name, "centralized", dir, |text| {
+        text.replacen(
+            "[controller.end_effector]",
+            "[controller]\nstructure = \"centralized\"\n\n[controller.end_effector]",
+            1,
+        )
+    })
+}
+
+/// The paper's centralized law, one (9)-(10) on Y = [X; Z] (issue 26): lockstep rows
+/// are in-process rows, bit for bit, for the planar equality scenarios and the Panda's;
+/// on the planar ones it tracks the equality better than a law per task does (elbow
+/// 41.5 -> 19.8 mm, wrap-oriented 21.3 -> 14.4 mrad, when measured; an independent
+/// reproduction found the same).
+#[test]
+fn the_centralized_law_runs_in_lockstep_as_in_process_and_tracks_the_planar_equalities_closer() {
+    let tmp = tempfile::tempdir().unwrap();
+    let equality_max =
+        |d: &std::path::Path| summary(d)["equality_constraints"][0]["error_max"].as_f64().unwrap();
+    for name in ["wrap-oriented", "elbow", "panda-elbow"] {
+        let file = centralized(name, tmp.path());
+        let (a, b, per_task) =
+            (tmp.path().join("ip"), tmp.path().join("lockstep"), tmp.path().join("per-task"));
+        assert!(start(&[file.to_str().unwrap(), "--mode", "in-process"], &a).status.success(), "{name}");
+        let o = start(&[file.to_str().unwrap(), "--mode", "lockstep"], &b);
+        assert!(o.status.success(), "{name}: {}", stderr(&o));
+        let read = |d: &std::path::Path| std::fs::read(d.join("trajectory.csv")).unwrap();
+        assert!(read(&a) == read(&b), "{name}: lockstep and in-process rows differ");
+        assert_eq!(summary(&a)["completed"], true, "{name}");
+        assert!(start(&[name, "--mode", "in-process"], &per_task).status.success(), "{name}");
+        assert!(read(&a) != read(&per_task), "{name}: the structure changes the run");
+        let (central, per) = (equality_max(&a), equality_max(&per_task));
+        println!("{name}: equality error max, centralized {central}, per task {per}");
+        if name != "panda-elbow" {
+            assert!(central < 0.8 * per, "{name}: centralized {central}, per task {per}");
+        }
+    }
+}

@@ -23,7 +23,7 @@ fn run(name: &str) -> Summary {
 #[test]
 fn every_spatial_scenario_completes_clear_of_its_obstacles_and_on_its_path() {
     let names = builtin_spatial_names();
-    assert_eq!(names, ["panda-wrap", "panda-sweep", "panda-gap", "panda-block"]);
+    assert_eq!(names, ["panda-wrap", "panda-sweep", "panda-gap", "panda-block", "panda-elbow"]);
     for name in names {
         let out = run(name);
         assert!(out.completed, "{name}: {:?}", out.abort_reason);
