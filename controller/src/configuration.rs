@@ -259,17 +259,9 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> ConfigurationControlle
         // Equality constraints, Section II: each row of Z = g(theta) tracks Z_d(t) with
         // the law (9)-(10) and its feed-forward, E = Z_d - Z; (11) maps F_z by its row.
         for (task, law) in &mut self.equalities {
-            let g = task.function.evaluate(pose, q);
-            let z_d = task.desired.sample(t);
-            let sample = Sample {
-                e: Vector1::new(z_d.p[0] - g.z),
-                e_dot: Vector1::new(z_d.v[0] - (g.row * qd)[0]),
-                y_d: z_d.p,
-                y_d_dot: z_d.v,
-                y_d_ddot: z_d.a,
-            };
+            let (sample, row) = equality_sample(task, t, pose, q, qd);
             let f_z = law.force(&task.gains, &sample, period)[0];
-            tau += g.row.transpose() * f_z;
+            tau += row.transpose() * f_z;
         }
         tau
     }
@@ -299,16 +291,36 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> ConfigurationControlle
             jy.row_mut(i).copy_from(&je.row(i));
         }
         for (j, (task, _)) in self.equalities.iter().enumerate() {
-            let (i, g, z_d) = (D + j, task.function.evaluate(pose, q), task.desired.sample(t));
-            s.e[i] = z_d.p[0] - g.z;
-            s.e_dot[i] = z_d.v[0] - (g.row * qd)[0];
-            (s.y_d[i], s.y_d_dot[i], s.y_d_ddot[i]) = (z_d.p[0], z_d.v[0], z_d.a[0]);
+            let (i, (z, row)) = (D + j, equality_sample(task, t, pose, q, qd));
+            (s.e[i], s.e_dot[i]) = (z.e[0], z.e_dot[0]);
+            (s.y_d[i], s.y_d_dot[i], s.y_d_ddot[i]) = (z.y_d[0], z.y_d_dot[0], z.y_d_ddot[0]);
             (w.wp[i], w.wv[i]) = (task.gains.wp, task.gains.wv);
-            jy.row_mut(i).copy_from(&g.row);
+            jy.row_mut(i).copy_from(&row);
         }
         let f = self.central.weighted_force(&ee, &w, &s, self.settings.period);
         jy.transpose() * f
     }
+}
+
+/// What an equality constraint's law sees, E = Z_d - Z with its rate and Z_d's
+/// derivatives (Section II, with the feed-forward), and its Jacobian row.
+fn equality_sample<const N: usize, const D: usize>(
+    task: &EqualityTask,
+    t: f64,
+    pose: &impl LinkSegments<D, N>,
+    q: &Joints<N>,
+    qd: &Joints<N>,
+) -> (Sample<1>, SMatrix<f64, 1, N>) {
+    let g = task.function.evaluate(pose, q);
+    let z_d = task.desired.sample(t);
+    let sample = Sample {
+        e: Vector1::new(z_d.p[0] - g.z),
+        e_dot: Vector1::new(z_d.v[0] - (g.row * qd)[0]),
+        y_d: z_d.p,
+        y_d_dot: z_d.v,
+        y_d_ddot: z_d.a,
+    };
+    (sample, g.row)
 }
 
 /// One inequality constraint's force, (13)-(14): its own scalar law's, started from zero
