@@ -132,6 +132,8 @@ fn outcome(name: &str, redundancy: usize, planned: u64, abort: Option<(AbortReas
         run_id: None,
         obstacle_input: None,
         timing: None,
+        // No sample crosses a process boundary in-process: none can be bad.
+        bad_sample_after_abort: None,
     }
 }
 

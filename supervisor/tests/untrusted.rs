@@ -385,3 +385,26 @@ fn scenario_values_that_would_hang_or_exhaust_memory_are_named() {
         }
     }
 }
+
+/// A bad sample after the run has aborted for another reason is not silent: the reason
+/// stays the first (closing-disks' c > r at 3.859 s), and the NaN state the plant
+/// publishes while it brakes, at cycle 5000, is said on stderr and in summary.json;
+/// nothing after it is recorded.
+#[test]
+fn a_bad_sample_after_an_abort_is_said_and_the_reason_stays_the_first() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let o = start_with_env(
+        &["closing-disks", "--mode", "lockstep"],
+        &[("CCS_INJECT", "plant:nan-state@5000")],
+        &dir,
+    );
+    assert!(!o.status.success());
+    let late = "plant published q[0] = NaN, not finite, at cycle 5000";
+    assert!(stderr(&o).contains(&format!("after the abort: {late}")), "{}", stderr(&o));
+    let s = summary(&dir);
+    assert!(s["abort_reason"].as_str().unwrap().starts_with("c > r: 3 active constraints"), "{s}");
+    assert_eq!(s["bad_sample_after_abort"], late);
+    assert!(s["cycles"].as_u64().unwrap() <= 5000, "nothing after the bad sample is recorded: {s}");
+    assert!(shm_files_of(s["run_id"].as_str().unwrap()).is_empty());
+}

@@ -64,6 +64,8 @@ pub struct Outcome {
     pub obstacle_input: Option<InputStats>,
     /// The tolerance, the missed streaks, the host (three-process runs).
     pub timing: Option<StackTiming>,
+    /// A bad sample that came after the run had aborted for another reason.
+    pub bad_sample_after_abort: Option<String>,
 }
 
 /// What a three-process run's summary.json says of its timeliness and its host.
@@ -128,6 +130,10 @@ pub struct Summary {
     /// Three-process runs only: the tolerance, the missed streaks, the host.
     #[serde(flatten, skip_serializing_if = "Option::is_none")]
     pub timing: Option<StackTiming>,
+    /// A peer's sample that failed validation after the run had aborted for another
+    /// reason (the reason stays the first): only for a run that had one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bad_sample_after_abort: Option<String>,
     /// An aborted run's tracking and braking phases apart: only for a run whose arm
     /// braked after an abort.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -208,6 +214,7 @@ impl Summary {
             run_id: outcome.run_id.clone(),
             obstacle_input: outcome.obstacle_input.clone(),
             timing: outcome.timing.clone(),
+            bad_sample_after_abort: outcome.bad_sample_after_abort.clone(),
             ..Summary::of_rows(stats, outcome.redundancy, arm)
         }
     }
@@ -265,6 +272,7 @@ impl Summary {
             equality_constraints: stats.constraints.equalities(),
             joint_limit_margins_rad: stats.constraints.margins(),
             timing: None,
+            bad_sample_after_abort: None,
             phases: stats.phases(),
             spatial: arm.map(|a| a.keys(stats)),
         }

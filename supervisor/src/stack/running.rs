@@ -294,8 +294,12 @@ impl<'a, const N: usize, const D: usize, K: Kinematics<D, N>> Running<'a, N, D, 
                 timeliness: sup.timeliness(),
                 host: host.as_ref().map(HostRecord::report),
             }),
+            bad_sample_after_abort: sup.late_bad_sample().map(str::to_string),
             abort: sup.into_abort(),
         };
+        if let Some(late) = &outcome.bad_sample_after_abort {
+            notes.push(format!("after the abort: {late}"));
+        }
         let summary = serde_json::to_string(&recorder.summary(&outcome, plan.period_s)).ok();
         match summary.and_then(|json| RunSummary::of(&json)) {
             Some(s) => {

@@ -84,6 +84,9 @@ pub struct Supervision<const N: usize, const D: usize = 2, K = PlanarArm<N>> {
     rows: u64,
     last_state_ns: u64,
     bad_sample_ns: Option<u64>,
+    /// A bad sample that came after the run had aborted for another reason: it does not
+    /// change the reason, but it is said.
+    late_bad_sample: Option<String>,
     driver_gone: bool,
 }
 
@@ -134,6 +137,7 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> Supervision<N, D, K> {
             rows: 0,
             last_state_ns: now_ns,
             bad_sample_ns: None,
+            late_bad_sample: None,
             driver_gone: false,
         }
     }
@@ -149,6 +153,9 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> Supervision<N, D, K> {
                 true
             }
             Some((current, _)) => {
+                if matches!(reason, AbortReason::BadSample { .. }) && self.late_bad_sample.is_none() {
+                    self.late_bad_sample = Some(reason.to_string());
+                }
                 let hung = match &*current {
                     AbortReason::PeerHung { peer, .. } => Some(*peer),
                     AbortReason::TorqueTimeout(_) => Some("controller"),
@@ -411,6 +418,11 @@ impl<const N: usize, const D: usize, K: Kinematics<D, N>> Supervision<N, D, K> {
 
     pub fn into_abort(self) -> Option<(AbortReason, f64)> {
         self.abort
+    }
+
+    /// The first bad sample that came after the run had aborted for another reason.
+    pub fn late_bad_sample(&self) -> Option<&str> {
+        self.late_bad_sample.as_deref()
     }
 
     /// The seq of the last valid cycling state.
