@@ -157,7 +157,8 @@ def parse_set(s):
 
 class Clearance:
     """The arm's distance to the run's obstacles, every cycle, as MuJoCo measures it; its
-    report is the driver's JSON (report())."""
+    report is the driver's JSON (report()). It is the MuJoCo arms' onlooker
+    (sim_driver.drive): listen, observe, finish."""
 
     def __init__(self, model, world, planned_cycles):
         self.model, self.world, self.planned = model, world, planned_cycles
@@ -288,6 +289,11 @@ class Clearance:
             "min_distance_link": link,
             "min_distance_obstacle": obstacle,
         }
+
+    def finish(self, args):
+        """As the driver leaves: the report into --out DIR, if given."""
+        if args.out is not None:
+            self.write(args.out)
 
     def write(self, out):
         """The report into `out`/mujoco.json, and its gist on stderr."""

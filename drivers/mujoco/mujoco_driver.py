@@ -78,24 +78,6 @@ def step(m, d, q, qd, tau, dt):
     return d.qpos.tolist(), d.qvel.tolist()
 
 
-class Onlooker:
-    """The MuJoCo driver's look at each cycle: the clearance MuJoCo measures, written to
-    --out DIR/mujoco.json when the driver leaves."""
-
-    def __init__(self, clearance):
-        self.clearance = clearance
-
-    def listen(self, ports):
-        self.clearance.listen(ports)
-
-    def observe(self, k, q, dt):
-        self.clearance.observe(k, q, dt)
-
-    def finish(self, args):
-        if args.out is not None:
-            self.clearance.write(args.out)
-
-
 def planned_cycles(scenario):
     """The cycles the scenario asks for (its duration over its period)."""
     return round(float(scenario["duration_s"]) / float(scenario.get("period_s", 0.001)))
@@ -111,7 +93,7 @@ class MujocoArm:
         self.model, world = clearance.add_world(spec, radii, "tip", clearance.tip_exemptions(scenario), planar=True)
         self.data = mujoco.MjData(self.model)
         self.n = self.model.nv
-        self.onlooker = Onlooker(clearance.Clearance(self.model, world, planned_cycles(scenario)))
+        self.onlooker = clearance.Clearance(self.model, world, planned_cycles(scenario))
 
     def step(self, q, qd, tau, dt):
         """One period of `dt` from (q, qd) with `tau` held over it."""
@@ -152,7 +134,7 @@ class MujocoSpatialArm:
         efforts = urdf_efforts(urdf)
         cap = float(arm["torque_limit_nm"])
         self.torque_limits = [min(efforts.get(m.joint(j).name, math.inf), cap) for j in range(m.njnt)]
-        self.onlooker = Onlooker(clearance.Clearance(self.model, world, planned_cycles(scenario)))
+        self.onlooker = clearance.Clearance(self.model, world, planned_cycles(scenario))
 
     def gravity(self, q):
         """The joint torques that hold the arm still against gravity at `q`."""
